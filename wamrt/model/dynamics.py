@@ -1,0 +1,132 @@
+"""Joint-space rigid-body dynamics of the planar WAM, Eq. (1) of the paper (viscous term on qd):
+
+    M(q) qdd + C(q, qd) qd + F_v qd + F_c sgn(qd) + G(q) = tau + J(q)^T F_ext
+
+Units: q rad, qd rad/s, qdd rad/s^2, tau N m, F_ext N (force the environment exerts on the tool point).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from wamrt.model.linalg2 import Mat2, Vec2
+from wamrt.model.model import PlanarWamModel
+
+
+def _sign(v: float) -> float:
+    return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+
+
+def mass_matrix(model: PlanarWamModel, q: Vec2) -> Mat2:
+    """Joint-space inertia M(q), kg m^2 (symmetric, positive definite)."""
+    bc = model.b * math.cos(q[1] + model.delta)
+    p = model.params
+    m12 = model.c + bc
+    return (model.a + 2.0 * bc + p.rotor1, m12, m12, model.c + p.rotor2)
+
+
+def mass_matrix_dot(model: PlanarWamModel, q: Vec2, qd: Vec2) -> Mat2:
+    """dM/dt along (q, qd)."""
+    bs = -model.b * math.sin(q[1] + model.delta) * qd[1]
+    return (2.0 * bs, bs, bs, 0.0)
+
+
+def coriolis_matrix(model: PlanarWamModel, q: Vec2, qd: Vec2) -> Mat2:
+    """Coriolis/centrifugal matrix C(q, qd) from Christoffel symbols (so that dM/dt - 2C is skew)."""
+    bs = model.b * math.sin(q[1] + model.delta)
+    return (-bs * qd[1], -bs * (qd[0] + qd[1]), bs * qd[0], 0.0)
+
+
+def coriolis_vector(model: PlanarWamModel, q: Vec2, qd: Vec2) -> Vec2:
+    """C(q, qd) qd, N m."""
+    bs = model.b * math.sin(q[1] + model.delta)
+    return (-bs * qd[1] * (2.0 * qd[0] + qd[1]), bs * qd[0] * qd[0])
+
+
+def gravity_torque(model: PlanarWamModel, q: Vec2) -> Vec2:
+    """G(q), N m (the torque gravity demands; tau = G holds the arm still)."""
+    t2 = model.g2 * math.sin(q[0] + q[1] + model.beta2)
+    return (
+        -(model.g1a * math.sin(q[0] + model.beta1) + model.g1b * math.sin(q[0] + model.alpha1) + t2),
+        -t2,
+    )
+
+
+def friction_torque(model: PlanarWamModel, qd: Vec2) -> Vec2:
+    """Nominal friction F_v qd + F_c sgn(qd), N m (sgn(0) = 0)."""
+    p = model.params
+    return (p.fv1 * qd[0] + p.fc1 * _sign(qd[0]), p.fv2 * qd[1] + p.fc2 * _sign(qd[1]))
+
+
+def nonlinear_effects(model: PlanarWamModel, q: Vec2, qd: Vec2, friction: bool = True) -> Vec2:
+    """n(q, qd) = C qd + G (+ friction), N m."""
+    cv = coriolis_vector(model, q, qd)
+    g = gravity_torque(model, q)
+    if not friction:
+        return (cv[0] + g[0], cv[1] + g[1])
+    f = friction_torque(model, qd)
+    return (cv[0] + g[0] + f[0], cv[1] + g[1] + f[1])
+
+
+def inverse_dynamics(model: PlanarWamModel, q: Vec2, qd: Vec2, qdd: Vec2, friction: bool = True) -> Vec2:
+    """tau = M qdd + C qd (+ F_v qd + F_c sgn qd) + G with F_ext = 0, N m."""
+    m = mass_matrix(model, q)
+    n = nonlinear_effects(model, q, qd, friction)
+    return (m[0] * qdd[0] + m[1] * qdd[1] + n[0], m[2] * qdd[0] + m[3] * qdd[1] + n[1])
+
+
+def forward_dynamics(
+    model: PlanarWamModel, q: Vec2, qd: Vec2, tau: Vec2, friction: bool = True, tau_ext: Vec2 = (0.0, 0.0)
+) -> Vec2:
+    """qdd = M^-1 (tau + tau_ext - n(q, qd)), rad/s^2. ``tau_ext`` is J^T F_ext."""
+    m = mass_matrix(model, q)
+    n = nonlinear_effects(model, q, qd, friction)
+    r0 = tau[0] + tau_ext[0] - n[0]
+    r1 = tau[1] + tau_ext[1] - n[1]
+    d = m[0] * m[3] - m[1] * m[2]
+    return ((m[3] * r0 - m[1] * r1) / d, (m[0] * r1 - m[2] * r0) / d)
+
+
+class DynamicsTerms(NamedTuple):
+    """Everything a controller or observer needs at one state, computed with shared trigonometry."""
+
+    x: Vec2
+    """Tool point, m."""
+    J: Mat2
+    Jd_qd: Vec2
+    """J_dot qd, m/s^2."""
+    M: Mat2
+    Cqd: Vec2
+    """C qd, N m."""
+    G: Vec2
+    F: Vec2
+    """Nominal friction, N m."""
+
+
+def compute_all_terms(model: PlanarWamModel, q: Vec2, qd: Vec2) -> DynamicsTerms:
+    """FK, J, J_dot qd, M, C qd, G and friction in one pass (the controller's per-cycle call)."""
+    p = model.params
+    a = q[0] + model.alpha1
+    phi = q[0] + q[1]
+    b = phi + model.alpha2
+    sa, ca = math.sin(a), math.cos(a)
+    sb, cb = math.sin(b), math.cos(b)
+    l1, l2 = model.l1, model.l2
+    x = (l1 * sa + l2 * sb, l1 * ca + l2 * cb)
+    J = (l1 * ca + l2 * cb, l2 * cb, -l1 * sa - l2 * sb, -l2 * sb)
+    phid = qd[0] + qd[1]
+    # Jd qd = -(l1 (sa, ca) qd1^2 + l2 (sb, cb) phid^2)
+    k1 = l1 * qd[0] * qd[0]
+    k2 = l2 * phid * phid
+    jdqd = (-(k1 * sa + k2 * sb), -(k1 * ca + k2 * cb))
+    c2 = q[1] + model.delta
+    bc = model.b * math.cos(c2)
+    bs = model.b * math.sin(c2)
+    m12 = model.c + bc
+    M = (model.a + 2.0 * bc + p.rotor1, m12, m12, model.c + p.rotor2)
+    cqd = (-bs * qd[1] * (2.0 * qd[0] + qd[1]), bs * qd[0] * qd[0])
+    t2 = model.g2 * math.sin(phi + model.beta2)
+    G = (-(model.g1a * math.sin(q[0] + model.beta1) + model.g1b * sa + t2), -t2)
+    F = (p.fv1 * qd[0] + p.fc1 * _sign(qd[0]), p.fv2 * qd[1] + p.fc2 * _sign(qd[1]))
+    return DynamicsTerms(x, J, jdqd, M, cqd, G, F)
