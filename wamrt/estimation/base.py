@@ -1,0 +1,36 @@
+"""The observer interface: from measured joint angles and the applied torque, estimates of the joint rates
+and of the external force on the tool.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Protocol
+
+from wamrt.model.linalg2 import Vec2
+
+
+class ObserverOutput(NamedTuple):
+    qd_hat: Vec2
+    """Estimated joint rates, rad/s."""
+    f_ext_hat: Vec2
+    """Estimated force of the environment on the tool, world (x, z), N."""
+    tau_ext_hat: Vec2
+    """Estimated external joint torque J^T F_ext, N m."""
+    q_hat: Vec2
+    """Filtered joint angles, rad."""
+
+
+class Observer(Protocol):
+    name: str
+
+    def reset(self, q: Vec2, qd: Vec2 = (0.0, 0.0)) -> None:
+        """Start from a known state (rad, rad/s) with zero disturbance estimate."""
+
+    def update(self, q_meas: Vec2, tau: Vec2, dt: float, dtau: Vec2 = (0.0, 0.0)) -> ObserverOutput:
+        """Advance by dt (s) given the measurement q_meas (rad) and the torque tau (N m) applied over the
+        last period; ``dtau`` is the compensator's correction to the nominal model (N m)."""
+        ...
+
+    def gains(self) -> dict[str, list[float]]:
+        """Current (adaptive) gains for telemetry."""
+        ...
