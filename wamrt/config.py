@@ -1,0 +1,229 @@
+"""Configuration and scenario files (TOML). Every key has a default; unknown keys are errors naming the key.
+
+A *config* file configures the processes (bus, loop, zenoh, telemetry, impedance, observer, controller,
+safety, auth, emulator). A *scenario* file configures one experiment: any of ``[emulator]``,
+``[trajectory]``, ``[impedance]``, ``[observer]``, ``[controller]``. Both are read into frozen dataclasses.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+from wamrt.control.impedance import ImpedanceParams
+from wamrt.trajectory import PaperTrajectory
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A bad configuration or scenario: the message names the key and the reason."""
+
+
+def _coerce(value: Any, tp: Any, key: str) -> Any:
+    origin = typing.get_origin(tp)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{key}: expected a number, got {value!r}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key}: expected an integer, got {value!r}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key}: expected true or false, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key}: expected a string, got {value!r}")
+        return value
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{key}: expected a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(v, args[0], f"{key}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(f"{key}: expected {len(args)} values, got {len(value)}")
+        return tuple(_coerce(v, a, f"{key}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        errors = []
+        for a in args:
+            try:
+                return _coerce(value, a, key)
+            except ConfigError as e:
+                errors.append(str(e))
+        raise ConfigError(errors[0])
+    if origin is typing.Literal:
+        allowed = typing.get_args(tp)
+        if value not in allowed:
+            raise ConfigError(f"{key}: expected one of {', '.join(map(repr, allowed))}, got {value!r}")
+        return value
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        if not isinstance(value, dict):
+            raise ConfigError(f"{key}: expected a table, got {value!r}")
+        return build_dataclass(tp, value, key)
+    return value
+
+
+def build_dataclass(cls: type[T], table: dict[str, Any], section: str, base: T | None = None) -> T:
+    """Build dataclass ``cls`` from a TOML table; keys missing keep the defaults (or ``base``'s values).
+
+    Unknown keys and wrong types raise ConfigError naming ``section.key``. Non-finite floats are rejected.
+    """
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    values: dict[str, Any] = {}
+    for key, value in table.items():
+        full = f"{section}.{key}" if section else key
+        if key not in names:
+            raise ConfigError(f"unknown key {full!r}")
+        v = _coerce(value, hints[key], full)
+        if isinstance(v, float) and not math.isfinite(v):
+            raise ConfigError(f"{full}: must be finite, got {v!r}")
+        values[key] = v
+    if base is not None:
+        return dataclasses.replace(base, **values)  # type: ignore[type-var]
+    return cls(**values)
+
+
+def dataclass_to_table(obj: Any) -> dict[str, Any]:
+    """A dataclass as a TOML-serialisable table (tuples become lists, None dropped)."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if v is None:
+            continue
+        if dataclasses.is_dataclass(v):
+            out[f.name] = dataclass_to_table(v)
+        elif isinstance(v, tuple):
+            out[f.name] = [list(x) if isinstance(x, tuple) else x for x in v]
+        else:
+            out[f.name] = v
+    return out
+
+
+# -- scenario ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class EmulatorSettings:
+    """The emulated arm of a scenario. Units: m, N/m, N s/m, N m, Hz, rad."""
+
+    surface_x: float = 0.08
+    stiffness: float = 2000.0
+    damping: float = 20.0
+    friction: float = 0.2
+    surface: bool = True
+    noise: float = 0.0
+    """Actuator torque noise std, N m."""
+    parameter_set: str = "true"
+    physics_hz: float = 1000.0
+    seed: int = 0
+    q1_lower: float = -2.2
+    """Widened J2 stop for the paper's start pose (the real stop is -2.0 rad)."""
+    start_q: tuple[float, float] | None = None
+    """Initial joint angles; default: inverse kinematics of the trajectory's start point."""
+
+
+@dataclass(frozen=True, slots=True)
+class ImpedanceSettings:
+    """Target impedance, diagonal (2 values) or full 2x2 row-major (4 values)."""
+
+    M_d: tuple[float, ...] = (2.0, 2.0)
+    B_d: tuple[float, ...] = (40.0, 40.0)
+    K_d: tuple[float, ...] = (200.0, 200.0)
+
+    def params(self) -> ImpedanceParams:
+        def mat(name: str, v: tuple[float, ...]) -> tuple[float, float, float, float]:
+            if len(v) == 2:
+                return (v[0], 0.0, 0.0, v[1])
+            if len(v) == 4:
+                return (v[0], v[1], v[2], v[3])
+            raise ConfigError(f"impedance.{name}: expected 2 (diagonal) or 4 (2x2) values, got {len(v)}")
+
+        p = ImpedanceParams(mat("M_d", self.M_d), mat("B_d", self.B_d), mat("K_d", self.K_d))
+        try:
+            p.validate()
+        except ValueError as e:
+            raise ConfigError(f"impedance: {e}") from e
+        return p
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    """One experiment's settings. ``observer`` and ``controller`` are raw tables validated by the
+    observer and controller factories (``build_dataclass``)."""
+
+    name: str = "paper"
+    emulator: EmulatorSettings = field(default_factory=EmulatorSettings)
+    trajectory: PaperTrajectory = field(default_factory=PaperTrajectory)
+    impedance: ImpedanceSettings = field(default_factory=ImpedanceSettings)
+    observer: dict[str, Any] = field(default_factory=dict)
+    controller: dict[str, Any] = field(default_factory=dict)
+
+    def to_table(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "emulator": dataclass_to_table(self.emulator),
+            "trajectory": dataclass_to_table(self.trajectory),
+            "impedance": dataclass_to_table(self.impedance),
+            "observer": dict(self.observer),
+            "controller": dict(self.controller),
+        }
+
+
+SCENARIO_SECTIONS = ("name", "emulator", "trajectory", "impedance", "observer", "controller")
+
+
+def scenario_from_table(table: dict[str, Any]) -> Scenario:
+    for key in table:
+        if key not in SCENARIO_SECTIONS:
+            raise ConfigError(f"unknown key {key!r} (scenario sections: {', '.join(SCENARIO_SECTIONS)})")
+    name = table.get("name", "paper")
+    if not isinstance(name, str):
+        raise ConfigError(f"name: expected a string, got {name!r}")
+    for sec in ("observer", "controller"):
+        if not isinstance(table.get(sec, {}), dict):
+            raise ConfigError(f"{sec}: expected a table")
+    sc = Scenario(
+        name=name,
+        emulator=build_dataclass(EmulatorSettings, table.get("emulator", {}), "emulator"),
+        trajectory=build_dataclass(PaperTrajectory, table.get("trajectory", {}), "trajectory"),
+        impedance=build_dataclass(ImpedanceSettings, table.get("impedance", {}), "impedance"),
+        observer=dict(table.get("observer", {})),
+        controller=dict(table.get("controller", {})),
+    )
+    sc.impedance.params()
+    return sc
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    p = Path(path)
+    try:
+        with p.open("rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError as e:
+        raise ConfigError(f"{p}: no such file") from e
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{p}: invalid TOML: {e}") from e
+
+
+def load_scenario(path: str | Path | None) -> Scenario:
+    """The scenario in ``path`` (None: the built-in paper scenario)."""
+    if path is None:
+        return Scenario()
+    try:
+        return scenario_from_table(load_toml(path))
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from e
