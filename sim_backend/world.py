@@ -15,8 +15,10 @@ This is the plant: the controller never reads it; ground truth leaves through ``
 
 from __future__ import annotations
 
+import contextlib
 import math
 import random
+import tempfile
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -149,11 +151,8 @@ class ArmWorld:
         if cfg.params == TRUE_PARAMS and cfg.q1_lower == -2.2:
             path = str(URDF_PATH)
         else:
-            import tempfile
-
-            tmp = tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False)
-            tmp.write(render_urdf(cfg.params, q1_lower=cfg.q1_lower))
-            tmp.close()
+            with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as tmp:
+                tmp.write(render_urdf(cfg.params, q1_lower=cfg.q1_lower))
             path = tmp.name
         self.arm = c.loadURDF(path, useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE)
         self.joints = (0, 1)
@@ -314,10 +313,8 @@ class ArmWorld:
         return elbow_position(self.model, self._q)
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(pb.error):
             self._c.disconnect()
-        except pb.error:
-            pass
 
     def __enter__(self) -> ArmWorld:
         return self

@@ -76,9 +76,7 @@ class PaperTrajectory:
         s = math.sin(self.omega * t + self.phase)
         c = math.cos(self.omega * t + self.phase)
         a, w = self.amplitude, self.omega
-        return CartesianRef(
-            (self.x_contact, a * s + self.z_offset), (0.0, a * w * c), (0.0, -a * w * w * s)
-        )
+        return CartesianRef((self.x_contact, a * s + self.z_offset), (0.0, a * w * c), (0.0, -a * w * w * s))
 
     def coefficients(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """Phase-1 quintic coefficients for (x, z), lowest power first."""

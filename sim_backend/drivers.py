@@ -1,0 +1,127 @@
+"""Two ways to drive the emulated arm.
+
+- ``LockstepDriver``: each ``apply(tau)`` advances exactly one control period (physics substeps
+  included); deterministic, used by experiments and tests.
+- ``RealtimeDriver``: a thread steps physics against the wall clock with absolute deadlines; torques
+  arrive through a latest-value slot, readings are taken at any time.
+
+Readings are quantised as the encoders would give them; ground truth is separate (``truth()``).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import NamedTuple
+
+from sim_backend.encoders import quantise
+from sim_backend.world import ArmWorld, JointFriction, SurfaceConfig, Truth, WorldConfig
+from wamrt.config import EmulatorSettings
+from wamrt.model.linalg2 import Vec2
+from wamrt.model.params import PARAMETER_SETS
+from wamrt.model.params import PlanarWamParams as PlanarWamParams  # re-export for type users
+
+
+def world_config(settings: EmulatorSettings) -> WorldConfig:
+    """The PyBullet world of a scenario's ``[emulator]`` table."""
+    if settings.parameter_set not in PARAMETER_SETS:
+        raise ValueError(
+            f"emulator.parameter_set: unknown set {settings.parameter_set!r} "
+            f"(known: {', '.join(PARAMETER_SETS)})"
+        )
+    return WorldConfig(
+        params=PARAMETER_SETS[settings.parameter_set],
+        physics_hz=settings.physics_hz,
+        surface=SurfaceConfig(
+            x=settings.surface_x,
+            stiffness=settings.stiffness,
+            damping=settings.damping,
+            friction=settings.friction,
+            enabled=settings.surface,
+        ),
+        friction=JointFriction(),
+        torque_noise=settings.noise,
+        seed=settings.seed,
+        q1_lower=settings.q1_lower,
+    )
+
+
+class Measurement(NamedTuple):
+    t: float
+    """Emulator time, s."""
+    q: Vec2
+    """Quantised joint angles, rad."""
+
+
+class LockstepDriver:
+    """Advance the world exactly one control period per command."""
+
+    def __init__(self, world: ArmWorld, period: float) -> None:
+        if period < world.dt * 0.999:
+            raise ValueError(f"control period {period} s is shorter than the physics step {world.dt} s")
+        self.world = world
+        self.period = period
+        self._n = max(1, round(period / world.dt))
+
+    def measure(self) -> Measurement:
+        w = self.world
+        return Measurement(w.time(), quantise(w.q))
+
+    def apply(self, tau: Vec2) -> Measurement:
+        """Hold tau (N m) for one control period, then measure."""
+        w = self.world
+        w.set_torque(tau)
+        for _ in range(self._n):
+            w._substep()
+        return Measurement(w.time(), quantise(w.q))
+
+    def truth(self) -> Truth:
+        return self.world.truth()
+
+
+class RealtimeDriver:
+    """Step the world in a background thread at wall-clock rate (absolute deadlines, no drift)."""
+
+    def __init__(self, world: ArmWorld) -> None:
+        self.world = world
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.overruns = 0
+
+    def start(self) -> None:
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="emulator-physics", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+
+    def set_torque(self, tau: Vec2) -> None:
+        with self._lock:
+            self.world.set_torque(tau)
+
+    def measure(self) -> Measurement:
+        with self._lock:
+            return Measurement(self.world.time(), quantise(self.world.q))
+
+    def truth(self) -> Truth:
+        with self._lock:
+            return self.world.truth()
+
+    def _run(self) -> None:
+        dt = self.world.dt
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            with self._lock:
+                self.world._substep()
+            next_t += dt
+            delay = next_t - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            elif delay < -10 * dt:
+                skipped = int(-delay / dt)
+                self.overruns += skipped
+                next_t += skipped * dt
