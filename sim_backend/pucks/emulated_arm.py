@@ -1,0 +1,207 @@
+"""The emulated 4-DOF WAM on a CAN bus: motor pucks 1-4 and the safety puck 10 in front of a plant.
+
+Frames received from the bus are dispatched to every puck they address; frames a puck sends go out on the
+bus *and* to the other local pucks (on a real bus every node hears every frame: the safety puck hears the
+position replies, its heartbeat). Two ways to run it:
+
+- lock-step: call :meth:`EmulatedArm.process_pending` (e.g. as the host driver's ``pump``) and step the
+  plant yourself; :class:`LockStepClock` turns the host's sleeps into emulator time;
+- real time: :meth:`EmulatedArm.run_forever` in a thread or process.
+
+Fault injection: each received frame is dropped with probability ``drop_probability`` (seeded).
+"""
+
+from __future__ import annotations
+
+import random
+import threading
+import time
+from collections.abc import Callable
+
+from sim_backend.pucks.bus_node import ErrorCounter
+from sim_backend.pucks.motor_puck import MotorPuck
+from sim_backend.pucks.plant_port import PlantPort
+from sim_backend.pucks.safety_puck import SafetyPuck
+from wamrt.protocol import ids, units
+from wamrt.protocol.bus import FramePort
+from wamrt.protocol.errors import ProtocolError
+from wamrt.protocol.properties import MotorMode, MotorProp, SafetyMode
+
+DEFAULT_BOOT_OFFSETS: units.Int4 = (1234, -5678, 910, -1112)
+"""Arbitrary power-up encoder offsets (counts): the host must zero the arm to read joint angles."""
+
+
+class EmulatedArm:
+    """Five emulated pucks on one bus, in front of a :class:`PlantPort`."""
+
+    def __init__(
+        self,
+        port: FramePort,
+        plant: PlantPort,
+        *,
+        drop_probability: float = 0.0,
+        seed: int = 0,
+        boot_offsets: units.Int4 = DEFAULT_BOOT_OFFSETS,
+    ) -> None:
+        self.port = port
+        self.plant = plant
+        self.drop_probability = drop_probability
+        self._rng = random.Random(seed)
+        self.dropped = 0
+        self.frames_in = 0
+        self.frames_out = 0
+        self.errors = ErrorCounter("emulated arm")
+        self.lock = threading.RLock()
+        self.motors = tuple(
+            MotorPuck(n, self._emitter(n), self._raw_counts, boot_offsets[n - 1]) for n in ids.MOTOR_NODES
+        )
+        self.safety = SafetyPuck(self._emitter(ids.SAFETY), self._on_safety_mode)
+        self.pucks = (*self.motors, self.safety)
+        self._applied: units.Int4 = (0, 0, 0, 0)
+        self.plant.set_joint_torques((0.0, 0.0, 0.0, 0.0))
+
+    # --- wiring ----------------------------------------------------------------------------------------
+
+    def _raw_counts(self) -> units.Int4:
+        return units.joint_to_counts(self.plant.joint_positions())
+
+    def _emitter(self, node: int) -> Callable[[int, bytes], None]:
+        def emit(arb_id: int, data: bytes) -> None:
+            self.frames_out += 1
+            self.port.send(arb_id, data)
+            parsed = ids.parse_id(arb_id)
+            now = self.plant.time()
+            for puck in self.pucks:
+                if puck.node != node and puck.accepts(parsed):
+                    puck.handle_safely(parsed, data, now)
+
+        return emit
+
+    def _on_safety_mode(self, old: SafetyMode, new: SafetyMode) -> None:
+        for m in self.motors:
+            if new == SafetyMode.ESTOP:
+                m.set_powered(False)
+            else:
+                m.set_powered(True)
+                m.force_mode(MotorMode.TORQUE if new == SafetyMode.ACTIVE else MotorMode.IDLE)
+        self._apply_torques()
+
+    def _apply_torques(self) -> None:
+        applied = (self.motors[0].torque, self.motors[1].torque, self.motors[2].torque, self.motors[3].torque)
+        if applied == self._applied:
+            return
+        self._applied = applied
+        tau_m = (
+            applied[0] / self.motors[0].props[int(MotorProp.IPNM)],
+            applied[1] / self.motors[1].props[int(MotorProp.IPNM)],
+            applied[2] / self.motors[2].props[int(MotorProp.IPNM)],
+            applied[3] / self.motors[3].props[int(MotorProp.IPNM)],
+        )
+        self.plant.set_joint_torques(units.motor_torque_to_joint(tau_m))
+
+    # --- frames ----------------------------------------------------------------------------------------
+
+    def handle_frame(self, arb_id: int, data: bytes) -> None:
+        """Dispatch one frame received from the bus to the pucks it addresses."""
+        with self.lock:
+            self.frames_in += 1
+            if self.drop_probability > 0.0 and self._rng.random() < self.drop_probability:
+                self.dropped += 1
+                return
+            try:
+                parsed = ids.parse_id(arb_id)
+            except ProtocolError as exc:
+                self.errors.count(exc.kind, str(exc))
+                return
+            if parsed.from_node != ids.HOST:
+                if parsed.from_node in ids.ARM_NODES:
+                    self.errors.count("foreign_arm_frame", f"{arb_id:#x}")
+                return  # another node's traffic: not addressed to us
+            now = self.plant.time()
+            for puck in self.pucks:
+                if puck.accepts(parsed):
+                    puck.handle_safely(parsed, data, now)
+            self._apply_torques()
+
+    def tick(self) -> None:
+        """Time-driven behaviour: wake timers, safety velocity/heartbeat checks, torque output."""
+        with self.lock:
+            now = self.plant.time()
+            for m in self.motors:
+                m.tick(now)
+            elbow, tool = self.plant.elbow_and_tool_speed()
+            self.safety.tick(now, elbow, tool)
+            self._apply_torques()
+
+    def process_pending(self, max_frames: int = 10_000) -> int:
+        """Handle every frame already received (no waiting), then :meth:`tick`. Returns frames handled."""
+        n = 0
+        while n < max_frames:
+            frame = self.port.recv(0.0)
+            if frame is None:
+                break
+            self.handle_frame(frame[0], frame[1])
+            n += 1
+        self.tick()
+        return n
+
+    def press(self, button: str) -> None:
+        """Pendant button: ``activate``, ``idle``, ``estop`` or ``release``."""
+        with self.lock:
+            self.safety.press(button, self.plant.time())
+            self._apply_torques()
+
+    def error_counts(self) -> dict[str, int]:
+        """Protocol errors per kind, summed over the arm and its pucks."""
+        out = dict(self.errors.counts)
+        for p in self.pucks:
+            for k, v in p.errors.counts.items():
+                out[k] = out.get(k, 0) + v
+        return out
+
+    # --- real time -------------------------------------------------------------------------------------
+
+    def run_forever(
+        self,
+        stop_event: threading.Event,
+        on_step: Callable[[float], None] | None = None,
+        period_s: float = 0.001,
+    ) -> None:
+        """Serve the bus until ``stop_event`` is set: frames are answered as they arrive; every ``period_s``
+        ``on_step(dt)`` (e.g. advance the plant by the wall-clock time elapsed) and :meth:`tick` run.
+        """
+        last = time.monotonic()
+        next_tick = last + period_s
+        while not stop_event.is_set():
+            frame = self.port.recv(max(0.0, next_tick - time.monotonic()))
+            if frame is not None:
+                self.handle_frame(frame[0], frame[1])
+            now = time.monotonic()
+            if now >= next_tick:
+                if on_step is not None:
+                    with self.lock:
+                        on_step(now - last)
+                last = now
+                next_tick = max(next_tick + period_s, now)
+                self.tick()
+
+
+class LockStepClock:
+    """A host-side ``sleep`` that advances emulator time instead of waiting (lock-step runs).
+
+    ``advance(dt)`` steps the plant by ``dt`` s; the arm handles its frames every ``max_step_s``.
+    """
+
+    def __init__(self, arm: EmulatedArm, advance: Callable[[float], None], max_step_s: float = 0.001) -> None:
+        self.arm = arm
+        self.advance = advance
+        self.max_step_s = max_step_s
+
+    def sleep(self, dt: float) -> None:
+        """Advance emulator time by ``dt`` s in steps, handling frames in between."""
+        self.arm.process_pending()
+        while dt > 1e-12:
+            h = min(dt, self.max_step_s)
+            self.advance(h)
+            self.arm.process_pending()
+            dt -= h

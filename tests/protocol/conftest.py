@@ -1,0 +1,64 @@
+"""Shared fixtures: an emulated arm and a host driver in lock-step on a private ``virtual`` bus."""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import can
+import pytest
+
+from sim_backend.pucks.emulated_arm import EmulatedArm, LockStepClock
+from sim_backend.pucks.fake_plant import FakePlant
+from wamrt.protocol.bus import FramePort, open_bus
+from wamrt.protocol.host_driver import HostConfig, HostDriver
+
+_channels = itertools.count()
+
+
+@dataclass
+class LockStep:
+    """Host, arm, plant and a sniffer on one virtual channel; ``step`` advances emulator time."""
+
+    host: HostDriver
+    arm: EmulatedArm
+    plant: FakePlant
+    clock: LockStepClock
+    sniffer: can.BusABC
+    buses: list[can.BusABC]
+
+    def frames(self) -> list[tuple[int, bytes]]:
+        """Every frame seen on the bus since the last call, in order."""
+        out = []
+        while (msg := self.sniffer.recv(0.0)) is not None:
+            out.append((msg.arbitration_id, bytes(msg.data)))
+        return out
+
+    def run(self, n: int, tau: tuple[float, float] = (0.0, 0.0), dt: float = 0.002) -> list:
+        """``n`` host cycles, each followed by ``dt`` s of emulator time."""
+        readings = []
+        for _ in range(n):
+            readings.append(self.host.cycle(tau))
+            self.clock.sleep(dt)
+        return readings
+
+
+def make_lockstep(drop_probability: float = 0.0, seed: int = 0, config: HostConfig | None = None) -> LockStep:
+    channel = f"wamrt-test-{next(_channels)}"
+    sniffer = can.Bus(interface="virtual", channel=channel, rx_queue_size=0)
+    host_bus = open_bus("virtual", channel)
+    arm_bus = open_bus("virtual", channel)
+    plant = FakePlant()
+    arm = EmulatedArm(FramePort(arm_bus), plant, drop_probability=drop_probability, seed=seed)
+    clock = LockStepClock(arm, plant.step)
+    host = HostDriver(FramePort(host_bus), config, pump=arm.process_pending, sleep=clock.sleep)
+    return LockStep(host, arm, plant, clock, sniffer, [sniffer, host_bus, arm_bus])
+
+
+@pytest.fixture
+def lockstep() -> Iterator[LockStep]:
+    ls = make_lockstep()
+    yield ls
+    for b in ls.buses:
+        b.shutdown()
