@@ -1,0 +1,59 @@
+"""Build a controller by name from a scenario's or config's ``[controller]`` table.
+
+The table holds one sub-table per controller name (``[controller.smc]``, ``[controller.id]``, ...); each
+sub-table's keys are the fields of that controller's settings dataclass. Unknown names and keys raise
+``ConfigError`` naming them.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from wamrt.config import ConfigError, build_dataclass
+from wamrt.control.base import Controller
+from wamrt.control.gravity import GravityController, GravitySettings
+from wamrt.control.id_impedance import IdImpedanceController, IdImpedanceSettings
+from wamrt.control.idle import IdleController, IdleSettings
+from wamrt.control.position import PositionController, PositionSettings
+from wamrt.control.smc_impedance import SmcImpedanceController, SmcImpedanceSettings
+from wamrt.model.model import PlanarWamModel
+
+CONTROLLER_NAMES = ("smc", "id", "position", "gravity", "idle")
+"""Names ``make_controller`` accepts."""
+
+
+def make_controller(
+    name: str, model: PlanarWamModel | None = None, table: dict[str, Any] | None = None
+) -> Controller:
+    """The controller ``name`` (smc|id|position|gravity|idle) with settings from ``table[name]``.
+
+    ``model`` is accepted for interface symmetry with the observer factory: controllers take the nominal
+    model's terms per cycle from ``ControlInput.terms`` and hold no model of their own.
+    """
+    del model
+    table = dict(table or {})
+    for key, value in table.items():
+        if key not in CONTROLLER_NAMES:
+            raise ConfigError(
+                f"unknown key 'controller.{key}' (expected sub-tables named {', '.join(CONTROLLER_NAMES)})"
+            )
+        if not isinstance(value, dict):
+            raise ConfigError(f"controller.{key}: expected a table, got {value!r}")
+    if name not in CONTROLLER_NAMES:
+        raise ConfigError(f"unknown controller {name!r} (known: {', '.join(CONTROLLER_NAMES)})")
+    sub = table.get(name, {})
+    section = f"controller.{name}"
+    try:
+        if name == "smc":
+            return SmcImpedanceController(build_dataclass(SmcImpedanceSettings, sub, section))
+        if name == "id":
+            return IdImpedanceController(build_dataclass(IdImpedanceSettings, sub, section))
+        if name == "position":
+            return PositionController(build_dataclass(PositionSettings, sub, section))
+        if name == "gravity":
+            return GravityController(build_dataclass(GravitySettings, sub, section))
+        return IdleController(build_dataclass(IdleSettings, sub, section))
+    except ValueError as e:
+        if isinstance(e, ConfigError):
+            raise
+        raise ConfigError(str(e)) from e

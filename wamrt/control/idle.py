@@ -1,0 +1,34 @@
+"""Idle: zero joint torque (N m); the brakes or the fixture hold the arm."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from wamrt.control.base import ControlInput
+from wamrt.model.linalg2 import Vec2
+
+
+@dataclass(frozen=True, slots=True)
+class IdleSettings:
+    """The idle controller has no settings (``[controller.idle]`` must be empty)."""
+
+
+class IdleController:
+    """tau = 0."""
+
+    name = "idle"
+
+    def __init__(self, settings: IdleSettings | None = None) -> None:
+        self.settings = settings or IdleSettings()
+
+    def activate(self, inp: ControlInput, tau_prev: Vec2) -> None:
+        """Stateless."""
+
+    def update(self, inp: ControlInput) -> Vec2:
+        return (0.0, 0.0)
+
+    def deactivate(self) -> None:
+        """Stateless."""
+
+    def telemetry(self) -> dict[str, float | list[float]]:
+        return {}

@@ -1,0 +1,74 @@
+"""Cartesian inverse-dynamics position control (paper Sec. 5.2, Eqs. 41-42), the control group.
+
+Imposes X_dd - X_dd_d + K_D (X_d - X_d_d) + K_p (X - X_d) = 0 (world x-z; K_p 1/s^2, K_D 1/s) with the
+estimated external force cancelled as a disturbance:
+
+    a   = X_dd_d - K_D (X_d_hat - X_d_d) - K_p (X - X_d)                  (m/s^2)
+    tau = M J^-1 (a - J_d q_d) + C q_d + F + G - J^T F_ext_hat + dtau     (N m)
+
+Against the surface the arm behaves as infinitely stiff and presses toward the reference inside the body, so
+the contact force grows to the surface stiffness times the reference's depth (the paper's Fig. 14).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from wamrt.control.base import ControlInput
+from wamrt.control.id_impedance import joint_space_law
+from wamrt.model import linalg2 as la
+from wamrt.model.linalg2 import Vec2
+
+
+@dataclass(frozen=True, slots=True)
+class PositionSettings:
+    """Settings of the position controller (``[controller.position]``)."""
+
+    K_p: tuple[float, float] = (900.0, 900.0)
+    """Position gain per world axis, 1/s^2."""
+    K_D: tuple[float, float] = (60.0, 60.0)
+    """Velocity gain per world axis, 1/s."""
+    cancel_force: bool = True
+    """Cancel the estimated external force (the paper's control group)."""
+    friction: bool = True
+
+    def validate(self) -> None:
+        if min(self.K_p) < 0.0 or min(self.K_D) < 0.0:
+            raise ValueError(f"controller.position gains must be >= 0, got K_p={self.K_p}, K_D={self.K_D}")
+
+
+class PositionController:
+    """Cartesian inverse-dynamics tracking of the reference."""
+
+    name = "position"
+
+    def __init__(self, settings: PositionSettings | None = None) -> None:
+        self.settings = settings or PositionSettings()
+        self.settings.validate()
+        self._damping = 0.0
+        self._e: Vec2 = (0.0, 0.0)
+
+    def activate(self, inp: ControlInput, tau_prev: Vec2) -> None:
+        """Stateless: nothing to seed."""
+
+    def update(self, inp: ControlInput) -> Vec2:
+        st = self.settings
+        t = inp.terms
+        e = la.sub(t.x, inp.ref.x)
+        ev = la.sub(la.matvec(t.J, inp.qd), inp.ref.xd)
+        xdd = inp.ref.xdd
+        a = (
+            xdd[0] - st.K_D[0] * ev[0] - st.K_p[0] * e[0],
+            xdd[1] - st.K_D[1] * ev[1] - st.K_p[1] * e[1],
+        )
+        if not st.cancel_force:
+            inp = inp._replace(f_ext=(0.0, 0.0))
+        tau, self._damping = joint_space_law(inp, a, st.friction)
+        self._e = e
+        return tau
+
+    def deactivate(self) -> None:
+        """Stateless."""
+
+    def telemetry(self) -> dict[str, float | list[float]]:
+        return {"position_error": list(self._e), "j_inv_damping": self._damping}
