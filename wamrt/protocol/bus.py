@@ -9,12 +9,14 @@ Interfaces:
   reading cannot grow memory, and callers send with :data:`SEND_TIMEOUT_S` so a full queue never blocks.
 - ``auto``: ``socketcan`` on ``vcan0`` if ``/sys/class/net/vcan0`` exists, else ``udp_multicast``.
 
-``receive_own_messages`` is always False (udp_multicast cannot do anything else).
+``receive_own_messages`` is always False (udp_multicast rejects True). Note that udp_multicast nevertheless
+delivers a socket's own datagrams back to it (multicast loopback): :class:`FramePort` filters those echoes.
 """
 
 from __future__ import annotations
 
 import os
+from collections import deque
 
 import can
 
@@ -80,15 +82,25 @@ class FramePort:
     """Send and receive (arbitration id, payload) pairs on a python-can bus, never blocking forever.
 
     Send failures (full virtual queue, ENOBUFS on socketcan) are counted, not raised: a real-time loop must
-    not die on one lost frame.
+    not die on one lost frame. ``filter_echo`` (default: True on udp_multicast) drops received frames equal
+    to ones this port sent recently (the multicast loopback of our own frames), counted in ``echoes``.
     """
 
-    def __init__(self, bus: can.BusABC, send_timeout: float = SEND_TIMEOUT_S) -> None:
+    ECHO_WINDOW = 64
+    """Sent frames remembered for echo filtering."""
+
+    def __init__(
+        self, bus: can.BusABC, send_timeout: float = SEND_TIMEOUT_S, filter_echo: bool | None = None
+    ) -> None:
         self.bus = bus
         self.send_timeout = send_timeout
+        if filter_echo is None:
+            filter_echo = type(bus).__name__ == "UdpMulticastBus"
+        self._echo: deque[tuple[int, bytes]] | None = deque(maxlen=self.ECHO_WINDOW) if filter_echo else None
         self.send_errors = 0
         self.sent = 0
         self.received = 0
+        self.echoes = 0
 
     def send(self, arb_id: int, data: bytes) -> bool:
         """Send one frame; False (and counted) if python-can could not queue it."""
@@ -99,6 +111,24 @@ class FramePort:
             self.send_errors += 1
             return False
         self.sent += 1
+        if self._echo is not None:
+            self._echo.append((arb_id, data))
+        return True
+
+    def _is_echo(self, arb_id: int, data: bytes) -> bool:
+        echo = self._echo
+        if not echo:
+            return False
+        key = (arb_id, data)
+        if echo[0] == key:
+            echo.popleft()
+            return True
+        try:
+            k = echo.index(key)
+        except ValueError:
+            return False
+        for _ in range(k + 1):  # older echoes before it were lost
+            echo.popleft()
         return True
 
     def recv(self, timeout: float) -> tuple[int, bytes, float] | None:
@@ -109,8 +139,12 @@ class FramePort:
         msg = self.bus.recv(timeout)
         while msg is not None:
             if not (msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id or msg.is_fd):
-                self.received += 1
-                return msg.arbitration_id, bytes(msg.data), msg.timestamp
+                data = bytes(msg.data)
+                if self._echo is not None and self._is_echo(msg.arbitration_id, data):
+                    self.echoes += 1
+                else:
+                    self.received += 1
+                    return msg.arbitration_id, data, msg.timestamp
             msg = self.bus.recv(0.0)
         return None
 

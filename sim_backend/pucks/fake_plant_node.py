@@ -1,0 +1,77 @@
+"""The emulated arm with a fake plant as a standalone real-time process (no physics engine).
+
+    python -m sim_backend.pucks.fake_plant_node --interface udp_multicast --port 43200
+
+Prints ``READY`` on stdout once the bus is open. Commands on stdin, one per line:
+``press activate|idle|estop|release``, ``drop <p>``, ``stats`` (prints one JSON line), ``quit``.
+The plant advances by the wall-clock time elapsed every ``--period`` s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+
+from sim_backend.pucks.emulated_arm import EmulatedArm
+from sim_backend.pucks.fake_plant import FakePlant
+from wamrt.protocol.bus import FramePort, open_bus
+
+
+def _commands(arm: EmulatedArm, stop: threading.Event) -> None:
+    for line in sys.stdin:
+        words = line.split()
+        if not words:
+            continue
+        try:
+            if words[0] == "press":
+                arm.press(words[1])
+            elif words[0] == "drop":
+                with arm.lock:
+                    arm.drop_probability = float(words[1])
+            elif words[0] == "stats":
+                with arm.lock:
+                    stats = {
+                        "frames_in": arm.frames_in,
+                        "frames_out": arm.frames_out,
+                        "dropped": arm.dropped,
+                        "errors": arm.error_counts(),
+                        "safety_mode": int(arm.safety.mode),
+                        "faults": list(arm.safety.faults),
+                    }
+                print(json.dumps(stats), flush=True)
+            elif words[0] == "quit":
+                break
+            else:
+                print(f"ERR unknown command {words[0]!r}", flush=True)
+        except (IndexError, ValueError) as exc:
+            print(f"ERR {exc}", flush=True)
+    stop.set()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the emulated arm until ``quit`` or end of stdin."""
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--interface", default="udp_multicast")
+    ap.add_argument("--channel", default=None)
+    ap.add_argument("--port", type=int, default=None)
+    ap.add_argument("--period", type=float, default=0.001, help="plant/safety tick period, s")
+    ap.add_argument("--drop", type=float, default=0.0, help="probability of dropping a received frame")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    bus = open_bus(args.interface, args.channel, args.port)
+    plant = FakePlant()
+    arm = EmulatedArm(FramePort(bus), plant, drop_probability=args.drop, seed=args.seed)
+    stop = threading.Event()
+    threading.Thread(target=_commands, args=(arm, stop), daemon=True).start()
+    print("READY", flush=True)
+    try:
+        arm.run_forever(stop, on_step=plant.step, period_s=args.period)
+    finally:
+        bus.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
