@@ -1,17 +1,40 @@
-"""Encoder quantisation in motor space, as a real WAM measures: counts = floor(j2mp q CTS / 2 pi) per motor,
-mapped back to joint angles with p2jp. Joints 1 and 3 are held at 0 by the fixture, but motors 2 and 3 both
-move with planar q1 (WAM J2) through the differential, so their counts couple."""
+"""Encoder quantisation in motor space, as a real WAM measures: counts = floor(j2mp q CTS / 2 pi + phase)
+per motor, mapped back to joint angles with p2jp by the host.
+
+``phase`` (in counts, [0, 1)) is where each motor's count boundaries sit relative to the joint zero: on a
+real arm the encoders are zeroed at an arbitrary shaft angle. It matters here because planar q1 (WAM J2)
+turns motors 2 and 3 through the differential by equal and opposite angles: with equal phases both motors
+would cross a count together and q1 would step by two counts (5.4e-5 rad); with distinct phases each
+motor's count moves q1 by one step of 2.72e-5 rad, as the protocol page gives. Joints 1 and 3 are held at 0.
+"""
 
 from __future__ import annotations
 
+import math
+
 from wamrt.model.linalg2 import Vec2
-from wamrt.protocol.units import DEFAULT_CTS, Int4, counts_to_joint, joint_to_counts
+from wamrt.protocol.units import DEFAULT_CTS, TWO_PI, Int4, counts_to_joint, joint_to_motor
+
+DEFAULT_PHASE: tuple[float, float, float, float] = (0.5, 0.1, 0.4, 0.5)
+"""Sub-count position of the count boundaries per motor (counts). Motors 2 and 3 sum to 0.5 so that their
+count boundaries interleave evenly along q1."""
 
 
-def planar_counts(q: Vec2, offsets: Int4 = (0, 0, 0, 0), cts: int = DEFAULT_CTS) -> Int4:
+def planar_counts(
+    q: Vec2,
+    offsets: Int4 = (0, 0, 0, 0),
+    cts: int = DEFAULT_CTS,
+    phase: tuple[float, float, float, float] = DEFAULT_PHASE,
+) -> Int4:
     """Motor counts of the four pucks for planar joint angles q (rad), plus per-motor zero offsets."""
-    c = joint_to_counts((0.0, q[0], 0.0, q[1]), (cts,) * 4)
-    return (c[0] + offsets[0], c[1] + offsets[1], c[2] + offsets[2], c[3] + offsets[3])
+    m = joint_to_motor((0.0, q[0], 0.0, q[1]))
+    k = cts / TWO_PI
+    return (
+        math.floor(m[0] * k + phase[0]) + offsets[0],
+        math.floor(m[1] * k + phase[1]) + offsets[1],
+        math.floor(m[2] * k + phase[2]) + offsets[2],
+        math.floor(m[3] * k + phase[3]) + offsets[3],
+    )
 
 
 def planar_from_counts(counts: Int4, offsets: Int4 = (0, 0, 0, 0), cts: int = DEFAULT_CTS) -> Vec2:

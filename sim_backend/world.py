@@ -129,6 +129,23 @@ class Truth(NamedTuple):
     """Tool point depth past the surface face, m (0 when not in contact)."""
 
 
+def _quiet_client() -> BulletClient:
+    """A DIRECT client, without the banner PyBullet's C code prints on stdout (it would corrupt JSON
+    output of the benchmarks)."""
+    import os
+    import sys
+
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 1)
+            return BulletClient(connection_mode=pb.DIRECT)
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 class ArmWorld:
     """A PyBullet DIRECT world holding one planar WAM and the surface.
 
@@ -143,7 +160,7 @@ class ArmWorld:
         self.model = PlanarWamModel.from_params(cfg.params)
         self.dt = 1.0 / cfg.physics_hz
         self._rng = random.Random(cfg.seed)
-        self._c = BulletClient(connection_mode=pb.DIRECT)
+        self._c = _quiet_client()
         c = self._c
         c.setGravity(0.0, 0.0, -cfg.params.gravity)
         c.setTimeStep(self.dt)

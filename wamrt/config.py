@@ -223,7 +223,152 @@ def load_scenario(path: str | Path | None) -> Scenario:
     """The scenario in ``path`` (None: the built-in paper scenario)."""
     if path is None:
         return Scenario()
+    table = load_toml(path)
     try:
-        return scenario_from_table(load_toml(path))
+        return scenario_from_table(table)
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from e
+
+
+# -- process configuration --------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class BusSettings:
+    interface: str = "auto"
+    """auto | socketcan | udp_multicast | virtual (auto: socketcan vcan0 when present, else udp_multicast)."""
+    channel: str = ""
+    """Interface channel; empty = the interface's default (vcan0, the loopback multicast group, 'wam')."""
+
+
+@dataclass(frozen=True, slots=True)
+class LoopSettings:
+    rate_hz: float = 500.0
+    priority: int = 80
+    """SCHED_FIFO priority when permitted."""
+    cpu: int = -1
+    """CPU to pin the loop thread to (-1: no affinity)."""
+    spin_us: float = 200.0
+    """Busy-wait margin before each release, us."""
+    reply_timeout_us: float = 600.0
+    """How long a cycle waits for the four position replies, us."""
+    hold_cycles: int = 20
+    """Cycles the last command is held on lost replies before faulting."""
+
+
+@dataclass(frozen=True, slots=True)
+class ZenohSettings:
+    mode: str = "peer"
+    listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
+    connect: tuple[str, ...] = ()
+    multicast_scouting: bool = False
+    arm: str = "wam0"
+    username: str = ""
+    password: str = ""
+    tls_root_ca: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class TelemetrySettings:
+    rate_hz: float = 100.0
+
+
+@dataclass(frozen=True, slots=True)
+class ImpedanceLimits:
+    M_d_min: float = 0.1
+    M_d_max: float = 50.0
+    B_d_max: float = 2000.0
+    K_d_max: float = 5000.0
+    ramp_time_s: float = 0.2
+    energy_tank: bool = False
+    tank_initial_j: float = 2.0
+    tank_max_j: float = 5.0
+
+
+@dataclass(frozen=True, slots=True)
+class SafetySettings:
+    torque_limit: tuple[float, float] = (25.0, 15.0)
+    """Per planar joint (q1 = WAM J2, q2 = WAM J4), N m."""
+    velocity_limit: tuple[float, float] = (3.0, 3.0)
+    """Per planar joint, rad/s."""
+    workspace_x: tuple[float, float] = (-0.95, 0.95)
+    workspace_z: tuple[float, float] = (-0.3, 0.95)
+
+
+@dataclass(frozen=True, slots=True)
+class AuthSettings:
+    token_file: str = "~/.config/wamrt/token"
+
+
+@dataclass(frozen=True, slots=True)
+class ProcessConfig:
+    """Everything ``wamrt daemon``, ``emulator`` and ``dashboard`` read (``wamrt config`` prints it)."""
+
+    bus: BusSettings = field(default_factory=BusSettings)
+    loop: LoopSettings = field(default_factory=LoopSettings)
+    zenoh: ZenohSettings = field(default_factory=ZenohSettings)
+    telemetry: TelemetrySettings = field(default_factory=TelemetrySettings)
+    impedance: ImpedanceSettings = field(default_factory=ImpedanceSettings)
+    impedance_limits: ImpedanceLimits = field(default_factory=ImpedanceLimits)
+    observer: dict[str, Any] = field(default_factory=dict)
+    controller: dict[str, Any] = field(default_factory=lambda: {"name": "smc"})
+    safety: SafetySettings = field(default_factory=SafetySettings)
+    auth: AuthSettings = field(default_factory=AuthSettings)
+    emulator: EmulatorSettings = field(default_factory=EmulatorSettings)
+
+    def to_table(self) -> dict[str, Any]:
+        out = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = dict(v) if isinstance(v, dict) else dataclass_to_table(v)
+        return out
+
+
+_CONFIG_SECTIONS: dict[str, Any] = {
+    "bus": BusSettings,
+    "loop": LoopSettings,
+    "zenoh": ZenohSettings,
+    "telemetry": TelemetrySettings,
+    "impedance": ImpedanceSettings,
+    "impedance_limits": ImpedanceLimits,
+    "safety": SafetySettings,
+    "auth": AuthSettings,
+    "emulator": EmulatorSettings,
+}
+
+
+def config_from_table(table: dict[str, Any]) -> ProcessConfig:
+    values: dict[str, Any] = {}
+    for key, sub in table.items():
+        if key in ("observer", "controller"):
+            if not isinstance(sub, dict):
+                raise ConfigError(f"{key}: expected a table")
+            values[key] = dict(sub)
+            continue
+        cls = _CONFIG_SECTIONS.get(key)
+        if cls is None:
+            known = ", ".join([*_CONFIG_SECTIONS, "observer", "controller"])
+            raise ConfigError(f"unknown key {key!r} (config sections: {known})")
+        if not isinstance(sub, dict):
+            raise ConfigError(f"{key}: expected a table")
+        values[key] = build_dataclass(cls, sub, key)
+    cfg = ProcessConfig(**values)
+    cfg.impedance.params()
+    if not 50.0 <= cfg.loop.rate_hz <= 1000.0:
+        raise ConfigError(f"loop.rate_hz: must be within 50..1000 Hz, got {cfg.loop.rate_hz}")
+    if not 0.0 < cfg.telemetry.rate_hz <= cfg.loop.rate_hz:
+        raise ConfigError(f"telemetry.rate_hz: must be within (0, loop.rate_hz], got {cfg.telemetry.rate_hz}")
+    if cfg.bus.interface not in ("auto", "socketcan", "udp_multicast", "virtual"):
+        raise ConfigError(f"bus.interface: unknown interface {cfg.bus.interface!r}")
+    return cfg
+
+
+def load_config(path: str | Path | None) -> ProcessConfig:
+    """The process configuration in ``path`` (None: all defaults)."""
+    if path is None:
+        return ProcessConfig()
+    table = load_toml(path)
+    try:
+        return config_from_table(table)
     except ConfigError as e:
         raise ConfigError(f"{path}: {e}") from e

@@ -1,0 +1,57 @@
+# wamrt: the two commands of the README's quick start.
+#   make run   - set up .venv and start the whole system
+#   make test  - set up .venv (+ test extras, + system packages when root) and run every check and test
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+SYSSTAMP := $(VENV)/.sysdeps
+PYTEST_ARGS ?=
+# Debian packages the tests use: Chromium for browser tests, rt-tests for cyclictest, systemd for
+# systemd-analyze, QEMU + a Debian kernel + busybox for the real-SocketCAN VM tests.
+SYSTEM_PACKAGES := chromium rt-tests systemd qemu-system-x86 linux-image-amd64 busybox-static kmod
+
+.PHONY: run test venv sysdeps lint typecheck pytest experiment clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[test]'
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+# System packages, installed only when running as root and only if something is missing.
+$(SYSSTAMP):
+	@if [ "$$(id -u)" = "0" ] && command -v apt-get >/dev/null; then \
+	  missing=""; for p in $(SYSTEM_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	  if [ -n "$$missing" ]; then \
+	    echo "installing system packages:$$missing"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing >/dev/null; \
+	  fi; \
+	else echo "not root or no apt-get: system packages not installed (tests that need them will skip)"; fi
+	@mkdir -p $(VENV) && touch $(SYSSTAMP)
+
+sysdeps: $(SYSSTAMP)
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check wamrt sim_backend dashboard tests
+	$(VENV)/bin/ruff format --check wamrt sim_backend dashboard tests
+
+typecheck: $(STAMP)
+	$(VENV)/bin/mypy wamrt sim_backend dashboard
+
+pytest: $(STAMP) $(SYSSTAMP)
+	$(PY) -m pytest -q $(PYTEST_ARGS)
+
+test: lint typecheck pytest
+
+run: $(STAMP)
+	$(VENV)/bin/wamrt demo
+
+experiment: $(STAMP)
+	$(VENV)/bin/wamrt experiment --compare --out out/experiment
+
+clean:
+	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache

@@ -1,0 +1,63 @@
+"""The command line: help, config, token, bad input."""
+
+from __future__ import annotations
+
+import os
+import stat
+import subprocess
+import sys
+import tomllib
+
+from wamrt.cli import main
+
+
+def run(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "wamrt", *args], capture_output=True, text=True, timeout=120, env=env
+    )
+
+
+def test_help_lists_the_commands():
+    r = run("--help")
+    assert r.returncode == 0
+    for cmd in ("config", "token", "bench"):
+        assert cmd in r.stdout
+
+
+def test_config_prints_parseable_defaults(capsys):
+    assert main(["config"]) == 0
+    table = tomllib.loads(capsys.readouterr().out)
+    assert table["loop"]["rate_hz"] == 500.0
+    assert table["zenoh"]["listen"] == ["tcp/127.0.0.1:7447"]
+    assert table["zenoh"]["multicast_scouting"] is False
+    assert table["telemetry"]["rate_hz"] == 100.0
+
+
+def test_bad_config_key_exits_2_with_the_key(tmp_path, capsys):
+    f = tmp_path / "c.toml"
+    f.write_text("[loop]\nrate_hz = 500\nrate = 3\n")
+    assert main(["config", "--config", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "loop.rate" in err and len(err.strip().splitlines()) == 1
+
+
+def test_out_of_range_rate_is_rejected(tmp_path, capsys):
+    f = tmp_path / "c.toml"
+    f.write_text("[loop]\nrate_hz = 5000\n")
+    assert main(["config", "--config", str(f)]) == 2
+    assert "rate_hz" in capsys.readouterr().err
+
+
+def test_token_is_created_private_and_stable(tmp_path):
+    f = tmp_path / "c.toml"
+    tok_file = tmp_path / "sub" / "token"
+    f.write_text(f'[auth]\ntoken_file = "{tok_file}"\n')
+    a = run("token", "--config", str(f))
+    b = run("token", "--config", str(f))
+    assert a.returncode == 0 and a.stdout == b.stdout and len(a.stdout.strip()) == 64
+    assert stat.S_IMODE(os.stat(tok_file).st_mode) == 0o600
+
+
+def test_bad_bench_argument_is_rejected():
+    r = run("bench", "--rate", "nan")
+    assert r.returncode == 2 and "rate" in r.stderr

@@ -1,0 +1,153 @@
+"""The ``wamrt`` command line. Every command exits non-zero with a one-line reason on bad arguments or config.
+
+Heavy modules (PyBullet, torch, Zenoh, viser) are imported inside the commands that need them, so
+``wamrt --help`` and ``wamrt config`` stay fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from wamrt.config import ConfigError
+
+
+class UsageError(Exception):
+    """A bad argument combination (exit code 2)."""
+
+
+def _print_json_or_table(result: dict[str, Any], as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(result, indent=2))
+        return
+    for key, value in result.items():
+        if isinstance(value, dict):
+            inner = ", ".join(f"{k}={_fmt(v)}" for k, v in value.items())
+            print(f"{key:>28}: {inner}")
+        else:
+            print(f"{key:>28}: {_fmt(value)}")
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+# -- commands ---------------------------------------------------------------------------------------------
+
+
+def cmd_config(args: argparse.Namespace) -> int:
+    import tomli_w
+
+    from wamrt.config import load_config
+
+    cfg = load_config(args.config)
+    sys.stdout.write(tomli_w.dumps(cfg.to_table()))
+    return 0
+
+
+def cmd_token(args: argparse.Namespace) -> int:
+    from wamrt.api.auth import read_or_create_token
+    from wamrt.config import load_config
+
+    cfg = load_config(args.config)
+    print(read_or_create_token(cfg.auth.token_file))
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    result: dict[str, Any]
+    if args.target == "emulator":
+        from sim_backend.bench import lockstep_cost
+
+        result = lockstep_cost(period_s=1.0 / args.rate, cycles=max(100, int(args.duration * args.rate)))
+    elif args.target == "bus":
+        from wamrt.protocol.bench import run_bus_bench
+
+        result = run_bus_bench(duration_s=args.duration, rate_hz=args.rate, interface="udp_multicast")
+    elif args.target == "estimation":
+        from wamrt.estimation.bench import run_all
+
+        result = run_all()
+    else:
+        raise UsageError(f"unknown bench target {args.target!r}")
+    _print_json_or_table(result, args.json)
+    return 0
+
+
+# -- parser -----------------------------------------------------------------------------------------------
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from e
+    if not (v > 0.0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="wamrt",
+        description="Real-time impedance control of a planar Barrett WAM over the CAN puck protocol.",
+    )
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    c = sub.add_parser("config", help="print the effective configuration (TOML)")
+    c.add_argument("--config", help="configuration file (TOML)")
+    c.set_defaults(func=cmd_config)
+
+    c = sub.add_parser("token", help="print the control token, creating it if missing")
+    c.add_argument("--config", help="configuration file (TOML)")
+    c.set_defaults(func=cmd_token)
+
+    c = sub.add_parser(
+        "bench",
+        help="benchmarks: emulator cost, bus round trips, estimator figures",
+        description="emulator: lock-step cost of one control period; bus: host driver against the emulated "
+        "pucks over udp_multicast between processes; estimation: differentiator and adaptation figures.",
+    )
+    c.add_argument("--target", choices=("emulator", "bus", "estimation"), default="emulator")
+    c.add_argument("--rate", type=_positive_float, default=500.0, help="control rate, Hz (default 500)")
+    c.add_argument("--duration", type=_positive_float, default=10.0, help="seconds (default 10)")
+    c.add_argument("--json", action="store_true", help="print JSON")
+    c.set_defaults(func=cmd_bench)
+
+    _register_optional(sub)
+    return p
+
+
+def _register_optional(sub: Any) -> None:
+    """Commands whose modules register themselves (experiment, identify, train, daemon, ...)."""
+    for module in ("wamrt.experiment.cli", "wamrt.rt.cli", "wamrt.api.cli", "dashboard.cli"):
+        try:
+            mod = __import__(module, fromlist=["register"])
+        except ModuleNotFoundError as e:
+            if e.name is not None and module.startswith(e.name):
+                continue
+            raise
+        register: Callable[[Any], None] = mod.register
+        register(sub)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        rc: int = args.func(args)
+        return rc
+    except (ConfigError, UsageError, ValueError) as e:
+        print(f"wamrt {args.command}: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
