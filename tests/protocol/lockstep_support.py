@@ -1,13 +1,11 @@
-"""Shared fixtures: an emulated arm and a host driver in lock-step on a private ``virtual`` bus."""
+"""Lock-step harness: an emulated arm and a host driver on a private ``virtual`` bus (one process)."""
 
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterator
 from dataclasses import dataclass
 
 import can
-import pytest
 
 from sim_backend.pucks.emulated_arm import EmulatedArm, LockStepClock
 from sim_backend.pucks.fake_plant import FakePlant
@@ -15,6 +13,8 @@ from wamrt.protocol.bus import FramePort, open_bus
 from wamrt.protocol.host_driver import HostConfig, HostDriver
 
 _channels = itertools.count()
+OPEN: list[LockStep] = []
+"""Harnesses not closed yet (the conftest closes them after each test)."""
 
 
 @dataclass
@@ -43,6 +43,11 @@ class LockStep:
             self.clock.sleep(dt)
         return readings
 
+    def close(self) -> None:
+        """Shut every bus of the harness down."""
+        for b in self.buses:
+            b.shutdown()
+
 
 def make_lockstep(drop_probability: float = 0.0, seed: int = 0, config: HostConfig | None = None) -> LockStep:
     channel = f"wamrt-test-{next(_channels)}"
@@ -53,12 +58,6 @@ def make_lockstep(drop_probability: float = 0.0, seed: int = 0, config: HostConf
     arm = EmulatedArm(FramePort(arm_bus), plant, drop_probability=drop_probability, seed=seed)
     clock = LockStepClock(arm, plant.step)
     host = HostDriver(FramePort(host_bus), config, pump=arm.process_pending, sleep=clock.sleep)
-    return LockStep(host, arm, plant, clock, sniffer, [sniffer, host_bus, arm_bus])
-
-
-@pytest.fixture
-def lockstep() -> Iterator[LockStep]:
-    ls = make_lockstep()
-    yield ls
-    for b in ls.buses:
-        b.shutdown()
+    ls = LockStep(host, arm, plant, clock, sniffer, [sniffer, host_bus, arm_bus])
+    OPEN.append(ls)
+    return ls

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import math
 
+from lockstep_support import LockStep, make_lockstep
+
 from sim_backend.pucks.fake_plant import HOME
-from tests.protocol.conftest import LockStep, make_lockstep
 from wamrt.protocol import codec, ids, units
 from wamrt.protocol.bus import FramePort, open_bus
 from wamrt.protocol.codec import FieldState
