@@ -466,20 +466,20 @@ class HostDriver:
     # --- cycle -----------------------------------------------------------------------------------------
 
     def cycle(self, tau: tuple[float, float] | Vec4 = ZERO_TORQUE) -> JointReading:
-        """One control cycle: GET P -> 4 position replies (deadline) -> packed torques on 0x401.
+        """One control cycle with a torque known in advance: :meth:`read` then :meth:`send_torques`.
+
+        A controller that computes its torque from this cycle's positions calls the two halves itself.
+        """
+        reading = self.read()
+        self.send_torques(tau)
+        return reading
+
+    def send_torques(self, tau: tuple[float, float] | Vec4) -> None:
+        """The packed-torque frame on 0x401 (the sixth frame of a cycle).
 
         ``tau``: joint torques (N m), either planar (J2, J4) or WAM J1..J4; converted with j2mt * IPNM,
         floored and saturated to +-8191 puck units. NaN torques are sent as 0 (counted as ``nan_torque``).
         """
-        cfg = self.cfg
-        self._cycle += 1
-        cyc = self._cycle
-        self.stats["cycles"] += 1
-        t_req = self.clock()
-        rtt = self._collect_positions(cfg.reply_timeout_s)
-        fresh = self._fresh
-        replies = (fresh & 1) + (fresh >> 1 & 1) + (fresh >> 2 & 1) + (fresh >> 3 & 1)
-        # Torques
         if len(tau) == 2:
             t4: Vec4 = (0.0, tau[0], 0.0, tau[1])
         else:
@@ -489,6 +489,18 @@ class HostDriver:
             t4 = ZERO_TORQUE
         pt = units.joint_torque_to_puck(t4, self.ipnm)
         self._send(ids.ID_TORQUES, codec.encode_torques(pt[0], pt[1], pt[2], pt[3]))
+
+    def read(self) -> JointReading:
+        """The first five frames of a cycle: GET P to group 4 and the four position replies (deadline),
+        plus link-state bookkeeping and the low-rate safety poll."""
+        cfg = self.cfg
+        self._cycle += 1
+        cyc = self._cycle
+        self.stats["cycles"] += 1
+        t_req = self.clock()
+        rtt = self._collect_positions(cfg.reply_timeout_s)
+        fresh = self._fresh
+        replies = (fresh & 1) + (fresh >> 1 & 1) + (fresh >> 2 & 1) + (fresh >> 3 & 1)
         # Link state and safety polling
         if replies == 4:
             link = LinkState.OK
