@@ -1,0 +1,168 @@
+"""Adaptive high-order sliding-mode observer of joint rates and external force (paper-notes section 3).
+
+Per joint i, with e = q_i - x1hat_i (rad), the observer is Levant's second-order differentiator of q_i with
+the nominal model acceleration as a known input (non-recursive form, see ``differentiators``):
+
+    x1hat' = x2hat + s1,           s1 = g0 |e|^(2/3) sign(e) + k2 e        (Eq. 6; s1 = x1hat' - x2hat)
+    x2hat' = f_i + z + g1 |e|^(1/3) sign(e) + k1 s1                       (Eq. 7; z enters additively)
+    z'     = g2 sign(e)                                                   (Eq. 8; sign(s1) = sign(e))
+
+    f = M(q)^-1 (tau + dtau - C(q, x2hat) x2hat - F_v x2hat - F_c sgn(x2hat) - G(q))
+
+With k2 = 0 the paper's recursive injection lam1 |s1|^(1/2) sign(s1) equals g1 |e|^(1/3) sign(e) for
+g1 = lam1 sqrt(g0). Nominal gains (g0, g1, g2) = (2, 2.12, 1.1) (L^(1/3), L^(2/3), L) with L (rad/s^3) the
+bound on |d/dt| of the lumped disturbance acceleration; adapted per joint by ``adaptation``.
+
+z (rad/s^2) converges to xi = M^-1 (J^T F_ext + model error), so tau_ext_hat = M(q) z (N m) and
+F_ext_hat = J^-T tau_ext_hat (N, world x-z; the force of the environment on the tool), with J^-1 damped near
+the stretched-arm singularity (``wamrt.model.cartesian.adaptive_damping``).
+
+Time convention: ``update(q_k, tau, dt)`` advances the state from t_(k-1) to t_k; tau (and dtau) were
+applied over that interval. f is evaluated at (q_(k-1), x2hat_(k-1)); the explicit and homogeneous schemes
+use e at t_(k-1), the implicit one at t_k (backward Euler, ``differentiators.step_implicit``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from wamrt.estimation.adaptation import AdaptationSettings, GainAdapter, make_adapter
+from wamrt.estimation.base import ObserverOutput
+from wamrt.estimation.differentiators import (
+    LEVANT_RATIOS,
+    SCHEMES,
+    Scheme,
+    step_explicit,
+    step_implicit,
+)
+from wamrt.model.cartesian import adaptive_damping, damped_inverse
+from wamrt.model.dynamics import compute_all_terms
+from wamrt.model.linalg2 import Vec2
+from wamrt.model.model import PlanarWamModel
+
+
+@dataclass(frozen=True, slots=True)
+class HosmSettings:
+    """Settings of the HOSM observer (the scenario's ``[observer]`` table for kind "hosm").
+
+    Units: L rad/s^3, k1 and k2 1/s, singular_threshold m^2, max_damping m.
+    """
+
+    L: tuple[float, float] = (50.0, 500.0)
+    """Nominal Levant constant per joint (bound on the rate of the lumped disturbance acceleration)."""
+    ratios: tuple[float, float, float] = LEVANT_RATIOS
+    k1: tuple[float, float] = (0.0, 0.0)
+    """The paper's linear gain on s1 in Eq. (7)."""
+    k2: tuple[float, float] = (0.0, 0.0)
+    """The paper's linear gain on e in Eq. (6)."""
+    discretisation: Scheme = "implicit"
+    adaptation: AdaptationSettings = field(default_factory=AdaptationSettings)
+    use_compensator: bool = True
+    """Add the compensator's dtau to the nominal model inside f."""
+    singular_threshold: float = 0.02
+    max_damping: float = 0.05
+
+    def validate(self) -> None:
+        if self.discretisation not in SCHEMES:
+            raise ValueError(f"observer.discretisation: unknown scheme {self.discretisation!r}")
+        if not (self.L[0] > 0.0 and self.L[1] > 0.0):
+            raise ValueError("observer.L: must be positive")
+        if min(self.k1) < 0.0 or min(self.k2) < 0.0 or min(self.ratios) <= 0.0:
+            raise ValueError("observer: k1, k2 must be >= 0 and ratios > 0")
+        self.adaptation.validate()
+
+
+class HosmObserver:
+    """The paper's adaptive HOSM observer on a nominal planar WAM model (implements ``Observer``)."""
+
+    name = "hosm"
+
+    def __init__(self, model: PlanarWamModel, settings: HosmSettings | None = None) -> None:
+        s = settings or HosmSettings()
+        s.validate()
+        self.model = model
+        self.settings = s
+        self._implicit = s.discretisation == "implicit"
+        self._taylor = s.discretisation == "homogeneous"
+        self._comp = s.use_compensator
+        self.adapters: tuple[GainAdapter, GainAdapter] = (
+            make_adapter(s.adaptation, s.L[0], 0),
+            make_adapter(s.adaptation, s.L[1], 1),
+        )
+        self._k1 = s.k1
+        self._k2 = s.k2
+        self.reset((0.0, 0.0))
+
+    def reset(self, q: Vec2, qd: Vec2 = (0.0, 0.0)) -> None:
+        """Start at q (rad), qd (rad/s) with zero disturbance estimate and nominal gains."""
+        self.x1 = [q[0], q[1]]
+        self.x2 = [qd[0], qd[1]]
+        self.z = [0.0, 0.0]
+        self.e = [0.0, 0.0]
+        self.s1 = [0.0, 0.0]
+        self._q = q
+        for a in self.adapters:
+            a.reset()
+        self._g = [a.gains() for a in self.adapters]
+        self._out = self._output(q)
+
+    def _output(self, q: Vec2) -> ObserverOutput:
+        """Outputs at the measured q; caches M, C x2hat, F, G at (q, x2hat) for the next f."""
+        x2 = (self.x2[0], self.x2[1])
+        t = compute_all_terms(self.model, q, x2)
+        self._M = M = t.M
+        self._n = (t.Cqd[0] + t.F[0] + t.G[0], t.Cqd[1] + t.F[1] + t.G[1])
+        z0, z1 = self.z
+        te = (M[0] * z0 + M[1] * z1, M[2] * z0 + M[3] * z1)
+        J = t.J
+        det_j = J[0] * J[3] - J[1] * J[2]
+        lam = adaptive_damping(det_j, self.settings.singular_threshold, self.settings.max_damping)
+        ji = damped_inverse(J, lam)
+        f = (ji[0] * te[0] + ji[2] * te[1], ji[1] * te[0] + ji[3] * te[1])  # J^-T tau_ext
+        return ObserverOutput(x2, f, te, (self.x1[0], self.x1[1]))
+
+    def update(self, q_meas: Vec2, tau: Vec2, dt: float, dtau: Vec2 = (0.0, 0.0)) -> ObserverOutput:
+        """Advance by dt (s) to the measurement q_meas (rad); tau, dtau (N m) were applied over dt."""
+        M = self._M
+        n = self._n
+        if self._comp:
+            r0 = tau[0] + dtau[0] - n[0]
+            r1 = tau[1] + dtau[1] - n[1]
+        else:
+            r0 = tau[0] - n[0]
+            r1 = tau[1] - n[1]
+        d = M[0] * M[3] - M[1] * M[2]
+        f = ((M[3] * r0 - M[1] * r1) / d, (M[0] * r1 - M[2] * r0) / d)
+        x1, x2, z, g = self.x1, self.x2, self.z, self._g
+        for i in (0, 1):
+            g0, g1, g2 = g[i]
+            if self._implicit:
+                x1[i], x2[i], z[i], e, s1 = step_implicit(
+                    x1[i], x2[i], z[i], q_meas[i], f[i], dt, g0, g1, g2, self._k1[i], self._k2[i]
+                )
+            else:
+                e = self._q[i] - x1[i]
+                x1[i], x2[i], z[i], s1 = step_explicit(
+                    x1[i], x2[i], z[i], e, f[i], dt, g0, g1, g2, self._k1[i], self._k2[i], self._taylor
+                )
+            self.e[i] = e
+            self.s1[i] = s1
+            g[i] = self.adapters[i].update(e, s1, dt)
+        self._q = q_meas
+        self._out = self._output(q_meas)
+        return self._out
+
+    @property
+    def output(self) -> ObserverOutput:
+        """The latest output."""
+        return self._out
+
+    def gains(self) -> dict[str, list[float]]:
+        """Current gains per joint: L_hat (rad/s^3) and the injection gains g0, g1, g2."""
+        g = self._g
+        return {
+            "L": [self.adapters[0].scale(), self.adapters[1].scale()],
+            "g0": [g[0][0], g[1][0]],
+            "g1": [g[0][1], g[1][1]],
+            "g2": [g[0][2], g[1][2]],
+        }
