@@ -41,7 +41,7 @@ Switching = Literal["sign", "boundary", "implicit"]
 class SmcImpedanceSettings:
     """Settings of the sliding-mode impedance controller (``[controller.smc]``)."""
 
-    K_g: tuple[float, float] = (2.0, 2.0)
+    K_g: tuple[float, float] = (10.0, 10.0)
     """Switching gain per world axis (x, z), m/s^2."""
     switching: Switching = "implicit"
     boundary_layer: float = 0.005

@@ -1,0 +1,33 @@
+"""Where the identification and training outputs live by default, and how to load them.
+
+``wamrt identify`` writes the identified parameter set (``PlanarWamParams`` as JSON); ``wamrt train`` writes
+the network weights. The defaults below are checked in so that experiments are reproducible without
+re-running the excitation; regenerate them with the CLI.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from wamrt.model.params import PARAMETER_SETS, PlanarWamParams
+
+DATA_DIR = Path(__file__).resolve().parent / "data"
+DEFAULT_IDENTIFIED_PATH = DATA_DIR / "identified_params.json"
+DEFAULT_NETWORK_PATH = DATA_DIR / "compensator.json"
+
+
+def load_params(path: str | Path) -> PlanarWamParams:
+    """An identified parameter set written by ``identify`` (the JSON object has a ``params`` table)."""
+    data = json.loads(Path(path).read_text())
+    table = data.get("params", data)
+    return PlanarWamParams.from_dict(table)
+
+
+def resolve_params(spec: str) -> PlanarWamParams:
+    """``datasheet`` | ``true`` | ``identified`` (the default artifact) | a path to an identified set."""
+    if spec in PARAMETER_SETS:
+        return PARAMETER_SETS[spec]
+    if spec == "identified":
+        return load_params(DEFAULT_IDENTIFIED_PATH)
+    return load_params(spec)

@@ -1,0 +1,233 @@
+"""The neural torque compensator (paper Sec. 3, Eq. 2): one hidden layer of 8 sigmoid units.
+
+Inputs (q1, q2 rad, qd1, qd2 rad/s, qdd1, qdd2 rad/s^2), normalised by the training set's mean and standard
+deviation; outputs dtau (N m, joints q1, q2), the torque the (identified) nominal model misses:
+tau_measured - tau_model. Trained with torch by back-propagation (``train_network``); evaluated in the
+control loop from exported JSON weights in plain floats (``NeuralCompensator``), with the normalisation
+folded into the first and last layers.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wamrt.model.linalg2 import Vec2
+
+N_HIDDEN = 8
+N_IN = 6
+N_OUT = 2
+
+
+@dataclass(frozen=True, slots=True)
+class NetworkWeights:
+    """Weights and normalisation of the 6-8-2 sigmoid network (row-major lists)."""
+
+    in_mean: tuple[float, ...]
+    in_std: tuple[float, ...]
+    W1: tuple[tuple[float, ...], ...]
+    """Hidden weights, 8 rows of 6 (on normalised inputs)."""
+    b1: tuple[float, ...]
+    W2: tuple[tuple[float, ...], ...]
+    """Output weights, 2 rows of 8 (to normalised outputs)."""
+    b2: tuple[float, ...]
+    out_mean: tuple[float, ...]
+    out_std: tuple[float, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "format": "wamrt-compensator-v1",
+            "inputs": ["q1", "q2", "qd1", "qd2", "qdd1", "qdd2"],
+            "outputs": ["dtau1", "dtau2"],
+            "activation": "sigmoid",
+            "in_mean": list(self.in_mean),
+            "in_std": list(self.in_std),
+            "W1": [list(r) for r in self.W1],
+            "b1": list(self.b1),
+            "W2": [list(r) for r in self.W2],
+            "b2": list(self.b2),
+            "out_mean": list(self.out_mean),
+            "out_std": list(self.out_std),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> NetworkWeights:
+        def vec(name: str, n: int) -> tuple[float, ...]:
+            v = tuple(float(x) for x in d[name])
+            if len(v) != n or not all(math.isfinite(x) for x in v):
+                raise ValueError(f"compensator {name}: expected {n} finite numbers")
+            return v
+
+        def mat(name: str, rows: int, cols: int) -> tuple[tuple[float, ...], ...]:
+            m = d[name]
+            if len(m) != rows:
+                raise ValueError(f"compensator {name}: expected {rows} rows")
+            out = tuple(tuple(float(x) for x in r) for r in m)
+            if any(len(r) != cols or not all(math.isfinite(x) for x in r) for r in out):
+                raise ValueError(f"compensator {name}: expected rows of {cols} finite numbers")
+            return out
+
+        w = cls(
+            vec("in_mean", N_IN),
+            vec("in_std", N_IN),
+            mat("W1", N_HIDDEN, N_IN),
+            vec("b1", N_HIDDEN),
+            mat("W2", N_OUT, N_HIDDEN),
+            vec("b2", N_OUT),
+            vec("out_mean", N_OUT),
+            vec("out_std", N_OUT),
+        )
+        if min(w.in_std) <= 0.0 or min(w.out_std) <= 0.0:
+            raise ValueError("compensator: standard deviations must be > 0")
+        return w
+
+
+def _sigmoid(z: float) -> float:
+    if z >= 0.0:
+        return 1.0 / (1.0 + math.exp(-z))
+    e = math.exp(z)
+    return e / (1.0 + e)
+
+
+class NeuralCompensator:
+    """Plain-float evaluation of exported weights (no torch, no numpy): about 5 us per call."""
+
+    def __init__(self, weights: NetworkWeights) -> None:
+        self.weights = weights
+        m, s = weights.in_mean, weights.in_std
+        # Fold the input normalisation: z_j = b1_j + sum_i W1_ji (x_i - m_i) / s_i.
+        rows = []
+        for w, b in zip(weights.W1, weights.b1, strict=True):
+            ws = tuple(w[i] / s[i] for i in range(N_IN))
+            rows.append((b - sum(ws[i] * m[i] for i in range(N_IN)), *ws))
+        self._h = tuple(rows)
+        om, osd = weights.out_mean, weights.out_std
+        self._o = tuple(
+            (weights.b2[k] * osd[k] + om[k], *(wk * osd[k] for wk in weights.W2[k])) for k in range(N_OUT)
+        )
+
+    @classmethod
+    def from_json(cls, path: str | Path) -> NeuralCompensator:
+        data = json.loads(Path(path).read_text())
+        return cls(NetworkWeights.from_dict(data))
+
+    def to_json(self, path: str | Path, extra: dict[str, Any] | None = None) -> None:
+        d = self.weights.to_dict()
+        if extra:
+            d["training"] = extra
+        Path(path).write_text(json.dumps(d, indent=1) + "\n")
+
+    def predict(self, q: Vec2, qd: Vec2, qdd: Vec2) -> Vec2:
+        """dtau (N m) at q (rad), qd (rad/s), qdd (rad/s^2)."""
+        x0, x1 = q
+        x2, x3 = qd
+        x4, x5 = qdd
+        hs = []
+        exp = math.exp
+        for r in self._h:
+            z = r[0] + r[1] * x0 + r[2] * x1 + r[3] * x2 + r[4] * x3 + r[5] * x4 + r[6] * x5
+            if z >= 0.0:
+                hs.append(1.0 / (1.0 + exp(-z)))
+            else:
+                e = exp(z)
+                hs.append(e / (1.0 + e))
+        h0, h1, h2, h3, h4, h5, h6, h7 = hs
+        a, b = self._o
+        return (
+            a[0]
+            + a[1] * h0
+            + a[2] * h1
+            + a[3] * h2
+            + a[4] * h3
+            + a[5] * h4
+            + a[6] * h5
+            + a[7] * h6
+            + a[8] * h7,
+            b[0]
+            + b[1] * h0
+            + b[2] * h1
+            + b[3] * h2
+            + b[4] * h3
+            + b[5] * h4
+            + b[6] * h5
+            + b[7] * h6
+            + b[8] * h7,
+        )
+
+
+def train_network(
+    inputs: np.ndarray,
+    targets: np.ndarray,
+    epochs: int = 3000,
+    lr: float = 0.02,
+    seed: int = 0,
+    weight_decay: float = 0.0,
+    progress: Any = None,
+) -> NetworkWeights:
+    """Fit the 6-8-2 sigmoid network to ``targets`` (n, 2) (N m) from ``inputs`` (n, 6) by full-batch
+    back-propagation (Adam, mean-squared error on normalised outputs). ``progress(epoch, loss)`` is called
+    every 50 epochs if given. Deterministic for a given seed."""
+    import torch
+
+    if inputs.ndim != 2 or inputs.shape[1] != N_IN or targets.shape != (inputs.shape[0], N_OUT):
+        raise ValueError(f"expected inputs (n, {N_IN}) and targets (n, {N_OUT})")
+    torch.manual_seed(seed)
+    in_mean = inputs.mean(axis=0)
+    in_std = np.maximum(inputs.std(axis=0), 1e-6)
+    out_mean = targets.mean(axis=0)
+    out_std = np.maximum(targets.std(axis=0), 1e-6)
+    xn = torch.tensor((inputs - in_mean) / in_std, dtype=torch.float64)
+    yn = torch.tensor((targets - out_mean) / out_std, dtype=torch.float64)
+    net = torch.nn.Sequential(
+        torch.nn.Linear(N_IN, N_HIDDEN), torch.nn.Sigmoid(), torch.nn.Linear(N_HIDDEN, N_OUT)
+    ).double()
+    opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs, eta_min=lr * 0.02)
+    for epoch in range(epochs):
+        opt.zero_grad()
+        loss = torch.mean((net(xn) - yn) ** 2)
+        loss.backward()
+        opt.step()
+        sched.step()
+        if progress is not None and (epoch % 50 == 0 or epoch == epochs - 1):
+            progress(epoch, float(loss.detach()))
+    l1 = net[0]
+    l2 = net[2]
+    assert isinstance(l1, torch.nn.Linear) and isinstance(l2, torch.nn.Linear)
+    w1 = l1.weight.detach().numpy()
+    c1 = l1.bias.detach().numpy()
+    w2 = l2.weight.detach().numpy()
+    c2 = l2.bias.detach().numpy()
+    return NetworkWeights(
+        tuple(float(v) for v in in_mean),
+        tuple(float(v) for v in in_std),
+        tuple(tuple(float(v) for v in r) for r in w1),
+        tuple(float(v) for v in c1),
+        tuple(tuple(float(v) for v in r) for r in w2),
+        tuple(float(v) for v in c2),
+        tuple(float(v) for v in out_mean),
+        tuple(float(v) for v in out_std),
+    )
+
+
+def torch_predict(weights: NetworkWeights, inputs: Sequence[Sequence[float]]) -> np.ndarray:
+    """Reference evaluation with torch (tests): dtau (n, 2) for inputs (n, 6)."""
+    import torch
+
+    x = torch.tensor(np.asarray(inputs, dtype=float))
+    m = torch.tensor(weights.in_mean)
+    s = torch.tensor(weights.in_std)
+    w1 = torch.tensor(weights.W1)
+    b1 = torch.tensor(weights.b1)
+    w2 = torch.tensor(weights.W2)
+    b2 = torch.tensor(weights.b2)
+    h = torch.sigmoid(((x - m) / s) @ w1.T + b1)
+    y = h @ w2.T + b2
+    out = y * torch.tensor(weights.out_std) + torch.tensor(weights.out_mean)
+    return np.asarray(out.numpy())

@@ -1,0 +1,135 @@
+"""Experiment metrics from a recorded trace (numpy, after the loop). Keys follow interfaces.md,
+"Experiment outputs"; every 2-list is over world (x, z), or over joints (q1, q2) where named.
+
+Ground-truth tool acceleration is the central difference of the true tool velocity (the emulator's joint
+rates are exact); the estimated one is the central difference of J(q) qd_hat.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from wamrt.control.impedance import ImpedanceParams
+
+FORCE_SETTLE_S = 0.2
+"""Force-estimate error is measured from this long after first contact, s."""
+FREE_PHASE_END_S = 1.8
+"""Free-space tracking error is measured before this time, s."""
+CONTACT_THRESHOLD_N = 1e-6
+"""A true contact force above this norm (N) counts as contact."""
+
+
+def arrays(cols: dict[str, list[float]]) -> dict[str, np.ndarray]:
+    return {k: np.asarray(v, dtype=float) for k, v in cols.items()}
+
+
+def _pair(a: dict[str, np.ndarray], name: str) -> np.ndarray:
+    """(n, 2) array of columns name_1, name_2."""
+    return np.stack([a[f"{name}_1"], a[f"{name}_2"]], axis=1)
+
+
+def _rms(v: np.ndarray, mask: np.ndarray | None = None) -> list[float]:
+    if mask is not None:
+        v = v[mask]
+    if v.shape[0] == 0:
+        return [float("nan"), float("nan")]
+    return [float(x) for x in np.sqrt(np.mean(v * v, axis=0))]
+
+
+def impedance_errors(
+    a: dict[str, np.ndarray], imp: ImpedanceParams, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """I_e (n, 2) from ground truth and from the controller's estimates, N (Eq. 23)."""
+    Md = np.array(imp.M_d).reshape(2, 2)
+    Bd = np.array(imp.B_d).reshape(2, 2)
+    Kd = np.array(imp.K_d).reshape(2, 2)
+    x, xd, f = _pair(a, "x"), _pair(a, "xd"), _pair(a, "f")
+    rx, rxd, rxdd = _pair(a, "ref_x"), _pair(a, "ref_xd"), _pair(a, "ref_xdd")
+    xh_d, fh = _pair(a, "xhat_d"), _pair(a, "f_hat")
+    xm = _pair(a, "x")  # the measured-q FK differs from truth by encoder quantisation only
+    if xd.shape[0] >= 3:
+        xdd = np.gradient(xd, dt, axis=0)
+        xhdd = np.gradient(xh_d, dt, axis=0)
+    else:
+        xdd = np.zeros_like(xd)
+        xhdd = np.zeros_like(xd)
+    ie = (xdd - rxdd) @ Md.T + (xd - rxd) @ Bd.T + (x - rx) @ Kd.T - f
+    ie_est = (xhdd - rxdd) @ Md.T + (xh_d - rxd) @ Bd.T + (xm - rx) @ Kd.T - fh
+    return ie, ie_est
+
+
+def first_contact_time(a: dict[str, np.ndarray]) -> float | None:
+    """Time (s) of the first sample with a true contact force, or None."""
+    fn = np.hypot(a["f_1"], a["f_2"])
+    idx = np.flatnonzero(fn > CONTACT_THRESHOLD_N)
+    return float(a["t"][idx[0]]) if idx.size else None
+
+
+def observer_errors(
+    a: dict[str, np.ndarray], qd_hat: np.ndarray, f_hat: np.ndarray, t_contact: float | None
+) -> tuple[list[float], list[float]]:
+    """(force_estimate_rms_error over world x-z from 0.2 s after contact, velocity_estimate_rms_error per
+    joint over the whole run)."""
+    t = a["t"]
+    f = _pair(a, "f")
+    qd = _pair(a, "qd")
+    if t_contact is None:
+        f_err = [float("nan"), float("nan")]
+    else:
+        f_err = _rms(f_hat - f, t >= t_contact + FORCE_SETTLE_S)
+    return f_err, _rms(qd_hat - qd)
+
+
+def compute_metrics(
+    cols: dict[str, list[float]],
+    shadow_cols: dict[str, dict[str, list[float]]],
+    imp: ImpedanceParams,
+    rate_hz: float,
+    t_contact_phase: float,
+) -> dict[str, Any]:
+    """The metric values of one run (the caller adds the run's identity: controller, scenario, timing)."""
+    a = arrays(cols)
+    dt = 1.0 / rate_hz
+    t = a["t"]
+    contact = t >= t_contact_phase
+    ie, ie_est = impedance_errors(a, imp, dt)
+    f = _pair(a, "f")
+    tau = _pair(a, "tau")
+    t_c = first_contact_time(a)
+    f_err, v_err = observer_errors(a, _pair(a, "qd_hat"), _pair(a, "f_hat"), t_c)
+    free = t < FREE_PHASE_END_S
+    pos_err = _pair(a, "x") - _pair(a, "ref_x")
+    dtau = np.abs(np.diff(tau, axis=0)) if tau.shape[0] > 1 else np.zeros((1, 2))
+    fpeak = [float(v) for v in np.max(np.abs(f[contact]), axis=0)] if contact.any() else [0.0, 0.0]
+    out: dict[str, Any] = {
+        "impedance_error_rms": _rms(ie, contact),
+        "impedance_error_rms_est": _rms(ie_est, contact),
+        "force_peak": fpeak,
+        "force_rms": _rms(f, contact),
+        "force_estimate_rms_error": f_err,
+        "velocity_estimate_rms_error": v_err,
+        "position_error_rms_free": _rms(pos_err, free),
+        "chattering_index": [float(v) for v in np.mean(dtau, axis=0)],
+        "torque_rms": _rms(tau),
+        # extras
+        "first_contact_s": t_c,
+        "force_peak_norm": float(np.max(np.hypot(f[:, 0], f[:, 1]))) if f.shape[0] else 0.0,
+        "penetration_max_m": float(np.max(a["penetration"])) if t.shape[0] else 0.0,
+        "compute_us": {
+            "p50": float(np.percentile(a["compute_us"], 50)),
+            "p99": float(np.percentile(a["compute_us"], 99)),
+            "max": float(np.max(a["compute_us"])),
+        },
+    }
+    out["force_estimate_rms_error_pct_of_peak"] = (
+        [100.0 * e / out["force_peak_norm"] for e in f_err] if out["force_peak_norm"] > 0 else None
+    )
+    baselines: dict[str, Any] = {}
+    for name, sc in shadow_cols.items():
+        s = arrays(sc)
+        bf, bv = observer_errors(a, _pair(s, "qd_hat"), _pair(s, "f_hat"), t_c)
+        baselines[name] = {"force_estimate_rms_error": bf, "velocity_estimate_rms_error": bv}
+    out["observer_baselines"] = baselines
+    return out

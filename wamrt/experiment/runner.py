@@ -1,0 +1,347 @@
+"""Deterministic lock-step experiment of the paper scenario against the emulator.
+
+Per cycle k (period dt = 1 / rate_hz, t_k = k dt): quantised q_k -> observer (with tau_{k-1}) -> nominal
+terms at (q_k, qd_hat) -> compensator dtau -> controller -> tau_k -> plant.apply(tau_k) (one period, physics
+substeps included). The arm starts at rest at the inverse kinematics of the trajectory's start (elbow-positive
+branch) unless the scenario gives ``emulator.start_q``.
+
+Shadow observers (the baselines: momentum observer, finite-difference velocity) run on the same q and tau
+without affecting the loop. Everything recorded goes into preallocated float lists; numpy is used only after
+the loop (metrics, trace, plots).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from wamrt.config import ConfigError, Scenario
+from wamrt.control.base import ControlInput, Controller
+from wamrt.control.factory import make_controller
+from wamrt.estimation.base import Observer
+from wamrt.experiment.metrics import compute_metrics
+from wamrt.experiment.plant import Plant, make_plant
+from wamrt.experiment.truth_observer import TruthObserver
+from wamrt.model import linalg2 as la
+from wamrt.model.cartesian import damped_inverse
+from wamrt.model.dynamics import compute_all_terms
+from wamrt.model.ik import inverse_kinematics
+from wamrt.model.linalg2 import Vec2
+from wamrt.model.model import PlanarWamModel
+from wamrt.model.params import DATASHEET_PARAMS
+
+OBSERVER_KINDS = ("hosm", "gmo", "fd", "truth")
+
+TRACE_FIELDS = (
+    "t",
+    "q_meas_1",
+    "q_meas_2",
+    "q_1",
+    "q_2",
+    "qd_1",
+    "qd_2",
+    "qd_hat_1",
+    "qd_hat_2",
+    "x_1",
+    "x_2",
+    "xd_1",
+    "xd_2",
+    "xhat_d_1",
+    "xhat_d_2",
+    "ref_x_1",
+    "ref_x_2",
+    "ref_xd_1",
+    "ref_xd_2",
+    "ref_xdd_1",
+    "ref_xdd_2",
+    "f_1",
+    "f_2",
+    "f_hat_1",
+    "f_hat_2",
+    "tau_1",
+    "tau_2",
+    "dtau_1",
+    "dtau_2",
+    "s_1",
+    "s_2",
+    "penetration",
+    "compute_us",
+)
+"""Columns of the trace (suffix _1/_2: world x/z or joints q1/q2). x, xd, f, q, qd are ground truth."""
+
+
+class TorqueCompensator(Protocol):
+    """The learned correction to the nominal model: dtau (N m) from (q rad, qd rad/s, qdd rad/s^2)."""
+
+    def predict(self, q: Vec2, qd: Vec2, qdd: Vec2) -> Vec2: ...
+
+
+def make_observer(
+    kind: str, model: PlanarWamModel, table: dict[str, Any], rate_hz: float, plant: Plant
+) -> Observer:
+    """An observer of ``kind`` (hosm|gmo|fd from ``wamrt.estimation.factory``; truth reads the plant)."""
+    if kind == "truth":
+        return TruthObserver(model, plant.truth)
+    if kind not in OBSERVER_KINDS:
+        raise ConfigError(f"unknown observer {kind!r} (known: {', '.join(OBSERVER_KINDS)})")
+    try:
+        from wamrt.estimation.factory import make_observer as est_make_observer
+    except ImportError as e:
+        raise ConfigError(f"observer {kind!r} is not available (wamrt.estimation.factory missing)") from e
+    obs: Observer = est_make_observer(kind, model, table, rate_hz)
+    return obs
+
+
+def available_observers() -> tuple[str, ...]:
+    """Observer kinds usable now (truth always; the estimators once ``wamrt.estimation.factory`` exists)."""
+    try:
+        import wamrt.estimation.factory  # noqa: F401
+    except ImportError:
+        return ("truth",)
+    return OBSERVER_KINDS
+
+
+def default_observer() -> str:
+    """``hosm`` once the estimators exist, else ``truth``."""
+    return "hosm" if "hosm" in available_observers() else "truth"
+
+
+def start_pose(scenario: Scenario, model: PlanarWamModel) -> Vec2:
+    """Initial joint angles (rad): ``emulator.start_q`` or IK of the trajectory start, elbow-positive."""
+    if scenario.emulator.start_q is not None:
+        return scenario.emulator.start_q
+    ref0 = scenario.trajectory.sample(0.0)
+    return inverse_kinematics(model, ref0.x, elbow_positive=True)
+
+
+def run_loop(
+    scenario: Scenario,
+    controller: Controller,
+    observer: Observer,
+    plant: Plant,
+    nominal: PlanarWamModel,
+    duration: float,
+    rate_hz: float,
+    compensator: TorqueCompensator | None = None,
+    shadows: Sequence[Observer] = (),
+) -> tuple[dict[str, list[float]], dict[str, dict[str, list[float]]], float]:
+    """Run the closed loop for ``duration`` s; return the trace columns, the shadow observers' estimates
+    (name -> qd_hat_1/2, f_hat_1/2 columns) and the loop's wall time (s)."""
+    dt = 1.0 / rate_hz
+    n = round(duration * rate_hz)
+    imp = scenario.impedance.params()
+    sampler = scenario.trajectory.sampler()
+    q0 = start_pose(scenario, nominal)
+    meas = plant.reset(q0)
+    observer.reset(meas.q)
+    for sh in shadows:
+        sh.reset(meas.q)
+    cols: dict[str, list[float]] = {k: [0.0] * n for k in TRACE_FIELDS}
+    sh_cols = {
+        sh.name: {k: [0.0] * n for k in ("qd_hat_1", "qd_hat_2", "f_hat_1", "f_hat_2")} for sh in shadows
+    }
+    c = cols
+    tau: Vec2 = (0.0, 0.0)
+    dtau: Vec2 = (0.0, 0.0)
+    s_get = getattr(controller, "s", None)
+    has_s = s_get is not None
+    perf = time.perf_counter
+    t_start = perf()
+    truth = plant.truth()
+    for k in range(n):
+        c0 = perf()
+        t = k * dt
+        q = meas.q
+        est = observer.update(q, tau, dt, dtau)
+        for sh in shadows:
+            so = sh.update(q, tau, dt, dtau)
+            col = sh_cols[sh.name]
+            col["qd_hat_1"][k], col["qd_hat_2"][k] = so.qd_hat
+            col["f_hat_1"][k], col["f_hat_2"][k] = so.f_ext_hat
+        qd_hat = est.qd_hat
+        terms = compute_all_terms(nominal, q, qd_hat)
+        ref = sampler.sample(t)
+        if compensator is not None:
+            # Feed-forward at the reference's joint acceleration J^-1 (xdd_d - Jd qd).
+            qdd_ref = la.matvec(damped_inverse(terms.J, 0.0), la.sub(ref.xdd, terms.Jd_qd))
+            dtau = compensator.predict(q, qd_hat, qdd_ref)
+        inp = ControlInput(t, dt, q, qd_hat, est.f_ext_hat, ref, terms, imp, dtau)
+        if k == 0:
+            controller.activate(inp, tau)
+        tau = controller.update(inp)
+        compute = perf() - c0
+        # Record cycle k: ground truth at t_k (before this period's physics).
+        c["t"][k] = t
+        c["q_meas_1"][k], c["q_meas_2"][k] = q
+        c["q_1"][k], c["q_2"][k] = truth.q
+        c["qd_1"][k], c["qd_2"][k] = truth.qd
+        c["qd_hat_1"][k], c["qd_hat_2"][k] = qd_hat
+        c["x_1"][k], c["x_2"][k] = truth.x
+        c["xd_1"][k], c["xd_2"][k] = truth.xd
+        xh = la.matvec(terms.J, qd_hat)
+        c["xhat_d_1"][k], c["xhat_d_2"][k] = xh
+        c["ref_x_1"][k], c["ref_x_2"][k] = ref.x
+        c["ref_xd_1"][k], c["ref_xd_2"][k] = ref.xd
+        c["ref_xdd_1"][k], c["ref_xdd_2"][k] = ref.xdd
+        c["f_1"][k], c["f_2"][k] = truth.f_contact
+        c["f_hat_1"][k], c["f_hat_2"][k] = est.f_ext_hat
+        c["tau_1"][k], c["tau_2"][k] = tau
+        c["dtau_1"][k], c["dtau_2"][k] = dtau
+        if has_s:
+            s = controller.s  # type: ignore[attr-defined]
+            c["s_1"][k], c["s_2"][k] = s
+        c["penetration"][k] = truth.penetration
+        c["compute_us"][k] = compute * 1e6
+        if not (math.isfinite(tau[0]) and math.isfinite(tau[1])):
+            raise FloatingPointError(f"non-finite torque {tau} at t = {t:.4f} s")
+        meas = plant.apply(tau)
+        truth = plant.truth()
+    return cols, sh_cols, perf() - t_start
+
+
+def resolve_nominal(spec: str | PlanarWamModel) -> tuple[PlanarWamModel, str]:
+    """The controllers' and observers' model: ``datasheet``, ``true``, ``identified`` or a JSON path.
+    ``identified`` falls back to ``datasheet`` when no identified set exists (the label says so)."""
+    if isinstance(spec, PlanarWamModel):
+        return spec, spec.params.name
+    from wamrt.compensator.artifacts import DEFAULT_IDENTIFIED_PATH, resolve_params
+
+    if spec == "identified" and not DEFAULT_IDENTIFIED_PATH.exists():
+        return PlanarWamModel.from_params(DATASHEET_PARAMS), "datasheet (no identified set)"
+    try:
+        return PlanarWamModel.from_params(resolve_params(spec)), spec
+    except (OSError, KeyError, ValueError) as e:
+        raise ConfigError(f"nominal model {spec!r}: {e}") from e
+
+
+def resolve_compensator(spec: str | TorqueCompensator | None) -> tuple[TorqueCompensator | None, str]:
+    """``none`` / None, ``default`` (the checked-in network, if present), a JSON path, or an object."""
+    if spec is None or spec == "none":
+        return None, "none"
+    if not isinstance(spec, str):
+        return spec, type(spec).__name__
+    from wamrt.compensator.artifacts import DEFAULT_NETWORK_PATH
+    from wamrt.compensator.network import NeuralCompensator
+
+    if spec == "default":
+        if not DEFAULT_NETWORK_PATH.exists():
+            return None, "none (no trained network)"
+        return NeuralCompensator.from_json(DEFAULT_NETWORK_PATH), str(DEFAULT_NETWORK_PATH.name)
+    try:
+        return NeuralCompensator.from_json(spec), spec
+    except (OSError, KeyError, ValueError) as e:
+        raise ConfigError(f"compensator {spec!r}: {e}") from e
+
+
+def run_experiment(
+    scenario: Scenario,
+    controller: str | Controller = "smc",
+    observer: str | None = None,
+    duration: float = 10.0,
+    out_dir: str | Path | None = None,
+    seed: int = 0,
+    rate_hz: float = 500.0,
+    bus: str = "inprocess",
+    *,
+    nominal: str | PlanarWamModel = "identified",
+    compensator: str | TorqueCompensator | None = "default",
+    shadow_observers: Sequence[str] | None = None,
+    plots: bool = True,
+    label: str | None = None,
+) -> dict[str, Any]:
+    """Run one deterministic lock-step experiment; return its metrics and, if ``out_dir`` is given, write
+    ``metrics.json``, ``trace.npz`` and the plots there.
+
+    ``controller``: smc|id|position|gravity|idle (settings from ``scenario.controller``) or an object.
+    ``observer``: hosm|gmo|fd|truth (settings from ``scenario.observer``); None: ``default_observer()``.
+    ``nominal``: the model the controller and observers use; ``compensator``: the torque compensator.
+    ``shadow_observers``: baselines run on the same data (default: gmo and fd when available, minus the
+    main one). ``seed`` seeds the emulator's noise.
+    """
+    import dataclasses
+
+    if duration <= 0.0 or not math.isfinite(duration):
+        raise ConfigError(f"duration must be a positive number of seconds, got {duration}")
+    if not (rate_hz > 0.0 and math.isfinite(rate_hz)):
+        raise ConfigError(f"rate_hz must be positive, got {rate_hz}")
+    scenario = dataclasses.replace(scenario, emulator=dataclasses.replace(scenario.emulator, seed=seed))
+    imp = scenario.impedance.params()
+    model, model_label = resolve_nominal(nominal)
+    comp, comp_label = resolve_compensator(compensator)
+    ctrl = (
+        make_controller(controller, model, scenario.controller) if isinstance(controller, str) else controller
+    )
+    obs_kind = observer or default_observer()
+    plant = make_plant(scenario, rate_hz, bus)
+    try:
+        obs = make_observer(obs_kind, model, scenario.observer, rate_hz, plant)
+        if shadow_observers is None:
+            shadow_observers = [k for k in ("gmo", "fd") if k in available_observers() and k != obs_kind]
+        shadows = [make_observer(k, model, scenario.observer, rate_hz, plant) for k in shadow_observers]
+        cols, sh_cols, wall = run_loop(scenario, ctrl, obs, plant, model, duration, rate_hz, comp, shadows)
+    finally:
+        plant.close()
+    metrics: dict[str, Any] = {
+        "controller": ctrl.name,
+        "observer": obs_kind,
+        "scenario": scenario.to_table(),
+        "rate_hz": rate_hz,
+        "duration_s": duration,
+        "cycles": len(cols["t"]),
+        "wall_time_s": wall,
+        "realtime_factor": duration / wall if wall > 0 else float("inf"),
+        "frames_per_cycle": plant.frames_per_cycle,
+        "bus": bus,
+        "seed": seed,
+        "nominal_model": model_label,
+        "compensator": comp_label,
+        "label": label or ctrl.name,
+    }
+    settings = getattr(ctrl, "settings", None)
+    if settings is not None and dataclasses.is_dataclass(settings) and not isinstance(settings, type):
+        metrics["controller_settings"] = {
+            k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(settings).items()
+        }
+    metrics.update(compute_metrics(cols, sh_cols, imp, rate_hz, scenario.trajectory.t_switch))
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=True) + "\n")
+        save_trace(out / "trace.npz", cols, sh_cols)
+        if plots:
+            from wamrt.experiment.plots import plot_run
+
+            metrics["plots"] = plot_run(out, cols, sh_cols, imp, rate_hz, model, metrics)
+            (out / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=True) + "\n")
+    return metrics
+
+
+def save_trace(
+    path: Path, cols: dict[str, list[float]], shadow_cols: dict[str, dict[str, list[float]]]
+) -> None:
+    """The trace as ``.npz``: one array per column; shadow observers' columns as ``<name>.<column>``."""
+    data = {k: np.asarray(v) for k, v in cols.items()}
+    for name, sc in shadow_cols.items():
+        for k, v in sc.items():
+            data[f"{name}.{k}"] = np.asarray(v)
+    np.savez_compressed(path, **data)  # type: ignore[arg-type]
+
+
+def load_trace(path: str | Path) -> tuple[dict[str, list[float]], dict[str, dict[str, list[float]]]]:
+    """Inverse of ``save_trace``."""
+    cols: dict[str, list[float]] = {}
+    sh: dict[str, dict[str, list[float]]] = {}
+    with np.load(path) as z:
+        for k in z.files:
+            if "." in k:
+                name, col = k.split(".", 1)
+                sh.setdefault(name, {})[col] = z[k].tolist()
+            else:
+                cols[k] = z[k].tolist()
+    return cols, sh
