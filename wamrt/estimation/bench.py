@@ -161,16 +161,19 @@ def force_recovery_run(
     quantised: bool = False,
     model: PlanarWamModel | None = None,
     f_on: float = 0.0,
+    plant: ModelPlant | None = None,
 ) -> list[tuple[float, Vec2, Vec2, Vec2, Vec2]]:
     """Run ``observer`` on the model plant moving at constant joint rates (PD + inverse dynamics on the
-    true state) with a constant F_ext switched on at ``f_on`` (s).
+    true state) with a constant F_ext switched on at ``f_on`` (s). ``plant`` (started at ``RAMP_Q0``,
+    ``RAMP_QD``) may be passed so that test probes can read its state.
 
     Returns rows (t, f_ext_true, f_ext_hat, qd_true, qd_hat).
     """
     from sim_backend.encoders import quantise
 
     m = model or PlanarWamModel.from_params(TRUE_PARAMS)
-    plant = ModelPlant(m, RAMP_Q0, RAMP_QD)
+    if plant is None:
+        plant = ModelPlant(m, RAMP_Q0, RAMP_QD)
     h = 1.0 / rate_hz
     observer.reset(quantise(RAMP_Q0) if quantised else RAMP_Q0, RAMP_QD)
     kp, kd = (400.0, 60.0), (40.0, 4.0)
