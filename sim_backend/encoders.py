@@ -13,21 +13,21 @@ from __future__ import annotations
 import math
 
 from wamrt.model.linalg2 import Vec2
-from wamrt.protocol.units import DEFAULT_CTS, TWO_PI, Int4, counts_to_joint, joint_to_motor
+from wamrt.protocol.units import DEFAULT_CTS, TWO_PI, Int4, Vec4, counts_to_joint, joint_to_motor
 
-DEFAULT_PHASE: tuple[float, float, float, float] = (0.5, 0.1, 0.4, 0.5)
+DEFAULT_PHASE: Vec4 = (0.5, 0.1, 0.4, 0.5)
 """Sub-count position of the count boundaries per motor (counts). Motors 2 and 3 sum to 0.5 so that their
 count boundaries interleave evenly along q1."""
 
 
-def planar_counts(
-    q: Vec2,
+def motor_counts(
+    q4: Vec4,
     offsets: Int4 = (0, 0, 0, 0),
     cts: int = DEFAULT_CTS,
-    phase: tuple[float, float, float, float] = DEFAULT_PHASE,
+    phase: Vec4 = DEFAULT_PHASE,
 ) -> Int4:
-    """Motor counts of the four pucks for planar joint angles q (rad), plus per-motor zero offsets."""
-    m = joint_to_motor((0.0, q[0], 0.0, q[1]))
+    """Motor counts of the four pucks for WAM joint angles J1..J4 (rad), plus per-motor zero offsets."""
+    m = joint_to_motor(q4)
     k = cts / TWO_PI
     return (
         math.floor(m[0] * k + phase[0]) + offsets[0],
@@ -35,6 +35,16 @@ def planar_counts(
         math.floor(m[2] * k + phase[2]) + offsets[2],
         math.floor(m[3] * k + phase[3]) + offsets[3],
     )
+
+
+def planar_counts(
+    q: Vec2,
+    offsets: Int4 = (0, 0, 0, 0),
+    cts: int = DEFAULT_CTS,
+    phase: Vec4 = DEFAULT_PHASE,
+) -> Int4:
+    """Motor counts of the four pucks for planar joint angles q (rad) (J1 = J3 = 0, the fixture)."""
+    return motor_counts((0.0, q[0], 0.0, q[1]), offsets, cts, phase)
 
 
 def planar_from_counts(counts: Int4, offsets: Int4 = (0, 0, 0, 0), cts: int = DEFAULT_CTS) -> Vec2:

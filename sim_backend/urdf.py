@@ -44,7 +44,7 @@ def _inertial(mass: float, cu: float, cv: float, iyy: float) -> str:
 
 def render_urdf(p: PlanarWamParams = TRUE_PARAMS, q1_lower: float = -2.2, q1_upper: float = 2.0) -> str:
     """URDF text for parameter set ``p``. Joint limits in rad (J2 stop widened to -2.2 for the paper's
-    start pose; J4 -0.9 .. 3.1)."""
+    start pose; J4 -0.9 .. 3.15, so that libbarrett's home pose q4 = 3.13 is reachable)."""
     return f"""<?xml version="1.0"?>
 <!-- Planar Barrett WAM (WAM J2 shoulder pitch, J4 elbow), parameter set "{p.name}".
      Rendered by sim_backend/urdf.py; do not edit by hand. -->
@@ -75,7 +75,7 @@ def render_urdf(p: PlanarWamParams = TRUE_PARAMS, q1_lower: float = -2.2, q1_upp
     <child link="forearm"/>
     <origin xyz="{p.a1u!r} 0 {p.a1v!r}" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.9" upper="3.1" effort="30" velocity="10"/>
+    <limit lower="-0.9" upper="3.15" effort="30" velocity="10"/>
     <dynamics damping="0" friction="0"/>
   </joint>
   <link name="forearm">

@@ -243,6 +243,12 @@ class ArmWorld:
         for _ in range(n):
             self._substep()
 
+    def hold_for(self, duration: float) -> None:
+        """Advance the clock by whole physics steps with the arm held still (no physics): bring-up with the
+        arm resting at its home pose, as a real WAM rests on its stops before it is zeroed."""
+        self._steps += max(1, round(duration / self.dt))
+        self._t = self._steps * self.dt
+
     def _substep(self) -> None:
         c = self._c
         cfg = self.config

@@ -296,6 +296,24 @@ class SafetySettings:
 
 
 @dataclass(frozen=True, slots=True)
+class DaemonSettings:
+    """What the daemon runs."""
+
+    controller: str = "smc"
+    """Controller active after start-up (smc | id | position | gravity | idle)."""
+    observer: str = "hosm"
+    """hosm | gmo | fd."""
+    model: str = "datasheet"
+    """Nominal model: datasheet | true | identified | a path to an identified set (JSON)."""
+    compensator: str = ""
+    """Path to the network weights (JSON); empty: no compensator; "default": the shipped weights."""
+    reference: str = "paper-loop"
+    """paper-loop: the paper scenario in a loop, joined to the arm's pose; hold: hold the pose."""
+    switch_blend_s: float = 0.2
+    """Time constant of the bumpless torque blend at a controller switch, s."""
+
+
+@dataclass(frozen=True, slots=True)
 class AuthSettings:
     token_file: str = "~/.config/wamrt/token"
 
@@ -310,8 +328,9 @@ class ProcessConfig:
     telemetry: TelemetrySettings = field(default_factory=TelemetrySettings)
     impedance: ImpedanceSettings = field(default_factory=ImpedanceSettings)
     impedance_limits: ImpedanceLimits = field(default_factory=ImpedanceLimits)
+    daemon: DaemonSettings = field(default_factory=DaemonSettings)
     observer: dict[str, Any] = field(default_factory=dict)
-    controller: dict[str, Any] = field(default_factory=lambda: {"name": "smc"})
+    controller: dict[str, Any] = field(default_factory=dict)
     safety: SafetySettings = field(default_factory=SafetySettings)
     auth: AuthSettings = field(default_factory=AuthSettings)
     emulator: EmulatorSettings = field(default_factory=EmulatorSettings)
@@ -334,6 +353,7 @@ _CONFIG_SECTIONS: dict[str, Any] = {
     "safety": SafetySettings,
     "auth": AuthSettings,
     "emulator": EmulatorSettings,
+    "daemon": DaemonSettings,
 }
 
 

@@ -18,6 +18,7 @@ import threading
 import time
 from collections.abc import Callable
 
+from sim_backend.encoders import motor_counts
 from sim_backend.pucks.bus_node import ErrorCounter
 from sim_backend.pucks.motor_puck import MotorPuck
 from sim_backend.pucks.plant_port import PlantPort
@@ -63,7 +64,7 @@ class EmulatedArm:
     # --- wiring ----------------------------------------------------------------------------------------
 
     def _raw_counts(self) -> units.Int4:
-        return units.joint_to_counts(self.plant.joint_positions())
+        return motor_counts(self.plant.joint_positions())
 
     def _emitter(self, node: int) -> Callable[[int, bytes], None]:
         def emit(arb_id: int, data: bytes) -> None:

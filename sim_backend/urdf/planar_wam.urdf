@@ -38,7 +38,7 @@
     <child link="forearm"/>
     <origin xyz="0.045 0 0.55" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.9" upper="3.1" effort="30" velocity="10"/>
+    <limit lower="-0.9" upper="3.15" effort="30" velocity="10"/>
     <dynamics damping="0" friction="0"/>
   </joint>
   <link name="forearm">

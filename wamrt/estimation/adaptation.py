@@ -37,7 +37,7 @@ class AdaptationSettings:
     """Bounded law: growth rate of ln L_hat per unit of normalised excess |e|/mu - 1, 1/s."""
     max_excess: float = 10.0
     """Bounded law: cap on the normalised excess (limits the growth rate to gamma * max_excess)."""
-    leakage: float = 0.5
+    leakage: float = 2.0
     """Bounded law: leakage rate of ln L_hat toward ln L0, 1/s."""
     floor: float = 0.5
     """Bounded law: lower bound of L_hat as a multiple of the nominal L0."""
@@ -154,7 +154,7 @@ class BoundedAdaptation:
         L0: float,
         dead_zone: float,
         gamma: float = 2.0,
-        leakage: float = 0.5,
+        leakage: float = 2.0,
         floor: float = 0.5,
         ceiling: float = 20.0,
         max_excess: float = 10.0,

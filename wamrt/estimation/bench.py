@@ -211,12 +211,184 @@ def convergence_time(
     return t_last_bad - after
 
 
+TRAJ_PERIOD = 30.0
+"""Common period (s) of the adaptation run's joint trajectory (joint periods 10 s and 7.5 s)."""
+
+
+def adaptation_run(
+    law: str, T: float = 600.0, rate_hz: float = 500.0, window: float | None = None
+) -> dict[str, Any]:
+    """Gain drift of the HOSM observer's adaptation on a quantised smooth joint trajectory.
+
+    The true model is the observer's model; the trajectory q(t) = (-0.5 + 0.3 sin(2 pi t / 10),
+    1.9 + 0.3 sin(2 pi t / 7.5)) (rad, common period 30 s) is measured through
+    ``sim_backend.encoders.quantise``; tau is the inverse dynamics at the start of each period (zero-order
+    hold). The observer's disturbances are thus the encoder quantisation, the hold and the Coulomb-friction
+    mismatch at each velocity reversal (sgn x2hat vs sgn qd), which the bounded law answers by a short rise
+    of L_hat. Over the final ``window`` (default T / 2; use multiples of 30 s so that its ends are at the
+    same phase of the trajectory), per gain g (g0, g1, g2 of both joints), maximised over the gains:
+
+    - ``drift`` = |g(T) - g(T - window)| / g(T - window)  (same phase: a secular change);
+    - ``trend`` = |mean of g over the 2nd half - mean over the 1st half| / mean over the 1st half;
+    - ``spread`` = (max - min of g over the window) / g(T - window)  (event responses included).
+
+    ``in_bounds``: every gain stayed inside the projection's bounds for the whole run (bounded law).
+    """
+    from sim_backend.encoders import quantise
+    from wamrt.estimation.adaptation import AdaptationSettings, BoundedAdaptation
+    from wamrt.estimation.hosm_observer import HosmObserver, HosmSettings
+
+    m = PlanarWamModel.from_params(TRUE_PARAMS)
+    obs = HosmObserver(m, HosmSettings(adaptation=AdaptationSettings(law=law)))  # type: ignore[arg-type]
+    h = 1.0 / rate_hz
+    n = round(T / h)
+    w = T / 2.0 if window is None else window
+    k_w = n - round(w / h)
+    k_half = n - round(w / h / 2.0)
+    a1, w1, a2, w2 = 0.3, 2.0 * math.pi / 10.0, 0.3, 2.0 * math.pi / 7.5
+    obs.reset(quantise((-0.5, 1.9)), (a1 * w1, a2 * w2))
+    bounds = [a.bounds() if isinstance(a, BoundedAdaptation) else None for a in obs.adapters]
+    in_bounds = True
+    lo = [math.inf] * 6
+    hi = [-math.inf] * 6
+    sum1 = [0.0] * 6
+    sum2 = [0.0] * 6
+    n1 = n2 = 0
+    start: list[float] = []
+    sin, cos = math.sin, math.cos
+    t0 = time.perf_counter()
+    for k in range(n):
+        t = k * h
+        s1, c1, s2, c2 = sin(w1 * t), cos(w1 * t), sin(w2 * t), cos(w2 * t)
+        q = (-0.5 + a1 * s1, 1.9 + a2 * s2)
+        qd = (a1 * w1 * c1, a2 * w2 * c2)
+        qdd = (-a1 * w1 * w1 * s1, -a2 * w2 * w2 * s2)
+        tau = inverse_dynamics(m, q, qd, qdd)
+        tn = t + h
+        obs.update(quantise((-0.5 + a1 * sin(w1 * tn), 1.9 + a2 * sin(w2 * tn))), tau, h)
+        g = obs._g
+        flat = (g[0][0], g[0][1], g[0][2], g[1][0], g[1][1], g[1][2])
+        for j in (0, 1):
+            b = bounds[j]
+            if b is not None:
+                gj = g[j]
+                for i in (0, 1, 2):
+                    if not (b[0][i] * (1 - 1e-12) <= gj[i] <= b[1][i] * (1 + 1e-12)):
+                        in_bounds = False
+        if k + 1 == k_w:
+            start = list(flat)
+        if k + 1 > k_w:
+            half = sum1 if k + 1 <= k_half else sum2
+            if k + 1 <= k_half:
+                n1 += 1
+            else:
+                n2 += 1
+            for i in range(6):
+                v = flat[i]
+                half[i] += v
+                if v < lo[i]:
+                    lo[i] = v
+                if v > hi[i]:
+                    hi[i] = v
+    elapsed = time.perf_counter() - t0
+    g = obs._g
+    end = [g[0][0], g[0][1], g[0][2], g[1][0], g[1][1], g[1][2]]
+    drift = max(abs(e - s) / abs(s) for e, s in zip(end, start, strict=True))
+    spread = max((b - a) / abs(s) for a, b, s in zip(lo, hi, start, strict=True))
+    trend = max(abs(b / n2 - a / n1) / abs(a / n1) for a, b in zip(sum1, sum2, strict=True))
+    return {
+        "law": law,
+        "T_s": T,
+        "window_s": w,
+        "rate_hz": rate_hz,
+        "drift": drift,
+        "trend": trend,
+        "spread": spread,
+        "in_bounds": in_bounds,
+        "gains_start_of_window": start,
+        "gains_end": end,
+        "L_end": obs.gains()["L"],
+        "us_per_step_incl_plant": elapsed / n * 1e6,
+    }
+
+
+def adaptation_drift(T: float = 600.0, rate_hz: float = 500.0) -> dict[str, Any]:
+    """The bounded law against the paper's raw laws over the last T / 2 of a T-second quantised run."""
+    return {"bounded": adaptation_run("bounded", T, rate_hz), "paper": adaptation_run("paper", T, rate_hz)}
+
+
+def force_recovery(rate_hz: float = 500.0) -> dict[str, Any]:
+    """Constant F_ext = (8, -6) N on the true model: 3 % settling time of every HOSM discretisation (noise
+    free, force from t = 0), and RMS force error after 0.6 s with quantised encoders and a step at 0.1 s
+    for the HOSM schemes and the GMO (FD velocity)."""
+    from wamrt.estimation.factory import make_observer
+
+    m = PlanarWamModel.from_params(TRUE_PARAMS)
+    f = (8.0, -6.0)
+    out: dict[str, Any] = {"f_ext": list(f), "rate_hz": rate_hz}
+    for disc in ("implicit", "homogeneous", "explicit"):
+        rows = force_recovery_run(
+            make_observer("hosm", m, {"discretisation": disc}, rate_hz), f, rate_hz, 1.0
+        )
+        out[f"hosm_{disc}_settle_3pct_s"] = convergence_time(rows, 0.03)
+        out[f"hosm_{disc}_rms_error_noise_free_N"] = _rms_error(rows, 0.5)
+    for kind, table in (
+        ("hosm_implicit", {"discretisation": "implicit"}),
+        ("hosm_homogeneous", {"discretisation": "homogeneous"}),
+        ("gmo_fd", {"kind": "gmo"}),
+    ):
+        obs = make_observer(kind.split("_")[0], m, table, rate_hz)
+        rows = force_recovery_run(obs, f, rate_hz, 1.2, quantised=True, f_on=0.1)
+        out[f"{kind}_rms_error_quantised_N"] = _rms_error(rows, 0.6)
+        out[f"{kind}_settle_10pct_after_step_s"] = convergence_time(rows, 0.10, after=0.1)
+    return out
+
+
+def _rms_error(rows: list[tuple[float, Vec2, Vec2, Vec2, Vec2]], after: float) -> float:
+    errs = [(r[2][0] - r[1][0]) ** 2 + (r[2][1] - r[1][1]) ** 2 for r in rows if r[0] > after]
+    return math.sqrt(sum(errs) / len(errs))
+
+
+def update_cost(n: int = 20000) -> dict[str, float]:
+    """Microseconds per ``update`` (best of 3 runs of n updates on a moving input) of each observer."""
+    from wamrt.estimation.factory import make_observer
+
+    m = PlanarWamModel.from_params(TRUE_PARAMS)
+    out: dict[str, float] = {}
+    cases: list[tuple[str, str, dict[str, Any]]] = [
+        ("hosm_implicit", "hosm", {"discretisation": "implicit"}),
+        ("hosm_homogeneous", "hosm", {"discretisation": "homogeneous"}),
+        ("hosm_explicit", "hosm", {"discretisation": "explicit"}),
+        ("hosm_implicit_paper_law", "hosm", {"adaptation": {"law": "paper"}}),
+        ("gmo_fd", "gmo", {"kind": "gmo"}),
+        ("gmo_hosm", "gmo", {"gmo": {"velocity": "hosm"}}),
+        ("fd", "fd", {}),
+    ]
+    h = 0.002
+    for name, kind, table in cases:
+        obs = make_observer(kind, m, table, 500.0)
+        best = math.inf
+        for _ in range(3):
+            obs.reset((-0.5, 1.9), (0.1, 0.1))
+            t0 = time.perf_counter()
+            for k in range(n):
+                d = 1e-4 * k
+                obs.update((-0.5 + d, 1.9 + d), (5.0, 1.0), h)
+            best = min(best, time.perf_counter() - t0)
+        out[name] = best / n * 1e6
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Print every figure as JSON."""
+    """Print every figure as JSON (``--quick``: a 60 s adaptation run instead of 600 s)."""
+    args = sys.argv[1:] if argv is None else argv
     out: dict[str, Any] = {}
     t0 = time.perf_counter()
     out["implicit_vs_explicit"] = implicit_vs_explicit()
     out["homogeneous_order"] = homogeneous_order()
+    out["force_recovery"] = force_recovery()
+    out["update_cost_us"] = update_cost()
+    out["adaptation_drift"] = adaptation_drift(60.0 if "--quick" in args else 600.0)
     out["elapsed_s"] = time.perf_counter() - t0
     json.dump(out, sys.stdout, indent=2)
     sys.stdout.write("\n")

@@ -555,6 +555,10 @@ class HostDriver:
             events=events,
         )
 
+    def set_idle(self) -> None:
+        """SET MODE = 0 (idle) to group 4: the motor pucks ignore torques (a fault's safe state)."""
+        self.set_property(ids.GROUP_WAM, int(MotorProp.MODE), int(MotorMode.IDLE), group=True)
+
     def wait_until_active(
         self,
         timeout_s: float,

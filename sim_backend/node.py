@@ -1,0 +1,104 @@
+"""The emulator process: the PyBullet arm behind the five emulated pucks, answering on a CAN bus in real
+time (``wamrt emulator``).
+
+Physics advances by whole steps to follow the wall clock; the pucks answer frames as they arrive. The
+pendant is driven by ``press()`` (and, when Zenoh is available, by the ``sim/rpc/pendant`` queryable).
+Ground truth is offered through ``truth()`` only (published as ``wam/<arm>/sim/truth``), never on the bus.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from dataclasses import dataclass
+
+from sim_backend.drivers import world_config
+from sim_backend.pucks.emulated_arm import EmulatedArm
+from sim_backend.world import ArmWorld, Truth
+from wamrt.config import EmulatorSettings, Scenario
+from wamrt.model.ik import inverse_kinematics
+from wamrt.protocol.bus import FramePort, open_bus
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True)
+class EmulatorOptions:
+    interface: str = "auto"
+    channel: str | None = None
+    port: int | None = None
+    tick_s: float = 0.001
+    """How often physics and the safety puck's timers advance, s."""
+    drop_probability: float = 0.0
+
+
+class EmulatorNode:
+    """One emulated WAM on one bus."""
+
+    def __init__(self, scenario: Scenario, options: EmulatorOptions | None = None) -> None:
+        self.scenario = scenario
+        self.options = opts = options or EmulatorOptions()
+        self.world = ArmWorld(world_config(scenario.emulator))
+        self.world.reset(start_pose(self.world, scenario))
+        self._bus = open_bus(opts.interface, opts.channel, opts.port)
+        self.port = FramePort(self._bus)
+        self.arm = EmulatedArm(self.port, self.world, drop_probability=opts.drop_probability)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._debt = 0.0
+
+    def _advance(self, dt: float) -> None:
+        """Step physics by the wall-clock time elapsed, in whole physics steps (called under the arm lock)."""
+        self._debt += dt
+        h = self.world.dt
+        n = int(self._debt / h)
+        if n > 50:  # a long stall (debugger, suspend): do not try to catch up in one burst
+            n = 50
+            self._debt = 0.0
+        else:
+            self._debt -= n * h
+        for _ in range(n):
+            self.world._substep()
+
+    def start(self) -> None:
+        self._stop.clear()
+        self._thread = threading.Thread(target=self.run, name="emulator", daemon=True)
+        self._thread.start()
+
+    def run(self) -> None:
+        self.arm.run_forever(self._stop, self._advance, self.options.tick_s)
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        self.port.close()
+        self.world.close()
+
+    def press(self, button: str) -> None:
+        """Pendant: ``activate``, ``idle``, ``estop`` or ``release``."""
+        self.arm.press(button)
+
+    def truth(self) -> Truth:
+        with self.arm.lock:
+            return self.world.truth()
+
+    def status(self) -> dict[str, object]:
+        with self.arm.lock:
+            return {
+                "safety_mode": self.arm.safety.mode.name.lower(),
+                "faults": list(self.arm.safety.faults),
+                "frames_in": self.arm.frames_in,
+                "frames_out": self.arm.frames_out,
+                "dropped": self.arm.dropped,
+                "errors": self.arm.error_counts(),
+            }
+
+
+def start_pose(world: ArmWorld, scenario: Scenario) -> tuple[float, float]:
+    """The scenario's start pose: ``emulator.start_q`` or IK (elbow-positive) of the reference start."""
+    s: EmulatorSettings = scenario.emulator
+    if s.start_q is not None:
+        return s.start_q
+    x0 = scenario.trajectory.sampler().sample(0.0).x
+    return inverse_kinematics(world.model, x0)

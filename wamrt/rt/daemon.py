@@ -1,0 +1,565 @@
+"""The control daemon: host driver, observer, compensator and the active controller in one fixed-rate loop.
+
+Threads:
+- the loop thread (``run``): waits for each absolute release, reads the arm (5 frames), computes, sends
+  the torque frame, records timing. It never blocks on anything but the bus deadline and never formats
+  JSON or talks Zenoh;
+- callers (RPC handlers, tests) use the thread-safe request methods, which validate, then hand the change
+  to the loop through latest-value slots and wait for the loop to apply it at a cycle boundary;
+- telemetry leaves through a bounded drop-oldest queue (``telemetry``) read by another thread.
+
+Modes: ``disconnected`` (start-up not done or failed; retried), ``idle`` (safety puck idle: zero torque),
+``active`` (safety puck active: the controller runs), ``fault`` (zero torque, pucks set to MODE idle; needs
+an explicit ``reset_fault``). Faults: replies lost for more than ``loop.hold_cycles`` cycles (the last
+command is held meanwhile), safety-puck faults and E-stop, joint velocity and workspace limits, a
+non-finite value anywhere in the loop, a controller exception (which first falls back to gravity
+compensation). Torque commands are clamped to ``safety.torque_limit``.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import math
+import threading
+import time
+from array import array
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, NamedTuple, Protocol
+
+from wamrt.config import ConfigError, ProcessConfig
+from wamrt.control.factory import CONTROLLER_NAMES, make_controller
+from wamrt.control.impedance import ImpedanceParams, impedance_error
+from wamrt.control.impedance_tuning import (
+    EnergyTank,
+    ImpedanceBounds,
+    ImpedanceRamp,
+    ImpedanceRequestError,
+    validate_request,
+)
+from wamrt.model import linalg2 as la
+from wamrt.model.kinematics import forward_kinematics, jacobian
+from wamrt.model.linalg2 import Vec2
+from wamrt.model.model import PlanarWamModel
+from wamrt.protocol.host_driver import EventKind, JointReading, LinkState
+from wamrt.protocol.properties import SafetyMode
+from wamrt.rt.handoff import DropOldestQueue
+from wamrt.rt.pipeline import ControlPipeline, TorqueCompensator
+from wamrt.rt.reference import LoopingReference
+from wamrt.rt.scheduler import FixedRateClock
+from wamrt.trajectory import CartesianRef
+
+log = logging.getLogger(__name__)
+
+MODES = ("disconnected", "idle", "active", "fault")
+
+
+class ArmLink(Protocol):
+    """What the daemon needs of the host driver (``wamrt.protocol.host_driver.HostDriver``)."""
+
+    def startup(self) -> Any: ...
+    def read(self) -> JointReading: ...
+    def send_torques(self, tau: tuple[float, float]) -> None: ...
+    def set_idle(self) -> None: ...
+
+
+class RequestRejectedError(ValueError):
+    """A rejected operator request; the message is the reason."""
+
+
+class Snapshot(NamedTuple):
+    """One telemetry sample, taken in the loop (plain values only; formatted elsewhere)."""
+
+    t: float
+    seq: int
+    mode: str
+    controller: str
+    q: Vec2
+    qd_hat: Vec2
+    tau: Vec2
+    x: Vec2
+    x_d: Vec2
+    xd_hat: Vec2
+    f_hat: Vec2
+    i_e: Vec2
+    s: Vec2
+    gains: dict[str, list[float]]
+    imp_effective: ImpedanceParams
+    imp_target: ImpedanceParams
+    tank_j: float
+    period_error_us: float
+    compute_us: float
+    overruns: int
+    fault: str
+
+
+@dataclass
+class _Request:
+    kind: str
+    value: Any
+    done: threading.Event
+    result: dict[str, Any] | None = None
+    error: str | None = None
+
+
+class ControlDaemon:
+    """One arm's control loop."""
+
+    def __init__(
+        self,
+        config: ProcessConfig,
+        link_factory: Callable[[], ArmLink],
+        model: PlanarWamModel,
+        compensator: TorqueCompensator | None = None,
+        observer_factory: Callable[[], Any] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.cfg = config
+        self.rate_hz = config.loop.rate_hz
+        self.dt = 1.0 / self.rate_hz
+        self.model = model
+        self._link_factory = link_factory
+        self.link: ArmLink | None = None
+        self._clock = clock
+        if observer_factory is None:
+            from wamrt.estimation.factory import make_observer
+
+            def observer_factory() -> Any:
+                return make_observer(config.daemon.observer, model, dict(config.observer), self.rate_hz)
+
+        self._observer_factory = observer_factory
+        if config.daemon.controller not in CONTROLLER_NAMES:
+            raise ConfigError(f"daemon.controller: unknown controller {config.daemon.controller!r}")
+        self._controllers = {
+            name: make_controller(name, model, dict(config.controller)) for name in CONTROLLER_NAMES
+        }
+        self.controller_name = config.daemon.controller
+        self.pipeline = ControlPipeline(
+            model,
+            observer_factory(),
+            self._controllers[self.controller_name],
+            compensator,
+            config.daemon.switch_blend_s,
+        )
+        lim = config.impedance_limits
+        self.bounds = ImpedanceBounds(lim.M_d_min, lim.M_d_max, lim.B_d_max, lim.K_d_max)
+        tank = EnergyTank(lim.tank_initial_j, lim.tank_max_j) if lim.energy_tank else None
+        self.ramp = ImpedanceRamp(config.impedance.params(), lim.ramp_time_s, tank)
+        self.mode = "disconnected"
+        self.fault = ""
+        self.seq = 0
+        self.cycle = 0
+        self.telemetry: DropOldestQueue[Snapshot] = DropOldestQueue(256)
+        self.events: DropOldestQueue[dict[str, Any]] = DropOldestQueue(256)
+        self._requests: collections.deque[_Request] = collections.deque()
+        self._req_lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._decim = max(1, round(self.rate_hz / config.telemetry.rate_hz))
+        n = 1 << 14
+        self._ring_n = n
+        self.period_err_us = array("d", [0.0] * n)
+        self.compute_us = array("d", [0.0] * n)
+        self._ring_i = 0
+        self.overruns = 0
+        self.clamped_cycles = 0
+        self._hold = 0
+        self._t_active = 0.0
+        self._ref: LoopingReference | None = None
+        self._last_ref = CartesianRef((0.0, 0.0), (0.0, 0.0), (0.0, 0.0))
+        self._startup_retry_at = 0.0
+        self._last_reading: JointReading | None = None
+        self._s: Vec2 = (0.0, 0.0)
+        self._i_e: Vec2 = (0.0, 0.0)
+        self._prev_xd_hat: Vec2 = (0.0, 0.0)
+        self._last_period_err = 0.0
+        self._last_compute = 0.0
+        self.warnings: list[str] = []
+
+    # -- operator requests (any thread) ----------------------------------------------------------------
+
+    def _submit(self, kind: str, value: Any, timeout: float = 0.5) -> dict[str, Any]:
+        req = _Request(kind, value, threading.Event())
+        with self._req_lock:
+            if self._thread is None or not self._thread.is_alive():
+                # No loop thread (lock-step use, tests): apply now.
+                self._apply_request(req)
+            else:
+                if len(self._requests) >= 16:
+                    raise RequestRejectedError("too many requests pending; try again")
+                self._requests.append(req)
+        if not req.done.wait(timeout):
+            raise RequestRejectedError(f"{kind}: the loop did not apply the request within {timeout} s")
+        if req.error is not None:
+            raise RequestRejectedError(req.error)
+        assert req.result is not None
+        return req.result
+
+    def set_controller(self, name: object) -> dict[str, Any]:
+        """Switch the controller at the next cycle boundary (bumpless). Raises RequestRejectedError."""
+        if not isinstance(name, str) or name not in CONTROLLER_NAMES:
+            raise RequestRejectedError(f"unknown controller {name!r} (known: {', '.join(CONTROLLER_NAMES)})")
+        return self._submit("controller", name)
+
+    def set_impedance(self, request: dict[str, Any]) -> dict[str, Any]:
+        """Validate and set new impedance targets (ramped). Raises RequestRejectedError."""
+        if not isinstance(request, dict):
+            raise RequestRejectedError("impedance request must be an object with M_d, B_d and/or K_d")
+        try:
+            target = validate_request(request, self.ramp.target, self.bounds)
+        except ImpedanceRequestError as e:
+            raise RequestRejectedError(str(e)) from e
+        return self._submit("impedance", target)
+
+    def reset_fault(self) -> dict[str, Any]:
+        """Clear a fault (the arm stays idle until the operator activates it). Raises RequestRejectedError."""
+        return self._submit("reset", None)
+
+    def _apply_request(self, req: _Request) -> None:
+        """At a cycle boundary, in the loop thread (or synchronously when no loop runs)."""
+        try:
+            if req.kind == "controller":
+                if self.mode == "fault":
+                    raise RequestRejectedError(f"fault active ({self.fault}): reset the fault first")
+                name = req.value
+                if name != self.controller_name:
+                    self.pipeline.switch(self._controllers[name])
+                    self.controller_name = name
+                    self._event("controller", {"controller": name})
+                req.result = {"controller": name}
+            elif req.kind == "impedance":
+                if self.mode == "fault":
+                    raise RequestRejectedError(f"fault active ({self.fault}): reset the fault first")
+                self.ramp.set_target(req.value)
+                if self.mode != "active":
+                    self.ramp.snap()
+                self._event("params", {"impedance_target": _imp_table(req.value)})
+                req.result = {
+                    "target": _imp_table(self.ramp.target),
+                    "effective": _imp_table(self.ramp.effective),
+                }
+            elif req.kind == "reset":
+                if self.mode != "fault":
+                    raise RequestRejectedError(f"no fault to reset (mode {self.mode})")
+                self.fault = ""
+                # A lost link is re-initialised (start-up again); otherwise the arm stays idle.
+                self._set_mode("disconnected" if self._link_lost() else "idle")
+                self._startup_retry_at = 0.0
+                req.result = {"mode": self.mode}
+            else:
+                raise RequestRejectedError(f"unknown request {req.kind!r}")
+        except RequestRejectedError as e:
+            req.error = str(e)
+        finally:
+            req.done.set()
+
+    def _link_lost(self) -> bool:
+        r = self._last_reading
+        return self.link is None or r is None or r.link is LinkState.SILENT or r.safety_mode is None
+
+    # -- events and faults ------------------------------------------------------------------------------
+
+    def _event(self, kind: str, detail: dict[str, Any]) -> None:
+        self.events.put({"t": self._clock(), "kind": kind, "detail": detail})
+
+    def _set_mode(self, mode: str) -> None:
+        if mode != self.mode:
+            old = self.mode
+            self.mode = mode
+            self._event("mode", {"from": old, "to": mode})
+
+    def _fault(self, reason: str) -> None:
+        if self.mode == "fault":
+            return
+        self.fault = reason
+        self._set_mode("fault")
+        self._event("fault", {"reason": reason})
+        log.warning("fault: %s", reason)
+        self.pipeline.deactivate()
+        self.pipeline.hold((0.0, 0.0))
+        if self.link is not None:
+            try:
+                self.link.set_idle()
+            except Exception as e:  # the bus may be the thing that failed
+                log.warning("could not set the pucks idle: %s", e)
+
+    # -- the loop -----------------------------------------------------------------------------------------
+
+    def start(self) -> None:
+        self._stop.clear()
+        self._thread = threading.Thread(target=self.run, name="wamrt-loop", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=3.0)
+
+    def run(self) -> None:
+        """The fixed-rate loop (call in its own thread; applies real-time settings when permitted)."""
+        from wamrt.rt.realtime import apply_realtime
+
+        lc = self.cfg.loop
+        self.warnings = apply_realtime(lc.priority, lc.cpu)
+        for w in self.warnings:
+            log.warning("%s", w)
+        clock = FixedRateClock(self.rate_hz, lc.spin_us)
+        while not self._stop.is_set():
+            if self.mode == "disconnected":
+                self._try_startup()
+                clock.restart()
+                if self.mode == "disconnected":
+                    self._stop.wait(0.05)
+                    self._publish_idle_snapshot()
+                    continue
+            rel = clock.wait()
+            if rel.missed:
+                self.overruns += rel.missed
+            self._last_period_err = (rel.wake_ns - rel.release_ns) / 1000.0
+            self.step()
+
+    def _try_startup(self) -> None:
+        now = self._clock()
+        if now < self._startup_retry_at:
+            return
+        self._startup_retry_at = now + 1.0
+        try:
+            if self.link is None:
+                self.link = self._link_factory()
+            self.link.startup()
+        except Exception as e:
+            self._event("bus", {"startup_failed": str(e)})
+            log.info("start-up failed: %s", e)
+            return
+        self._last_reading = None
+        self._set_mode("idle")
+        self._event("bus", {"startup": "ok"})
+
+    def step(self) -> None:
+        """One cycle: read, decide, compute, send, record (also usable lock-step, without ``run``)."""
+        c0 = time.perf_counter()
+        link = self.link
+        if link is None:
+            return
+        self.cycle += 1
+        while self._requests:
+            self._apply_request(self._requests.popleft())
+        reading = link.read()
+        self._last_reading = reading
+        tau = self._decide(reading)
+        limit = self.cfg.safety.torque_limit
+        clamped = (max(-limit[0], min(limit[0], tau[0])), max(-limit[1], min(limit[1], tau[1])))
+        if clamped != tau:
+            self.clamped_cycles += 1
+        link.send_torques(clamped)
+        self.pipeline.hold(clamped)
+        self._last_compute = (time.perf_counter() - c0) * 1e6
+        i = self._ring_i & (self._ring_n - 1)
+        self.period_err_us[i] = self._last_period_err
+        self.compute_us[i] = self._last_compute
+        self._ring_i += 1
+        if self.cycle % self._decim == 0:
+            self._snapshot(reading)
+
+    def _decide(self, reading: JointReading) -> Vec2:
+        """The torque to send this cycle, and all mode transitions."""
+        for ev in reading.events:
+            if ev.kind is EventKind.ESTOP:
+                self._fault("estop")
+            elif ev.kind is EventKind.SAFETY_FAULT:
+                self._fault(f"safety puck fault: {ev.value}")
+            elif ev.kind is EventKind.REPLIES_LOST and self.mode != "fault":
+                self._fault(f"no position replies for {ev.value} cycles")
+        if reading.estop and self.mode not in ("fault", "disconnected"):
+            self._fault("estop")
+        if self.mode == "fault":
+            return (0.0, 0.0)
+        if reading.link is LinkState.SILENT:
+            self._hold += 1
+            if self._hold > self.cfg.loop.hold_cycles:
+                self._fault(f"no position replies for {self._hold} cycles")
+                return (0.0, 0.0)
+            return self.pipeline.tau  # hold the last command
+        self._hold = 0
+        q = reading.q_planar
+        est, terms = self.pipeline.estimate(q, self.dt)
+        active = reading.safety_mode == SafetyMode.ACTIVE
+        if not active:
+            if self.mode == "active":
+                self.pipeline.deactivate()
+                self._ref = None
+            self._set_mode("idle")
+            self.ramp.snap()
+            return (0.0, 0.0)
+        if self.mode != "active":
+            self._set_mode("active")
+            self._t_active = self.cycle * self.dt
+            self._ref = self._make_reference(terms.x)
+            self.pipeline.deactivate()  # next control() activates bumplessly from zero torque
+        t = self.cycle * self.dt - self._t_active
+        ref = self._reference(t, terms.x)
+        xd_hat = la.matvec(terms.J, est.qd_hat)
+        imp = self.ramp.update(self.dt, la.sub(terms.x, ref.x), la.sub(xd_hat, ref.xd))
+        # Safety limits on the estimates.
+        vl = self.cfg.safety.velocity_limit
+        if abs(est.qd_hat[0]) > vl[0] or abs(est.qd_hat[1]) > vl[1]:
+            self._fault(f"joint velocity limit exceeded: {est.qd_hat[0]:.2f}, {est.qd_hat[1]:.2f} rad/s")
+            return (0.0, 0.0)
+        wx, wz = self.cfg.safety.workspace_x, self.cfg.safety.workspace_z
+        if not (wx[0] <= terms.x[0] <= wx[1] and wz[0] <= terms.x[1] <= wz[1]):
+            self._fault(f"workspace limit: tool at ({terms.x[0]:.3f}, {terms.x[1]:.3f}) m")
+            return (0.0, 0.0)
+        try:
+            tau = self.pipeline.control(t, self.dt, q, est, terms, ref, imp)
+        except Exception as e:
+            log.exception("controller %s failed", self.controller_name)
+            self._event("controller", {"failed": self.controller_name, "error": str(e)})
+            if self.controller_name != "gravity":
+                self.pipeline.switch(self._controllers["gravity"])
+                self.controller_name = "gravity"
+                tau = self.pipeline.control(t, self.dt, q, est, terms, ref, imp)
+            else:
+                self._fault(f"controller failed: {e}")
+                return (0.0, 0.0)
+        if not (math.isfinite(tau[0]) and math.isfinite(tau[1])) or not (
+            math.isfinite(est.f_ext_hat[0]) and math.isfinite(est.f_ext_hat[1])
+        ):
+            self._fault("non-finite value in the loop")
+            return (0.0, 0.0)
+        xdd_hat = la.scale(self.rate_hz, la.sub(xd_hat, self._prev_xd_hat))
+        self._prev_xd_hat = xd_hat
+        self._i_e = impedance_error(imp, terms.x, xd_hat, xdd_hat, ref.x, ref.xd, ref.xdd, est.f_ext_hat)
+        s = getattr(self.pipeline.controller, "s", None)
+        self._s = s if isinstance(s, tuple) else (0.0, 0.0)
+        return tau
+
+    def _make_reference(self, x_now: Vec2) -> LoopingReference | None:
+        if self.cfg.daemon.reference == "paper-loop":
+            return LoopingReference(x_now)
+        return None
+
+    def _reference(self, t: float, x_now: Vec2) -> CartesianRef:
+        if self._ref is None:
+            if self._last_ref.x == (0.0, 0.0) or self.mode != "active":
+                self._last_ref = CartesianRef(x_now, (0.0, 0.0), (0.0, 0.0))
+            return self._last_ref
+        ref, _ = self._ref.sample(t)
+        self._last_ref = ref
+        return ref
+
+    # -- telemetry ----------------------------------------------------------------------------------------
+
+    def _snapshot(self, reading: JointReading) -> None:
+        self.seq += 1
+        p = self.pipeline
+        obs = p.observer
+        est = p.last_est
+        est_qd = est.qd_hat if est is not None else (0.0, 0.0)
+        est_f = est.f_ext_hat if est is not None else (0.0, 0.0)
+        q = reading.q_planar
+        x = forward_kinematics(self.model, q)
+        xd_hat = la.matvec(jacobian(self.model, q), est_qd)
+        tank = self.ramp.tank.energy_j if self.ramp.tank is not None else float("nan")
+        self.telemetry.put(
+            Snapshot(
+                t=self._clock(),
+                seq=self.seq,
+                mode=self.mode,
+                controller=self.controller_name,
+                q=q,
+                qd_hat=est_qd,
+                tau=p.tau,
+                x=x,
+                x_d=self._last_ref.x,
+                xd_hat=xd_hat,
+                f_hat=est_f,
+                i_e=self._i_e,
+                s=self._s,
+                gains=obs.gains() if self.seq % 10 == 0 else {},
+                imp_effective=self.ramp.effective,
+                imp_target=self.ramp.target,
+                tank_j=tank,
+                period_error_us=self._last_period_err,
+                compute_us=self._last_compute,
+                overruns=self.overruns,
+                fault=self.fault,
+            )
+        )
+
+    def _publish_idle_snapshot(self) -> None:
+        self.seq += 1
+        z = (0.0, 0.0)
+        self.telemetry.put(
+            Snapshot(
+                self._clock(),
+                self.seq,
+                self.mode,
+                self.controller_name,
+                z,
+                z,
+                z,
+                z,
+                z,
+                z,
+                z,
+                z,
+                z,
+                {},
+                self.ramp.effective,
+                self.ramp.target,
+                float("nan"),
+                0.0,
+                0.0,
+                self.overruns,
+                self.fault,
+            )
+        )
+
+    def timing_percentiles(self) -> dict[str, float]:
+        """p50/p99 of the period error and the compute time over the recorded ring (us)."""
+        n = min(self._ring_i, self._ring_n)
+        if n == 0:
+            return {"period_error_us_p99": 0.0, "compute_us_p50": 0.0, "compute_us_p99": 0.0}
+        pe = sorted(self.period_err_us[:n])
+        ct = sorted(self.compute_us[:n])
+        return {
+            "period_error_us_p99": pe[int(0.99 * (n - 1))],
+            "compute_us_p50": ct[n // 2],
+            "compute_us_p99": ct[int(0.99 * (n - 1))],
+        }
+
+    def status(self) -> dict[str, Any]:
+        """What ``rpc/get`` answers."""
+        return {
+            "mode": self.mode,
+            "fault": self.fault,
+            "controller": self.controller_name,
+            "controllers": list(CONTROLLER_NAMES),
+            "impedance": {
+                "target": _imp_table(self.ramp.target),
+                "effective": _imp_table(self.ramp.effective),
+            },
+            "impedance_bounds": {
+                "M_d": [self.bounds.M_d_min, self.bounds.M_d_max],
+                "B_d": [0.0, self.bounds.B_d_max],
+                "K_d": [0.0, self.bounds.K_d_max],
+            },
+            "limits": {
+                "torque": list(self.cfg.safety.torque_limit),
+                "velocity": list(self.cfg.safety.velocity_limit),
+                "workspace_x": list(self.cfg.safety.workspace_x),
+                "workspace_z": list(self.cfg.safety.workspace_z),
+            },
+            "observer": {"kind": self.cfg.daemon.observer, "gains": self.pipeline.observer.gains()},
+            "rate_hz": self.rate_hz,
+            "energy_tank": self.ramp.tank is not None,
+        }
+
+
+def _imp_table(p: ImpedanceParams) -> dict[str, list[list[float]]]:
+    return {
+        "M_d": [[p.M_d[0], p.M_d[1]], [p.M_d[2], p.M_d[3]]],
+        "B_d": [[p.B_d[0], p.B_d[1]], [p.B_d[2], p.B_d[3]]],
+        "K_d": [[p.K_d[0], p.K_d[1]], [p.K_d[2], p.K_d[3]]],
+    }
