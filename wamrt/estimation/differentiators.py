@@ -26,7 +26,8 @@ sample at the new time and advances z over h:
 
   a cubic with positive coefficients in r = |e|^(1/3), solved by Newton from an upper bound (monotone
   convergence). When |b| <= h^3 g2 the solution is e = 0 with Sgn(e) = b / (h^3 g2): z0 lands on the sample
-  and the output does not chatter whatever the gains.
+  and the output does not chatter whatever the gains. The price: inside that set the estimates are backward
+  differences of the samples, so the velocity error is O(h) (like ``explicit``) and sample noise passes.
 """
 
 from __future__ import annotations

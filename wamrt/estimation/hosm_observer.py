@@ -56,6 +56,9 @@ class HosmSettings:
     k2: tuple[float, float] = (0.0, 0.0)
     """The paper's linear gain on e in Eq. (6)."""
     discretisation: Scheme = "implicit"
+    """Default chosen by measurement (``python -m wamrt.estimation.bench``, 500 Hz, true model, F = (8, -6)
+    N): implicit settles to 3 % in 0.11 s with 0.002 N RMS error; explicit and homogeneous chatter
+    (about 0.25 N RMS, never inside 3 %). With quantised encoders: 0.17 N (implicit) vs 0.26 N RMS."""
     adaptation: AdaptationSettings = field(default_factory=AdaptationSettings)
     use_compensator: bool = True
     """Add the compensator's dtau to the nominal model inside f."""
