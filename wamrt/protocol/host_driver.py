@@ -458,6 +458,11 @@ class HostDriver:
                 break
             remaining = deadline - self.clock()
             if remaining <= 0.0:
+                # Frames already queued count: a late wake-up of this thread must not turn them into losses.
+                while self._fresh != 0xF and self._poll_rx(0.0):
+                    pass
+                if self._fresh == 0xF:
+                    rtt = self.clock() - t0
                 break
             self._poll_rx(remaining)
         self._collecting = False
