@@ -86,3 +86,15 @@ def test_settings_validation() -> None:
         HosmObserver(MODEL, HosmSettings(discretisation="rk4"))  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="L"):
         HosmObserver(MODEL, HosmSettings(L=(0.0, 1.0)))
+
+
+@pytest.mark.parametrize(("smoothing", "still"), [(0.1, True), (0.01, False), (0.0, False)])
+def test_arm_at_rest_velocity_estimate(smoothing: float, still: bool) -> None:
+    """Constant measurement and a holding torque: with the smoothed Coulomb term x2hat settles at 0; with
+    the paper's sgn(x2hat) it keeps a limit cycle (the reason for the default)."""
+    obs = HosmObserver(MODEL, HosmSettings(friction_smoothing=smoothing))
+    obs.reset((0.3, 1.2))
+    v = 0.0
+    for _ in range(1000):
+        v = max(abs(x) for x in obs.update((0.3, 1.2), (-3.0, 0.4), 0.002).qd_hat)
+    assert (v < 1e-4) is still, v

@@ -64,8 +64,15 @@ class HosmSettings:
     """Add the compensator's dtau to the nominal model inside f."""
     singular_threshold: float = 0.02
     max_damping: float = 0.05
+    friction_smoothing: float = 0.1
+    """Width (rad/s) of the saturation replacing sgn(x2hat) in the nominal Coulomb term of f; 0 = the
+    paper's sgn. Measured: with sgn, an arm at rest makes x2hat toggle sign every step and f chatter by
+    2 F_c / M (a 2-cycle of about 0.04 rad/s in x2hat). f is evaluated explicitly, so the saturation's slope
+    must satisfy h F_c / (eps M_ii) < 1: 0.01 rad/s still cycles at 500 Hz on q2; 0.1 rad/s is stable."""
 
     def validate(self) -> None:
+        if self.friction_smoothing < 0.0:
+            raise ValueError("observer.friction_smoothing: must be >= 0")
         if self.discretisation not in SCHEMES:
             raise ValueError(f"observer.discretisation: unknown scheme {self.discretisation!r}")
         if not (self.L[0] > 0.0 and self.L[1] > 0.0):
@@ -114,7 +121,17 @@ class HosmObserver:
         x2 = (self.x2[0], self.x2[1])
         t = compute_all_terms(self.model, q, x2)
         self._M = M = t.M
-        self._n = (t.Cqd[0] + t.F[0] + t.G[0], t.Cqd[1] + t.F[1] + t.G[1])
+        eps = self.settings.friction_smoothing
+        if eps > 0.0:
+            p = self.model.params
+            u0 = x2[0] / eps
+            u1 = x2[1] / eps
+            u0 = 1.0 if u0 > 1.0 else (-1.0 if u0 < -1.0 else u0)
+            u1 = 1.0 if u1 > 1.0 else (-1.0 if u1 < -1.0 else u1)
+            fr = (p.fv1 * x2[0] + p.fc1 * u0, p.fv2 * x2[1] + p.fc2 * u1)
+        else:
+            fr = t.F
+        self._n = (t.Cqd[0] + fr[0] + t.G[0], t.Cqd[1] + fr[1] + t.G[1])
         z0, z1 = self.z
         te = (M[0] * z0 + M[1] * z1, M[2] * z0 + M[3] * z1)
         J = t.J
