@@ -76,11 +76,15 @@ class BusPlant:
             raise RuntimeError("the emulated safety puck did not become active")
         self._up = True  # from now on emulator time steps the physics
 
-    def reset(self, q: Vec2) -> Measurement:
+    def place(self, q: Vec2) -> None:
+        """Bring the arm up (once) and put it at rest at q (rad), without a position read."""
         if not self._up:
             self._bring_up()
         self.world.reset(q)
         self.world.set_torque((0.0, 0.0))
+
+    def reset(self, q: Vec2) -> Measurement:
+        self.place(q)
         self._frames0 = self.host.stats["frames_sent"] + self.host.stats["frames_received"]
         self._cycles0 = self.host.stats["cycles"]
         return self._read()

@@ -1,8 +1,10 @@
 """One control cycle's computation, bus-free: observer -> nominal terms -> compensator -> controller.
 
 The daemon runs it every cycle; everything here is plain floats (no numpy, no allocation beyond tuples).
-Controller switches are bumpless: at a switch the torque difference between the old command and the new
-controller's first output becomes an offset that decays with time constant ``blend_s``.
+Controller switches are bumpless: at a switch (and when a controller takes over from a held torque) the
+output cross-fades from the old source to the new controller with a first-order blend of time constant
+``blend_s``, both controllers running meanwhile, so neither a torque difference between the controllers nor
+the new controller's own start-up transient appears as a step.
 """
 
 from __future__ import annotations
@@ -50,7 +52,11 @@ class ControlPipeline:
         self.compensator = compensator
         self.blend_s = blend_s
         self._pending: Controller | None = None
-        self._offset: Vec2 = (0.0, 0.0)
+        self._old: Controller | None = None
+        self._blend_from: Vec2 = (0.0, 0.0)
+        self._alpha = 1.0
+        self._blending = False
+        self._src_offset: Vec2 | None = None
         self._active = False
         self.tau: Vec2 = (0.0, 0.0)
         self.dtau: Vec2 = (0.0, 0.0)
@@ -61,10 +67,7 @@ class ControlPipeline:
         self.observer.reset(q)
         self.tau = (0.0, 0.0)
         self.dtau = (0.0, 0.0)
-        self._offset = (0.0, 0.0)
-        if self._active:
-            self.controller.deactivate()
-        self._active = False
+        self.deactivate()
 
     def estimate(self, q: Vec2, dt: float) -> tuple[ObserverOutput, DynamicsTerms]:
         """Observer update with the torque applied over the last period, then the nominal terms."""
@@ -86,38 +89,54 @@ class ControlPipeline:
         ref: CartesianRef,
         imp: ImpedanceParams,
     ) -> Vec2:
-        """The torque for this cycle (N m). Activates the controller on the first call after ``reset`` and
-        performs a pending switch, both bumpless."""
+        """The torque for this cycle (N m). Activates the controller on the first call after ``reset`` /
+        ``deactivate`` and performs a pending switch, both bumpless."""
         dtau: Vec2 = (0.0, 0.0)
         if self.compensator is not None:
-            qdd_ref = la.matvec(
-                damped_inverse(terms.J, 0.0 if abs(la.det(terms.J)) > 1e-3 else 0.05),
-                la.sub(ref.xdd, terms.Jd_qd),
-            )
-            dtau = self.compensator.predict(q, est.qd_hat, qdd_ref)
+            jd = abs(la.det(terms.J))
+            j_inv = damped_inverse(terms.J, 0.0 if jd > 1e-3 else 0.05)
+            dtau = self.compensator.predict(q, est.qd_hat, la.matvec(j_inv, la.sub(ref.xdd, terms.Jd_qd)))
         inp = ControlInput(t, dt, q, est.qd_hat, est.f_ext_hat, ref, terms, imp, dtau)
         if self._pending is not None:
-            if self._active:
-                self.controller.deactivate()
-            self.controller = self._pending
+            new = self._pending
             self._pending = None
+            if self._old is not None:
+                self._old.deactivate()
+            self._old = self.controller if self._active else None
+            self._blend_from = self.tau
+            self.controller = new
             self._active = False
         if not self._active:
             self.controller.activate(inp, self.tau)
             self._active = True
-            first = self.controller.update(inp)
-            self._offset = (self.tau[0] - first[0], self.tau[1] - first[1])
-            raw = first
-        else:
-            raw = self.controller.update(inp)
-        off = self._offset
-        if off != (0.0, 0.0):
+            self._alpha = 0.0
+            self._blending = True
+            self._src_offset = None
+            if self._old is None:
+                self._blend_from = self.tau
+        raw = self.controller.update(inp)
+        if self._blending:
+            src = self._old.update(inp) if self._old is not None else self._blend_from
             decay = math.exp(-dt / self.blend_s) if self.blend_s > 0.0 else 0.0
-            off = (off[0] * decay, off[1] * decay)
-            if abs(off[0]) < 1e-6 and abs(off[1]) < 1e-6:
-                off = (0.0, 0.0)
-            self._offset = off
-        tau = (raw[0] + off[0], raw[1] + off[1])
+            off = self._src_offset
+            if off is None:
+                # The old source made continuous with the torque actually sent last cycle (which, after a
+                # switch in the middle of a blend, was itself a mix); the offset fades with the blend.
+                off = (self.tau[0] - src[0], self.tau[1] - src[1])
+            else:
+                off = (off[0] * decay, off[1] * decay)
+            self._src_offset = off
+            src = (src[0] + off[0], src[1] + off[1])
+            a = 1.0 - (1.0 - self._alpha) * decay
+            self._alpha = a
+            tau = (src[0] + a * (raw[0] - src[0]), src[1] + a * (raw[1] - src[1]))
+            if a > 0.995:
+                self._blending = False
+                if self._old is not None:
+                    self._old.deactivate()
+                    self._old = None
+        else:
+            tau = raw
         self.tau = tau
         self.dtau = dtau
         return tau
@@ -129,8 +148,11 @@ class ControlPipeline:
     def deactivate(self) -> None:
         if self._active:
             self.controller.deactivate()
+        if self._old is not None:
+            self._old.deactivate()
+            self._old = None
         self._active = False
-        self._offset = (0.0, 0.0)
+        self._blending = False
 
     @property
     def active(self) -> bool:

@@ -1,0 +1,249 @@
+"""The daemon's logic, lock-step against the emulated arm over a virtual bus: bumpless switching, ramped
+impedance, the energy tank, faults and request validation."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import random
+
+import pytest
+
+from wamrt.config import DaemonSettings, ImpedanceLimits, LoopSettings, ProcessConfig
+from wamrt.control.factory import CONTROLLER_NAMES
+from wamrt.model import TRUE_PARAMS, PlanarWamModel, inverse_kinematics
+from wamrt.rt.daemon import RequestRejectedError
+from wamrt.rt.lockstep import LockstepDaemon
+from wamrt.trajectory import PaperTrajectory
+
+MODEL = PlanarWamModel.from_params(TRUE_PARAMS)
+Q_START = inverse_kinematics(MODEL, PaperTrajectory().sample(0.0).x)
+
+
+def make(rate: float = 500.0, tank: bool = False, controller: str = "smc") -> LockstepDaemon:
+    # A small tank, so that random stiffness increases really exhaust it.
+    limits = (
+        ImpedanceLimits(energy_tank=True, tank_initial_j=0.05, tank_max_j=0.2) if tank else ImpedanceLimits()
+    )
+    cfg = ProcessConfig(
+        loop=LoopSettings(rate_hz=rate),
+        daemon=DaemonSettings(controller=controller),
+        impedance_limits=limits,
+    )
+    ld = LockstepDaemon(cfg)
+    ld.bring_up(Q_START)
+    return ld
+
+
+def run_into_contact(ld: LockstepDaemon) -> None:
+    """Approach (0.5 s) + phase 1 (2 s) + 0.5 s of sliding on the surface."""
+    n = round(3.0 * ld.daemon.rate_hz)
+    ld.step(n)
+    assert ld.daemon.mode == "active", ld.daemon.fault
+    assert ld.plant.truth().penetration > 0.001
+
+
+def torques_while(ld: LockstepDaemon, n: int) -> list[tuple[float, float]]:
+    out = []
+    for _ in range(n):
+        ld.step()
+        out.append(ld.daemon.pipeline.tau)
+    return out
+
+
+def max_step(taus: list[tuple[float, float]]) -> float:
+    return max(max(abs(a[0] - b[0]), abs(a[1] - b[1])) for a, b in itertools.pairwise(taus))
+
+
+def test_activation_runs_the_controller_and_reaches_contact():
+    ld = make()
+    try:
+        ld.step(5)
+        assert ld.daemon.mode == "active"
+        run_into_contact(ld)
+        f = ld.plant.truth().f_contact
+        assert f[0] < -1.0  # the surface pushes back
+        assert ld.daemon.pipeline.last_est is not None
+        assert ld.daemon.pipeline.last_est.f_ext_hat[0] < 0.0
+    finally:
+        ld.close()
+
+
+def test_switching_between_any_two_controllers_in_contact_is_bumpless():
+    ld = make()
+    try:
+        run_into_contact(ld)
+        names = [n for n in CONTROLLER_NAMES if n != "idle"]
+        pairs = [(a, b) for a in names for b in names if a != b]
+        worst = 0.0
+        current = "smc"
+        for a, b in pairs:
+            if current != a:
+                ld.daemon.set_controller(a)
+                torques_while(ld, 60)
+            ld.daemon.set_controller(b)
+            current = b
+            taus = torques_while(ld, 60)
+            assert ld.daemon.mode == "active", ld.daemon.fault
+            worst = max(worst, max_step(taus))
+        # Into idle (zero torque) and back, also bumpless.
+        ld.daemon.set_controller("smc")
+        torques_while(ld, 100)
+        ld.daemon.set_controller("idle")
+        worst = max(worst, max_step(torques_while(ld, 25)))
+        ld.daemon.set_controller("smc")
+        worst = max(worst, max_step(torques_while(ld, 50)))
+        assert worst < 2.0
+    finally:
+        ld.close()
+
+
+def test_kd_step_in_contact_is_ramped_without_a_torque_step():
+    ld = make()
+    try:
+        run_into_contact(ld)
+        before = torques_while(ld, 10)
+        reply = ld.daemon.set_impedance({"K_d": [2000.0, 2000.0]})
+        assert reply["target"]["K_d"] == [[2000.0, 0.0], [0.0, 2000.0]]
+        assert reply["effective"]["K_d"][0][0] < 2000.0
+        taus = before[-1:] + torques_while(ld, 1000)  # 2 s = 10 time constants
+        assert max_step(taus) < 2.0
+        eff = ld.daemon.ramp.effective.K_d
+        assert eff[0] == pytest.approx(2000.0, rel=1e-3)
+        # first-order: after one time constant about 63 % of the way
+        ld2 = make()
+        try:
+            run_into_contact(ld2)
+            ld2.daemon.set_impedance({"K_d": [2000.0, 2000.0]})
+            ld2.step(round(0.2 * ld2.daemon.rate_hz))
+            k = ld2.daemon.ramp.effective.K_d[0]
+            assert 200.0 + 0.55 * 1800.0 < k < 200.0 + 0.72 * 1800.0
+        finally:
+            ld2.close()
+    finally:
+        ld.close()
+
+
+@pytest.mark.parametrize(
+    "request_",
+    [
+        {"K_d": [float("nan"), 1.0]},
+        {"K_d": [-1.0, 10.0]},
+        {"M_d": [0.0, 1.0]},
+        {"B_d": [1e9, 1.0]},
+        {"K_d": [1.0]},
+        {"K_d": "stiff"},
+        {"K_d": [[1.0, 2.0], [3.0, 4.0]]},
+        {"Q_d": [1.0, 1.0]},
+        {},
+    ],
+)
+def test_bad_impedance_requests_are_rejected_and_change_nothing(request_):
+    ld = make()
+    try:
+        ld.step(10)
+        before = (ld.daemon.ramp.target, ld.daemon.ramp.effective)
+        with pytest.raises(RequestRejectedError) as e:
+            ld.daemon.set_impedance(request_)
+        assert str(e.value)
+        ld.step(5)
+        assert (ld.daemon.ramp.target, ld.daemon.ramp.effective) == before
+    finally:
+        ld.close()
+
+
+def test_unknown_controller_is_rejected():
+    ld = make()
+    try:
+        ld.step(5)
+        for bad in ("turbo", "", None, 3):
+            with pytest.raises(RequestRejectedError, match="unknown controller"):
+                ld.daemon.set_controller(bad)
+        assert ld.daemon.controller_name == "smc"
+    finally:
+        ld.close()
+
+
+def test_estop_faults_within_25_cycles_and_requests_mid_fault_are_rejected():
+    ld = make()
+    try:
+        ld.step(200)
+        ld.plant.arm.press("estop")
+        cycles = 0
+        while ld.daemon.mode != "fault" and cycles < 25:
+            ld.step()
+            cycles += 1
+        assert ld.daemon.mode == "fault" and "estop" in ld.daemon.fault, (cycles, ld.daemon.fault)
+        assert ld.daemon.pipeline.tau == (0.0, 0.0)
+        target = ld.daemon.ramp.target
+        with pytest.raises(RequestRejectedError, match="fault"):
+            ld.daemon.set_controller("gravity")
+        with pytest.raises(RequestRejectedError, match="fault"):
+            ld.daemon.set_impedance({"K_d": [300.0, 300.0]})
+        assert ld.daemon.controller_name == "smc" and ld.daemon.ramp.target == target
+        events = [e["kind"] for e in ld.daemon.events.get_all(0.0)]
+        assert "fault" in events
+    finally:
+        ld.close()
+
+
+def test_lost_replies_hold_then_fault_and_recover_after_reset():
+    ld = make()
+    try:
+        ld.step(200)
+        held = ld.daemon.pipeline.tau
+        ld.plant.arm.drop_probability = 1.0
+        ld.step(5)
+        assert ld.daemon.mode == "active"
+        assert ld.daemon.pipeline.tau == held  # last command held
+        cycles = 5
+        while ld.daemon.mode != "fault" and cycles < 100:
+            ld.step()
+            cycles += 1
+        hold = ld.daemon.cfg.loop.hold_cycles
+        assert ld.daemon.mode == "fault"
+        assert cycles <= hold + 2
+        assert cycles / ld.daemon.rate_hz <= 0.05  # reported within 50 ms
+        ld.plant.arm.drop_probability = 0.0
+        ld.step(3)
+        assert ld.daemon.reset_fault()["mode"] in ("idle", "disconnected")
+        with pytest.raises(RequestRejectedError, match="no fault"):
+            ld.daemon.reset_fault()
+    finally:
+        ld.close()
+
+
+def test_energy_tank_never_goes_negative_under_random_operator_changes():
+    ld = make(rate=250.0, tank=True)
+    try:
+        run_into_contact(ld)
+        rng = random.Random(3)
+        tank = ld.daemon.ramp.tank
+        assert tank is not None
+        lowest = tank.energy_j
+        for _ in range(60):  # 60 s, a change every second
+            k = rng.uniform(50.0, 4000.0)
+            b = rng.uniform(5.0, 200.0)
+            ld.daemon.set_impedance({"K_d": [k, rng.uniform(50.0, 4000.0)], "B_d": [b, b]})
+            for _ in range(round(ld.daemon.rate_hz)):
+                ld.step()
+                lowest = min(lowest, tank.energy_j)
+            assert ld.daemon.mode == "active", ld.daemon.fault
+        assert lowest >= 0.0
+        assert tank.refused > 0  # the tank did refuse some increases
+    finally:
+        ld.close()
+
+
+def test_status_reports_the_effective_state():
+    ld = make()
+    try:
+        ld.step(10)
+        st = ld.daemon.status()
+        assert st["mode"] == "active" and st["controller"] == "smc"
+        assert st["impedance"]["effective"]["K_d"][0][0] == pytest.approx(200.0)
+        assert list(dataclasses.asdict(ld.daemon.cfg.safety)["torque_limit"]) == st["limits"]["torque"]
+        assert math.isfinite(st["rate_hz"])
+    finally:
+        ld.close()
