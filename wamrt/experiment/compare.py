@@ -1,0 +1,140 @@
+"""Run the three controllers (plus the explicit sign-switching SMC) on one scenario and compare them.
+
+Writes ``<out>/<label>/`` per run (metrics.json, trace.npz, plots), the comparison figures (the paper's
+Figs. 10-14 and the switching baseline) and ``<out>/summary.json`` mapping each run label to its metrics,
+plus a ``checks`` table that evaluates the project's acceptance figures from the measured values.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from wamrt.config import Scenario
+from wamrt.experiment.runner import TorqueCompensator, load_trace, run_experiment
+
+RUNS: tuple[tuple[str, str, dict[str, Any]], ...] = (
+    ("smc", "smc", {}),
+    ("id", "id", {}),
+    ("position", "position", {}),
+    ("smc_sign", "smc", {"switching": "sign"}),
+)
+"""(label, controller, overrides of [controller.<name>]) of the comparison runs."""
+
+
+def _with_overrides(scenario: Scenario, name: str, overrides: dict[str, Any]) -> Scenario:
+    import dataclasses
+
+    if not overrides:
+        return scenario
+    table = {k: dict(v) for k, v in scenario.controller.items()}
+    table.setdefault(name, {}).update(overrides)
+    return dataclasses.replace(scenario, controller=table)
+
+
+def checks(summary: dict[str, dict[str, Any]], wall_limit_s: float = 5.0) -> dict[str, Any]:
+    """Acceptance figures, each {value, limit, ok}, computed from the runs' metrics."""
+    out: dict[str, Any] = {}
+    smc, idc, pos = summary.get("smc"), summary.get("id"), summary.get("position")
+    sign = summary.get("smc_sign")
+    if smc and idc:
+        ratio = [
+            s / i if i > 0 else float("inf")
+            for s, i in zip(smc["impedance_error_rms"], idc["impedance_error_rms"], strict=True)
+        ]
+        out["smc_vs_id_impedance_error_ratio"] = {
+            "value": ratio,
+            "limit": 0.5,
+            "ok": all(r <= 0.5 for r in ratio),
+        }
+    if smc and pos:
+        r = pos["force_peak"][0] / smc["force_peak"][0] if smc["force_peak"][0] > 0 else float("inf")
+        out["position_vs_smc_peak_force_x"] = {"value": r, "limit": 5.0, "ok": r >= 5.0}
+    if smc:
+        pct = smc.get("force_estimate_rms_error_pct_of_peak")
+        if pct is not None:
+            out["force_estimate_error_pct_of_peak"] = {"value": pct, "limit": 5.0, "ok": max(pct) <= 5.0}
+        base = smc.get("observer_baselines", {})
+        if "gmo" in base:
+            g = base["gmo"]["force_estimate_rms_error"]
+            v = smc["force_estimate_rms_error"]
+            out["force_estimate_vs_gmo"] = {
+                "value": v,
+                "baseline": g,
+                "ok": all(a <= b for a, b in zip(v, g, strict=True)),
+            }
+        if "fd" in base:
+            f = base["fd"]["velocity_estimate_rms_error"]
+            v = smc["velocity_estimate_rms_error"]
+            ratio = [a / b if b > 0 else float("inf") for a, b in zip(v, f, strict=True)]
+            out["velocity_error_vs_fd_ratio"] = {
+                "value": ratio,
+                "limit": 0.5,
+                "ok": all(r <= 0.5 for r in ratio),
+            }
+        out["wall_time_s"] = {
+            "value": smc["wall_time_s"],
+            "limit": wall_limit_s,
+            "ok": smc["wall_time_s"] <= wall_limit_s,
+        }
+    if smc and sign:
+        ci = [
+            a / b if b > 0 else float("inf")
+            for a, b in zip(smc["chattering_index"], sign["chattering_index"], strict=True)
+        ]
+        ie_ok = all(
+            a <= b for a, b in zip(smc["impedance_error_rms"], sign["impedance_error_rms"], strict=True)
+        )
+        out["implicit_vs_sign_chattering_ratio"] = {
+            "value": ci,
+            "limit": 0.2,
+            "ok": all(r <= 0.2 for r in ci) and ie_ok,
+            "impedance_error_no_worse": ie_ok,
+        }
+    return out
+
+
+def compare(
+    scenario: Scenario,
+    out_dir: str | Path,
+    duration: float = 10.0,
+    rate_hz: float = 500.0,
+    observer: str | None = None,
+    seed: int = 0,
+    bus: str = "inprocess",
+    *,
+    nominal: str = "identified",
+    compensator: str | TorqueCompensator | None = "default",
+    runs: tuple[tuple[str, str, dict[str, Any]], ...] = RUNS,
+) -> dict[str, Any]:
+    """Run ``runs`` on ``scenario``; write per-run outputs, comparison plots and ``summary.json``.
+    Returns the summary: {label: metrics, ..., "checks": {...}, "plots": {...}}."""
+    from wamrt.experiment.plots import plot_compare
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary: dict[str, Any] = {}
+    traces: dict[str, tuple[dict[str, list[float]], dict[str, Any]]] = {}
+    for label, name, overrides in runs:
+        sc = _with_overrides(scenario, name, overrides)
+        m = run_experiment(
+            sc,
+            name,
+            observer,
+            duration,
+            out / label,
+            seed,
+            rate_hz,
+            bus,
+            nominal=nominal,
+            compensator=compensator,
+            label=label,
+        )
+        summary[label] = m
+        cols, _ = load_trace(out / label / "trace.npz")
+        traces[label] = (cols, m)
+    summary["checks"] = checks({k: v for k, v in summary.items() if isinstance(v, dict)})
+    summary["plots"] = plot_compare(out, traces, scenario.impedance.params())
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
+    return summary
