@@ -101,7 +101,7 @@ sleep 60
 """
 
 
-class VmUnavailable(RuntimeError):
+class VmUnavailableError(RuntimeError):
     """QEMU, a readable kernel image or the needed kernel modules are missing."""
 
 
@@ -166,7 +166,7 @@ def _builtin_modules(modules_dir: Path) -> set[str]:
 def resolve_module_order(modules_dir: Path, wanted: tuple[str, ...] = MODULES) -> list[str]:
     """Relative paths of the modules to insmod, dependencies first; built-in modules are skipped.
 
-    Raises :class:`VmUnavailable` if a module is neither a loadable module nor built in.
+    Raises :class:`VmUnavailableError` if a module is neither a loadable module nor built in.
     """
     deps = _read_modules_dep(modules_dir)
     builtin = _builtin_modules(modules_dir)
@@ -178,12 +178,12 @@ def resolve_module_order(modules_dir: Path, wanted: tuple[str, ...] = MODULES) -
         if name in seen:
             return
         if name in stack:
-            raise VmUnavailable(f"module dependency cycle: {' -> '.join((*stack, name))}")
+            raise VmUnavailableError(f"module dependency cycle: {' -> '.join((*stack, name))}")
         if name not in deps:
             if name in builtin:
                 seen.add(name)
                 return
-            raise VmUnavailable(f"kernel module {name} not found in {modules_dir}/modules.dep")
+            raise VmUnavailableError(f"kernel module {name} not found in {modules_dir}/modules.dep")
         path, dep_paths = deps[name]
         for d in dep_paths:
             visit(_module_name(d), (*stack, name))
@@ -207,7 +207,7 @@ def _kernel_candidates() -> list[str]:
 
 def find_kernel() -> KernelInfo:
     """The kernel to boot: the running one if its image and modules exist, else the newest in /boot with
-    a readable image and the vcan/9p modules. Raises :class:`VmUnavailable` with the reason."""
+    a readable image and the vcan/9p modules. Raises :class:`VmUnavailableError` with the reason."""
     reasons: list[str] = []
     for ver in _kernel_candidates():
         image = Path("/boot") / f"vmlinuz-{ver}"
@@ -222,17 +222,17 @@ def find_kernel() -> KernelInfo:
             continue
         try:
             resolve_module_order(mods)
-        except VmUnavailable as exc:
+        except VmUnavailableError as exc:
             reasons.append(str(exc))
             continue
         return KernelInfo(ver, image, mods)
     if not reasons:
         reasons.append("no kernel image /boot/vmlinuz-* (apt-get install linux-image-amd64)")
-    raise VmUnavailable("; ".join(reasons))
+    raise VmUnavailableError("; ".join(reasons))
 
 
 def find_busybox() -> Path:
-    """A static busybox binary (``busybox-static``); raises :class:`VmUnavailable` if none."""
+    """A static busybox binary (``busybox-static``); raises :class:`VmUnavailableError` if none."""
     for c in BUSYBOX_CANDIDATES:
         p = Path(c)
         if p.is_file() and os.access(p, os.R_OK):
@@ -243,7 +243,7 @@ def find_busybox() -> Path:
             except (OSError, subprocess.SubprocessError):
                 pass  # no `file`: trust it
             return p
-    raise VmUnavailable("no static busybox (apt-get install busybox-static)")
+    raise VmUnavailableError("no static busybox (apt-get install busybox-static)")
 
 
 def vm_available() -> tuple[bool, str]:
@@ -255,7 +255,7 @@ def vm_available() -> tuple[bool, str]:
     try:
         k = find_kernel()
         find_busybox()
-    except VmUnavailable as exc:
+    except VmUnavailableError as exc:
         return False, str(exc)
     return True, f"{QEMU_BINARY} with kernel {k.version} ({k.image})"
 
@@ -327,7 +327,7 @@ def _read_module(path: Path) -> bytes:
         except ImportError:
             pass
         if shutil.which("zstd") is None:
-            raise VmUnavailable(f"{path} is zstd-compressed: install zstd (or python zstandard)")
+            raise VmUnavailableError(f"{path} is zstd-compressed: install zstd (or python zstandard)")
         out = subprocess.run(["zstd", "-dc", str(path)], capture_output=True, check=True, timeout=60)
         return out.stdout
     return raw
@@ -410,8 +410,11 @@ def _job_script(command: list[str], cwd: str, token: str, env: dict[str, str]) -
     )
 
 
-def qemu_command(kernel: KernelInfo, initramfs: Path, job_path: str, memory_mb: int = 1024) -> list[str]:
-    """The QEMU argv: TCG, one CPU, no default devices, serial console on stdio, host root over 9p."""
+def qemu_command(
+    kernel: KernelInfo, initramfs: Path, job_path: str, memory_mb: int = 1024, smp: int = 1
+) -> list[str]:
+    """The QEMU argv: TCG (never KVM), ``smp`` CPUs, no default devices, serial console on stdio, host root
+    over 9p (read-only)."""
     append = " ".join(
         [
             "console=ttyS0",
@@ -433,7 +436,7 @@ def qemu_command(kernel: KernelInfo, initramfs: Path, job_path: str, memory_mb: 
         "-m",
         str(memory_mb),
         "-smp",
-        "1",
+        str(smp),
         "-no-reboot",
         "-nodefaults",
         "-display",
@@ -458,12 +461,13 @@ def run_in_vm(
     *,
     env: dict[str, str] | None = None,
     cache_dir: Path | str | None = None,
+    smp: int = 1,
 ) -> VmResult:
     """Boot the guest, run ``command`` in a chroot of the host root (from ``cwd``, with ``cwd/.venv/bin``
     first on PATH) next to a live ``vcan0``, and return its exit code and output.
 
     ``timeout_s`` bounds the whole run (boot included): QEMU is killed after it (``returncode`` -1,
-    ``timed_out``). Raises :class:`VmUnavailable` if the VM cannot be built.
+    ``timed_out``). Raises :class:`VmUnavailableError` if the VM cannot be built.
     """
     kernel = find_kernel()
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
@@ -476,7 +480,7 @@ def run_in_vm(
     job.write_text(_job_script(command, os.path.abspath(cwd), token, env or {}))
     job.chmod(0o644)
     job_dir.chmod(0o755)
-    argv = qemu_command(kernel, initramfs, str(job.resolve()))
+    argv = qemu_command(kernel, initramfs, str(job.resolve()), smp=smp)
     lines: list[str] = []
     t_begin: list[float] = []
     t0 = time.monotonic()
@@ -536,7 +540,7 @@ if __name__ == "__main__":  # manual check: python tests/vcan/vm.py [command...]
     print(why)
     if ok:
         cmd = sys.argv[1:] or ["sh", "-c", "uname -a; ip -d link show vcan0"]
-        r = run_in_vm(cmd, 120.0, os.getcwd())
+        r = run_in_vm(cmd, 180.0, os.getcwd(), smp=int(os.environ.get("WAMRT_VM_SMP", "1")))
         print(r.output)
         print(f"rc={r.returncode} boot_s={r.boot_s:.1f} wall_s={r.wall_s:.1f} timed_out={r.timed_out}")
         if r.returncode != 0:
