@@ -102,3 +102,46 @@ def start_pose(world: ArmWorld, scenario: Scenario) -> tuple[float, float]:
         return s.start_q
     x0 = scenario.trajectory.sampler().sample(0.0).x
     return inverse_kinematics(world.model, x0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m sim_backend.node``: the PyBullet emulator on a bus with stdin commands (tests, benches).
+
+    Same stdin protocol as ``sim_backend.pucks.fake_plant_node``: prints READY, then takes
+    ``press <button>``, ``drop <p>``, ``stats``, ``quit``.
+    """
+    import argparse
+    import sys
+
+    from sim_backend.pucks.fake_plant_node import serve_stdin_commands
+    from wamrt.config import load_scenario
+
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("--interface", default="udp_multicast")
+    ap.add_argument("--channel", default=None)
+    ap.add_argument("--port", type=int, default=None)
+    ap.add_argument("--drop", type=float, default=0.0)
+    ap.add_argument("--scenario", default=None)
+    ap.add_argument("--cpu", type=int, default=-1, help="pin to this CPU (-1: no affinity)")
+    ap.add_argument("--priority", type=int, default=0, help="SCHED_FIFO priority (0: none)")
+    args = ap.parse_args(argv)
+    if args.priority > 0 or args.cpu >= 0:
+        from wamrt.rt.realtime import apply_realtime
+
+        for w in apply_realtime(args.priority, args.cpu, lock_memory=False):
+            print(f"warning: {w}", file=sys.stderr)
+    node = EmulatorNode(
+        load_scenario(args.scenario),
+        EmulatorOptions(args.interface, args.channel, args.port, drop_probability=args.drop),
+    )
+    threading.Thread(target=serve_stdin_commands, args=(node.arm, node._stop), daemon=True).start()
+    print("READY", flush=True)
+    try:
+        node.run()
+    finally:
+        node.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

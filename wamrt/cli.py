@@ -61,7 +61,11 @@ def cmd_token(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     result: dict[str, Any]
-    if args.target == "emulator":
+    if args.target == "loop":
+        from wamrt.rt.bench import run_loop_bench
+
+        result = run_loop_bench(rate_hz=args.rate, duration_s=args.duration)
+    elif args.target == "emulator":
         from sim_backend.bench import lockstep_cost
 
         result = lockstep_cost(period_s=1.0 / args.rate, cycles=max(100, int(args.duration * args.rate)))
@@ -109,11 +113,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser(
         "bench",
-        help="benchmarks: emulator cost, bus round trips, estimator figures",
-        description="emulator: lock-step cost of one control period; bus: host driver against the emulated "
-        "pucks over udp_multicast between processes; estimation: differentiator and adaptation figures.",
+        help="benchmarks: loop timing (vs cyclictest), emulator cost, bus round trips, estimator figures",
+        description="loop: the daemon's period error and compute time against the emulator over "
+        "udp_multicast, with cyclictest in the same run; emulator: lock-step cost of one control period; "
+        "bus: host driver against the emulated pucks between processes; estimation: differentiator and "
+        "adaptation figures.",
     )
-    c.add_argument("--target", choices=("emulator", "bus", "estimation"), default="emulator")
+    c.add_argument("--target", choices=("loop", "emulator", "bus", "estimation"), default="loop")
     c.add_argument("--rate", type=_positive_float, default=500.0, help="control rate, Hz (default 500)")
     c.add_argument("--duration", type=_positive_float, default=10.0, help="seconds (default 10)")
     c.add_argument("--json", action="store_true", help="print JSON")

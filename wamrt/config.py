@@ -239,6 +239,8 @@ class BusSettings:
     """auto | socketcan | udp_multicast | virtual (auto: socketcan vcan0 when present, else udp_multicast)."""
     channel: str = ""
     """Interface channel; empty = the interface's default (vcan0, the loopback multicast group, 'wam')."""
+    port: int = 0
+    """UDP port of ``udp_multicast`` (0: python-can's default); one port per arm keeps arms apart."""
 
 
 @dataclass(frozen=True, slots=True)

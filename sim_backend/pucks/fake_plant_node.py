@@ -19,7 +19,8 @@ from sim_backend.pucks.fake_plant import FakePlant
 from wamrt.protocol.bus import FramePort, open_bus
 
 
-def _commands(arm: EmulatedArm, stop: threading.Event) -> None:
+def serve_stdin_commands(arm: EmulatedArm, stop: threading.Event) -> None:
+    """Pendant and test commands on stdin, one per line, until ``quit`` or end of input."""
     for line in sys.stdin:
         words = line.split()
         if not words:
@@ -64,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     plant = FakePlant()
     arm = EmulatedArm(FramePort(bus), plant, drop_probability=args.drop, seed=args.seed)
     stop = threading.Event()
-    threading.Thread(target=_commands, args=(arm, stop), daemon=True).start()
+    threading.Thread(target=serve_stdin_commands, args=(arm, stop), daemon=True).start()
     print("READY", flush=True)
     try:
         arm.run_forever(stop, on_step=plant.step, period_s=args.period)

@@ -379,17 +379,23 @@ def update_cost(n: int = 20000) -> dict[str, float]:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Print every figure as JSON (``--quick``: a 60 s adaptation run instead of 600 s)."""
-    args = sys.argv[1:] if argv is None else argv
+def run_all(adaptation_s: float = 600.0) -> dict[str, Any]:
+    """Every estimation figure (the adaptation drift over an ``adaptation_s`` run)."""
     out: dict[str, Any] = {}
     t0 = time.perf_counter()
     out["implicit_vs_explicit"] = implicit_vs_explicit()
     out["homogeneous_order"] = homogeneous_order()
     out["force_recovery"] = force_recovery()
     out["update_cost_us"] = update_cost()
-    out["adaptation_drift"] = adaptation_drift(60.0 if "--quick" in args else 600.0)
+    out["adaptation_drift"] = adaptation_drift(adaptation_s)
     out["elapsed_s"] = time.perf_counter() - t0
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print every figure as JSON (``--quick``: a 60 s adaptation run instead of 600 s)."""
+    args = sys.argv[1:] if argv is None else argv
+    out = run_all(60.0 if "--quick" in args else 600.0)
     json.dump(out, sys.stdout, indent=2)
     sys.stdout.write("\n")
     return 0

@@ -25,13 +25,22 @@ from wamrt.protocol.host_driver import HostConfig, HostDriver
 
 
 class FakeArmProcess:
-    """``python -m sim_backend.pucks.fake_plant_node`` as a child process, driven through its stdin."""
+    """An emulated arm as a child process, driven through its stdin (``press``, ``drop``, ``stats``,
+    ``quit``): by default ``python -m sim_backend.pucks.fake_plant_node``; ``module`` selects another node
+    with the same stdin protocol (``sim_backend.node``: the PyBullet emulator)."""
 
-    def __init__(self, interface: str = "udp_multicast", port: int | None = None, drop: float = 0.0) -> None:
+    def __init__(
+        self,
+        interface: str = "udp_multicast",
+        port: int | None = None,
+        drop: float = 0.0,
+        module: str = "sim_backend.pucks.fake_plant_node",
+        extra_args: tuple[str, ...] = (),
+    ) -> None:
         self.interface = interface
         self.port = port or random.randint(44000, 60000)
-        cmd = [sys.executable, "-m", "sim_backend.pucks.fake_plant_node", "--interface", interface]
-        cmd += ["--port", str(self.port), "--drop", str(drop)]
+        cmd = [sys.executable, "-m", module, "--interface", interface]
+        cmd += ["--port", str(self.port), "--drop", str(drop), *extra_args]
         self.proc = subprocess.Popen(
             cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=dict(os.environ)
         )

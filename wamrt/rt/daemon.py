@@ -354,7 +354,9 @@ class ControlDaemon:
             self.clamped_cycles += 1
         link.send_torques(clamped)
         self.pipeline.hold(clamped)
-        self._last_compute = (time.perf_counter() - c0) * 1e6
+        # Compute time excludes the wait for the position replies (GET P -> fourth reply).
+        wait = reading.rtt_s if reading.rtt_s == reading.rtt_s else 0.0
+        self._last_compute = (time.perf_counter() - c0 - wait) * 1e6
         i = self._ring_i & (self._ring_n - 1)
         self.period_err_us[i] = self._last_period_err
         self.compute_us[i] = self._last_compute

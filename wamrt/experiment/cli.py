@@ -1,0 +1,158 @@
+"""``wamrt experiment``, ``wamrt identify`` and ``wamrt train``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from wamrt.config import load_scenario
+
+
+def _duration(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from e
+    if not (0.0 < v <= 3600.0):
+        raise argparse.ArgumentTypeError(f"must be within (0, 3600] s, got {text!r}")
+    return v
+
+
+def _rate(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from e
+    if not (50.0 <= v <= 2000.0):
+        raise argparse.ArgumentTypeError(f"must be within 50..2000 Hz, got {text!r}")
+    return v
+
+
+def cmd_experiment(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    compensator: str | None = None if args.compensator == "none" else args.compensator
+    out = Path(args.out)
+    if args.compare:
+        from wamrt.experiment.compare import compare
+        from wamrt.experiment.results_doc import write_results_doc
+
+        summary = compare(
+            scenario,
+            out,
+            duration=args.duration,
+            rate_hz=args.rate,
+            observer=args.observer,
+            seed=args.seed,
+            bus=args.bus,
+            nominal=args.nominal,
+            compensator=compensator,
+        )
+        doc = write_results_doc(out / "summary.json", out / "results.md")
+        checks = summary.get("checks", {})
+        for name, c in checks.items():
+            if isinstance(c, dict) and "ok" in c:
+                verdict = "PASS" if c["ok"] else "FAIL"
+                print(f"{verdict}  {name}: {_short(c.get('value'))} (limit {_short(c.get('limit'))})")
+        print(f"summary: {out / 'summary.json'}\nresults page: {doc}")
+        return 0
+    from wamrt.experiment.runner import run_experiment
+
+    m = run_experiment(
+        scenario,
+        controller=args.controller,
+        observer=args.observer,
+        duration=args.duration,
+        out_dir=out,
+        seed=args.seed,
+        rate_hz=args.rate,
+        bus=args.bus,
+        nominal=args.nominal,
+        compensator=compensator,
+    )
+    keys = (
+        "controller",
+        "observer",
+        "wall_time_s",
+        "realtime_factor",
+        "frames_per_cycle",
+        "impedance_error_rms",
+        "force_peak",
+        "force_estimate_rms_error",
+        "velocity_estimate_rms_error",
+        "chattering_index",
+    )
+    for k in keys:
+        if k in m:
+            print(f"{k:>28}: {_short(m[k])}")
+    print(f"metrics: {out / 'metrics.json'}")
+    return 0
+
+
+def _short(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_short(x) for x in v) + "]"
+    return json.dumps(v) if isinstance(v, dict) else str(v)
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    from wamrt.compensator.artifacts import DEFAULT_IDENTIFIED_PATH
+    from wamrt.compensator.cli_support import identify
+
+    identify(out_path=args.out or DEFAULT_IDENTIFIED_PATH, duration=args.duration, seed=args.seed)
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from wamrt.compensator.artifacts import DEFAULT_IDENTIFIED_PATH, DEFAULT_NETWORK_PATH
+    from wamrt.compensator.cli_support import train
+
+    train(
+        out_path=args.out or DEFAULT_NETWORK_PATH,
+        identified_path=args.identified or DEFAULT_IDENTIFIED_PATH,
+        duration=args.duration,
+        epochs=args.epochs,
+        seed=args.seed,
+    )
+    return 0
+
+
+def register(sub: Any) -> None:
+    c = sub.add_parser(
+        "experiment",
+        help="headless, deterministic lock-step run of the paper scenario (metrics, trace, plots)",
+    )
+    c.add_argument("--controller", choices=("smc", "id", "position", "gravity", "idle"), default="smc")
+    c.add_argument("--observer", choices=("hosm", "gmo", "fd", "truth"), default=None, help="default: hosm")
+    c.add_argument("--scenario", help="scenario file (TOML); default: the paper scenario")
+    c.add_argument("--duration", type=_duration, default=10.0, help="simulated seconds (default 10)")
+    c.add_argument("--rate", type=_rate, default=500.0, help="control rate, Hz (default 500)")
+    c.add_argument("--out", default="out/experiment", help="output directory")
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument(
+        "--bus",
+        choices=("inprocess", "virtual"),
+        default="inprocess",
+        help="inprocess: plant called directly; virtual: through the CAN codec and emulated pucks",
+    )
+    c.add_argument("--nominal", default="identified", help="datasheet | true | identified | PATH")
+    c.add_argument("--compensator", default="default", help="none | default | PATH (network weights)")
+    c.add_argument("--compare", action="store_true", help="run smc, id, position (+ sign SMC) and compare")
+    c.set_defaults(func=cmd_experiment)
+
+    c = sub.add_parser("identify", help="excitation run on the emulator and least-squares identification")
+    c.add_argument("--out", help="output JSON (default: the shipped identified set)")
+    c.add_argument("--duration", type=_duration, default=60.0)
+    c.add_argument("--seed", type=int, default=1)
+    c.set_defaults(func=cmd_identify)
+
+    c = sub.add_parser("train", help="train the neural torque compensator on identified-model residuals")
+    c.add_argument("--out", help="output JSON weights (default: the shipped network)")
+    c.add_argument("--identified", help="identified set to train against (default: the shipped one)")
+    c.add_argument("--duration", type=_duration, default=60.0)
+    c.add_argument("--epochs", type=int, default=1500)
+    c.add_argument("--seed", type=int, default=0)
+    c.set_defaults(func=cmd_train)

@@ -1,0 +1,187 @@
+"""``wamrt bench``: the daemon's loop timing against the PyBullet emulator over udp_multicast between
+processes, with cyclictest (Debian rt-tests) measured in the same run as the machine's floor.
+
+Placement on a 2-core machine: the loop thread on CPU 0 (SCHED_FIFO 80 when permitted); the emulator and
+cyclictest on CPU 1 (emulator SCHED_FIFO 70, cyclictest 80), so the floor is measured beside the loop, not
+stolen from it. Period error = wake-up time - scheduled release (us). Compute = cycle time minus the time
+spent waiting for the four position replies (us).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import shutil
+import statistics
+import subprocess
+import threading
+import time
+from array import array
+from dataclasses import replace
+from typing import Any
+
+from wamrt.config import LoopSettings, ProcessConfig, TelemetrySettings, load_config
+from wamrt.protocol.bench import FakeArmProcess
+
+
+def _pcts(values: list[float], keys: tuple[str, ...] = ("p50", "p99", "p999", "max")) -> dict[str, float]:
+    if not values:
+        return dict.fromkeys(keys, float("nan"))
+    v = sorted(values)
+    n = len(v)
+    out = {}
+    for k in keys:
+        if k == "max":
+            out[k] = v[-1]
+        else:
+            q = {"p50": 0.5, "p99": 0.99, "p999": 0.999}[k]
+            out[k] = v[min(n - 1, int(q * (n - 1) + 0.5))]
+    return out
+
+
+def run_cyclictest(
+    duration_s: float, interval_us: int, cpu: int, priority: int = 80
+) -> subprocess.Popen[str] | None:
+    exe = shutil.which("cyclictest")
+    if exe is None:
+        return None
+    cmd = [exe, "-q", "-m", f"-p{priority}", f"-i{interval_us}", f"-a{cpu}", f"-D{int(duration_s)}", "-h2000"]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def parse_cyclictest_histogram(text: str) -> dict[str, float] | None:
+    """p50/p99/max (us) from cyclictest's ``-h`` histogram output."""
+    counts: dict[int, int] = {}
+    maximum = None
+    for line in text.splitlines():
+        m = re.match(r"^(\d+)\s+(\d+)", line)
+        if m:
+            counts[int(m.group(1))] = counts.get(int(m.group(1)), 0) + int(m.group(2))
+        m2 = re.match(r"^# Max Latencies:\s+(\d+)", line)
+        if m2:
+            maximum = float(m2.group(1))
+    total = sum(counts.values())
+    if total == 0:
+        return None
+
+    def pct(q: float) -> float:
+        acc = 0
+        for us in sorted(counts):
+            acc += counts[us]
+            if acc >= q * total:
+                return float(us)
+        return float(max(counts))
+
+    return {"p50": pct(0.5), "p99": pct(0.99), "max": maximum if maximum is not None else float(max(counts))}
+
+
+def run_loop_bench(
+    rate_hz: float = 1000.0,
+    duration_s: float = 60.0,
+    telemetry_hz: float | None = None,
+    config: ProcessConfig | None = None,
+    with_cyclictest: bool = True,
+    on_daemon: Any = None,
+) -> dict[str, Any]:
+    """Start the emulator process, bring the daemon up and activate the arm, then run ``duration_s`` and
+    report the loop's timing. ``telemetry_hz``: publish rate of the telemetry consumer (None: loop default).
+    ``on_daemon(daemon)`` is called once the arm is active (e.g. to attach a telemetry publisher)."""
+    from wamrt.rt.service import make_daemon
+
+    cfg = config or load_config(None)
+    n_cpu = os.cpu_count() or 1
+    loop_cpu = 0 if n_cpu > 1 else -1
+    other_cpu = 1 if n_cpu > 1 else 0
+    cfg = replace(
+        cfg,
+        loop=replace(
+            cfg.loop,
+            rate_hz=rate_hz,
+            cpu=loop_cpu,
+            reply_timeout_us=min(cfg.loop.reply_timeout_us, 0.6e6 / rate_hz),
+        ),
+        telemetry=TelemetrySettings(rate_hz=telemetry_hz or min(cfg.telemetry.rate_hz, rate_hz)),
+        bus=replace(cfg.bus, interface="udp_multicast"),
+    )
+    emu = FakeArmProcess(
+        "udp_multicast",
+        module="sim_backend.node",
+        extra_args=("--cpu", str(other_cpu), "--priority", "70"),
+    )
+    daemon = make_daemon(cfg, bus_port=emu.port)
+    n_ring = 1 << max(14, int(rate_hz * (duration_s + 5)).bit_length())
+    daemon._ring_n = n_ring
+    daemon.period_err_us = array("d", [0.0] * n_ring)
+    daemon.compute_us = array("d", [0.0] * n_ring)
+    result: dict[str, Any] = {"rate_hz": rate_hz, "duration_s": duration_s, "bus": "udp_multicast"}
+    try:
+        daemon.start()
+        t0 = time.monotonic()
+        while daemon.mode == "disconnected" and time.monotonic() - t0 < 15.0:
+            time.sleep(0.05)
+        if daemon.mode == "disconnected":
+            raise RuntimeError("the daemon could not start up against the emulator")
+        emu.press("activate")
+        while daemon.mode != "active" and time.monotonic() - t0 < 20.0:
+            time.sleep(0.01)
+        if on_daemon is not None:
+            on_daemon(daemon)
+        drain_stop = threading.Event()
+
+        def drain() -> None:  # the telemetry consumer: keeps the queue moving as a publisher would
+            while not drain_stop.is_set():
+                daemon.telemetry.get_all(0.1)
+                daemon.events.get_all(0.0)
+
+        threading.Thread(target=drain, daemon=True).start()
+        cyc = run_cyclictest(duration_s, round(1e6 / rate_hz), other_cpu) if with_cyclictest else None
+        overruns0, cycles0 = daemon.overruns, daemon.cycle
+        ring0 = daemon._ring_i
+        time.sleep(duration_s)
+        ring1 = daemon._ring_i
+        cycles = daemon.cycle - cycles0
+        overruns = daemon.overruns - overruns0
+        drain_stop.set()
+        faults = daemon.fault
+        mode = daemon.mode
+    finally:
+        daemon.stop()
+        emu_stats: dict[str, Any] = {}
+        with contextlib.suppress(Exception):
+            emu_stats = emu.stats()
+        emu.close()
+    idx = range(ring0, ring1)
+    pe = [daemon.period_err_us[i & (n_ring - 1)] for i in idx]
+    ct = [daemon.compute_us[i & (n_ring - 1)] for i in idx]
+    result.update(
+        cycles=cycles,
+        period_error_us=_pcts(pe),
+        compute_us=_pcts(ct, ("p50", "p99", "max")),
+        overruns=overruns,
+        missed_cycles=overruns,
+        missed_fraction=overruns / max(1, cycles + overruns),
+        mode_at_end=mode,
+        fault=faults,
+        scheduler_warnings=daemon.warnings,
+        emulator_errors=emu_stats.get("errors"),
+        host_errors=dict(daemon.link.errors)
+        if daemon.link is not None and hasattr(daemon.link, "errors")
+        else None,
+        missing_replies=daemon.link.stats["missing_replies"]
+        if daemon.link is not None and hasattr(daemon.link, "stats")
+        else None,
+    )
+    cyclic = None
+    if with_cyclictest and cyc is not None:
+        out, _ = cyc.communicate(timeout=duration_s + 30)
+        cyclic = parse_cyclictest_histogram(out)
+    result["cyclictest_us"] = cyclic
+    if cyclic is not None and cyclic["p99"] > 0:
+        result["period_error_p99_over_cyclictest_p99"] = result["period_error_us"]["p99"] / cyclic["p99"]
+    result["mean_compute_us"] = statistics.fmean(ct) if ct else float("nan")
+    return result
+
+
+def loop_settings_for(rate_hz: float) -> LoopSettings:
+    return LoopSettings(rate_hz=rate_hz)

@@ -1,0 +1,94 @@
+"""``wamrt daemon`` and ``wamrt emulator``: the two real-time processes."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import logging
+import signal
+import threading
+from typing import Any
+
+from wamrt.config import load_config, load_scenario
+
+
+def _wait_for_signal() -> threading.Event:
+    stop = threading.Event()
+
+    def handler(signum: int, frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+    return stop
+
+
+def _api_hooks(kind: str) -> Any:
+    """The Zenoh API module for ``kind`` (daemon | emulator), or None while it is not installed."""
+    import importlib
+
+    with contextlib.suppress(ModuleNotFoundError):
+        return importlib.import_module(f"wamrt.api.{kind}_api")
+    return None
+
+
+def cmd_daemon(args: argparse.Namespace) -> int:
+    from wamrt.rt.service import make_daemon
+    from wamrt.rt.watchdog import LoopWatchdog
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s wamrt daemon %(levelname)s %(message)s")
+    cfg = load_config(args.config)
+    daemon = make_daemon(cfg)
+    stop = _wait_for_signal()
+    api = _api_hooks("daemon")
+    server = api.serve(daemon, cfg) if api is not None else None
+    daemon.start()
+    wd = LoopWatchdog(lambda: daemon.cycle if daemon.mode != "disconnected" else daemon.seq)
+    wd.start()
+    logging.info("running at %.0f Hz on bus %s", cfg.loop.rate_hz, cfg.bus.interface)
+    try:
+        while not stop.wait(1.0):
+            pass
+    finally:
+        wd.stop()
+        daemon.stop()
+        if server is not None:
+            server.close()
+    return 0
+
+
+def cmd_emulator(args: argparse.Namespace) -> int:
+    from sim_backend.node import EmulatorNode, EmulatorOptions
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s wamrt emulator %(levelname)s %(message)s")
+    cfg = load_config(args.config)
+    scenario = load_scenario(args.scenario)
+    if args.scenario is None:
+        scenario = type(scenario)(emulator=cfg.emulator)
+    node = EmulatorNode(
+        scenario,
+        EmulatorOptions(cfg.bus.interface, cfg.bus.channel or None, cfg.bus.port or None),
+    )
+    stop = _wait_for_signal()
+    api = _api_hooks("emulator")
+    server = api.serve(node, cfg) if api is not None else None
+    node.start()
+    logging.info("emulated WAM on bus %s", cfg.bus.interface)
+    try:
+        while not stop.wait(1.0):
+            pass
+    finally:
+        node.stop()
+        if server is not None:
+            server.close()
+    return 0
+
+
+def register(sub: Any) -> None:
+    c = sub.add_parser("daemon", help="the control daemon (fixed-rate loop over the CAN puck protocol)")
+    c.add_argument("--config", help="configuration file (TOML)")
+    c.set_defaults(func=cmd_daemon)
+    c = sub.add_parser("emulator", help="the PyBullet arm answering on the bus as a WAM")
+    c.add_argument("--config", help="configuration file (TOML)")
+    c.add_argument("--scenario", help="scenario file (TOML): surface, friction, parameter set, start pose")
+    c.set_defaults(func=cmd_emulator)

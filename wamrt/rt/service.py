@@ -1,0 +1,48 @@
+"""Assembling a daemon from the configuration: nominal model, compensator, bus link, control loop."""
+
+from __future__ import annotations
+
+from wamrt.config import ConfigError, ProcessConfig
+from wamrt.model.model import PlanarWamModel
+from wamrt.protocol.bus import FramePort, open_bus
+from wamrt.protocol.host_driver import HostConfig, HostDriver
+from wamrt.rt.daemon import ControlDaemon
+from wamrt.rt.pipeline import TorqueCompensator
+
+
+def nominal_model(spec: str) -> PlanarWamModel:
+    from wamrt.compensator.artifacts import resolve_params
+
+    try:
+        return PlanarWamModel.from_params(resolve_params(spec))
+    except (OSError, ValueError, KeyError) as e:
+        raise ConfigError(f"daemon.model: cannot load {spec!r}: {e}") from e
+
+
+def load_compensator(spec: str) -> TorqueCompensator | None:
+    if not spec:
+        return None
+    from wamrt.compensator.artifacts import DEFAULT_NETWORK_PATH
+    from wamrt.compensator.network import NeuralCompensator
+
+    path = DEFAULT_NETWORK_PATH if spec == "default" else spec
+    try:
+        return NeuralCompensator.from_json(path)
+    except (OSError, ValueError, KeyError) as e:
+        raise ConfigError(f"daemon.compensator: cannot load {spec!r}: {e}") from e
+
+
+def host_config(cfg: ProcessConfig) -> HostConfig:
+    return HostConfig(reply_timeout_s=cfg.loop.reply_timeout_us * 1e-6, silent_limit=cfg.loop.hold_cycles)
+
+
+def make_daemon(cfg: ProcessConfig, bus_port: int | None = None) -> ControlDaemon:
+    """A daemon on the configured bus (``bus_port``: udp_multicast port override, for tests)."""
+    channel = cfg.bus.channel or None
+    bus_port = bus_port or cfg.bus.port or None
+
+    def link() -> HostDriver:
+        return HostDriver(FramePort(open_bus(cfg.bus.interface, channel, bus_port)), host_config(cfg))
+
+    model = nominal_model(cfg.daemon.model)
+    return ControlDaemon(cfg, link, model, load_compensator(cfg.daemon.compensator))
