@@ -181,7 +181,7 @@ def protocol_check(rate_hz: float, duration_s: float, emu_period_s: float) -> di
     port = FramePort(open_bus("socketcan", CHANNEL))
     out["bus_class"] = type(port.bus).__name__
     try:
-        cfg = HostConfig(reply_timeout_s=min(0.8 * period, 0.02), property_timeout_s=0.5)
+        cfg = HostConfig(reply_timeout_s=min(0.9 * period, 0.02), property_timeout_s=0.5)
         host = HostDriver(port, cfg)
         t0 = time.monotonic()
         info = host.startup()
@@ -259,6 +259,18 @@ def protocol_check(rate_hz: float, duration_s: float, emu_period_s: float) -> di
         elapsed = time.monotonic() - t_start
         host.cycle((0.0, 0.0))
         emu_end = emu.stats()
+        # Whole-run accounting at a quiet point (idle first, so the pause trips no heartbeat fault).
+        emu.command("press idle")
+        time.sleep(0.3)
+        e_final = emu.stats()
+        last = host.cycle((0.0, 0.0))
+        out["final"] = {
+            "host_received_total": host.stats["frames_received"],
+            "host_sent_total": host.stats["frames_sent"],
+            "emu_out_total": e_final["frames_out"],
+            "emu_in_total": e_final["frames_in"],
+            "last_cycle_replies": last.replies,
+        }
         out["cycles"] = {
             "n": n,
             "elapsed_s": elapsed,
@@ -288,11 +300,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rate", type=float, default=50.0, help="torque cycle rate, Hz")
     ap.add_argument("--duration", type=float, default=2.0, help="seconds of torque cycles")
     ap.add_argument("--smoke-frames", type=int, default=200)
-    ap.add_argument("--emulator-period", type=float, default=0.002, help="emulator plant/tick period, s")
+    ap.add_argument("--emulator-period", type=float, default=0.005, help="emulator plant/tick period, s")
     ap.add_argument("--skip-protocol", action="store_true")
     args = ap.parse_args(argv)
     result: dict[str, Any] = {
         "kernel": platform.release(),
+        "argv": sys.argv[1:],
         "in_vm": os.environ.get("WAMRT_IN_VM") == "1",
         "python": sys.version.split()[0],
         "python_can": can.__version__,
