@@ -19,8 +19,10 @@ BUSES = ("inprocess", "virtual")
 class Plant(Protocol):
     """A lock-step plant: every ``apply`` advances exactly one control period."""
 
-    frames_per_cycle: float | None
-    """CAN frames exchanged per control cycle (None when no bus is involved)."""
+    @property
+    def frames_per_cycle(self) -> float | None:
+        """CAN frames exchanged per control cycle (None when no bus is involved)."""
+        ...
 
     def reset(self, q: Vec2) -> Measurement:
         """Place the arm at rest at q (rad) and measure."""
@@ -73,7 +75,7 @@ def make_plant(scenario: Scenario, rate_hz: float, bus: str = "inprocess") -> Pl
         return InprocessPlant(scenario, rate_hz)
     if bus == "virtual":
         try:
-            from wamrt.experiment import bus_plant  # type: ignore[attr-defined]
+            from wamrt.experiment import bus_plant
         except ImportError as e:
             raise ConfigError("bus 'virtual' is not available yet (no wamrt.experiment.bus_plant)") from e
         plant: Plant = bus_plant.make_bus_plant(scenario, rate_hz)
