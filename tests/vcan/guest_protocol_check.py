@@ -117,16 +117,68 @@ def smoke_check(n_frames: int) -> dict[str, Any]:
 # --- protocol ----------------------------------------------------------------------------------------
 
 
-class EmulatorProcess:
-    """``python -m sim_backend.pucks.fake_plant_node`` on socketcan vcan0 as a child, driven via stdin.
+def emulator_node(period_s: float, time_scale: float) -> int:
+    """The emulated arm + fake plant on socketcan vcan0 (like ``sim_backend.pucks.fake_plant_node``), with
+    emulator time dilated by ``time_scale``: the plant, puck timers and safety checks (heartbeat 50 ms)
+    see ``time_scale`` x the wall-clock time elapsed. The guest runs Python ~20x slower than the real
+    host, so at 0.1 a 50 Hz guest loop is a 500 Hz loop in emulator time, as designed.
 
-    Like :class:`wamrt.protocol.bench.FakeArmProcess`, plus a plant ``--period`` (the guest is slow) and
-    timeouts on every read (a stuck child must not hang the VM until its wall-clock limit).
+    stdin commands: ``press <button>``, ``stats`` (one JSON line), ``quit``. Prints ``READY`` first.
+    """
+    import threading
+
+    from sim_backend.pucks.emulated_arm import EmulatedArm
+    from sim_backend.pucks.fake_plant import FakePlant
+
+    bus = open_bus("socketcan", CHANNEL)
+    plant = FakePlant()
+    arm = EmulatedArm(FramePort(bus), plant)
+    stop = threading.Event()
+
+    def commands() -> None:
+        for line in sys.stdin:
+            words = line.split()
+            if not words:
+                continue
+            if words[0] == "press" and len(words) == 2:
+                arm.press(words[1])
+            elif words[0] == "stats":
+                with arm.lock:
+                    stats = {
+                        "frames_in": arm.frames_in,
+                        "frames_out": arm.frames_out,
+                        "dropped": arm.dropped,
+                        "errors": arm.error_counts(),
+                        "safety_mode": int(arm.safety.mode),
+                        "faults": list(arm.safety.faults),
+                        "emulator_time_s": plant.time(),
+                    }
+                print(json.dumps(stats), flush=True)
+            elif words[0] == "quit":
+                break
+            else:
+                print(f"ERR unknown command {line.strip()!r}", flush=True)
+        stop.set()
+
+    threading.Thread(target=commands, daemon=True).start()
+    print("READY", flush=True)
+    try:
+        arm.run_forever(stop, on_step=lambda dt: plant.step(dt * time_scale), period_s=period_s)
+    finally:
+        bus.shutdown()
+    return 0
+
+
+class EmulatorProcess:
+    """:func:`emulator_node` as a child process, driven via stdin.
+
+    Like :class:`wamrt.protocol.bench.FakeArmProcess`, plus a plant period and time dilation (the guest
+    is slow) and timeouts on every read (a stuck child must not hang the VM until its wall-clock limit).
     """
 
-    def __init__(self, period_s: float, ready_timeout_s: float = 60.0) -> None:
-        cmd = [sys.executable, "-m", "sim_backend.pucks.fake_plant_node", "--interface", "socketcan"]
-        cmd += ["--channel", CHANNEL, "--period", str(period_s)]
+    def __init__(self, period_s: float, time_scale: float, ready_timeout_s: float = 60.0) -> None:
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--emulator-node"]
+        cmd += ["--emulator-period", str(period_s), "--time-scale", str(time_scale)]
         self.proc = subprocess.Popen(
             cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=str(PROJECT), bufsize=1
         )
@@ -170,12 +222,19 @@ class EmulatorProcess:
         return self.proc.returncode
 
 
-def protocol_check(rate_hz: float, duration_s: float, emu_period_s: float) -> dict[str, Any]:
+def protocol_check(
+    rate_hz: float, duration_s: float, emu_period_s: float, time_scale: float
+) -> dict[str, Any]:
     """Host driver vs emulated pucks over socketcan vcan0; returns the figures (see module docstring)."""
     period = 1.0 / rate_hz
-    out: dict[str, Any] = {"rate_hz": rate_hz, "duration_s": duration_s, "emulator_period_s": emu_period_s}
+    out: dict[str, Any] = {
+        "rate_hz": rate_hz,
+        "duration_s": duration_s,
+        "emulator_period_s": emu_period_s,
+        "time_scale": time_scale,
+    }
     t_spawn = time.monotonic()
-    emu = EmulatorProcess(emu_period_s)
+    emu = EmulatorProcess(emu_period_s, time_scale)
     out["emulator_start_s"] = time.monotonic() - t_spawn
     _log(f"emulator ready after {out['emulator_start_s']:.2f} s")
     port = FramePort(open_bus("socketcan", CHANNEL))
@@ -244,7 +303,7 @@ def protocol_check(rate_hz: float, duration_s: float, emu_period_s: float) -> di
         release = t_start
         for k in range(n):
             s = math.sin(2.0 * math.pi * k / rate_hz)
-            r = host.cycle((0.3 * s, 0.05 * s))
+            r = host.cycle((0.3 + 0.2 * s, 0.05 * s))  # J2 always pushed forward: it must advance
             rtts.append(r.rtt_s)
             links[r.link.value] += 1
             q2.append(r.q[1])
@@ -279,6 +338,7 @@ def protocol_check(rate_hz: float, duration_s: float, emu_period_s: float) -> di
             "links": links,
             "rtt": _percentiles_us(rtts),
             "q2_range": max(q2) - min(q2),
+            "q2_advance": q2[-1] - q2[0],
             "events": events,
             **{k: host.stats[k] - v for k, v in m0.items()},
         }
@@ -301,8 +361,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=2.0, help="seconds of torque cycles")
     ap.add_argument("--smoke-frames", type=int, default=200)
     ap.add_argument("--emulator-period", type=float, default=0.005, help="emulator plant/tick period, s")
+    ap.add_argument("--time-scale", type=float, default=0.1, help="emulator s per wall-clock s")
     ap.add_argument("--skip-protocol", action="store_true")
+    ap.add_argument("--emulator-node", action="store_true", help="run as the emulator child process")
     args = ap.parse_args(argv)
+    if args.emulator_node:
+        return emulator_node(args.emulator_period, args.time_scale)
     result: dict[str, Any] = {
         "kernel": platform.release(),
         "argv": sys.argv[1:],
@@ -313,7 +377,12 @@ def main(argv: list[str] | None = None) -> int:
     status = 0
     checks: list[tuple[str, Any]] = [("smoke", lambda: smoke_check(args.smoke_frames))]
     if not args.skip_protocol:
-        checks.append(("protocol", lambda: protocol_check(args.rate, args.duration, args.emulator_period)))
+        checks.append(
+            (
+                "protocol",
+                lambda: protocol_check(args.rate, args.duration, args.emulator_period, args.time_scale),
+            )
+        )
     for name, fn in checks:
         t0 = time.monotonic()
         try:

@@ -321,7 +321,7 @@ def _read_module(path: Path) -> bytes:
         return gzip.decompress(raw)
     if path.name.endswith(".zst"):
         try:
-            import zstandard  # type: ignore[import-not-found]
+            import zstandard
 
             return bytes(zstandard.ZstdDecompressor().decompress(raw, max_output_size=64 << 20))
         except ImportError:
@@ -377,6 +377,9 @@ def build_initramfs(cache_dir: Path | str | None = None) -> Path:
     with os.fdopen(fd, "wb") as f:
         f.write(cpio.finish())
     os.replace(tmp, target)
+    for stale in cache.glob(f"initramfs-{kernel.version}-*.cpio"):
+        if stale != target:
+            stale.unlink(missing_ok=True)  # an older recipe for this kernel
     return target
 
 
