@@ -88,13 +88,97 @@ def test_settings_validation() -> None:
         HosmObserver(MODEL, HosmSettings(L=(0.0, 1.0)))
 
 
-@pytest.mark.parametrize(("smoothing", "still"), [(0.1, True), (0.01, False), (0.0, False)])
-def test_arm_at_rest_velocity_estimate(smoothing: float, still: bool) -> None:
-    """Constant measurement and a holding torque: with the smoothed Coulomb term x2hat settles at 0; with
-    the paper's sgn(x2hat) it keeps a limit cycle (the reason for the default)."""
-    obs = HosmObserver(MODEL, HosmSettings(friction_smoothing=smoothing))
+@pytest.mark.parametrize(
+    ("friction", "smoothing", "still"),
+    [
+        ("smooth", 0.1, True),
+        ("smooth", 0.01, False),
+        ("smooth", 0.0, False),
+        ("implicit", 0.1, True),
+        ("implicit", 0.0, True),
+    ],
+)
+def test_arm_at_rest_velocity_estimate(friction: str, smoothing: float, still: bool) -> None:
+    """Constant measurement and a holding torque: with the smoothed Coulomb term x2hat settles at 0 only if
+    the saturation is wide; the paper's sgn(x2hat) keeps a limit cycle. The implicit (backward-Euler)
+    Coulomb term is still whatever the smoothing setting (it is not used)."""
+    obs = HosmObserver(MODEL, HosmSettings(friction=friction, friction_smoothing=smoothing))  # type: ignore[arg-type]
     obs.reset((0.3, 1.2))
     v = 0.0
     for _ in range(1000):
         v = max(abs(x) for x in obs.update((0.3, 1.2), (-3.0, 0.4), 0.002).qd_hat)
     assert (v < 1e-4) is still, v
+
+
+Q_STUCK = (0.3, 1.2)
+
+
+def _stuck_run(settings: HosmSettings, offset: tuple[float, float], n: int = 2000) -> tuple[float, float]:
+    """Both joints held still (constant measurement) under tau = G(q) + offset: tau_ext_hat at the end."""
+    from wamrt.model.dynamics import compute_all_terms
+
+    g = compute_all_terms(MODEL, Q_STUCK, (0.0, 0.0)).G
+    tau = (g[0] + offset[0], g[1] + offset[1])
+    obs = HosmObserver(MODEL, settings)
+    obs.reset(Q_STUCK)
+    out = obs.update(Q_STUCK, tau, 0.002)
+    for _ in range(n):
+        out = obs.update(Q_STUCK, tau, 0.002)
+    return out.tau_ext_hat
+
+
+def test_implicit_friction_absorbs_torque_below_coulomb() -> None:
+    """A stuck joint with a net torque inside +-F_c: the nominal friction holds it (as stiction does), and
+    the estimate stays admissible (implied friction off + tau_ext_hat within +-F_c) and bounded by the
+    offset; the smoothed term instead reads the whole offset as external."""
+    p = MODEL.params
+    fc = (p.fc1, p.fc2)
+    off = (0.5 * p.fc1, -0.5 * p.fc2)
+    te = _stuck_run(HosmSettings(), off)
+    for i in (0, 1):
+        assert abs(off[i] + te[i]) <= fc[i] + 1e-3 and abs(te[i]) <= abs(off[i]) + 1e-3, (i, te)
+    te_s = _stuck_run(HosmSettings(friction="smooth"), off)
+    assert te_s[0] == pytest.approx(-off[0], rel=0.02) and te_s[1] == pytest.approx(-off[1], rel=0.02)
+
+
+def test_implicit_friction_attributes_the_excess_over_coulomb() -> None:
+    """Net torque beyond F_c on joints that do not move: the estimate must be admissible, i.e. the friction
+    it implies, off + tau_ext_hat, lies within +-F_c per joint (so at least the excess |off| - F_c is
+    attributed to the external torque). The split inside that set is not observable from the encoders."""
+    p = MODEL.params
+    fc = (p.fc1, p.fc2)
+    off = (1.6 * p.fc1, -2.0 * p.fc2)
+    te = _stuck_run(HosmSettings(), off, 4000)
+    for i in (0, 1):
+        assert abs(off[i] + te[i]) <= fc[i] + 1e-3, (i, te)
+        assert abs(te[i]) >= abs(off[i]) - fc[i] - 1e-3, (i, te)
+
+
+def test_force_cutoff_is_a_first_order_filter_of_z() -> None:
+    """tau_ext_hat = M(q) zf with zf the exact first-order low-pass (corner w) of the observer's z."""
+    w, h = 30.0, 0.002
+    obs = HosmObserver(MODEL, HosmSettings(force_cutoff=w))
+    raw = HosmObserver(MODEL)
+    rows = force_recovery_run(obs, (8.0, -6.0), T=0.3)
+    assert len(rows) == round(0.3 / h)
+    a = 1.0 - math.exp(-w * h)
+    zf = [0.0, 0.0]
+    raw.reset((0.0, 0.0))
+    obs2 = HosmObserver(MODEL, HosmSettings(force_cutoff=w))
+    obs2.reset((-0.5, 1.9), (0.15, 0.2))
+    for k in range(50):
+        q = (-0.5 + 0.15 * k * h, 1.9 + 0.2 * k * h + 1e-3 * math.sin(k))
+        out = obs2.update(q, (5.0 + k * 0.1, 1.0), h)
+        zf = [zf[i] + a * (obs2.z[i] - zf[i]) for i in (0, 1)]
+        M = obs2._M
+        assert out.tau_ext_hat[0] == pytest.approx(M[0] * zf[0] + M[1] * zf[1], rel=1e-12, abs=1e-12)
+        assert out.tau_ext_hat[1] == pytest.approx(M[2] * zf[0] + M[3] * zf[1], rel=1e-12, abs=1e-12)
+    # The filtered force still converges to the true one (lag only).
+    assert _rms_force_error(rows, 0.25) < 0.5
+
+
+def test_new_settings_validated() -> None:
+    with pytest.raises(ValueError, match="force_cutoff"):
+        HosmObserver(MODEL, HosmSettings(force_cutoff=-1.0))
+    with pytest.raises(ValueError, match="friction"):
+        HosmObserver(MODEL, HosmSettings(friction="lugre"))  # type: ignore[arg-type]

@@ -24,7 +24,9 @@ use e at t_(k-1), the implicit one at t_k (backward Euler, ``differentiators.ste
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 from wamrt.estimation.adaptation import AdaptationSettings, GainAdapter, make_adapter
 from wamrt.estimation.base import ObserverOutput
@@ -39,6 +41,8 @@ from wamrt.model.cartesian import adaptive_damping, damped_inverse
 from wamrt.model.dynamics import compute_all_terms
 from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
+
+FrictionLaw = Literal["implicit", "smooth"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,6 +68,19 @@ class HosmSettings:
     """Add the compensator's dtau to the nominal model inside f."""
     singular_threshold: float = 0.02
     max_damping: float = 0.05
+    force_cutoff: float = 0.0
+    """Corner (rad/s) of a first-order low-pass on z before the force output (0 = the paper's raw z).
+    The observer's own state z is not filtered; only tau_ext_hat and F_ext_hat are."""
+    friction: FrictionLaw = "implicit"
+    """Nominal Coulomb term of f. ``implicit`` (default): backward Euler of F_c Sgn(qd), Acary-Brogliato
+    style: with v = x2hat + h (a + z) the rate predicted without Coulomb friction (a the model acceleration
+    without it), the term is F_c sign(v) when |v| > h F_c (M^-1)_ii and v / (h (M^-1)_ii) otherwise
+    (the nominal friction stops the joint within the step, as stiction does). Stable at any h, no 2-cycle
+    at rest; during stick, friction absorbs the lumped torque up to F_c, so z only moves to the edge of
+    the admissible set (the external torque on a stuck joint is observable only up to +-F_c). Measured
+    (compare run, identified + network): HOSM force RMS error 1.17 / 1.75 N -> 0.62 / 1.18 N (x / z).
+    ``smooth``: F_c sat(x2hat / friction_smoothing),
+    the previous default (sgn when friction_smoothing = 0, the paper's literal term)."""
     friction_smoothing: float = 0.1
     """Width (rad/s) of the saturation replacing sgn(x2hat) in the nominal Coulomb term of f; 0 = the
     paper's sgn. Measured: with sgn, an arm at rest makes x2hat toggle sign every step and f chatter by
@@ -71,6 +88,10 @@ class HosmSettings:
     must satisfy h F_c / (eps M_ii) < 1: 0.01 rad/s still cycles at 500 Hz on q2; 0.1 rad/s is stable."""
 
     def validate(self) -> None:
+        if self.force_cutoff < 0.0:
+            raise ValueError("observer.force_cutoff: must be >= 0")
+        if self.friction not in ("implicit", "smooth"):
+            raise ValueError(f"observer.friction: expected 'implicit' or 'smooth', got {self.friction!r}")
         if self.friction_smoothing < 0.0:
             raise ValueError("observer.friction_smoothing: must be >= 0")
         if self.discretisation not in SCHEMES:
@@ -101,6 +122,11 @@ class HosmObserver:
         )
         self._k1 = s.k1
         self._k2 = s.k2
+        self._wf = s.force_cutoff
+        self._ifr = s.friction == "implicit"
+        self._fc = (model.params.fc1, model.params.fc2)
+        self._hf = -1.0
+        self._af = 1.0
         self.reset((0.0, 0.0))
 
     def reset(self, q: Vec2, qd: Vec2 = (0.0, 0.0)) -> None:
@@ -108,6 +134,7 @@ class HosmObserver:
         self.x1 = [q[0], q[1]]
         self.x2 = [qd[0], qd[1]]
         self.z = [0.0, 0.0]
+        self.zf = [0.0, 0.0]
         self.e = [0.0, 0.0]
         self.s1 = [0.0, 0.0]
         self._q = q
@@ -122,7 +149,10 @@ class HosmObserver:
         t = compute_all_terms(self.model, q, x2)
         self._M = M = t.M
         eps = self.settings.friction_smoothing
-        if eps > 0.0:
+        if self._ifr:
+            p = self.model.params
+            fr = (p.fv1 * x2[0], p.fv2 * x2[1])
+        elif eps > 0.0:
             p = self.model.params
             u0 = x2[0] / eps
             u1 = x2[1] / eps
@@ -132,7 +162,7 @@ class HosmObserver:
         else:
             fr = t.F
         self._n = (t.Cqd[0] + fr[0] + t.G[0], t.Cqd[1] + fr[1] + t.G[1])
-        z0, z1 = self.z
+        z0, z1 = self.zf if self._wf > 0.0 else self.z
         te = (M[0] * z0 + M[1] * z1, M[2] * z0 + M[3] * z1)
         J = t.J
         det_j = J[0] * J[3] - J[1] * J[2]
@@ -154,6 +184,19 @@ class HosmObserver:
         d = M[0] * M[3] - M[1] * M[2]
         f = ((M[3] * r0 - M[1] * r1) / d, (M[0] * r1 - M[2] * r0) / d)
         x1, x2, z, g = self.x1, self.x2, self.z, self._g
+        if self._ifr:
+            # Backward-Euler Coulomb term per joint on the diagonal of M^-1 (see HosmSettings.friction).
+            # Measured in closed loop (wamrt experiment --compare) it beats the coupled 2x2 solve (which
+            # doubled the impedance error in z); both give admissible splits (|friction| <= F_c).
+            fc0, fc1 = self._fc
+            m0, m1 = M[3] / d, M[0] / d
+            v0 = x2[0] + dt * (f[0] + z[0])
+            v1 = x2[1] + dt * (f[1] + z[1])
+            c0 = v0 / (dt * m0)
+            c1 = v1 / (dt * m1)
+            c0 = fc0 if c0 > fc0 else (-fc0 if c0 < -fc0 else c0)
+            c1 = fc1 if c1 > fc1 else (-fc1 if c1 < -fc1 else c1)
+            f = (f[0] - (M[3] * c0 - M[1] * c1) / d, f[1] - (M[0] * c1 - M[2] * c0) / d)
         for i in (0, 1):
             g0, g1, g2 = g[i]
             if self._implicit:
@@ -168,6 +211,13 @@ class HosmObserver:
             self.e[i] = e
             self.s1[i] = s1
             g[i] = self.adapters[i].update(e, s1, dt)
+        if self._wf > 0.0:
+            if dt != self._hf:
+                self._af = 1.0 - math.exp(-self._wf * dt)
+                self._hf = dt
+            zf, af = self.zf, self._af
+            zf[0] += af * (z[0] - zf[0])
+            zf[1] += af * (z[1] - zf[1])
         self._q = q_meas
         self._out = self._output(q_meas)
         return self._out
