@@ -1,0 +1,137 @@
+"""``wamrt dashboard``, ``wamrt demo`` and ``wamrt dashboard-bench`` (registered by ``wamrt.cli``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import threading
+from typing import Any
+
+
+def _port(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from e
+    if not 1 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"port must be within 1..65535, got {v}")
+    return v
+
+
+def _rate(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from e
+    if not 50.0 <= v <= 1000.0:
+        raise argparse.ArgumentTypeError(f"rate must be within 50..1000 Hz, got {text}")
+    return v
+
+
+def _stop_event() -> threading.Event:
+    stop = threading.Event()
+
+    def handler(signum: int, frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+    return stop
+
+
+def cmd_dashboard(args: argparse.Namespace) -> int:
+    from dashboard.app import Dashboard
+    from wamrt.api.auth import read_token
+    from wamrt.config import load_config
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s wamrt dashboard %(levelname)s %(message)s")
+    cfg = load_config(args.config)
+    token = None if args.read_only else read_token(cfg.auth.token_file)
+    stop = _stop_event()
+    dash = Dashboard(cfg, host=args.host, port=args.port, token=token)
+    if dash.port != args.port:
+        logging.warning("port %d was taken; serving on %d", args.port, dash.port)
+    dash.start()
+    mode = "read-only (no control token)" if token is None else "control"
+    print(f"dashboard ({mode}): {dash.url}", flush=True)
+    try:
+        while not stop.wait(0.5):
+            pass
+    finally:
+        dash.stop()
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from dashboard.demo import run_demo
+
+    return run_demo(
+        bus=args.bus,
+        channel=args.channel,
+        rate_hz=args.rate,
+        port=args.port,
+        config=args.config,
+        host=args.host,
+    )
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from dashboard.bench import run_dashboard_bench
+
+    result: dict[str, Any] = run_dashboard_bench(
+        trials=args.trials, cpu_window_s=args.duration, loop_s=args.loop_duration, rate_hz=args.rate
+    )
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        from dashboard.bench import format_result
+
+        print(format_result(result))
+    return 0 if result.get("pass", False) else 1
+
+
+def register(sub: Any) -> None:
+    c = sub.add_parser("dashboard", help="the viser operator dashboard (talks to the daemon over Zenoh)")
+    c.add_argument("--config", help="configuration file (TOML)")
+    c.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    c.add_argument("--port", type=_port, default=8080, help="HTTP port (default 8080)")
+    c.add_argument("--read-only", action="store_true", help="never send control requests")
+    c.set_defaults(func=cmd_dashboard)
+
+    c = sub.add_parser(
+        "demo",
+        help="emulator + daemon + dashboard as three processes; prints the dashboard URL",
+        description="Starts the PyBullet emulator, the control daemon and the dashboard as three processes "
+        "(Zenoh on loopback, a fresh bus port), activates the arm through the emulator's pendant and runs "
+        "the paper scenario in a loop with the SMC controller. Ctrl-C or SIGTERM stops all three.",
+    )
+    c.add_argument("--bus", choices=("auto", "socketcan", "udp_multicast", "virtual"), default="auto")
+    c.add_argument("--channel", default="", help="bus channel (default: the interface's default)")
+    c.add_argument("--rate", type=_rate, default=None, help="control rate, Hz (default: [loop] rate_hz)")
+    c.add_argument("--port", type=_port, default=8080, help="dashboard HTTP port (default 8080)")
+    c.add_argument("--host", default="127.0.0.1", help="dashboard bind address (default 127.0.0.1)")
+    c.add_argument("--config", help="configuration file (TOML) for the three processes")
+    c.set_defaults(func=cmd_demo)
+
+    c = sub.add_parser(
+        "dashboard-bench",
+        help="dashboard figures: GUI-to-state latency, dashboard CPU, loop timing with/without a browser",
+    )
+    c.add_argument("--trials", type=int, default=40, help="GUI changes timed (default 40)")
+    c.add_argument("--duration", type=float, default=10.0, help="CPU measurement window, s (default 10)")
+    c.add_argument(
+        "--loop-duration",
+        type=float,
+        default=10.0,
+        help="loop timing window with and without, s (default 10)",
+    )
+    c.add_argument("--rate", type=_rate, default=500.0, help="control rate, Hz (default 500)")
+    c.add_argument("--json", action="store_true", help="print JSON")
+    c.set_defaults(func=cmd_bench)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(0)
