@@ -1,5 +1,11 @@
 """The ``wamrt identify`` and ``wamrt train`` workflows: excitation runs on the emulator, least squares,
-network training, held-out torque-residual report (RMS per joint, N m), JSON artifacts."""
+network training, held-out torque-residual report (RMS per joint, N m), JSON artifacts.
+
+Held-out data: a separate excitation run of the same family (same settings, seed ``HELD_OUT_SEED``, so other
+phases and a different motion), never samples of the training run. Residuals are against the measured
+torque smoothed like the derivative estimates (``tau``); ``raw_torque`` repeats them against the unfiltered
+torque. ``all`` uses every sample; ``moving`` only a joint's samples with estimated |qd| >= STICK_SPEED;
+``stiction`` the others, where the friction is a reaction torque no model of (q, qd, qdd) can predict."""
 
 from __future__ import annotations
 
@@ -13,6 +19,7 @@ from tqdm import tqdm
 from wamrt.compensator.artifacts import DEFAULT_IDENTIFIED_PATH, DEFAULT_NETWORK_PATH
 from wamrt.compensator.identification import (
     BASE_NAMES,
+    STICK_SPEED,
     ExcitationData,
     ExcitationSettings,
     base_model,
@@ -22,12 +29,19 @@ from wamrt.compensator.identification import (
     physical_params,
     rms_per_joint,
 )
-from wamrt.compensator.network import NeuralCompensator, train_network
+from wamrt.compensator.network import N_HIDDEN, NeuralCompensator, train_network
 from wamrt.model.model import PlanarWamModel
 from wamrt.model.params import DATASHEET_PARAMS
 
 TRAIN_SEED = 1
 HELD_OUT_SEED = 2
+
+
+def torch_threads(n: int) -> None:
+    """Keep training modest on a shared machine."""
+    import torch
+
+    torch.set_num_threads(n)
 
 
 def _run(label: str, st: ExcitationSettings, seed: int) -> ExcitationData:
@@ -42,6 +56,39 @@ def _run(label: str, st: ExcitationSettings, seed: int) -> ExcitationData:
         return excitation_run(st, seed, progress).trimmed(1.0)
     finally:
         bar.close()
+
+
+def _rms_masked(residual: np.ndarray, mask: np.ndarray) -> list[float]:
+    return [float(np.sqrt(np.mean(residual[mask[:, i], i] ** 2))) for i in range(2)]
+
+
+def residual_report(held: ExcitationData, predictions: dict[str, np.ndarray]) -> dict[str, Any]:
+    """RMS per joint (N m) of tau - prediction for each named (n, 2) prediction, on all samples, moving
+    samples, stiction samples, and against the raw torque."""
+    mv = held.moving(STICK_SPEED)
+    out: dict[str, Any] = {"stick_speed_rad_s": STICK_SPEED, "stiction_fraction": list(1.0 - mv.mean(0))}
+    for subset in ("all", "moving", "stiction", "raw_torque"):
+        out[subset] = {}
+        for name, pred in predictions.items():
+            if subset == "raw_torque":
+                out[subset][name] = rms_per_joint(held.tau_raw - pred)
+            elif subset == "all":
+                out[subset][name] = rms_per_joint(held.tau - pred)
+            else:
+                m = mv if subset == "moving" else ~mv
+                out[subset][name] = _rms_masked(held.tau - pred, m)
+    return out
+
+
+def _print_report(report: dict[str, Any]) -> None:
+    sf = report["stiction_fraction"]
+    print(
+        "held-out RMS torque residual, N m (stiction samples, "
+        f"|qd_hat| < {report['stick_speed_rad_s']} rad/s: q1 {100 * sf[0]:.1f} %, q2 {100 * sf[1]:.1f} %)"
+    )
+    for subset in ("all", "moving", "stiction", "raw_torque"):
+        for name, v in report[subset].items():
+            print(f"  {subset:10s} {name:24s} q1 {v[0]:.4f}  q2 {v[1]:.4f}")
 
 
 def load_identified(path: str | Path = DEFAULT_IDENTIFIED_PATH) -> PlanarWamModel:
@@ -64,10 +111,13 @@ def identify(
     theta, cond = least_squares(data.q, data.qd, data.qdd, data.tau)
     model = base_model(theta)
     ds = PlanarWamModel.from_params(DATASHEET_PARAMS)
-    report = {
-        "datasheet": rms_per_joint(held.tau - model_torque(ds, held.q, held.qd, held.qdd)),
-        "identified": rms_per_joint(held.tau - model_torque(model, held.q, held.qd, held.qdd)),
-    }
+    report = residual_report(
+        held,
+        {
+            "datasheet": model_torque(ds, held.q, held.qd, held.qdd),
+            "identified": model_torque(model, held.q, held.qd, held.qdd),
+        },
+    )
     out = {
         "base": dict(zip(BASE_NAMES, (float(v) for v in theta), strict=True)),
         "params": physical_params(theta).to_dict(),
@@ -78,8 +128,7 @@ def identify(
     Path(out_path).parent.mkdir(parents=True, exist_ok=True)
     Path(out_path).write_text(json.dumps(out, indent=2) + "\n")
     if verbose:
-        print(f"held-out RMS torque residual (N m, q1 q2): datasheet {report['datasheet']}")
-        print(f"                                        identified {report['identified']}")
+        _print_report(report)
     return out
 
 
@@ -87,17 +136,20 @@ def train(
     out_path: str | Path = DEFAULT_NETWORK_PATH,
     identified_path: str | Path = DEFAULT_IDENTIFIED_PATH,
     duration: float = 60.0,
-    epochs: int = 1500,
+    epochs: int = 2000,
     seed: int = 0,
     verbose: bool = True,
+    hidden: int = N_HIDDEN,
 ) -> dict[str, Any]:
-    """Train the 6-8-2 network on tau - tau_identified from a fresh excitation run; print and return the
+    """Train the 6-8-2 network on tau - tau_identified from a fresh excitation run (the identification's
+    run, seed ``TRAIN_SEED``), leaving each joint's stiction samples out of its loss; print and return the
     held-out RMS residual per joint for the datasheet model, the identified model, identified + network."""
     model = load_identified(identified_path)
     data = _run("excitation", ExcitationSettings(duration=duration), TRAIN_SEED)
     held = _run("held-out", ExcitationSettings(duration=max(20.0, duration / 2)), HELD_OUT_SEED)
     res = data.tau - model_torque(model, data.q, data.qd, data.qdd)
     x = np.hstack([data.q, data.qd, data.qdd])
+    torch_threads(2)
     bar = tqdm(total=epochs, desc="training", unit="epoch", leave=False)
     last = [0]
 
@@ -107,25 +159,38 @@ def train(
         bar.set_postfix(loss=f"{loss:.4f}")
 
     try:
-        w = train_network(x, res, epochs=epochs, seed=seed, progress=progress)
+        w = train_network(
+            x, res, epochs=epochs, seed=seed, progress=progress, hidden=hidden, mask=data.moving(STICK_SPEED)
+        )
     finally:
         bar.close()
     net = NeuralCompensator(w)
     ds = PlanarWamModel.from_params(DATASHEET_PARAMS)
-    res_h = held.tau - model_torque(model, held.q, held.qd, held.qdd)
+    tau_id = model_torque(model, held.q, held.qd, held.qdd)
     pred = np.array(
         [
             net.predict((r[0], r[1]), (r[2], r[3]), (r[4], r[5]))
             for r in np.hstack([held.q, held.qd, held.qdd])
         ]
     )
-    report = {
-        "datasheet": rms_per_joint(held.tau - model_torque(ds, held.q, held.qd, held.qdd)),
-        "identified": rms_per_joint(res_h),
-        "identified_plus_network": rms_per_joint(res_h - pred),
-    }
-    net.to_json(out_path, {"held_out_rms_torque_residual": report, "epochs": epochs, "seed": seed})
+    report = residual_report(
+        held,
+        {
+            "datasheet": model_torque(ds, held.q, held.qd, held.qdd),
+            "identified": tau_id,
+            "identified_plus_network": tau_id + pred,
+        },
+    )
+    net.to_json(
+        out_path,
+        {
+            "held_out_rms_torque_residual": report,
+            "epochs": epochs,
+            "seed": seed,
+            "hidden": hidden,
+            "excitation": {"duration_s": duration, "seed": TRAIN_SEED, "held_out_seed": HELD_OUT_SEED},
+        },
+    )
     if verbose:
-        for k, v in report.items():
-            print(f"held-out RMS torque residual {k:24s} q1 {v[0]:.4f} N m, q2 {v[1]:.4f} N m")
+        _print_report(report)
     return report

@@ -16,10 +16,12 @@ regression's); ``physical_params`` maps them back to a ``PlanarWamParams`` (mass
 first moments and inertias from theta) for reporting and for consumers that need a parameter set.
 
 Excitation (``excitation_run``): in free space (surface disabled), a sum of sines per joint inside the
-joint limits and around the paper's workspace, tracked by a joint PD plus the datasheet model's inverse
-dynamics at the reference acceleration, using only the quantised encoder readings. Offline q_d and q_dd:
-zero-phase Gaussian smoothing + central differences (default), or Levant's robust differentiator run
-forward and backward in time (``derivatives = "levant"``).
+joint limits and around the paper's workspace (see ``ExcitationSettings`` for the design), tracked by a
+stiff joint PD plus the datasheet model's inverse dynamics at the reference motion, using only the
+quantised encoder readings. Offline q_d and q_dd: zero-phase Gaussian smoothing + central differences
+(default; the measured torque gets the same smoother), or Levant's robust differentiator run forward and
+backward in time (``derivatives = "levant"``). The control loop's compensator input comes from the
+online observer instead; this offline smoother is for identification and training data only.
 """
 
 from __future__ import annotations
@@ -201,30 +203,45 @@ def least_squares(
 @dataclass(frozen=True, slots=True)
 class ExcitationSettings:
     """A sum of sines per joint, q_i(t) = center_i + sum_k amp_ik sin(2 pi f_ik t + phase_ik), faded in
-    over ``ramp_s``. Units: rad, Hz, s."""
+    over ``ramp_s``. Units: rad, Hz, s.
+
+    Design (issue 3): one dominant sine per joint whose velocity amplitude exceeds the other two together,
+    so every velocity reversal is a quick zero crossing at a large acceleration (two per dominant period,
+    both signs) and there are no slow plateaus where the Stribeck curve's negative slope makes the joint
+    stick-slip; the two joints' incommensurate frequencies excite the q2-dependent inertia and Coriolis
+    terms. Range (default centre and amplitudes): q1 in [-2.06, -0.44], q2 in [1.53, 2.87] rad, inside the
+    limits (q1 in [-2.2, 2.0], q2 in [-0.9, 3.15]) and far from the stretched-arm singularity q2 = 0.21;
+    |qd| up to about 1.3 rad/s.
+    """
 
     center: tuple[float, float] = (-1.25, 2.2)
     amplitudes: tuple[tuple[float, float, float], tuple[float, float, float]] = (
-        (0.45, 0.25, 0.12),
-        (0.25, 0.15, 0.08),
+        (0.6, 0.15, 0.06),
+        (0.5, 0.12, 0.05),
     )
     frequencies: tuple[tuple[float, float, float], tuple[float, float, float]] = (
-        (0.11, 0.29, 0.53),
-        (0.17, 0.37, 0.71),
+        (0.17, 0.41, 0.83),
+        (0.23, 0.53, 0.97),
     )
     duration: float = 60.0
     ramp_s: float = 2.0
     rate_hz: float = 500.0
-    kp: tuple[float, float] = (400.0, 40.0)
-    """Joint PD stiffness, N m/rad (torque units: joint 2's inertia is 25 times smaller than joint 1's)."""
-    kd: tuple[float, float] = (40.0, 2.0)
-    """Joint PD damping, N m s/rad."""
+    kp: tuple[float, float] = (600.0, 300.0)
+    """Joint PD stiffness, N m/rad (a stiff loop keeps the stiction phases at reversals short)."""
+    kd: tuple[float, float] = (50.0, 8.0)
+    """Joint PD damping, N m s/rad. Joint 2's must exceed the Stribeck curve's steepest negative slope,
+    (F_s - F_c) sqrt(2/e) / v_s, about 7 N m s/rad, or slow sliding is unstable (stick-slip)."""
     L: tuple[float, float] = (60.0, 200.0)
     """Levant constants of the offline differentiators (rad/s^3)."""
     derivatives: str = "gaussian"
     """Offline q_d, q_dd: ``gaussian`` (zero-phase smoothing + central differences) or ``levant``."""
+    smoothing_samples: int = 5
+    """Standard deviation of the zero-phase Gaussian smoother, samples (10 ms at 500 Hz)."""
     velocity_cutoff: float = 180.0
     """Low-pass cut-off of the tracking loop's finite-difference velocity, rad/s."""
+    friction_feedforward: str = "reference"
+    """Nominal friction in the tracking loop's feed-forward at the ``reference`` velocity (no stiction
+    phase waiting for the PD to build up the breakaway torque) or at the ``estimate``."""
 
 
 def excitation_reference(st: ExcitationSettings, seed: int) -> Callable[[float], tuple[Vec2, Vec2, Vec2]]:
@@ -257,16 +274,22 @@ def excitation_reference(st: ExcitationSettings, seed: int) -> Callable[[float],
     return ref
 
 
-def gaussian_derivatives(q: np.ndarray, h: float, sigma: int = 3) -> tuple[np.ndarray, np.ndarray]:
-    """qd, qdd (n, 2) offline: zero-phase Gaussian smoothing of q (``sigma`` samples) and central
-    differences. On the excitation data this beats the forward-backward Levant differentiator (joint 2's
-    stick-slip makes its third derivative exceed any practical L), so it is the default for identification."""
+def gaussian_smooth(x: np.ndarray, sigma: int) -> np.ndarray:
+    """Zero-phase Gaussian smoothing (``sigma`` samples, kernel +-4 sigma, edges held) of each column."""
     k = np.arange(-4 * sigma, 4 * sigma + 1)
     g = np.exp(-0.5 * (k / sigma) ** 2)
     g /= g.sum()
     pad = 4 * sigma
-    qs = np.stack([np.convolve(np.pad(q[:, i], pad, mode="edge"), g, mode="valid") for i in range(2)], axis=1)
-    qd = np.gradient(qs, h, axis=0)
+    cols = [np.convolve(np.pad(x[:, i], pad, mode="edge"), g, mode="valid") for i in range(x.shape[1])]
+    return np.stack(cols, axis=1)
+
+
+def gaussian_derivatives(q: np.ndarray, h: float, sigma: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """qd, qdd (n, 2) offline: zero-phase Gaussian smoothing of q (``sigma`` samples) and central
+    differences. On the excitation data this beats the forward-backward Levant differentiator (stiction
+    at reversals makes the third derivative exceed any practical L), so it is the default for
+    identification. The same smoother is applied to the measured torque (``excitation_run``)."""
+    qd = np.gradient(gaussian_smooth(q, sigma), h, axis=0)
     return qd, np.gradient(qd, h, axis=0)
 
 
@@ -296,10 +319,18 @@ def smooth_derivatives(q: np.ndarray, h: float, L: tuple[float, float]) -> tuple
     return qd, qdd
 
 
+STICK_SPEED = 0.02
+"""rad/s: an estimated joint speed below this marks a stiction (or stick-to-slip transition) sample. While
+a joint sticks its friction is a reaction torque anywhere in [-F_s, F_s], not a function of (q, qd, qdd):
+no model can predict it. Such samples are left out of network training and reported separately."""
+
+
 @dataclass
 class ExcitationData:
-    """One excitation run: samples at the control rate. q quantised (rad), qd/qdd estimated (rad/s,
-    rad/s^2), tau the applied torque (N m); *_true from the emulator (for diagnostics only)."""
+    """One excitation run: samples at the control rate. q quantised encoder angles (rad), qd/qdd
+    estimated offline from q (rad/s, rad/s^2), tau the measured (= applied) torque passed through the
+    same zero-phase smoother as the derivative estimates (N m), tau_raw unfiltered; qd_true from the
+    emulator (diagnostics only, never used for fitting or masks)."""
 
     t: np.ndarray
     q: np.ndarray
@@ -307,6 +338,7 @@ class ExcitationData:
     qdd: np.ndarray
     tau: np.ndarray
     qd_true: np.ndarray
+    tau_raw: np.ndarray
 
     def trimmed(self, skip_s: float) -> ExcitationData:
         """Without the first and last ``skip_s`` seconds (differentiator transients)."""
@@ -314,8 +346,18 @@ class ExcitationData:
         k = round(skip_s / h)
         sl = slice(k, self.t.shape[0] - k)
         return ExcitationData(
-            self.t[sl], self.q[sl], self.qd[sl], self.qdd[sl], self.tau[sl], self.qd_true[sl]
+            self.t[sl],
+            self.q[sl],
+            self.qd[sl],
+            self.qdd[sl],
+            self.tau[sl],
+            self.qd_true[sl],
+            self.tau_raw[sl],
         )
+
+    def moving(self, stick_speed: float = STICK_SPEED) -> np.ndarray:
+        """(n, 2) bool: the joint's estimated speed is at least ``stick_speed`` (rad/s)."""
+        return np.asarray(np.abs(self.qd) >= stick_speed)
 
 
 def excitation_run(
@@ -334,6 +376,14 @@ def excitation_run(
     h = 1.0 / st.rate_hz
     drv = LockstepDriver(world, h)
     nominal = PlanarWamModel.from_params(DATASHEET_PARAMS)
+    dp = DATASHEET_PARAMS
+
+    def nominal_friction(v: Vec2) -> Vec2:
+        return (
+            dp.fv1 * v[0] + dp.fc1 * math.copysign(1.0, v[0]) * (v[0] != 0.0),
+            dp.fv2 * v[1] + dp.fc2 * math.copysign(1.0, v[1]) * (v[1] != 0.0),
+        )
+
     q0, _, _ = ref(0.0)
     world.reset(q0)
     meas = drv.measure()
@@ -361,9 +411,10 @@ def excitation_run(
                 st.kd[1] * (vr[1] - qd_est[1]) + st.kp[1] * (qr[1] - q[1]),
             )
             terms = compute_all_terms(nominal, q, qd_est)
+            fr = terms.F if st.friction_feedforward == "estimate" else nominal_friction(vr)
             tau = (
-                terms.M[0] * ar[0] + terms.M[1] * ar[1] + terms.Cqd[0] + terms.G[0] + terms.F[0] + pd[0],
-                terms.M[2] * ar[0] + terms.M[3] * ar[1] + terms.Cqd[1] + terms.G[1] + terms.F[1] + pd[1],
+                terms.M[0] * ar[0] + terms.M[1] * ar[1] + terms.Cqd[0] + terms.G[0] + fr[0] + pd[0],
+                terms.M[2] * ar[0] + terms.M[3] * ar[1] + terms.Cqd[1] + terms.G[1] + fr[1] + pd[1],
             )
             T[k] = t
             Q[k] = q
@@ -374,11 +425,17 @@ def excitation_run(
                 progress(k + 1, n)
     finally:
         world.close()
+    # Offline derivatives, and the same zero-phase low-pass on the measured torque ("parallel filtering"):
+    # the PD's reaction to encoder quantisation puts torque above the smoother's band (~16 Hz) that moves
+    # the arm at accelerations the smoothed q_dd cannot show; filtering both sides alike removes that
+    # mismatch (0.07 N m RMS on joint 1) without touching the friction the model misses.
     if st.derivatives == "levant":
         qd, qdd = smooth_derivatives(Q, h, st.L)
+        tau_f = TAU.copy()
     else:
-        qd, qdd = gaussian_derivatives(Q, h)
-    return ExcitationData(T, Q, qd, qdd, TAU, QDT)
+        qd, qdd = gaussian_derivatives(Q, h, st.smoothing_samples)
+        tau_f = gaussian_smooth(TAU, st.smoothing_samples)
+    return ExcitationData(T, Q, qd, qdd, tau_f, QDT, TAU)
 
 
 def rms_per_joint(residual: np.ndarray) -> list[float]:

@@ -1,10 +1,11 @@
 """The neural torque compensator (paper Sec. 3, Eq. 2): one hidden layer of 8 sigmoid units.
 
-Inputs (q1, q2 rad, qd1, qd2 rad/s, qdd1, qdd2 rad/s^2), normalised by the training set's mean and standard
-deviation; outputs dtau (N m, joints q1, q2), the torque the (identified) nominal model misses:
-tau_measured - tau_model. Trained with torch by back-propagation (``train_network``); evaluated in the
-control loop from exported JSON weights in plain floats (``NeuralCompensator``), with the normalisation
-folded into the first and last layers.
+Inputs (q1, q2 rad, qd1, qd2 rad/s, qdd1, qdd2 rad/s^2), normalised: positions and accelerations by the
+training set's mean and standard deviation, velocities by a fixed scale (``VELOCITY_SCALE``, uncentred) so
+the sigmoids resolve the friction curve near qd = 0; outputs dtau (N m, joints q1, q2), the torque the
+(identified) nominal model misses: tau_measured - tau_model. Trained with torch by back-propagation
+(``train_network``); evaluated in the control loop from exported JSON weights in plain floats
+(``NeuralCompensator``), with the normalisation folded into the first and last layers.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ class NetworkWeights:
     in_mean: tuple[float, ...]
     in_std: tuple[float, ...]
     W1: tuple[tuple[float, ...], ...]
-    """Hidden weights, 8 rows of 6 (on normalised inputs)."""
+    """Hidden weights, 8 rows of 6 (on normalised inputs); other hidden sizes are accepted (variants)."""
     b1: tuple[float, ...]
     W2: tuple[tuple[float, ...], ...]
     """Output weights, 2 rows of 8 (to normalised outputs)."""
@@ -73,12 +74,15 @@ class NetworkWeights:
                 raise ValueError(f"compensator {name}: expected rows of {cols} finite numbers")
             return out
 
+        n_hidden = len(d["b1"])
+        if n_hidden < 1:
+            raise ValueError("compensator b1: expected at least one hidden unit")
         w = cls(
             vec("in_mean", N_IN),
             vec("in_std", N_IN),
-            mat("W1", N_HIDDEN, N_IN),
-            vec("b1", N_HIDDEN),
-            mat("W2", N_OUT, N_HIDDEN),
+            mat("W1", n_hidden, N_IN),
+            vec("b1", n_hidden),
+            mat("W2", N_OUT, n_hidden),
             vec("b2", N_OUT),
             vec("out_mean", N_OUT),
             vec("out_std", N_OUT),
@@ -96,7 +100,8 @@ def _sigmoid(z: float) -> float:
 
 
 class NeuralCompensator:
-    """Plain-float evaluation of exported weights (no torch, no numpy): about 5 us per call."""
+    """Plain-float evaluation of exported weights (no torch, no numpy): about 5 us per call for the
+    paper's 8 hidden units (unrolled); other sizes take a generic loop."""
 
     def __init__(self, weights: NetworkWeights) -> None:
         self.weights = weights
@@ -125,6 +130,8 @@ class NeuralCompensator:
 
     def predict(self, q: Vec2, qd: Vec2, qdd: Vec2) -> Vec2:
         """dtau (N m) at q (rad), qd (rad/s), qdd (rad/s^2)."""
+        if len(self._h) != N_HIDDEN:
+            return self._predict_any(q, qd, qdd)
         x0, x1 = q
         x2, x3 = qd
         x4, x5 = qdd
@@ -160,6 +167,23 @@ class NeuralCompensator:
             + b[8] * h7,
         )
 
+    def _predict_any(self, q: Vec2, qd: Vec2, qdd: Vec2) -> Vec2:
+        x = (q[0], q[1], qd[0], qd[1], qdd[0], qdd[1])
+        hs = [_sigmoid(r[0] + sum(r[i + 1] * x[i] for i in range(N_IN))) for r in self._h]
+        a, b = self._o
+        return (
+            a[0] + sum(a[j + 1] * hs[j] for j in range(len(hs))),
+            b[0] + sum(b[j + 1] * hs[j] for j in range(len(hs))),
+        )
+
+
+VELOCITY_SCALE = 0.1
+"""rad/s: the default input scale of qd1, qd2 (instead of their standard deviation, ~0.6 rad/s). The
+residual is the Stribeck excess, a bump of width v_s = 0.05 rad/s at each side of qd = 0 and nothing
+at speed; on this scale the initial sigmoids already resolve it (with the standard deviation the fit
+stays at the flat mean and learns nothing: measured, issue 3)."""
+DEFAULT_IN_SCALE: tuple[float | None, ...] = (None, None, VELOCITY_SCALE, VELOCITY_SCALE, None, None)
+
 
 def train_network(
     inputs: np.ndarray,
@@ -169,29 +193,47 @@ def train_network(
     seed: int = 0,
     weight_decay: float = 0.0,
     progress: Any = None,
+    in_scale: Sequence[float | None] | None = DEFAULT_IN_SCALE,
+    hidden: int = N_HIDDEN,
+    mask: np.ndarray | None = None,
 ) -> NetworkWeights:
     """Fit the 6-8-2 sigmoid network to ``targets`` (n, 2) (N m) from ``inputs`` (n, 6) by full-batch
-    back-propagation (Adam, mean-squared error on normalised outputs). ``progress(epoch, loss)`` is called
-    every 50 epochs if given. Deterministic for a given seed."""
+    back-propagation (Adam, mean-squared error on normalised outputs). ``in_scale``: a fixed scale per
+    input (None: its standard deviation, with centring on the mean). ``mask`` (n, 2) bool: which targets
+    enter the loss (e.g. not a joint's stiction samples). ``hidden``: 8 is the paper's network; other
+    sizes are for reported variants. ``progress(epoch, loss)`` is called every 50 epochs if given.
+    Deterministic for a given seed."""
     import torch
 
     if inputs.ndim != 2 or inputs.shape[1] != N_IN or targets.shape != (inputs.shape[0], N_OUT):
         raise ValueError(f"expected inputs (n, {N_IN}) and targets (n, {N_OUT})")
     torch.manual_seed(seed)
+    m_np = np.ones(targets.shape, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+    if m_np.shape != targets.shape or not m_np.any(axis=0).all():
+        raise ValueError("mask: expected (n, 2) bool with at least one sample per output")
     in_mean = inputs.mean(axis=0)
     in_std = np.maximum(inputs.std(axis=0), 1e-6)
-    out_mean = targets.mean(axis=0)
-    out_std = np.maximum(targets.std(axis=0), 1e-6)
+    if in_scale is not None:
+        # A fixed scale for an input (None: its standard deviation), and then no centring: e.g. velocities
+        # scaled by the Stribeck velocity so that the initial sigmoids already resolve the friction curve
+        # around qd = 0 instead of its mean.
+        for i, sc in enumerate(in_scale):
+            if sc is not None:
+                in_std[i] = float(sc)
+                in_mean[i] = 0.0
+    out_mean = np.array([targets[m_np[:, k], k].mean() for k in range(N_OUT)])
+    out_std = np.maximum([targets[m_np[:, k], k].std() for k in range(N_OUT)], 1e-6)
     xn = torch.tensor((inputs - in_mean) / in_std, dtype=torch.float64)
     yn = torch.tensor((targets - out_mean) / out_std, dtype=torch.float64)
+    wt = torch.tensor(m_np / m_np.sum(axis=0), dtype=torch.float64)
     net = torch.nn.Sequential(
-        torch.nn.Linear(N_IN, N_HIDDEN), torch.nn.Sigmoid(), torch.nn.Linear(N_HIDDEN, N_OUT)
+        torch.nn.Linear(N_IN, hidden), torch.nn.Sigmoid(), torch.nn.Linear(hidden, N_OUT)
     ).double()
     opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs, eta_min=lr * 0.02)
     for epoch in range(epochs):
         opt.zero_grad()
-        loss = torch.mean((net(xn) - yn) ** 2)
+        loss = torch.sum(wt * (net(xn) - yn) ** 2) / N_OUT
         loss.backward()
         opt.step()
         sched.step()
