@@ -17,24 +17,23 @@ import math
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from wamrt.config import ConfigError, Scenario
-from wamrt.control.base import ControlInput, Controller
+from wamrt.control.base import Controller
 from wamrt.control.factory import make_controller
 from wamrt.estimation.base import Observer
 from wamrt.experiment.metrics import compute_metrics
 from wamrt.experiment.plant import Plant, make_plant
 from wamrt.experiment.truth_observer import TruthObserver
 from wamrt.model import linalg2 as la
-from wamrt.model.cartesian import damped_inverse
-from wamrt.model.dynamics import compute_all_terms
 from wamrt.model.ik import inverse_kinematics
 from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
 from wamrt.model.params import DATASHEET_PARAMS
+from wamrt.rt.pipeline import ControlPipeline, TorqueCompensator
 
 OBSERVER_KINDS = ("hosm", "gmo", "fd", "truth")
 
@@ -74,12 +73,6 @@ TRACE_FIELDS = (
     "compute_us",
 )
 """Columns of the trace (suffix _1/_2: world x/z or joints q1/q2). x, xd, f, q, qd are ground truth."""
-
-
-class TorqueCompensator(Protocol):
-    """The learned correction to the nominal model: dtau (N m) from (q rad, qd rad/s, qdd rad/s^2)."""
-
-    def predict(self, q: Vec2, qd: Vec2, qdd: Vec2) -> Vec2: ...
 
 
 def make_observer(
@@ -147,8 +140,9 @@ def run_loop(
         sh.name: {k: [0.0] * n for k in ("qd_hat_1", "qd_hat_2", "f_hat_1", "f_hat_2")} for sh in shadows
     }
     c = cols
-    tau: Vec2 = (0.0, 0.0)
-    dtau: Vec2 = (0.0, 0.0)
+    # The daemon's own per-cycle pipeline; no cross-fade at t = 0 (the controller acts from the start).
+    pipe = ControlPipeline(nominal, observer, controller, compensator, blend_s=0.0)
+    pipe.reset(meas.q)
     s_get = getattr(controller, "s", None)
     has_s = s_get is not None
     perf = time.perf_counter
@@ -158,23 +152,17 @@ def run_loop(
         c0 = perf()
         t = k * dt
         q = meas.q
-        est = observer.update(q, tau, dt, dtau)
+        tau_prev, dtau_prev = pipe.tau, pipe.dtau
+        est, terms = pipe.estimate(q, dt)
         for sh in shadows:
-            so = sh.update(q, tau, dt, dtau)
+            so = sh.update(q, tau_prev, dt, dtau_prev)
             col = sh_cols[sh.name]
             col["qd_hat_1"][k], col["qd_hat_2"][k] = so.qd_hat
             col["f_hat_1"][k], col["f_hat_2"][k] = so.f_ext_hat
         qd_hat = est.qd_hat
-        terms = compute_all_terms(nominal, q, qd_hat)
         ref = sampler.sample(t)
-        if compensator is not None:
-            # Feed-forward at the reference's joint acceleration J^-1 (xdd_d - Jd qd).
-            qdd_ref = la.matvec(damped_inverse(terms.J, 0.0), la.sub(ref.xdd, terms.Jd_qd))
-            dtau = compensator.predict(q, qd_hat, qdd_ref)
-        inp = ControlInput(t, dt, q, qd_hat, est.f_ext_hat, ref, terms, imp, dtau)
-        if k == 0:
-            controller.activate(inp, tau)
-        tau = controller.update(inp)
+        tau = pipe.control(t, dt, q, est, terms, ref, imp)
+        dtau = pipe.dtau
         compute = perf() - c0
         # Record cycle k: ground truth at t_k (before this period's physics).
         c["t"][k] = t
