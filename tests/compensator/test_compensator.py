@@ -7,8 +7,12 @@ import time
 import numpy as np
 
 from wamrt.compensator.identification import (
+    ExcitationSettings,
     base_model,
     base_parameters,
+    excitation_reference,
+    gaussian_derivatives,
+    gaussian_smooth,
     model_torque,
     physical_params,
     regressor,
@@ -60,3 +64,67 @@ def test_network_export_evaluates_like_torch(tmp_path):
     for _ in range(n):
         net.predict((0.1, 2.0), (0.3, -0.2), (1.0, 0.5))
     assert (time.perf_counter() - t0) / n < 15e-6
+
+
+def test_training_learns_a_stribeck_residual_and_ignores_masked_samples():
+    # The residual the identified model leaves: a Stribeck excess (F_s - F_c) exp(-(qd/v_s)^2) sign(qd),
+    # v_s = 0.05 rad/s, on top of noise; masked (stiction) samples carry large unpredictable torques.
+    rng = np.random.default_rng(5)
+    n = 3000
+    q = rng.uniform([-2.0, 1.5], [-0.5, 2.9], (n, 2))
+    qd = rng.normal(0.0, 0.4, (n, 2)) * rng.choice([0.15, 1.0], (n, 2))
+    qdd = rng.normal(0.0, 2.0, (n, 2))
+    x = np.hstack([q, qd, qdd])
+    excess = np.array([0.32, 0.41])
+    y = excess * np.exp(-((qd / 0.05) ** 2)) * np.sign(qd) + rng.normal(0.0, 0.01, (n, 2))
+    mask = np.abs(qd) >= 0.02
+    y[~mask] = rng.uniform(-1.3, 1.3, (~mask).sum())
+    w = train_network(x, y, epochs=1500, seed=0, mask=mask)
+    pred = torch_predict(w, x)
+    for i in range(2):
+        m = mask[:, i]
+        before = np.sqrt(np.mean(y[m, i] ** 2))
+        after = np.sqrt(np.mean((y[m, i] - pred[m, i]) ** 2))
+        assert after < 0.5 * before, (i, before, after)
+
+
+def test_other_hidden_sizes_export_and_evaluate(tmp_path):
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=(200, 6))
+    y = np.stack([np.tanh(x[:, 2]), 0.1 * x[:, 1]], axis=1)
+    w = train_network(x, y, epochs=50, seed=0, hidden=12)
+    path = tmp_path / "net12.json"
+    NeuralCompensator(w).to_json(path)
+    net = NeuralCompensator.from_json(path)
+    got = np.array([net.predict((r[0], r[1]), (r[2], r[3]), (r[4], r[5])) for r in x])
+    assert np.max(np.abs(got - torch_predict(w, x))) < 1e-10
+
+
+def test_excitation_reference_stays_inside_limits_and_reverses_quickly():
+    st = ExcitationSettings()
+    for seed in (1, 2, 3):
+        ref = excitation_reference(st, seed)
+        t = np.arange(0.0, st.duration, 0.01)
+        r = [ref(float(tt)) for tt in t]
+        qr = np.array([x[0] for x in r])
+        vr = np.array([x[1] for x in r])
+        ar = np.array([x[2] for x in r])
+        assert qr[:, 0].min() > -2.2 and qr[:, 0].max() < 2.0
+        assert qr[:, 1].min() > 0.2095 + 1.0 and qr[:, 1].max() < 3.15
+        assert (vr > 0.5).any(axis=0).all() and (vr < -0.5).any(axis=0).all()
+        # few slow plateaus: the reference is rarely both slow and barely accelerating (after the fade-in)
+        slow = (np.abs(vr) < 0.05) & (np.abs(ar) < 0.3) & (t[:, None] > st.ramp_s)
+        assert slow.mean() < 0.03
+
+
+def test_gaussian_derivatives_are_exact_on_a_quadratic_and_filters_alike():
+    h = 0.002
+    t = np.arange(0.0, 2.0, h)
+    q = np.stack([1.0 + 0.5 * t + 0.75 * t * t, -0.2 * t * t], axis=1)
+    qd, qdd = gaussian_derivatives(q, h, sigma=5)
+    inner = slice(60, -60)
+    assert np.max(np.abs(qd[inner, 0] - (0.5 + 1.5 * t[inner]))) < 1e-6
+    assert np.max(np.abs(qdd[inner] - [1.5, -0.4])) < 1e-5
+    # the torque smoother is the same kernel: a linear signal passes unchanged in the interior
+    tau = np.stack([t, 2.0 * t], axis=1)
+    assert np.max(np.abs(gaussian_smooth(tau, 5)[inner] - tau[inner])) < 1e-12

@@ -205,13 +205,15 @@ class ExcitationSettings:
     """A sum of sines per joint, q_i(t) = center_i + sum_k amp_ik sin(2 pi f_ik t + phase_ik), faded in
     over ``ramp_s``. Units: rad, Hz, s.
 
-    Design (issue 3): one dominant sine per joint whose velocity amplitude exceeds the other two together,
-    so every velocity reversal is a quick zero crossing at a large acceleration (two per dominant period,
-    both signs) and there are no slow plateaus where the Stribeck curve's negative slope makes the joint
-    stick-slip; the two joints' incommensurate frequencies excite the q2-dependent inertia and Coriolis
-    terms. Range (default centre and amplitudes): q1 in [-2.06, -0.44], q2 in [1.53, 2.87] rad, inside the
-    limits (q1 in [-2.2, 2.0], q2 in [-0.9, 3.15]) and far from the stretched-arm singularity q2 = 0.21;
-    |qd| up to about 1.3 rad/s.
+    Design (issue 3): one dominant sine per joint carrying about half the velocity amplitude, so most
+    velocity reversals are quick zero crossings at a large acceleration (both signs) and slow plateaus,
+    where the Stribeck curve's negative slope makes the joint stick-slip, are rare (the reference is
+    slower than 0.05 rad/s while accelerating less than 0.3 rad/s^2 for 0.4-2 % of the time); the two
+    joints' incommensurate frequencies excite the q2-dependent inertia and Coriolis terms. The previous
+    design (three comparable sines, joint-2 PD 40 / 2) left joint 2 stuck 36 % of the time.
+    Range (default centre and amplitudes): q1 in [-2.06, -0.44], q2 in [1.53, 2.87] rad, inside the limits
+    (q1 in [-2.2, 2.0], q2 in [-0.9, 3.15]) and far from the stretched-arm singularity q2 = 0.21; |qd| up
+    to about 1.3 rad/s.
     """
 
     center: tuple[float, float] = (-1.25, 2.2)
