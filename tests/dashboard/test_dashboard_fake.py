@@ -1,0 +1,105 @@
+"""The dashboard against a fake daemon/emulator on real Zenoh (no browser): telemetry arrives, RPCs carry
+the token, rejections are shown, read-only sends nothing, the share tunnel is off, loopback binding."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from dataclasses import replace
+from typing import Any
+
+import pytest
+from fake_system import FakeSystem, free_port
+
+from wamrt.config import ProcessConfig
+
+
+def _wait(pred: Any, timeout: float = 15.0) -> bool:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        if pred():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+@pytest.fixture()
+def fake() -> Iterator[FakeSystem]:
+    f = FakeSystem(free_port(), "secret-token")
+    yield f
+    f.close()
+
+
+def _cfg(fake: FakeSystem) -> ProcessConfig:
+    cfg = ProcessConfig()
+    return replace(cfg, zenoh=replace(cfg.zenoh, listen=(), connect=(fake.endpoint,)))
+
+
+def test_dashboard_receives_telemetry_and_sends_requests(fake: FakeSystem) -> None:
+    from dashboard.app import Dashboard
+
+    d = Dashboard(_cfg(fake), port=free_port(), token="secret-token", plot_hz=20.0)
+    d.start()
+    try:
+        assert d.host == "127.0.0.1"
+        assert _wait(lambda: d.store.total > 50), "no telemetry"
+        assert _wait(lambda: d.plot_updates > 2), "plots not updated"
+        assert d.store.truth_received > 0
+        # seeded from rpc/get
+        assert d.imp_inputs["K_d"][0].value == 200.0
+        r = d.link.set_controller("id")
+        assert r.ok and fake.controller == "id"
+        assert fake.requests[-1][1]["token"] == "secret-token"
+        d.imp_inputs["K_d"][0].value = 321.0
+        d._apply_impedance()
+        assert fake.imp["K_d"] == [321.0, 200.0]
+        assert "accepted" in d._imp_message
+        d.imp_inputs["K_d"][0].value = 9000.0
+        d._apply_impedance()
+        assert fake.imp["K_d"] == [321.0, 200.0]
+        assert "rejected" in d._imp_message and "K_d" in d._imp_message
+        # banner follows the mode
+        d._pendant("estop")
+        assert _wait(lambda: 'data-mode="fault"' in d.banner.content)
+        assert "estop" in d.banner.content
+        d._reset_fault()
+        assert _wait(lambda: 'data-mode="idle"' in d.banner.content)
+        # the share tunnel cannot be requested
+        from viser import _messages
+
+        assert _messages.ShareUrlRequest not in d.server._websock_server._incoming_handlers
+        assert d.server.request_share_url() is None
+    finally:
+        d.stop()
+
+
+def test_read_only_dashboard_sends_nothing(fake: FakeSystem) -> None:
+    from dashboard.app import Dashboard
+
+    d = Dashboard(_cfg(fake), port=free_port(), token=None)
+    d.start()
+    try:
+        assert d.read_only and d.btn_apply.disabled and d.ctrl.disabled
+        assert _wait(lambda: d.store.total > 10)
+        n = len(fake.requests)
+        r = d.link.set_controller("id")
+        assert not r.ok and "read-only" in r.error
+        d._apply_impedance()
+        assert len(fake.requests) == n and fake.controller == "smc"
+        assert "read-only" in d.banner.content
+    finally:
+        d.stop()
+
+
+def test_link_reports_a_missing_daemon() -> None:
+    from dashboard.link import DashboardLink
+    from dashboard.store import TelemetryStore
+
+    cfg = ProcessConfig()
+    cfg = replace(cfg, zenoh=replace(cfg.zenoh, listen=(), connect=(f"tcp/127.0.0.1:{free_port()}",)))
+    link = DashboardLink(cfg, TelemetryStore(), "t")
+    try:
+        r = link.query("wam/wam0/rpc/get", timeout=0.5)
+        assert not r.ok and r.error
+    finally:
+        link.close()
