@@ -293,8 +293,8 @@ def run_demo(
     try:
         stack.start()
         if not stack.wait_dashboard(stop=stop) and not stop.is_set():
-            dead = stack.dead() or "dashboard"
-            print(f"wamrt demo: the {dead} did not start:\n{stack.log_tail(dead)}", file=sys.stderr)
+            who = stack.dead() or "dashboard"
+            print(f"wamrt demo: the {who} did not start:\n{stack.log_tail(who)}", file=sys.stderr)
             return 1
         result = stack.activate(stop=stop)
         if not stop.is_set():

@@ -1,0 +1,107 @@
+"""The whole system (``DemoStack``: emulator, daemon, dashboard as processes, Zenoh on a private loopback
+port, a private bus port and token file) and a headless Debian Chromium page on its dashboard."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import shutil
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+
+def _skip_reason() -> str | None:
+    if not Path(CHROMIUM).exists() and shutil.which("chromium") is None:
+        return "Debian chromium is not installed (/usr/bin/chromium)"
+    if importlib.util.find_spec("playwright") is None:
+        return "playwright (Python) is not installed"
+    for mod in ("wamrt.api.daemon_api", "wamrt.api.emulator_api"):
+        if importlib.util.find_spec(mod) is None:
+            return f"{mod} is not installed yet (the daemon/emulator Zenoh API)"
+    return None
+
+
+class StateWatch:
+    """The latest ``wam/<arm>/state`` samples, with their arrival times (monotonic)."""
+
+    def __init__(self, session: Any, arm: str) -> None:
+        self.latest: dict[str, Any] = {}
+        self.count = 0
+        self._cond = threading.Condition()
+        self._sub = session.declare_subscriber(f"wam/{arm}/state", self._on)
+
+    def _on(self, sample: Any) -> None:
+        st = json.loads(sample.payload.to_bytes())
+        with self._cond:
+            self.latest = st
+            self.count += 1
+            self._cond.notify_all()
+
+    def wait_for(self, pred: Any, timeout: float = 20.0) -> dict[str, Any] | None:
+        t_end = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                if self.latest and pred(self.latest):
+                    return self.latest
+                left = t_end - time.monotonic()
+                if left <= 0:
+                    return None
+                self._cond.wait(left)
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
+    reason = _skip_reason()
+    if reason is not None:
+        pytest.skip(reason)
+    from dashboard.demo import DemoStack, free_port
+    from wamrt.config import ProcessConfig
+
+    tmp = tmp_path_factory.mktemp("demo")
+    cfg = ProcessConfig()
+    cfg = replace(cfg, auth=replace(cfg.auth, token_file=str(tmp / "token")))
+    s = DemoStack(cfg, bus="udp_multicast", port=free_port(), zenoh_port=free_port(), workdir=tmp)
+    s.start()
+    try:
+        assert s.wait_dashboard(90.0), f"dashboard did not come up:\n{s.log_tail('dashboard')}"
+        mode = s.activate(90.0)
+        assert mode == "active", f"arm not active: {mode}\n{s.log_tail('daemon')}\n{s.log_tail('emulator')}"
+        s.watch = StateWatch(s.session, s.cfg_client.zenoh.arm)
+        yield s
+    finally:
+        took = s.stop()
+        assert took < 2.5, f"stopping took {took:.2f} s"
+
+
+@pytest.fixture(scope="module")
+def page(stack: Any) -> Iterator[Any]:
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        exe = CHROMIUM if Path(CHROMIUM).exists() else str(shutil.which("chromium"))
+        browser = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
+        ctx = browser.new_context(viewport={"width": 1600, "height": 1000}, accept_downloads=True)
+        pg = ctx.new_page()
+        pg.set_default_timeout(30_000)
+        pg.goto(stack.url, timeout=60_000)
+        pg.get_by_role("button", name="Apply impedance").wait_for(timeout=60_000)
+        yield pg
+        browser.close()

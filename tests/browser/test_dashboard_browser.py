@@ -1,0 +1,132 @@
+"""The dashboard in headless Chromium against the real system (emulator, daemon, dashboard processes):
+the page loads, the controller selector and the K_d inputs reach the daemon's ``state``, a rejected entry
+shows the daemon's reason and changes nothing, the plots grow, CSV export, E-stop / reset / activate, and a
+screenshot for the README (``docs/screenshots/dashboard.png``)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(240)]
+
+SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "screenshots" / "dashboard.png"
+
+
+def _kd(st: dict[str, Any], which: str) -> float:
+    return float(st["impedance"][which]["K_d"][0][0])
+
+
+def _banner_mode(page: Any, mode: str, timeout: float = 30_000) -> None:
+    page.locator(f'#wamrt-banner[data-mode="{mode}"]').wait_for(timeout=timeout)
+
+
+def _select_controller(page: Any, name: str) -> None:
+    page.get_by_label("Controller", exact=True).click()
+    page.get_by_role("option", name=name, exact=True).click()
+
+
+def _set_number(page: Any, label: str, value: str) -> None:
+    box = page.get_by_label(label, exact=True)
+    box.fill(value)
+    box.press("Enter")
+
+
+def test_page_loads_with_the_active_arm(stack: Any, page: Any) -> None:
+    _banner_mode(page, "active")
+    assert "controller smc" in page.locator("#wamrt-banner").inner_text()
+    assert page.get_by_text("Contact force x (N)").count() >= 1
+
+
+def test_controller_selector_changes_the_daemon_state(stack: Any, page: Any) -> None:
+    _select_controller(page, "id")
+    st = stack.watch.wait_for(lambda s: s.get("controller") == "id", 20.0)
+    assert st is not None, f"state.controller is {stack.watch.latest.get('controller')!r}"
+    _banner_mode(page, "active")
+    _select_controller(page, "smc")
+    assert stack.watch.wait_for(lambda s: s.get("controller") == "smc", 20.0) is not None
+
+
+def test_valid_kd_reaches_the_daemon_and_is_shown_effective(stack: Any, page: Any) -> None:
+    _set_number(page, "K_d x", "320")
+    page.get_by_role("button", name="Apply impedance").click()
+    st = stack.watch.wait_for(lambda s: abs(_kd(s, "effective") - 320.0) < 1e-6, 20.0)
+    assert st is not None, f"effective K_d {stack.watch.latest.get('impedance')}"
+    assert abs(_kd(st, "target") - 320.0) < 1e-6
+    page.get_by_text("accepted").first.wait_for()
+    row = page.locator("tr", has_text="K_d (N/m)")
+    t_end = time.monotonic() + 20.0
+    while time.monotonic() < t_end:  # requested | target | effective all show 320
+        cells = row.locator("td").all_inner_texts()
+        if len(cells) == 4 and all(c.startswith("320") for c in cells[1:]):
+            break
+        time.sleep(0.2)
+    else:
+        pytest.fail(f"impedance table row: {row.locator('td').all_inner_texts()}")
+
+
+def test_invalid_kd_shows_the_reason_and_changes_nothing(stack: Any, page: Any) -> None:
+    before = stack.watch.wait_for(lambda s: True, 5.0)
+    assert before is not None
+    kd_before = _kd(before, "target")
+    _set_number(page, "K_d x", "99999")
+    page.get_by_role("button", name="Apply impedance").click()
+    msg = page.get_by_text("impedance rejected").first
+    msg.wait_for()
+    text = page.locator("p, div", has_text="impedance rejected").last.inner_text()
+    assert "K_d" in text and "5000" in text, text  # the daemon's reason (bound K_d_max)
+    time.sleep(0.5)
+    after = stack.watch.latest
+    assert _kd(after, "target") == kd_before
+    assert _kd(after, "effective") == kd_before
+    _set_number(page, "K_d x", str(kd_before))
+
+
+def test_plots_grow(stack: Any, page: Any) -> None:
+    plot = page.locator(".uplot").first
+    plot.scroll_into_view_if_needed()
+    a = plot.screenshot()
+    time.sleep(1.5)
+    b = plot.screenshot()
+    assert a != b, "the first plot did not change in 1.5 s"
+    # x axis advances: pause freezes it, unpausing resumes
+    page.get_by_label("Pause", exact=True).check()
+    time.sleep(0.5)
+    c = plot.screenshot()
+    time.sleep(1.0)
+    d = plot.screenshot()
+    assert c == d, "paused plot still changing"
+    page.get_by_label("Pause", exact=True).uncheck()
+
+
+def test_csv_export_of_the_plotted_window(stack: Any, page: Any) -> None:
+    with page.expect_download(timeout=30_000) as dl:
+        page.get_by_role("button", name="Export CSV").click()
+    path = dl.value.path()
+    rows = list(csv.reader(io.StringIO(Path(path).read_text())))
+    assert rows[0][:3] == ["t", "f_hat_x", "f_hat_z"]
+    t = [float(r[0]) for r in rows[1:]]
+    assert len(t) > 100, len(t)  # ~5 s at 100 Hz
+    assert 3.0 < t[-1] - t[0] <= 5.05
+
+
+def test_estop_reset_activate_and_screenshot(stack: Any, page: Any) -> None:
+    page.get_by_role("button", name="E-stop").click()
+    _banner_mode(page, "fault")
+    assert "estop" in page.locator("#wamrt-banner").inner_text().lower()
+    page.get_by_role("button", name="Reset fault").click()
+    _banner_mode(page, "idle")
+    page.get_by_role("button", name="Activate").click()
+    _banner_mode(page, "active")
+    assert stack.watch.wait_for(lambda s: s.get("mode") == "active", 20.0) is not None
+    time.sleep(6.0)  # let the arm move and the plots fill a window
+    for close in page.locator("button.mantine-Notification-closeButton").all():
+        close.click()
+    SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(SCREENSHOT))
+    assert SCREENSHOT.stat().st_size > 20_000
