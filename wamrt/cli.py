@@ -62,9 +62,17 @@ def cmd_token(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     result: dict[str, Any]
     if args.target == "loop":
+        import sys
+
         from wamrt.rt.bench import run_loop_bench
 
-        result = run_loop_bench(rate_hz=args.rate, duration_s=args.duration)
+        result = run_loop_bench(
+            rate_hz=args.rate,
+            duration_s=args.duration,
+            reply_timeout_us=args.reply_timeout_us,
+            soak=args.soak,
+            progress=(lambda line: print(line, file=sys.stderr, flush=True)) if args.soak else None,
+        )
     elif args.target == "emulator":
         from sim_backend.bench import lockstep_cost
 
@@ -123,6 +131,17 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--rate", type=_positive_float, default=500.0, help="control rate, Hz (default 500)")
     c.add_argument("--duration", type=_positive_float, default=10.0, help="seconds (default 10)")
     c.add_argument("--json", action="store_true", help="print JSON")
+    c.add_argument(
+        "--soak",
+        action="store_true",
+        help="loop target: also sample the daemon's resident memory every 10 s (start/end/growth)",
+    )
+    c.add_argument(
+        "--reply-timeout-us",
+        type=_positive_float,
+        default=None,
+        help="loop target: position-reply deadline, us (default: configured, at most 60%% of a period)",
+    )
     c.set_defaults(func=cmd_bench)
 
     _register_optional(sub)

@@ -16,6 +16,9 @@ delivers a socket's own datagrams back to it (multicast loopback): :class:`Frame
 from __future__ import annotations
 
 import os
+import select
+import socket
+import time
 from collections import deque
 
 import can
@@ -28,6 +31,8 @@ VIRTUAL_RX_QUEUE = 4096
 """Frames a virtual bus buffers before sends to it fail (~0.7 s of 6-frame cycles at 1 kHz)."""
 SEND_TIMEOUT_S = 0.005
 """Timeout every send in wamrt passes to python-can (virtual blocks forever with None)."""
+UDP_RCVBUF = 1 << 20
+"""Receive buffer asked for on udp_multicast sockets (bytes): a stalled reader must not lose frames."""
 
 
 def resolve_interface(interface: str) -> str:
@@ -84,26 +89,164 @@ class FramePort:
     Send failures (full virtual queue, ENOBUFS on socketcan) are counted, not raised: a real-time loop must
     not die on one lost frame. ``filter_echo`` (default: True on udp_multicast) drops received frames equal
     to ones this port sent recently (the multicast loopback of our own frames), counted in ``echoes``.
+
+    On ``udp_multicast`` (``fast``, the default there) the port uses python-can's own socket and wire format
+    (a msgpack map per frame, exactly what ``UdpMulticastBus`` sends and accepts) but skips the
+    ``can.Message`` round trip: constant frames are packed once, our own echoes are recognised by their raw
+    bytes before any decoding, frames are drained with non-blocking reads, and only a wait for a frame that
+    is not there yet blocks (``select`` with a microsecond timeout). The time spent blocked is accumulated in
+    :attr:`wait_s` (all interfaces), so a caller can tell waiting from working.
     """
 
     ECHO_WINDOW = 64
     """Sent frames remembered for echo filtering."""
+    PACK_CACHE = 256
+    """Distinct constant frames kept packed (udp fast path)."""
 
     def __init__(
-        self, bus: can.BusABC, send_timeout: float = SEND_TIMEOUT_S, filter_echo: bool | None = None
+        self,
+        bus: can.BusABC,
+        send_timeout: float = SEND_TIMEOUT_S,
+        filter_echo: bool | None = None,
+        fast: bool | None = None,
     ) -> None:
         self.bus = bus
         self.send_timeout = send_timeout
+        is_udp = type(bus).__name__ == "UdpMulticastBus"
         if filter_echo is None:
-            filter_echo = type(bus).__name__ == "UdpMulticastBus"
-        self._echo: deque[tuple[int, bytes]] | None = deque(maxlen=self.ECHO_WINDOW) if filter_echo else None
+            filter_echo = is_udp
+        self._echo: deque[object] | None = deque(maxlen=self.ECHO_WINDOW) if filter_echo else None
         self.send_errors = 0
         self.sent = 0
         self.received = 0
         self.echoes = 0
+        self.malformed = 0
+        self.wait_s = 0.0
+        """Total time spent blocked waiting for a frame (s)."""
+        self.spin_s = 0.0
+        """udp fast path: waits up to this long busy-poll instead of sleeping in ``select`` (a pinned
+        real-time thread saves the wake-up latency; never use it on a CPU shared with the peer)."""
+        self._sock: socket.socket | None = None
+        if (fast is None or fast) and is_udp:
+            self._setup_fast()
+
+    # --- udp_multicast fast path ------------------------------------------------------------------------
+
+    def _setup_fast(self) -> None:
+        try:
+            import msgpack
+
+            mc = self.bus._multicast  # type: ignore[attr-defined]
+            sock: socket.socket = mc._socket
+            dest = mc._send_destination
+        except (AttributeError, ImportError):
+            return  # another python-can layout: stay on the public API
+        sock.setblocking(False)
+        mc._last_send_timeout = 0.0  # python-can's own send() must not undo the non-blocking mode
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RCVBUF)
+            if sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF) < UDP_RCVBUF:
+                sock.setsockopt(socket.SOL_SOCKET, 33, UDP_RCVBUF)  # SO_RCVBUFFORCE (needs CAP_NET_ADMIN)
+        except OSError:
+            pass
+        self._sock = sock
+        self._dest = dest
+        self._packb = msgpack.Packer(use_bin_type=True).pack
+        self._unpackb = msgpack.unpackb
+        self._packed: dict[tuple[int, bytes], bytes] = {}
+        self._select = select.select
+        self._rlist = [sock]
+
+    def _pack(self, arb_id: int, data: bytes) -> bytes:
+        key = (arb_id, data)
+        raw = self._packed.get(key)
+        if raw is None:
+            # Same map as python-can's udp_multicast pack_message for a classic, standard-id data frame.
+            raw = self._packb(
+                {
+                    "timestamp": 0.0,
+                    "arbitration_id": arb_id,
+                    "is_extended_id": False,
+                    "is_remote_frame": False,
+                    "is_error_frame": False,
+                    "channel": None,
+                    "dlc": len(data),
+                    "data": data,
+                    "is_fd": False,
+                    "bitrate_switch": False,
+                    "error_state_indicator": False,
+                }
+            )
+            if len(self._packed) < self.PACK_CACHE and len(data) <= 4:
+                self._packed[key] = raw  # requests and short replies repeat; torque frames mostly do not
+        return raw
+
+    def _send_fast(self, sock: socket.socket, arb_id: int, data: bytes) -> bool:
+        raw = self._pack(arb_id, data)
+        try:
+            sock.sendto(raw, self._dest)
+        except OSError:
+            self.send_errors += 1
+            return False
+        self.sent += 1
+        if self._echo is not None:
+            self._echo.append(raw)
+        return True
+
+    def _recv_fast(self, sock: socket.socket, timeout: float) -> tuple[int, bytes, float] | None:
+        echo = self._echo
+        waited = False
+        while True:
+            try:
+                raw = sock.recv(4096)
+            except BlockingIOError:
+                if waited or timeout <= 0.0:
+                    return None
+                t0 = time.perf_counter()
+                if timeout <= self.spin_s:
+                    end = t0 + timeout  # (after an echo the remaining wait is re-spun: bounded by the caller)
+                    while True:
+                        try:
+                            raw = sock.recv(4096)
+                            break
+                        except BlockingIOError:
+                            if time.perf_counter() >= end:
+                                raw = b""
+                                break
+                    self.wait_s += time.perf_counter() - t0
+                    if not raw:
+                        return None
+                else:
+                    ready = self._select(self._rlist, (), (), timeout)[0]
+                    self.wait_s += time.perf_counter() - t0
+                    if not ready:
+                        return None
+                    waited = True
+                    continue
+            except OSError:
+                return None
+            if echo and self._is_echo(raw):
+                self.echoes += 1
+                continue
+            try:
+                d = self._unpackb(raw)
+                if d["is_error_frame"] or d["is_remote_frame"] or d["is_extended_id"] or d["is_fd"]:
+                    continue
+                arb_id = d["arbitration_id"]
+                data = bytes(d["data"])
+            except Exception:
+                self.malformed += 1
+                continue
+            self.received += 1
+            return arb_id, data, time.time()
+
+    # --- public API ---------------------------------------------------------------------------------------
 
     def send(self, arb_id: int, data: bytes) -> bool:
         """Send one frame; False (and counted) if python-can could not queue it."""
+        sock = self._sock
+        if sock is not None:
+            return self._send_fast(sock, arb_id, data)
         try:
             msg = can.Message(arbitration_id=arb_id, data=data, is_extended_id=False)
             self.bus.send(msg, self.send_timeout)
@@ -115,11 +258,10 @@ class FramePort:
             self._echo.append((arb_id, data))
         return True
 
-    def _is_echo(self, arb_id: int, data: bytes) -> bool:
+    def _is_echo(self, key: object) -> bool:
         echo = self._echo
         if not echo:
             return False
-        key = (arb_id, data)
         if echo[0] == key:
             echo.popleft()
             return True
@@ -136,11 +278,19 @@ class FramePort:
 
         Non-data frames (error, remote, extended, FD) are skipped.
         """
-        msg = self.bus.recv(timeout)
+        sock = self._sock
+        if sock is not None:
+            return self._recv_fast(sock, timeout)
+        if timeout > 0.0:
+            t0 = time.perf_counter()
+            msg = self.bus.recv(timeout)
+            self.wait_s += time.perf_counter() - t0
+        else:
+            msg = self.bus.recv(0.0)
         while msg is not None:
             if not (msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id or msg.is_fd):
                 data = bytes(msg.data)
-                if self._echo is not None and self._is_echo(msg.arbitration_id, data):
+                if self._echo is not None and self._is_echo((msg.arbitration_id, data)):
                     self.echoes += 1
                 else:
                     self.received += 1

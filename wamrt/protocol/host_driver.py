@@ -62,7 +62,9 @@ class LinkState(Enum):
     OK = "ok"
     """All four pucks replied."""
     PARTIAL = "partial"
-    """Some replies missing (counted); the missing pucks' last counts are reused."""
+    """Some replies missing (counted); the missing pucks' last counts are reused (stale): ``q`` is then
+    not a consistent measurement (a stale motor of the J2/J3 differential pair corrupts J2) and a
+    controller should treat the cycle as missing."""
     SILENT = "silent"
     """No reply at all (E-stop, unplugged bus, dead emulator)."""
 
@@ -96,8 +98,17 @@ class JointReading:
     """Result of one cycle.
 
     ``q``: WAM joint angles J1..J4 (rad) from the counts via p2jp (stale counts of missing pucks reused);
-    ``counts``: motor encoder counts; ``fresh``: bit i set if puck i+1 replied this cycle;
-    ``rtt_s``: GET P sent -> last reply received (s), NaN if incomplete.
+    ``counts``: motor encoder counts; ``fresh``: bit i set if puck i+1 answered this cycle's GET P;
+    ``rtt_s``: GET P sent -> last reply received (s), NaN if incomplete; ``wait_s``: time this cycle spent
+    blocked waiting for frames (s), so ``cycle time - wait_s`` is the driver's own work.
+
+    Late replies (answers to an earlier GET P: the reply-to-request pairing has no sequence number) are
+    never taken as fresh: replies received before this cycle's GET P are stale by construction; in the
+    collection window a reply from a puck that still owed the previous cycle's answer is *tentative* until
+    order decides it: a second reply from the same puck, or any reply from a puck that owed nothing (both
+    certainly answer this GET P), makes every tentative reply received before it stale (the pucks answer a
+    GET P in a burst and the bus keeps order); a tentative reply nothing contradicted by the deadline is
+    taken as this cycle's (the previous request was lost, not late).
     """
 
     cycle: int
@@ -113,6 +124,7 @@ class JointReading:
     estop: bool
     rtt_s: float
     events: tuple[DriverEvent, ...]
+    wait_s: float = 0.0
 
     @property
     def q_planar(self) -> tuple[float, float]:
@@ -188,6 +200,7 @@ class HostDriver:
                 "cycles",
                 "missing_replies",
                 "late_replies",
+                "tentative_replies",
                 "duplicate_replies",
                 "silent_cycles",
                 "safety_polls",
@@ -202,6 +215,10 @@ class HostDriver:
         self._replies: dict[tuple[int, int], int] = {}
         self._counts = [0, 0, 0, 0]
         self._fresh = 0
+        self._owed = 0
+        """Bit i: puck i+1 has not yet answered the previous GET P (its reply may still come, late)."""
+        self._tentative = 0
+        """Bit i: puck i+1's reply in this window may be the late answer to the previous GET P."""
         self._collecting = False
         self._cycle = 0
         self._silent = 0
@@ -268,13 +285,37 @@ class HostDriver:
             self._error(exc.kind, f"{arb_id:#x} {data.hex()}: {exc}")
 
     def _on_position(self, i: int, counts: int) -> None:
-        self._counts[i] = counts
-        if not self._collecting:
-            self.stats["late_replies"] += 1
-            return
         bit = 1 << i
+        if not self._collecting:
+            # Before this cycle's GET P (or after the window): an answer to an earlier request.
+            if self._owed & bit:
+                self._owed &= ~bit
+                self.stats["late_replies"] += 1
+            else:
+                self.stats["duplicate_replies"] += 1
+            self._counts[i] = counts
+            return
         if self._fresh & bit:
             self.stats["duplicate_replies"] += 1
+            self._counts[i] = counts
+            return
+        if self._owed & bit and not self._tentative & bit:
+            # Maybe the late answer to the previous GET P, maybe this one's (the previous was lost).
+            self._owed &= ~bit
+            self._tentative |= bit
+            self._counts[i] = counts
+            return
+        # Certainly an answer to this GET P: tentative replies received before it were late.
+        if self._tentative:
+            self.stats["late_replies"] += (
+                (self._tentative & 1)
+                + (self._tentative >> 1 & 1)
+                + (self._tentative >> 2 & 1)
+                + (self._tentative >> 3 & 1)
+            )
+            self._tentative = 0
+        self._owed = 0
+        self._counts[i] = counts
         self._fresh |= bit
 
     def _on_safety(self, prop: int, value: int) -> None:
@@ -362,6 +403,8 @@ class HostDriver:
     def startup(self) -> StartupInfo:
         """libbarrett's start-up sequence; raises :class:`StartupError` if the arm is not a usable WAM."""
         t0 = self.clock()
+        self._owed = 0  # a new session: no earlier request is awaited any more
+        self._tentative = 0
         found = self.enumerate()
         if ids.SAFETY not in found:
             raise StartupError(f"no safety puck on the bus (found {sorted(found)})")
@@ -447,25 +490,31 @@ class HostDriver:
         """Send GET P to group 4 and collect replies until all four arrived or ``timeout``; returns RTT."""
         self._drain()
         self._fresh = 0
+        self._tentative = 0
         self._collecting = True
         t0 = self.clock()
         self._send(ids.ID_GET_P_GROUP4, self._get_p_msg)
         deadline = t0 + timeout
         rtt = math.nan
         while True:
-            if self._fresh == 0xF:
+            if self._fresh | self._tentative == 0xF:
                 rtt = self.clock() - t0
                 break
             remaining = deadline - self.clock()
             if remaining <= 0.0:
                 # Frames already queued count: a late wake-up of this thread must not turn them into losses.
-                while self._fresh != 0xF and self._poll_rx(0.0):
+                while self._fresh | self._tentative != 0xF and self._poll_rx(0.0):
                     pass
-                if self._fresh == 0xF:
+                if self._fresh | self._tentative == 0xF:
                     rtt = self.clock() - t0
                 break
             self._poll_rx(remaining)
         self._collecting = False
+        if self._tentative:  # nothing contradicted them: the previous request had been lost
+            self.stats["tentative_replies"] += 1
+            self._fresh |= self._tentative
+            self._tentative = 0
+        self._owed = 0xF & ~self._fresh
         return rtt
 
     # --- cycle -----------------------------------------------------------------------------------------
@@ -503,6 +552,8 @@ class HostDriver:
         cyc = self._cycle
         self.stats["cycles"] += 1
         t_req = self.clock()
+        port = self.port
+        w0 = port.wait_s if hasattr(port, "wait_s") else 0.0
         rtt = self._collect_positions(cfg.reply_timeout_s)
         fresh = self._fresh
         replies = (fresh & 1) + (fresh >> 1 & 1) + (fresh >> 2 & 1) + (fresh >> 3 & 1)
@@ -558,6 +609,7 @@ class HostDriver:
             estop=self.estop,
             rtt_s=rtt,
             events=events,
+            wait_s=(port.wait_s - w0) if hasattr(port, "wait_s") else 0.0,
         )
 
     def set_idle(self) -> None:

@@ -76,6 +76,25 @@ def parse_cyclictest_histogram(text: str) -> dict[str, float] | None:
     return {"p50": pct(0.5), "p99": pct(0.99), "max": maximum if maximum is not None else float(max(counts))}
 
 
+def rss_mb() -> float:
+    """Resident set size of this process (MB, from /proc/self/status; NaN where unavailable)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return float("nan")
+
+
+def _ring_values(ring: array, i0: int, i1: int) -> list[float]:
+    n = len(ring)
+    if i1 - i0 > n:
+        i0 = i1 - n
+    return [ring[i & (n - 1)] for i in range(i0, i1)]
+
+
 def run_loop_bench(
     rate_hz: float = 1000.0,
     duration_s: float = 60.0,
@@ -83,24 +102,33 @@ def run_loop_bench(
     config: ProcessConfig | None = None,
     with_cyclictest: bool = True,
     on_daemon: Any = None,
+    reply_timeout_us: float | None = None,
+    soak: bool = False,
+    progress: Any = None,
 ) -> dict[str, Any]:
     """Start the emulator process, bring the daemon up and activate the arm, then run ``duration_s`` and
     report the loop's timing. ``telemetry_hz``: publish rate of the telemetry consumer (None: loop default).
-    ``on_daemon(daemon)`` is called once the arm is active (e.g. to attach a telemetry publisher)."""
+    ``on_daemon(daemon)`` is called once the arm is active (e.g. to attach a telemetry publisher).
+    ``reply_timeout_us``: the position-reply deadline (None: the configured one, at most 60 % of a period).
+    ``soak``: also sample the daemon's resident memory (``rss_mb``) every 10 s (start, end, growth, max);
+    ``progress(text)`` gets a line per sample.
+
+    Output keys (``shared/design/interfaces.md``): ``rate_hz``, ``cycles``, ``period_error_us`` {p50, p99,
+    p999, max}, ``compute_us`` {p50, p99, max}, ``overruns``, ``missed_cycles``, ``cyclictest_us`` {p50,
+    p99, max} or null; extras: ``rtt_us`` (GET P -> fourth reply), ``held_cycles`` (incomplete readings),
+    the host's reply counters, ``mode_at_end``, ``fault`` and the placement."""
     from wamrt.rt.service import make_daemon
 
     cfg = config or load_config(None)
     n_cpu = os.cpu_count() or 1
     loop_cpu = 0 if n_cpu > 1 else -1
     other_cpu = 1 if n_cpu > 1 else 0
+    timeout_us = (
+        reply_timeout_us if reply_timeout_us is not None else min(cfg.loop.reply_timeout_us, 0.6e6 / rate_hz)
+    )
     cfg = replace(
         cfg,
-        loop=replace(
-            cfg.loop,
-            rate_hz=rate_hz,
-            cpu=loop_cpu,
-            reply_timeout_us=min(cfg.loop.reply_timeout_us, 0.6e6 / rate_hz),
-        ),
+        loop=replace(cfg.loop, rate_hz=rate_hz, cpu=loop_cpu, reply_timeout_us=timeout_us),
         telemetry=TelemetrySettings(rate_hz=telemetry_hz or min(cfg.telemetry.rate_hz, rate_hz)),
         bus=replace(cfg.bus, interface="udp_multicast"),
     )
@@ -110,11 +138,9 @@ def run_loop_bench(
         extra_args=("--cpu", str(other_cpu), "--priority", "70"),
     )
     daemon = make_daemon(cfg, bus_port=emu.port)
-    n_ring = 1 << max(14, int(rate_hz * (duration_s + 5)).bit_length())
-    daemon._ring_n = n_ring
-    daemon.period_err_us = array("d", [0.0] * n_ring)
-    daemon.compute_us = array("d", [0.0] * n_ring)
+    daemon.resize_rings(int(rate_hz * (duration_s + 5)))
     result: dict[str, Any] = {"rate_hz": rate_hz, "duration_s": duration_s, "bus": "udp_multicast"}
+    rss: list[float] = []
     try:
         daemon.start()
         t0 = time.monotonic()
@@ -135,13 +161,30 @@ def run_loop_bench(
                 daemon.events.get_all(0.0)
 
         threading.Thread(target=drain, daemon=True).start()
+        time.sleep(0.5)  # settle (first contact transients, lazy allocations)
         cyc = run_cyclictest(duration_s, round(1e6 / rate_hz), other_cpu) if with_cyclictest else None
-        overruns0, cycles0 = daemon.overruns, daemon.cycle
+        link = daemon.link
+        stats0 = dict(getattr(link, "stats", {}))
+        overruns0, cycles0, held0 = daemon.overruns, daemon.cycle, daemon.held_cycles
         ring0 = daemon._ring_i
-        time.sleep(duration_s)
+        t_end = time.monotonic() + duration_s
+        if soak:
+            rss.append(rss_mb())
+            if progress is not None:
+                progress(f"t=0 s rss {rss[-1]:.1f} MB mode {daemon.mode}")
+            while (left := t_end - time.monotonic()) > 0.0:
+                time.sleep(min(10.0, left))
+                rss.append(rss_mb())
+                if progress is not None:
+                    el = duration_s - max(0.0, t_end - time.monotonic())
+                    progress(f"t={el:.0f} s rss {rss[-1]:.1f} MB mode {daemon.mode} {daemon.fault}")
+        else:
+            time.sleep(duration_s)
         ring1 = daemon._ring_i
         cycles = daemon.cycle - cycles0
         overruns = daemon.overruns - overruns0
+        held = daemon.held_cycles - held0
+        stats1 = dict(getattr(link, "stats", {}))
         drain_stop.set()
         faults = daemon.fault
         mode = daemon.mode
@@ -151,27 +194,44 @@ def run_loop_bench(
         with contextlib.suppress(Exception):
             emu_stats = emu.stats()
         emu.close()
-    idx = range(ring0, ring1)
-    pe = [daemon.period_err_us[i & (n_ring - 1)] for i in idx]
-    ct = [daemon.compute_us[i & (n_ring - 1)] for i in idx]
+    pe = _ring_values(daemon.period_err_us, ring0, ring1)
+    ct = _ring_values(daemon.compute_us, ring0, ring1)
+    rtt = [v for v in _ring_values(daemon.rtt_us, ring0, ring1) if v == v]
+    n_rel = cycles + overruns
     result.update(
         cycles=cycles,
         period_error_us=_pcts(pe),
         compute_us=_pcts(ct, ("p50", "p99", "max")),
         overruns=overruns,
         missed_cycles=overruns,
-        missed_fraction=overruns / max(1, cycles + overruns),
+        missed_fraction=overruns / max(1, n_rel),
+        held_cycles=held,
+        held_fraction=held / max(1, cycles),
+        rtt_us=_pcts(rtt, ("p50", "p99", "p999", "max")),
+        reply_timeout_us=timeout_us,
+        complete_fraction=len(rtt) / max(1, len(ct)),
+        replies={k: stats1.get(k, 0) - stats0.get(k, 0) for k in stats1},
         mode_at_end=mode,
         fault=faults,
-        scheduler_warnings=daemon.warnings,
+        placement={
+            "loop_cpu": loop_cpu,
+            "emulator_cpu": other_cpu,
+            "cyclictest_cpu": other_cpu,
+            "loop_scheduler_warnings": daemon.warnings,
+        },
         emulator_errors=emu_stats.get("errors"),
         host_errors=dict(daemon.link.errors)
         if daemon.link is not None and hasattr(daemon.link, "errors")
         else None,
-        missing_replies=daemon.link.stats["missing_replies"]
-        if daemon.link is not None and hasattr(daemon.link, "stats")
-        else None,
     )
+    if soak:
+        result["rss_mb"] = {
+            "start": rss[0] if rss else float("nan"),
+            "end": rss[-1] if rss else float("nan"),
+            "max": max(rss) if rss else float("nan"),
+            "growth": (rss[-1] - rss[0]) if rss else float("nan"),
+            "samples": rss,
+        }
     cyclic = None
     if with_cyclictest and cyc is not None:
         out, _ = cyc.communicate(timeout=duration_s + 30)

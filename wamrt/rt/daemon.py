@@ -19,6 +19,7 @@ compensation). Torque commands are clamped to ``safety.torque_limit``.
 from __future__ import annotations
 
 import collections
+import gc
 import logging
 import math
 import threading
@@ -161,7 +162,14 @@ class ControlDaemon:
         self._ring_n = n
         self.period_err_us = array("d", [0.0] * n)
         self.compute_us = array("d", [0.0] * n)
+        self.rtt_us = array("d", [0.0] * n)
+        """GET P -> fourth fresh reply per cycle, us (NaN when the set was incomplete)."""
         self._ring_i = 0
+        self.held_cycles = 0
+        """Cycles whose reading was incomplete (a missing or stale puck): observer held, last torque sent."""
+        self._obs_dt = 0.0
+        self._seed_observer = True
+        """Restart the observer at the next complete reading (after start-up: it has never seen the arm)."""
         self.overruns = 0
         self.clamped_cycles = 0
         self._hold = 0
@@ -298,10 +306,14 @@ class ControlDaemon:
 
     def run(self) -> None:
         """The fixed-rate loop (call in its own thread; applies real-time settings when permitted)."""
-        from wamrt.rt.realtime import apply_realtime
+        from wamrt.rt.realtime import apply_realtime, hold_cpu_latency, set_gil_switch_interval
 
         lc = self.cfg.loop
         self.warnings = apply_realtime(lc.priority, lc.cpu)
+        set_gil_switch_interval(1e-4)
+        w = hold_cpu_latency(0)
+        if w is not None:
+            self.warnings.append(w)
         for w in self.warnings:
             log.warning("%s", w)
         clock = FixedRateClock(self.rate_hz, lc.spin_us)
@@ -333,8 +345,14 @@ class ControlDaemon:
             log.info("start-up failed: %s", e)
             return
         self._last_reading = None
+        self._seed_observer = True
+        self._hold = 0
         self._set_mode("idle")
         self._event("bus", {"startup": "ok"})
+        # Everything allocated so far (modules, models, the bus) lives for the whole run: move it out of
+        # the collector's reach so that a full collection in the loop only walks what the loop allocates.
+        gc.collect()
+        gc.freeze()
 
     def step(self) -> None:
         """One cycle: read, decide, compute, send, record (also usable lock-step, without ``run``)."""
@@ -354,12 +372,12 @@ class ControlDaemon:
             self.clamped_cycles += 1
         link.send_torques(clamped)
         self.pipeline.hold(clamped)
-        # Compute time excludes the wait for the position replies (GET P -> fourth reply).
-        wait = reading.rtt_s if reading.rtt_s == reading.rtt_s else 0.0
-        self._last_compute = (time.perf_counter() - c0 - wait) * 1e6
+        # Compute time: the whole cycle (driver work included) minus the time blocked waiting for replies.
+        self._last_compute = (time.perf_counter() - c0 - reading.wait_s) * 1e6
         i = self._ring_i & (self._ring_n - 1)
         self.period_err_us[i] = self._last_period_err
         self.compute_us[i] = self._last_compute
+        self.rtt_us[i] = reading.rtt_s * 1e6
         self._ring_i += 1
         if self.cycle % self._decim == 0:
             self._snapshot(reading)
@@ -377,15 +395,24 @@ class ControlDaemon:
             self._fault("estop")
         if self.mode == "fault":
             return (0.0, 0.0)
-        if reading.link is LinkState.SILENT:
+        self._obs_dt += self.dt
+        if reading.fresh != 0xF:
+            # Missing or stale pucks (PARTIAL: a stale motor of the J2/J3 pair makes J2 wrong) are a missing
+            # measurement: the observer is not fed, the last command is held, and too many in a row fault.
             self._hold += 1
+            self.held_cycles += 1
             if self._hold > self.cfg.loop.hold_cycles:
-                self._fault(f"no position replies for {self._hold} cycles")
+                self._fault(f"no complete position reply for {self._hold} cycles")
                 return (0.0, 0.0)
             return self.pipeline.tau  # hold the last command
         self._hold = 0
         q = reading.q_planar
-        est, terms = self.pipeline.estimate(q, self.dt)
+        obs_dt = self._obs_dt if self._obs_dt < 4.0 * self.dt else self.dt
+        self._obs_dt = 0.0
+        if self._seed_observer:
+            self._seed_observer = False
+            self.pipeline.reset(q)  # at rest at the measured pose, controller inactive
+        est, terms = self.pipeline.estimate(q, obs_dt)
         active = reading.safety_mode == SafetyMode.ACTIVE
         if not active:
             if self.mode == "active":
@@ -517,6 +544,15 @@ class ControlDaemon:
                 self.fault,
             )
         )
+
+    def resize_rings(self, cycles: int) -> None:
+        """Record at least ``cycles`` cycles of timing (power of two; before ``start``, e.g. for a bench)."""
+        n = 1 << max(14, int(cycles).bit_length())
+        self._ring_n = n
+        self.period_err_us = array("d", [0.0] * n)
+        self.compute_us = array("d", [0.0] * n)
+        self.rtt_us = array("d", [0.0] * n)
+        self._ring_i = 0
 
     def timing_percentiles(self) -> dict[str, float]:
         """p50/p99 of the period error and the compute time over the recorded ring (us)."""

@@ -29,6 +29,7 @@ class LockstepDaemon:
         self.plant.place(q0)
         self.daemon.mode = "idle"
         self.daemon.pipeline.reset(q0)
+        self.daemon._seed_observer = False  # seeded here, at the true pose
 
     def step(self, n: int = 1) -> None:
         for _ in range(n):

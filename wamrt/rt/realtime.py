@@ -9,6 +9,8 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import os
+import struct
+import sys
 
 MCL_CURRENT = 1
 MCL_FUTURE = 2
@@ -37,6 +39,31 @@ def apply_realtime(priority: int, cpu: int = -1, lock_memory: bool = True) -> li
         except OSError as e:
             warnings.append(f"mlockall unavailable ({e})")
     return warnings
+
+
+_latency_fd: int | None = None
+
+
+def hold_cpu_latency(max_us: int = 0) -> str | None:
+    """Ask the kernel (PM QoS, ``/dev/cpu_dma_latency``) to keep CPU wake-up latency at most ``max_us``
+    for as long as this process lives, as cyclictest does: with 0 an idle CPU polls instead of halting, so
+    the loop wakes on a warm CPU. Returns a warning when not permitted (None when applied)."""
+    global _latency_fd
+    if _latency_fd is not None:
+        return None
+    try:
+        fd = os.open("/dev/cpu_dma_latency", os.O_WRONLY)
+        os.write(fd, struct.pack("i", max_us))
+    except OSError as e:
+        return f"/dev/cpu_dma_latency not set ({e}); idle CPUs may sleep deeply"
+    _latency_fd = fd  # kept open: closing it drops the request
+    return None
+
+
+def set_gil_switch_interval(seconds: float = 1e-4) -> None:
+    """A thread waiting for the GIL (the loop, after a sleep or a socket call) gets it back within about
+    ``seconds`` instead of CPython's default 5 ms while another thread runs Python code."""
+    sys.setswitchinterval(seconds)
 
 
 def scheduler_name() -> str:

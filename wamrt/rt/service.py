@@ -42,7 +42,12 @@ def make_daemon(cfg: ProcessConfig, bus_port: int | None = None) -> ControlDaemo
     bus_port = bus_port or cfg.bus.port or None
 
     def link() -> HostDriver:
-        return HostDriver(FramePort(open_bus(cfg.bus.interface, channel, bus_port)), host_config(cfg))
+        port = FramePort(open_bus(cfg.bus.interface, channel, bus_port))
+        if cfg.loop.cpu >= 0:
+            # A loop pinned to its own CPU busy-polls for the position replies instead of sleeping: no
+            # wake-up latency per reply (unpinned, it would steal the CPU the emulator may need).
+            port.spin_s = 2.0 * cfg.loop.reply_timeout_us * 1e-6
+        return HostDriver(port, host_config(cfg))
 
     model = nominal_model(cfg.daemon.model)
     return ControlDaemon(cfg, link, model, load_compensator(cfg.daemon.compensator))
