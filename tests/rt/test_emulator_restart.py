@@ -1,0 +1,98 @@
+"""Real processes: the daemon (its loop thread here) against the PyBullet emulator process over
+udp_multicast. Killing the emulator mid-run faults the daemon quickly and the loop keeps running; a new
+emulator on the same bus is re-initialised (reset_fault -> start-up again) and activated without restarting
+the daemon.
+
+Timing margins are generous (a slow, loaded 2-core machine); the measured figure is printed, and
+``wamrt bench`` is where timing belongs.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import replace
+
+import pytest
+
+from wamrt.config import TelemetrySettings, load_config
+from wamrt.protocol.bench import FakeArmProcess
+from wamrt.rt.daemon import ControlDaemon
+from wamrt.rt.service import make_daemon
+
+pytest.importorskip("pybullet")
+
+
+def _wait(cond: Callable[[], bool], timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.005)
+    return cond()
+
+
+def _drain_events(d: ControlDaemon) -> list[dict]:
+    return list(d.events.get_all(0.0))
+
+
+def test_emulator_killed_then_restarted_without_restarting_the_daemon() -> None:
+    cfg = load_config(None)
+    cfg = replace(
+        cfg,
+        loop=replace(cfg.loop, rate_hz=500.0, cpu=-1, priority=0, reply_timeout_us=1200.0),
+        # Gravity compensation holds the arm still: this test is about the link, not the controller.
+        daemon=replace(cfg.daemon, controller="gravity"),
+        telemetry=TelemetrySettings(rate_hz=50.0),
+        bus=replace(cfg.bus, interface="udp_multicast"),
+    )
+    emu = FakeArmProcess("udp_multicast", module="sim_backend.node")
+    daemon = make_daemon(cfg, bus_port=emu.port)
+    emu2: FakeArmProcess | None = None
+    try:
+        daemon.start()
+        assert _wait(lambda: daemon.mode == "idle", 20.0), daemon.mode
+        emu.press("activate")
+        assert _wait(lambda: daemon.mode == "active", 10.0), (daemon.mode, daemon.fault)
+        time.sleep(1.0)
+        assert daemon.mode == "active", daemon.fault
+        _drain_events(daemon)
+
+        # Kill the emulator (SIGKILL: no goodbye on the bus).
+        emu.proc.kill()
+        t_kill = time.monotonic()
+        emu.proc.wait(5)
+        assert _wait(lambda: daemon.mode == "fault", 5.0), daemon.mode
+        events = _drain_events(daemon)
+        faults = [e for e in events if e["kind"] == "fault"]
+        assert faults, events
+        latency_ms = (faults[0]["t"] - t_kill) * 1e3
+        print(f"fault reported {latency_ms:.1f} ms after the kill: {faults[0]['detail']}")
+        assert latency_ms < 1000.0  # the bench figure is ~hold_cycles periods (40 ms at 500 Hz)
+        assert "position repl" in faults[0]["detail"]["reason"]
+
+        # The loop keeps running in fault (zero torque, still polling the bus).
+        c0 = daemon.cycle
+        time.sleep(0.3)
+        assert daemon.cycle > c0 + 10
+        assert daemon._thread is not None and daemon._thread.is_alive()
+
+        # A new emulator on the same bus; reset the fault: start-up runs again, then activate.
+        emu2 = FakeArmProcess("udp_multicast", port=emu.port, module="sim_backend.node")
+        result = daemon.reset_fault()
+        assert result["mode"] == "disconnected"  # the link was lost: re-initialise
+        assert _wait(lambda: daemon.mode == "idle", 20.0), (daemon.mode, daemon.fault)
+        events = _drain_events(daemon)
+        assert any(e["kind"] == "bus" and e["detail"].get("startup") == "ok" for e in events), events
+        emu2.press("activate")
+        assert _wait(lambda: daemon.mode == "active", 10.0), (daemon.mode, daemon.fault)
+        time.sleep(1.0)
+        assert daemon.mode == "active", daemon.fault
+        assert daemon.set_controller("position")["controller"] == "position"
+    finally:
+        daemon.stop()
+        if daemon.link is not None:
+            daemon.link.port.close()  # type: ignore[attr-defined]
+        emu.close()
+        if emu2 is not None:
+            emu2.close()
