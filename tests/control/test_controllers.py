@@ -93,9 +93,12 @@ def test_exact_model_realises_target_impedance(make, f_ext):
 
 
 def test_smc_sliding_variable_stays_zero_on_exact_model():
-    c = SmcImpedanceController()
-    _simulate(c, SMOOTH, SMOOTH, 0.3, q_offset=(0.02, -0.03))
-    assert max(abs(c.s[0]), abs(c.s[1])) < 1e-4
+    # The exact implicit step (horizon 1) removes s every period; the default (horizon 5) removes it
+    # over five periods, so its residual from the discretisation drift is about five times larger.
+    for horizon, bound in ((1.0, 1e-4), (5.0, 5e-4)):
+        c = SmcImpedanceController(SmcImpedanceSettings(horizon=horizon))
+        _simulate(c, SMOOTH, SMOOTH, 0.3, q_offset=(0.02, -0.03))
+        assert max(abs(c.s[0]), abs(c.s[1])) < bound, horizon
 
 
 def test_smc_with_wrong_model_beats_id_with_wrong_model():

@@ -46,8 +46,11 @@ class SmcImpedanceSettings:
     switching: Switching = "implicit"
     boundary_layer: float = 0.005
     """Half-width phi of the boundary layer (``boundary`` variant), m/s."""
-    horizon: float = 1.0
-    """Periods in which the implicit variant removes s (>= 1; 1 is the exact implicit Euler)."""
+    horizon: float = 5.0
+    """Periods in which the implicit variant removes s (>= 1; 1 is the exact implicit Euler step). With
+    estimated velocities s carries estimator noise, and removing it in one period (a 500 1/s gain at
+    500 Hz) passes that noise to the torque: measured on the paper scenario, horizon 5 gives RMS I_e
+    0.75 / 1.17 N and chattering 0.08 / 0.08 N m, against 0.87 / 3.42 N and 0.37 / 0.17 N m at horizon 1."""
     friction: bool = True
     """Include the nominal joint friction in H."""
     s_limit: float = 1.0
