@@ -40,7 +40,7 @@ def test_emulator_killed_then_restarted_without_restarting_the_daemon() -> None:
     cfg = load_config(None)
     cfg = replace(
         cfg,
-        loop=replace(cfg.loop, rate_hz=500.0, cpu=-1, priority=0, reply_timeout_us=1200.0),
+        loop=replace(cfg.loop, rate_hz=500.0, cpu=-1, priority=0, reply_timeout_us=1200.0, hold_cycles=40),
         # Gravity compensation holds the arm still: this test is about the link, not the controller.
         daemon=replace(cfg.daemon, controller="gravity"),
         telemetry=TelemetrySettings(rate_hz=50.0),
