@@ -15,11 +15,15 @@ from dataclasses import dataclass
 from sim_backend.drivers import world_config
 from sim_backend.pucks.emulated_arm import EmulatedArm
 from sim_backend.world import ArmWorld, Truth
-from wamrt.config import EmulatorSettings, Scenario
-from wamrt.model.ik import inverse_kinematics
+from wamrt.config import Scenario
 from wamrt.protocol.bus import FramePort, open_bus
+from wamrt.protocol.host_driver import HOME
+from wamrt.protocol.properties import SafetyMode
 
 log = logging.getLogger(__name__)
+
+HOME_PLANAR = (HOME[1], HOME[3])
+"""libbarrett's home pose (rad) of the planar joints (WAM J2, J4)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,16 +43,22 @@ class EmulatorNode:
         self.scenario = scenario
         self.options = opts = options or EmulatorOptions()
         self.world = ArmWorld(world_config(scenario.emulator))
-        self.world.reset(start_pose(self.world, scenario))
+        # A WAM is powered up resting at its home pose, where the host zeroes it (start-up step 5); the
+        # scenario's start pose is where the daemon's reference then takes it.
+        self.world.reset(HOME_PLANAR)
         self._bus = open_bus(opts.interface, opts.channel, opts.port)
         self.port = FramePort(self._bus)
         self.arm = EmulatedArm(self.port, self.world, drop_probability=opts.drop_probability)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._debt = 0.0
+        self._braked = False
 
     def _advance(self, dt: float) -> None:
-        """Step physics by the wall-clock time elapsed, in whole physics steps (called under the arm lock)."""
+        """Step physics by the wall-clock time elapsed, in whole physics steps (called under the arm lock).
+
+        While the safety puck is not active the motor pucks are in MODE 0, which brakes the motors: the arm
+        is held where it is (time advances, physics does not)."""
         self._debt += dt
         h = self.world.dt
         n = int(self._debt / h)
@@ -57,6 +67,15 @@ class EmulatorNode:
             self._debt = 0.0
         else:
             self._debt -= n * h
+        if n == 0:
+            return
+        if self.arm.safety.mode != SafetyMode.ACTIVE:
+            if not self._braked:
+                self.world.reset(self.world.q)  # braked: at rest where it is
+                self._braked = True
+            self.world.hold_for(n * h)
+            return
+        self._braked = False
         for _ in range(n):
             self.world._substep()
 
@@ -93,15 +112,6 @@ class EmulatorNode:
                 "dropped": self.arm.dropped,
                 "errors": self.arm.error_counts(),
             }
-
-
-def start_pose(world: ArmWorld, scenario: Scenario) -> tuple[float, float]:
-    """The scenario's start pose: ``emulator.start_q`` or IK (elbow-positive) of the reference start."""
-    s: EmulatorSettings = scenario.emulator
-    if s.start_q is not None:
-        return s.start_q
-    x0 = scenario.trajectory.sampler().sample(0.0).x
-    return inverse_kinematics(world.model, x0)
 
 
 def main(argv: list[str] | None = None) -> int:
