@@ -3,6 +3,7 @@ must carry."""
 
 from __future__ import annotations
 
+import contextlib
 import hmac
 import os
 import secrets
@@ -14,18 +15,33 @@ def token_path(token_file: str) -> Path:
 
 
 def read_or_create_token(token_file: str) -> str:
-    """The token in ``token_file``, created (32 random bytes, hex, mode 0600) if missing."""
+    """The token in ``token_file``, created (32 random bytes, hex, mode 0600) if missing.
+
+    Creation is atomic (a private temporary file hard-linked into place), so processes starting together
+    (daemon and emulator) agree on one token."""
     p = token_path(token_file)
-    if p.exists():
-        tok = p.read_text().strip()
-        if tok:
-            return tok
+    tok = read_token(token_file)
+    if tok:
+        return tok
     p.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
     tok = secrets.token_hex(32)
-    fd = os.open(p, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    with os.fdopen(fd, "w") as f:
-        f.write(tok + "\n")
-    os.chmod(p, 0o600)
+    tmp = p.with_name(f".{p.name}.{os.getpid()}.{secrets.token_hex(4)}")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(tok + "\n")
+        os.chmod(tmp, 0o600)
+        try:
+            os.link(tmp, p)
+        except FileExistsError:  # another process won the race (or left an empty file): use its token
+            existing = read_token(token_file)
+            if existing:
+                return existing
+            os.replace(tmp, p)
+            return tok
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
     return tok
 
 

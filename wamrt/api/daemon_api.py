@@ -1,0 +1,189 @@
+"""The daemon's Zenoh API (``serve(daemon, cfg)``, called by ``wamrt daemon``).
+
+- ``wam/<arm>/state``: one JSON message per telemetry snapshot (``[telemetry] rate_hz``), published by a
+  thread of its own that drains the daemon's drop-oldest telemetry queue; ``seq`` gaps mean dropped
+  snapshots. ``wam/<arm>/events``: the daemon's events.
+- ``wam/<arm>/alive``: a liveliness token while the daemon runs.
+- ``wam/<arm>/rpc/{get,set_controller,set_impedance,reset_fault}``: queryables (``wamrt.api.rpc``).
+
+Nothing here runs in, or waits for, the loop thread: the publisher only reads the queues and the loop's
+timing ring, the RPC workers only call the daemon's thread-safe request methods.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import logging
+import threading
+import time
+from collections.abc import Mapping
+from typing import Any
+
+from wamrt.api import payloads
+from wamrt.api.auth import read_or_create_token
+from wamrt.api.payloads import IMPEDANCE_FIELDS, RpcError
+from wamrt.api.rpc import RpcServer
+from wamrt.api.session import arm_keys, open_session
+from wamrt.config import ProcessConfig
+
+log = logging.getLogger(__name__)
+
+P99_WINDOW_S = 2.0
+"""The state's ``loop.period_error_us_p99`` covers the last this many seconds of cycles."""
+P99_EVERY_S = 0.25
+
+
+class LoopStats:
+    """Rolling p99 of the loop's period error, read from the daemon's timing ring (not from snapshots,
+    which are decimated) without touching the loop."""
+
+    def __init__(self, daemon: Any) -> None:
+        self.d = daemon
+        self._window: collections.deque[float] = collections.deque(
+            maxlen=max(16, int(P99_WINDOW_S * float(getattr(daemon, "rate_hz", 500.0))))
+        )
+        self._last_i = int(getattr(daemon, "_ring_i", 0))
+        self._next = 0.0
+        self.p99: float | None = None
+
+    def update(self) -> None:
+        d = self.d
+        ring = getattr(d, "period_err_us", None)
+        i1 = getattr(d, "_ring_i", None)
+        if ring is None or i1 is None:
+            return
+        n = len(ring)
+        i0 = max(self._last_i, i1 - min(n, self._window.maxlen or n))
+        self._last_i = i1
+        mask = n - 1
+        self._window.extend(ring[i & mask] for i in range(i0, i1))
+        now = time.monotonic()
+        if now >= self._next and self._window:
+            self._next = now + P99_EVERY_S
+            v = sorted(self._window)
+            self.p99 = v[int(0.99 * (len(v) - 1))]
+
+
+class DaemonApi:
+    def __init__(self, daemon: Any, cfg: ProcessConfig, session: Any = None) -> None:
+        import zenoh
+
+        self.daemon = daemon
+        self.cfg = cfg
+        self.keys = keys = arm_keys(cfg)
+        self.token = read_or_create_token(cfg.auth.token_file)
+        self._own_session = session is None
+        self.session = session if session is not None else open_session(cfg, "daemon")
+        self.published = 0
+        self.events_published = 0
+        json_enc = zenoh.Encoding.APPLICATION_JSON
+        self._state_pub = self.session.declare_publisher(
+            keys.state, encoding=json_enc, congestion_control=zenoh.CongestionControl.DROP
+        )
+        self._events_pub = self.session.declare_publisher(
+            keys.events, encoding=json_enc, congestion_control=zenoh.CongestionControl.BLOCK
+        )
+        self._alive = self.session.liveliness().declare_token(keys.alive)
+        self._gains: Mapping[str, Any] = {}
+        with contextlib.suppress(Exception):
+            self._gains = daemon.pipeline.observer.gains()
+        self._stats = LoopStats(daemon)
+        self._stop = threading.Event()
+        self.rpc = RpcServer(
+            self.session,
+            {
+                keys.rpc("get"): self._get,
+                keys.rpc("set_controller"): self._set_controller,
+                keys.rpc("set_impedance"): self._set_impedance,
+                keys.rpc("reset_fault"): self._reset_fault,
+            },
+        )
+        self._thread = threading.Thread(target=self._publish_loop, name="wamrt-telemetry", daemon=True)
+        self._thread.start()
+
+    # -- telemetry -------------------------------------------------------------------------------------
+
+    def _publish_loop(self) -> None:
+        d = self.daemon
+        while not self._stop.is_set():
+            try:
+                snaps = d.telemetry.get_all(0.1)
+                for ev in d.events.get_all(0.0):
+                    self._events_pub.put(payloads.dumps(ev))
+                    self.events_published += 1
+                if snaps:
+                    self._publish_states(snaps)
+            except Exception:  # keep publishing; never take the daemon down
+                if self._stop.is_set():
+                    return
+                log.exception("telemetry publisher")
+                time.sleep(0.1)
+
+    def _publish_states(self, snaps: list[Any]) -> None:
+        d = self.daemon
+        self._stats.update()
+        loop = {
+            "period_error_us_p99": self._stats.p99,
+            "compute_us": 0.0,
+            "overruns": 0,
+            "period_error_us": 0.0,
+            "telemetry_dropped": d.telemetry.dropped,
+        }
+        for s in snaps:
+            if s.gains:
+                self._gains = s.gains
+            loop["compute_us"] = payloads.num(s.compute_us)
+            loop["period_error_us"] = payloads.num(s.period_error_us)
+            loop["overruns"] = s.overruns
+            self._state_pub.put(payloads.dumps(payloads.state_message(s, self._gains, loop)))
+            self.published += 1
+
+    # -- RPC ---------------------------------------------------------------------------------------------
+
+    def _stamp(self, result: Mapping[str, Any]) -> dict[str, Any]:
+        """The daemon's result plus ``seq`` (the last telemetry seq) and ``cycle`` when the reply left."""
+        return {**result, "arm": self.keys.arm, "seq": self.daemon.seq, "cycle": self.daemon.cycle}
+
+    def _get(self, payload: bytes | None) -> Mapping[str, Any]:
+        payloads.parse_request(payload, (), None, allow_empty=True)
+        return self._stamp(self.daemon.status())
+
+    def _set_controller(self, payload: bytes | None) -> Mapping[str, Any]:
+        req = payloads.parse_request(payload, ("controller",), self.token)
+        name = payloads.controller_request(req)
+        return self._stamp(_call(self.daemon.set_controller, name))
+
+    def _set_impedance(self, payload: bytes | None) -> Mapping[str, Any]:
+        req = payloads.parse_request(payload, IMPEDANCE_FIELDS, self.token)
+        return self._stamp(_call(self.daemon.set_impedance, payloads.impedance_request(req)))
+
+    def _reset_fault(self, payload: bytes | None) -> Mapping[str, Any]:
+        payloads.parse_request(payload, (), self.token)
+        return self._stamp(_call(self.daemon.reset_fault))
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.rpc.close()
+        for ent in (self._alive, self._state_pub, self._events_pub):
+            with contextlib.suppress(Exception):
+                ent.undeclare()
+        if self._own_session:
+            with contextlib.suppress(Exception):
+                self.session.close()
+
+
+def _call(fn: Any, *args: Any) -> Mapping[str, Any]:
+    from wamrt.rt.daemon import RequestRejectedError
+
+    try:
+        result: Mapping[str, Any] = fn(*args)
+    except RequestRejectedError as e:
+        raise RpcError(str(e)) from None
+    return result
+
+
+def serve(daemon: Any, cfg: ProcessConfig) -> DaemonApi:
+    """Start the daemon's Zenoh API; ``.close()`` stops it."""
+    return DaemonApi(daemon, cfg)

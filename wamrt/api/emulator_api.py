@@ -1,0 +1,87 @@
+"""The emulator's Zenoh API (``serve(node, cfg)``, called by ``wamrt emulator``).
+
+- ``wam/<arm>/sim/truth``: ground truth at ``[telemetry] rate_hz`` (t, q, qd, x, f_contact, tau_applied);
+- ``wam/<arm>/sim/rpc/pendant``: ``{"button": "activate"|"idle"|"estop"|"release", "token": T}``;
+- ``wam/<arm>/sim/alive``: a liveliness token while the emulator runs.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import threading
+import time
+from collections.abc import Mapping
+from typing import Any
+
+from wamrt.api import payloads
+from wamrt.api.auth import read_or_create_token
+from wamrt.api.rpc import RpcServer
+from wamrt.api.session import arm_keys, open_session
+from wamrt.config import ProcessConfig
+
+log = logging.getLogger(__name__)
+
+
+class EmulatorApi:
+    def __init__(self, node: Any, cfg: ProcessConfig, session: Any = None) -> None:
+        import zenoh
+
+        self.node = node
+        self.keys = keys = arm_keys(cfg)
+        self.token = read_or_create_token(cfg.auth.token_file)
+        self._own_session = session is None
+        self.session = session if session is not None else open_session(cfg, "emulator")
+        self.period = 1.0 / cfg.telemetry.rate_hz
+        self.published = 0
+        self._pub = self.session.declare_publisher(
+            keys.sim_truth,
+            encoding=zenoh.Encoding.APPLICATION_JSON,
+            congestion_control=zenoh.CongestionControl.DROP,
+        )
+        self._alive = self.session.liveliness().declare_token(keys.sim_alive)
+        self.rpc = RpcServer(self.session, {keys.pendant: self._pendant})
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._publish_loop, name="wamrt-sim-truth", daemon=True)
+        self._thread.start()
+
+    def _publish_loop(self) -> None:
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            next_t += self.period
+            delay = next_t - time.monotonic()
+            if delay < -self.period:  # fell behind (stall): skip the missed samples
+                next_t = time.monotonic()
+            elif delay > 0 and self._stop.wait(delay):
+                return
+            try:
+                self._pub.put(payloads.dumps(payloads.truth_message(self.node.truth())))
+                self.published += 1
+            except Exception:
+                if self._stop.is_set():
+                    return
+                log.exception("sim/truth publisher")
+                self._stop.wait(0.1)
+
+    def _pendant(self, payload: bytes | None) -> Mapping[str, Any]:
+        req = payloads.parse_request(payload, ("button",), self.token)
+        button = payloads.pendant_request(req)
+        self.node.press(button)
+        status = self.node.status()
+        return {"button": button, "safety_mode": status.get("safety_mode")}
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.rpc.close()
+        for ent in (self._alive, self._pub):
+            with contextlib.suppress(Exception):
+                ent.undeclare()
+        if self._own_session:
+            with contextlib.suppress(Exception):
+                self.session.close()
+
+
+def serve(node: Any, cfg: ProcessConfig) -> EmulatorApi:
+    """Start the emulator's Zenoh API; ``.close()`` stops it."""
+    return EmulatorApi(node, cfg)

@@ -1,0 +1,221 @@
+"""JSON payloads of the Zenoh API: telemetry formatting and RPC request parsing (pure functions).
+
+Every request is checked here before anything reaches the daemon: UTF-8 JSON object, no unknown fields,
+the control token for state-changing calls, the right types, finite numbers. A failed check raises
+:class:`RpcError` whose message is the reason sent back in ``{"ok": false, "error": reason}``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+from wamrt.api.auth import check_token
+
+MAX_REQUEST_BYTES = 64 * 1024
+PENDANT_BUTTONS = ("activate", "idle", "estop", "release")
+IMPEDANCE_FIELDS = ("M_d", "B_d", "K_d")
+
+
+class RpcError(ValueError):
+    """A rejected request; the message is the reason."""
+
+
+# -- numbers ---------------------------------------------------------------------------------------------
+
+
+def num(v: float) -> float | None:
+    """A JSON number, or null for NaN/inf (JSON has neither)."""
+    f = float(v)
+    return f if math.isfinite(f) else None
+
+
+def vec(v: Iterable[float]) -> list[float | None]:
+    return [num(a) for a in v]
+
+
+def mat2(m: tuple[float, float, float, float]) -> list[list[float | None]]:
+    return [[num(m[0]), num(m[1])], [num(m[2]), num(m[3])]]
+
+
+def imp_table(p: Any) -> dict[str, list[list[float | None]]]:
+    """An ``ImpedanceParams`` as {M_d, B_d, K_d} 2x2 lists."""
+    return {"M_d": mat2(p.M_d), "B_d": mat2(p.B_d), "K_d": mat2(p.K_d)}
+
+
+def dumps(obj: Any) -> bytes:
+    """Strict JSON (no NaN tokens; non-finite numbers become null), UTF-8."""
+    return json.dumps(_finite(obj), separators=(",", ":"), allow_nan=False, default=str).encode()
+
+
+def _finite(obj: Any) -> Any:
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+# -- telemetry -------------------------------------------------------------------------------------------
+
+
+def state_message(
+    snap: Any, gains: Mapping[str, Iterable[float]], loop: Mapping[str, float | int | None]
+) -> dict[str, Any]:
+    """``wam/<arm>/state`` from a daemon ``Snapshot``; ``gains``: the latest observer gains (the loop sends
+    them only every tenth snapshot); ``loop``: period_error_us_p99 and friends (see state.json)."""
+    return {
+        "t": snap.t,
+        "seq": snap.seq,
+        "controller": snap.controller,
+        "mode": snap.mode,
+        "fault": snap.fault,
+        "q": vec(snap.q),
+        "qd_hat": vec(snap.qd_hat),
+        "tau": vec(snap.tau),
+        "x": vec(snap.x),
+        "x_d": vec(snap.x_d),
+        "xd_hat": vec(snap.xd_hat),
+        "f_hat": vec(snap.f_hat),
+        "i_e": vec(snap.i_e),
+        "s": vec(snap.s),
+        "observer": {k: vec(v) for k, v in gains.items()},
+        "impedance": {"effective": imp_table(snap.imp_effective), "target": imp_table(snap.imp_target)},
+        "tank": num(snap.tank_j),
+        "loop": dict(loop),
+    }
+
+
+def truth_message(tr: Any) -> dict[str, Any]:
+    """``wam/<arm>/sim/truth`` from an emulator ``Truth``."""
+    return {
+        "t": tr.t,
+        "q": vec(tr.q),
+        "qd": vec(tr.qd),
+        "x": vec(tr.x),
+        "f_contact": vec(tr.f_contact),
+        "tau_applied": vec(tr.tau_applied),
+    }
+
+
+# -- requests --------------------------------------------------------------------------------------------
+
+
+def parse_request(
+    payload: bytes | None, fields: Iterable[str], token: str | None, *, allow_empty: bool = False
+) -> dict[str, Any]:
+    """The request object. ``fields``: the allowed fields besides ``token``; ``token``: the control token
+    the request must carry (None: a read, the token is optional and ignored)."""
+    if not payload:
+        if allow_empty:
+            return {}
+        raise RpcError("empty request: expected a JSON object" + (" with a token" if token else ""))
+    if len(payload) > MAX_REQUEST_BYTES:
+        raise RpcError(f"request too large ({len(payload)} bytes, at most {MAX_REQUEST_BYTES})")
+    try:
+        text = payload.decode("utf-8")
+    except UnicodeDecodeError:
+        raise RpcError("request is not UTF-8 text") from None
+    try:
+        req = json.loads(text, parse_constant=_reject_constant)
+    except RpcError:
+        raise
+    except (ValueError, RecursionError) as e:
+        raise RpcError(f"request is not valid JSON: {str(e)[:120]}") from None
+    if not isinstance(req, dict):
+        raise RpcError(f"request must be a JSON object, got {_json_type(req)}")
+    allowed = {*fields, "token"}
+    unknown = [k for k in req if k not in allowed]
+    if unknown:
+        known = ", ".join(sorted(allowed))
+        raise RpcError(f"unknown field(s): {', '.join(sorted(map(repr, unknown)))[:200]} (known: {known})")
+    if token is not None:
+        if "token" not in req:
+            raise RpcError("missing token: state-changing requests need the control token (wamrt token)")
+        if not isinstance(req["token"], str):
+            raise RpcError(f"token must be a string, got {_json_type(req['token'])}")
+        if not check_token(token, req["token"]):
+            raise RpcError("invalid token")
+    req.pop("token", None)
+    return req
+
+
+def _reject_constant(name: str) -> Any:
+    raise RpcError(f"request is not valid JSON: {name} is not a JSON number")
+
+
+def _json_type(v: Any) -> str:
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return "a boolean"
+    if isinstance(v, int | float):
+        return "a number"
+    if isinstance(v, str):
+        return "a string"
+    if isinstance(v, list):
+        return "an array"
+    return "an object"
+
+
+def controller_request(req: Mapping[str, Any]) -> str:
+    if "controller" not in req:
+        raise RpcError("missing field 'controller'")
+    name = req["controller"]
+    if not isinstance(name, str):
+        raise RpcError(f"controller must be a string, got {_json_type(name)}")
+    return name
+
+
+def impedance_request(req: Mapping[str, Any]) -> dict[str, Any]:
+    """Shape and number checks for set_impedance (the daemon checks bounds and symmetry)."""
+    if not any(k in req for k in IMPEDANCE_FIELDS):
+        raise RpcError("nothing to set: give at least one of M_d, B_d, K_d")
+    out: dict[str, Any] = {}
+    for name in IMPEDANCE_FIELDS:
+        if name not in req:
+            continue
+        v = req[name]
+        if isinstance(v, list) and len(v) == 2 and all(isinstance(r, list) for r in v):
+            if not all(len(r) == 2 for r in v):
+                raise RpcError(f"{name}: a 2x2 matrix needs two rows of two numbers")
+            out[name] = [[_number(name, a) for a in r] for r in v]
+        elif isinstance(v, list) and len(v) in (2, 4):
+            out[name] = [_number(name, a) for a in v]
+        else:
+            raise RpcError(f"{name}: expected [x, z], [[a, b], [c, d]] or 4 numbers, got {_json_type(v)}")
+    return out
+
+
+def _number(name: str, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise RpcError(f"{name}: entries must be numbers, got {_json_type(v)}")
+    try:
+        f = float(v)
+    except OverflowError:
+        raise RpcError(f"{name}: entries must be finite numbers, got a huge integer") from None
+    if not math.isfinite(f):
+        raise RpcError(f"{name}: entries must be finite numbers")
+    return f
+
+
+def pendant_request(req: Mapping[str, Any]) -> str:
+    if "button" not in req:
+        raise RpcError("missing field 'button'")
+    b = req["button"]
+    if not isinstance(b, str) or b not in PENDANT_BUTTONS:
+        shown = repr(b)[:40] if isinstance(b, str) else _json_type(b)
+        raise RpcError(f"unknown button {shown} (buttons: {', '.join(PENDANT_BUTTONS)})")
+    return b
+
+
+def ok(result: Mapping[str, Any]) -> bytes:
+    return dumps({"ok": True, **result})
+
+
+def error(reason: str) -> bytes:
+    return dumps({"ok": False, "error": reason})
