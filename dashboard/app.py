@@ -114,7 +114,7 @@ class Dashboard:
         token: str | None = None,
         link: DashboardLink | None = None,
         plot_hz: float = 10.0,
-        scene_hz: float = 30.0,
+        scene_hz: float = 20.0,
         verbose: bool = False,
     ) -> None:
         import viser

@@ -75,6 +75,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         port=args.port,
         config=args.config,
         host=args.host,
+        recover=not args.no_recover,
     )
 
 
@@ -114,6 +115,9 @@ def register(sub: Any) -> None:
     c.add_argument("--port", type=_port, default=8080, help="dashboard HTTP port (default 8080)")
     c.add_argument("--host", default="127.0.0.1", help="dashboard bind address (default 127.0.0.1)")
     c.add_argument("--config", help="configuration file (TOML) for the three processes")
+    c.add_argument(
+        "--no-recover", action="store_true", help="leave a fault standing (default: reset and re-activate)"
+    )
     c.set_defaults(func=cmd_demo)
 
     c = sub.add_parser(

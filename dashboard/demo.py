@@ -22,6 +22,7 @@ import sys
 import tempfile
 import threading
 import time
+import urllib.request
 from dataclasses import replace
 from pathlib import Path
 from typing import IO, Any
@@ -67,6 +68,19 @@ def resolve_bus(bus: str) -> str:
     return bus
 
 
+EMULATOR_FIFO_PRIORITY = 70
+"""The emulated arm stands in for hardware that a browser or a build cannot starve: SCHED_FIFO below the
+daemon's loop (``[loop] priority``, 80) when permitted, as ``wamrt bench`` places it."""
+
+
+def _emulator_priority() -> None:  # runs in the child between fork and exec
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(EMULATOR_FIFO_PRIORITY))
+    except (OSError, AttributeError):
+        with contextlib.suppress(OSError):
+            os.nice(-5)
+
+
 def _write_config(cfg: ProcessConfig, path: Path) -> None:
     import tomli_w
 
@@ -87,6 +101,7 @@ class DemoStack:
         zenoh_port: int | None = None,
         workdir: Path | None = None,
         dashboard: bool = True,
+        rt_emulator: bool = True,
     ) -> None:
         interface = resolve_bus(bus)
         if not port_free(port, host):
@@ -108,9 +123,15 @@ class DemoStack:
             telemetry = replace(telemetry, rate_hz=loop.rate_hz)
         base = replace(cfg, bus=bus_cfg, loop=loop, telemetry=telemetry)
         self.cfg_daemon = replace(base, zenoh=replace(cfg.zenoh, listen=(self.zenoh_endpoint,), connect=()))
-        self.cfg_client = replace(base, zenoh=replace(cfg.zenoh, listen=(), connect=(self.zenoh_endpoint,)))
+        # The emulator and the dashboard are Zenoh *clients* of the daemon's peer: a peer routes for its
+        # clients, but not between two peers that connect to it (then the dashboard would not reach the
+        # emulator's sim/truth and pendant, since those peers listen nowhere).
+        self.cfg_client = replace(
+            base, zenoh=replace(cfg.zenoh, mode="client", listen=(), connect=(self.zenoh_endpoint,))
+        )
         self.host, self.port = host, port
         self.with_dashboard = dashboard
+        self.rt_emulator = rt_emulator
         self._tmp = None if workdir is not None else tempfile.TemporaryDirectory(prefix="wamrt-demo-")
         self.workdir = workdir if workdir is not None else Path(self._tmp.name)  # type: ignore[union-attr]
         self.workdir.mkdir(parents=True, exist_ok=True)
@@ -133,6 +154,7 @@ class DemoStack:
             return ""
 
     def _spawn(self, name: str, args: list[str], config: Path) -> None:
+        preexec = _emulator_priority if name == "emulator" and self.rt_emulator else None
         log = self.log_path(name).open("wb")
         self._logs[name] = log
         env = dict(os.environ, PYTHONUNBUFFERED="1")
@@ -143,6 +165,7 @@ class DemoStack:
             stdin=subprocess.DEVNULL,
             env=env,
             start_new_session=True,
+            preexec_fn=preexec,
         )
 
     def start(self) -> None:
@@ -153,12 +176,28 @@ class DemoStack:
         _write_config(self.cfg_daemon, cd)
         _write_config(self.cfg_client, cc)
         self._spawn("daemon", [], cd)
+        # Clients can only open their sessions once the daemon listens.
+        if not self._wait_zenoh(60.0):
+            raise RuntimeError(
+                f"the daemon does not listen on {self.zenoh_endpoint}:\n{self.log_tail('daemon')}"
+            )
         self._spawn("emulator", [], cc)
         if self.with_dashboard:
             self._spawn("dashboard", ["--host", self.host, "--port", str(self.port)], cc)
         from dashboard.link import open_session
 
-        self.session = open_session(self.cfg_client, "demo")
+        self.session = open_session(self.cfg_client, "client")
+
+    def _wait_zenoh(self, timeout: float) -> bool:
+        port = _endpoint_port(self.zenoh_endpoint)
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            if self.dead() is not None:
+                return False
+            with contextlib.suppress(OSError), socket.create_connection(("127.0.0.1", port or 0), 0.5):
+                return True
+            time.sleep(0.1)
+        return False
 
     def dead(self) -> str | None:
         """The name of a child that has exited, if any."""
@@ -196,13 +235,19 @@ class DemoStack:
         while time.monotonic() < t_end and not (stop is not None and stop.is_set()):
             if self.dead() is not None:
                 return False
-            with contextlib.suppress(OSError), socket.create_connection((self.host, self.port), 0.5):
-                return True
+            with contextlib.suppress(OSError), urllib.request.urlopen(self.url, timeout=2.0) as r:
+                if r.status == 200:
+                    return True
             time.sleep(0.2)
         return False
 
+    def reset_fault(self) -> dict[str, Any]:
+        self.pendant("release")
+        return self.query(f"wam/{self.cfg_client.zenoh.arm}/rpc/reset_fault", {"token": self.token})
+
     def activate(self, timeout: float = 60.0, stop: threading.Event | None = None) -> str:
-        """Wait for the daemon to reach the arm (mode idle), press activate; the final mode (or a reason)."""
+        """Wait for the daemon to reach the arm (mode idle), press activate; the final mode (or a reason).
+        A fault on the way (e.g. a start-up stall of a loaded machine) is reset and activation retried."""
         t_end = time.monotonic() + timeout
         pressed_at = 0.0
         last = "no reply from the daemon"
@@ -214,7 +259,11 @@ class DemoStack:
             mode = st.get("mode") if st.get("ok") else None
             if mode == "active":
                 return "active"
-            if mode == "idle" and time.monotonic() - pressed_at > 2.0:
+            if mode == "fault":
+                last = f"fault: {st.get('fault')}"
+                self.reset_fault()
+                pressed_at = 0.0
+            elif mode == "idle" and time.monotonic() - pressed_at > 2.0:
                 r = self.pendant("activate")
                 pressed_at = time.monotonic()
                 if not r.get("ok"):
@@ -271,7 +320,9 @@ def run_demo(
     port: int = 8080,
     config: str | None = None,
     host: str = "127.0.0.1",
+    recover: bool = True,
 ) -> int:
+    """``recover``: reset a fault and re-activate (the emulator demo keeps moving; a real arm would not)."""
     cfg = load_config(config)
     stop = threading.Event()
 
@@ -304,12 +355,17 @@ def run_demo(
                 print(f"wamrt demo: the arm is not active ({result}); see {stack.workdir}", file=sys.stderr)
             print(f"dashboard: {stack.url}", flush=True)
             print("Ctrl-C stops the demo", flush=True)
-        while not stop.wait(0.5):
+        while not stop.wait(1.0):
             dead = stack.dead()
             if dead is not None:
                 print(f"wamrt demo: the {dead} exited:\n{stack.log_tail(dead)}", file=sys.stderr)
                 rc = 1
                 break
+            if recover:
+                st = stack.status()
+                if st.get("ok") and st.get("mode") == "fault":
+                    print(f"wamrt demo: fault ({st.get('fault')}); resetting and re-activating", flush=True)
+                    print(f"wamrt demo: {stack.activate(30.0, stop=stop)}", flush=True)
     finally:
         took = stack.stop()
         print(f"wamrt demo: stopped in {took:.2f} s", flush=True)

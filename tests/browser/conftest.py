@@ -93,8 +93,12 @@ def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
 
 @pytest.fixture(scope="module")
 def page(stack: Any) -> Iterator[Any]:
+    import os
+
     from playwright.sync_api import sync_playwright
 
+    # The browser (software WebGL) inherits a lower priority than the system's processes, started before.
+    os.nice(10)
     with sync_playwright() as p:
         exe = CHROMIUM if Path(CHROMIUM).exists() else str(shutil.which("chromium"))
         browser = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)

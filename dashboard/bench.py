@@ -1,0 +1,327 @@
+"""``wamrt dashboard-bench`` (also ``python -m dashboard.bench``): the dashboard's figures on the real
+three-process system (``DemoStack``) with a headless Debian Chromium on the page.
+
+- latency: from a GUI action in the browser (the click on "Apply impedance" after typing a new K_d, or the
+  click on a controller in the selector), timed by the page's own event timestamp
+  (``performance.timeOrigin + event.timeStamp``, wall clock), to the first ``wam/<arm>/state`` sample
+  carrying the new value, as received by a separate Zenoh subscriber in this process (wall clock, same
+  machine). Includes the browser's event handling and websocket send, the dashboard, the Zenoh RPC, the
+  daemon's cycle boundary and the wait for the next telemetry sample (up to 1/``[telemetry] rate_hz``).
+  Playwright's own dispatch time (actionability checks before the event fires, often hundreds of ms in a
+  software-rendered headless browser on a loaded machine) is reported separately, not counted.
+  Budget: p95 <= 100 ms.
+- dashboard CPU: user + system time of the dashboard process over a window with a browser connected and
+  100 Hz telemetry, as a fraction of one core (from /proc). Budget: < 0.5.
+- loop timing: the daemon's published ``loop`` figures (``period_error_us_p99``, overruns) over a window
+  without a browser and a window with the browser connected and plotting.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import statistics
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+LATENCY_BUDGET_MS = 100.0
+CPU_BUDGET = 0.5
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+
+def _pct(values: list[float], q: float) -> float:
+    if not values:
+        return float("nan")
+    v = sorted(values)
+    return v[min(len(v) - 1, int(q * (len(v) - 1) + 0.5))]
+
+
+def _summary(values: list[float]) -> dict[str, float]:
+    return {
+        "n": float(len(values)),
+        "p50": _pct(values, 0.5),
+        "p95": _pct(values, 0.95),
+        "max": max(values) if values else float("nan"),
+        "mean": statistics.fmean(values) if values else float("nan"),
+    }
+
+
+def proc_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process (all its threads)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    ticks = os.sysconf("SC_CLK_TCK")
+    return (int(fields[11]) + int(fields[12])) / ticks
+
+
+class StateTap:
+    """Every ``state`` sample with its arrival time; ``wait_for(pred)`` returns the arrival time of the
+    first sample after ``since`` that satisfies ``pred``."""
+
+    def __init__(self, session: Any, arm: str) -> None:
+        self._cond = threading.Condition()
+        self.samples: list[tuple[float, dict[str, Any]]] = []
+        self._sub = session.declare_subscriber(f"wam/{arm}/state", self._on)
+
+    def _on(self, sample: Any) -> None:
+        t = time.time()
+        st = json.loads(sample.payload.to_bytes())
+        with self._cond:
+            self.samples.append((t, st))
+            if len(self.samples) > 20000:
+                del self.samples[:10000]
+            self._cond.notify_all()
+
+    def latest(self) -> dict[str, Any]:
+        with self._cond:
+            return self.samples[-1][1] if self.samples else {}
+
+    def wait_for(
+        self, pred: Callable[[dict[str, Any]], bool], since: float, timeout: float = 5.0
+    ) -> float | None:
+        t_end = time.time() + timeout
+        with self._cond:
+            i = 0
+            while True:
+                while i < len(self.samples):
+                    t, st = self.samples[i]
+                    i += 1
+                    if t >= since and pred(st):
+                        return t
+                left = t_end - time.time()
+                if left <= 0:
+                    return None
+                self._cond.wait(left)
+                # samples may have been trimmed: restart the scan from the newest
+                i = min(i, len(self.samples))
+
+    def window(self, t0: float, t1: float) -> list[dict[str, Any]]:
+        with self._cond:
+            return [st for t, st in self.samples if t0 <= t <= t1]
+
+
+def _loop_figures(samples: list[dict[str, Any]]) -> dict[str, float]:
+    pe = [float(s["loop"]["period_error_us_p99"]) for s in samples if isinstance(s.get("loop"), dict)]
+    ov = [int(s["loop"].get("overruns", 0)) for s in samples if isinstance(s.get("loop"), dict)]
+    return {
+        "samples": float(len(samples)),
+        "period_error_us_p99_median": _pct(pe, 0.5),
+        "period_error_us_p99_max": max(pe) if pe else float("nan"),
+        "overruns": float(ov[-1] - ov[0]) if len(ov) > 1 else 0.0,
+    }
+
+
+def _kd_target(st: dict[str, Any]) -> float:
+    try:
+        return float(st["impedance"]["target"]["K_d"][0][0])
+    except (KeyError, TypeError, IndexError, ValueError):
+        return float("nan")
+
+
+def _kd_is(value: float) -> Callable[[dict[str, Any]], bool]:
+    return lambda s: abs(_kd_target(s) - value) < 1e-6
+
+
+def _controller_is(name: str) -> Callable[[dict[str, Any]], bool]:
+    return lambda s: s.get("controller") == name
+
+
+_CLICK_PROBE = (
+    "document.addEventListener('click', e => { window.__wamrtClick = performance.timeOrigin + e.timeStamp; },"
+    " true)"
+)
+
+
+def _last_click_s(page: Any) -> float | None:
+    v = page.evaluate("window.__wamrtClick || null")
+    return float(v) / 1e3 if v is not None else None
+
+
+def measure_latency(page: Any, tap: StateTap, trials: int) -> dict[str, Any]:
+    """GUI action (DOM click event) -> value in ``state`` (ms), for K_d changes and controller switches."""
+    kd_ms: list[float] = []
+    ctrl_ms: list[float] = []
+    dispatch_ms: list[float] = []
+    failures = 0
+    page.evaluate(_CLICK_PROBE)
+    kd_box = page.get_by_label("K_d x", exact=True)
+    apply = page.get_by_role("button", name="Apply impedance")
+    select = page.get_by_label("Controller", exact=True)
+    n_ctrl = max(2, trials // 4)
+    base = _kd_target(tap.latest()) or 200.0
+
+    def timed_click(locator: Any, pred: Callable[[dict[str, Any]], bool], out: list[float]) -> None:
+        nonlocal failures
+        page.evaluate("window.__wamrtClick = null")
+        t_before = time.time()
+        locator.click()
+        t_clicked = _last_click_s(page)
+        t1 = tap.wait_for(pred, t_before, 5.0)
+        if t1 is None or t_clicked is None:
+            failures += 1
+            return
+        dispatch_ms.append((t_clicked - t_before) * 1e3)
+        out.append((t1 - t_clicked) * 1e3)
+
+    for k in range(trials - n_ctrl):
+        value = base + 10.0 * (1 + k % 2)
+        kd_box.fill(f"{value:g}")
+        kd_box.press("Enter")
+        time.sleep(0.15)  # the typed value reaches the dashboard before the click
+        timed_click(apply, _kd_is(value), kd_ms)
+        time.sleep(0.1)
+    for k in range(n_ctrl):
+        name = "id" if k % 2 == 0 else "smc"
+        select.click()
+        option = page.get_by_role("option", name=name, exact=True)
+        option.wait_for()
+        time.sleep(0.3)  # the list's opening transition
+        timed_click(option, _controller_is(name), ctrl_ms)
+        time.sleep(0.3)
+    if tap.latest().get("controller") != "smc":
+        select.click()
+        page.get_by_role("option", name="smc", exact=True).click()
+    kd_box.fill(f"{base:g}")
+    kd_box.press("Enter")
+    time.sleep(0.15)
+    apply.click()
+    return {
+        "kd_ms": _summary(kd_ms),
+        "controller_ms": _summary(ctrl_ms),
+        "all_ms": _summary(kd_ms + ctrl_ms),
+        "playwright_dispatch_ms": _summary(dispatch_ms),
+        "failures": failures,
+    }
+
+
+def run_dashboard_bench(
+    trials: int = 40, cpu_window_s: float = 10.0, loop_s: float = 10.0, rate_hz: float = 500.0
+) -> dict[str, Any]:
+    from playwright.sync_api import sync_playwright
+
+    from dashboard.demo import DemoStack, free_port
+    from wamrt.config import load_config
+
+    cfg = load_config(None)
+    tmp = Path(tempfile.mkdtemp(prefix="wamrt-dash-bench-"))
+    cfg = replace(cfg, auth=replace(cfg.auth, token_file=str(tmp / "token")))
+    stack = DemoStack(
+        cfg, bus="udp_multicast", rate_hz=rate_hz, port=free_port(), zenoh_port=free_port(), workdir=tmp
+    )
+    result: dict[str, Any] = {
+        "rate_hz": rate_hz,
+        "telemetry_hz": stack.cfg_client.telemetry.rate_hz,
+        "cpu_count": os.cpu_count(),
+        "load_avg_1m": os.getloadavg()[0],
+    }
+    stack.start()
+    try:
+        if not stack.wait_dashboard(90.0):
+            raise RuntimeError(f"the dashboard did not start:\n{stack.log_tail('dashboard')}")
+        mode = stack.activate(90.0)
+        if mode != "active":
+            raise RuntimeError(f"the arm is not active: {mode}")
+        tap = StateTap(stack.session, stack.cfg_client.zenoh.arm)
+        dash_pid = stack.procs["dashboard"].pid
+        time.sleep(2.0)
+        # 1. no browser
+        c0, w0 = proc_cpu_s(dash_pid), time.time()
+        time.sleep(loop_s)
+        c1, w1 = proc_cpu_s(dash_pid), time.time()
+        result["loop_without_browser"] = _loop_figures(tap.window(w0, w1))
+        result["dashboard_cpu_without_browser"] = (c1 - c0) / (w1 - w0)
+        # As in the browser tests: the browser runs beside the system at a lower priority (it inherits
+        # this process's niceness; the three processes were started before).
+        os.nice(10)
+        with sync_playwright() as p:
+            exe = CHROMIUM if Path(CHROMIUM).exists() else "chromium"
+            browser = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
+            page = browser.new_page(viewport={"width": 1600, "height": 1000})
+            page.set_default_timeout(30_000)
+            page.goto(stack.url, timeout=60_000)
+            page.get_by_role("button", name="Apply impedance").wait_for(timeout=60_000)
+            time.sleep(2.0)
+            # 2. browser connected, plotting
+            c0, w0 = proc_cpu_s(dash_pid), time.time()
+            time.sleep(max(cpu_window_s, loop_s))
+            c1, w1 = proc_cpu_s(dash_pid), time.time()
+            result["loop_with_browser"] = _loop_figures(tap.window(w0, w1))
+            result["dashboard_cpu_with_browser"] = (c1 - c0) / (w1 - w0)
+            recv = tap.window(w0, w1)
+            result["state_rate_hz"] = len(recv) / (w1 - w0)
+            # 3. latency
+            result["latency"] = measure_latency(page, tap, trials)
+            browser.close()
+    finally:
+        result["stop_s"] = stack.stop()
+        with contextlib.suppress(OSError):
+            for f in tmp.iterdir():
+                f.unlink()
+            tmp.rmdir()
+    lat = result["latency"]["all_ms"]["p95"]
+    result["pass"] = bool(
+        lat <= LATENCY_BUDGET_MS
+        and result["dashboard_cpu_with_browser"] < CPU_BUDGET
+        and result["latency"]["failures"] == 0
+    )
+    return result
+
+
+def format_result(r: dict[str, Any]) -> str:
+    lat = r["latency"]
+    lines = [
+        f"dashboard bench: loop {r['rate_hz']:.0f} Hz, telemetry {r['telemetry_hz']:.0f} Hz, "
+        f"{r['cpu_count']} CPUs, load {r['load_avg_1m']:.2f}",
+        f"  GUI -> state latency (ms): all p50 {lat['all_ms']['p50']:.1f}  p95 {lat['all_ms']['p95']:.1f}  "
+        f"max {lat['all_ms']['max']:.1f}  (n {lat['all_ms']['n']:.0f}, failures {lat['failures']}; "
+        f"budget p95 <= {LATENCY_BUDGET_MS:.0f})",
+        f"    K_d apply: p50 {lat['kd_ms']['p50']:.1f}  p95 {lat['kd_ms']['p95']:.1f}   controller switch: "
+        f"p50 {lat['controller_ms']['p50']:.1f}  p95 {lat['controller_ms']['p95']:.1f}  (Playwright dispatch "
+        f"before the event, not counted: p50 {lat['playwright_dispatch_ms']['p50']:.0f})",
+        f"  dashboard CPU (fraction of a core): {r['dashboard_cpu_with_browser']:.3f} with a browser, "
+        f"{r['dashboard_cpu_without_browser']:.3f} without (budget < {CPU_BUDGET}); "
+        f"state received {r['state_rate_hz']:.1f} Hz",
+    ]
+    for key in ("loop_without_browser", "loop_with_browser"):
+        f = r[key]
+        lines.append(
+            f"  daemon loop {key.replace('loop_', '').replace('_', ' ')}: period error p99 "
+            f"median {f['period_error_us_p99_median']:.1f} us, max {f['period_error_us_p99_max']:.1f} us, "
+            f"overruns {f['overruns']:.0f} ({f['samples']:.0f} samples)"
+        )
+    lines.append(f"  stop: {r['stop_s']:.2f} s   result: {'PASS' if r['pass'] else 'FAIL'}")
+    return "\n".join(lines)
+
+
+def main() -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--trials", type=int, default=40)
+    ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--loop-duration", type=float, default=10.0)
+    ap.add_argument("--rate", type=float, default=500.0)
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args()
+    r = run_dashboard_bench(a.trials, a.duration, a.loop_duration, a.rate)
+    print(json.dumps(r, indent=2) if a.json else format_result(r))
+    return 0 if r["pass"] else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
