@@ -1,0 +1,253 @@
+"""Telemetry benchmarks (``wamrt telemetry-bench``).
+
+- ``rate``: emulator and daemon as processes; this process subscribes to ``wam/<arm>/state`` for
+  ``duration`` s and reports the received rate against the configured one, ``seq`` gaps (dropped
+  snapshots), duplicates and the delivery latency (receive time - ``t``, both CLOCK_MONOTONIC).
+- ``loop``: ``run_loop_bench`` twice in one command: telemetry off (no publisher, 1 Hz snapshots drained
+  in-process) and telemetry at the loop rate published on Zenoh to a subscriber process; prints the
+  period-error p99 of both and their ratio.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from wamrt.rt.handoff import DropOldestQueue
+
+
+class StateCounter:
+    """Counts ``state`` messages: rate, seq gaps, duplicates, latency. Safe to feed from a Zenoh callback
+    (cheap; JSON parsing only)."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.n = 0
+        self.first_seq: int | None = None
+        self.last_seq: int | None = None
+        self.gaps = 0
+        self.missing = 0
+        self.duplicates_or_reordered = 0
+        self.t_first: float | None = None
+        self.t_last: float | None = None
+        self.latencies: list[float] = []
+        self.messages: list[dict[str, Any]] = []
+        self.keep = False
+
+    def feed(self, payload: bytes) -> None:
+        now = time.monotonic()
+        msg = json.loads(payload)
+        seq = int(msg["seq"])
+        with self.lock:
+            self.n += 1
+            if self.keep:
+                self.messages.append(msg)
+            if self.first_seq is None:
+                self.first_seq = seq
+                self.t_first = now
+            elif self.last_seq is not None:
+                if seq > self.last_seq + 1:
+                    self.gaps += 1
+                    self.missing += seq - self.last_seq - 1
+                elif seq <= self.last_seq:
+                    self.duplicates_or_reordered += 1
+            self.last_seq = seq if self.last_seq is None else max(seq, self.last_seq)
+            self.t_last = now
+            self.latencies.append((now - float(msg["t"])) * 1e3)
+
+    def reset(self) -> None:
+        with self.lock:
+            self.__init__()  # type: ignore[misc]
+
+    def report(self, expected_hz: float | None = None) -> dict[str, Any]:
+        with self.lock:
+            span = (self.t_last or 0.0) - (self.t_first or 0.0)
+            seq_span = (self.last_seq or 0) - (self.first_seq or 0)
+            rate = (self.n - 1) / span if self.n > 1 and span > 0 else 0.0
+            lat = sorted(self.latencies)
+            out: dict[str, Any] = {
+                "messages": self.n,
+                "seconds": span,
+                "rate_hz": rate,
+                "seq_first": self.first_seq,
+                "seq_last": self.last_seq,
+                "seq_span": seq_span,
+                "seq_gaps": self.gaps,
+                "seq_missing": self.missing,
+                "duplicates_or_reordered": self.duplicates_or_reordered,
+                "accounted": self.n - self.duplicates_or_reordered + self.missing == seq_span + 1,
+                "latency_ms": {
+                    "p50": lat[len(lat) // 2] if lat else None,
+                    "p99": lat[int(0.99 * (len(lat) - 1))] if lat else None,
+                    "max": lat[-1] if lat else None,
+                },
+            }
+            if expected_hz:
+                out["expected_hz"] = expected_hz
+                out["rate_error"] = rate / expected_hz - 1.0
+            return out
+
+
+def rate_bench(
+    duration_s: float = 30.0, telemetry_hz: float = 100.0, loop_rate_hz: float = 500.0
+) -> dict[str, Any]:
+    from wamrt.api.client import Client
+    from wamrt.api.harness import LocalSystem, ensure_active
+
+    with tempfile.TemporaryDirectory(prefix="wamrt-tbench-") as d:
+        sys_ = LocalSystem(Path(d), loop_rate_hz=loop_rate_hz, telemetry_hz=telemetry_hz).start()
+        try:
+            with Client(sys_.cfg) as c:
+                sys_.wait_ready(c)
+                status = ensure_active(c)
+                counter = StateCounter()
+                sub = c.session.declare_subscriber(c.keys.state, lambda s: counter.feed(s.payload.to_bytes()))
+                time.sleep(1.0)
+                counter.reset()
+                time.sleep(duration_s)
+                sub.undeclare()
+                _, end = c.call("get")
+                out = counter.report(telemetry_hz)
+                out.update(loop_rate_hz=loop_rate_hz, mode_at_start=status["mode"], mode_at_end=end["mode"])
+                out["fault_at_end"] = end.get("fault")
+                return out
+        finally:
+            sys_.close()
+
+
+class _OwnedQueue(DropOldestQueue[Any]):
+    """The telemetry/events queue handed to the publisher during ``loop`` benches: other readers (the
+    loop bench's own drain thread) get nothing, so every snapshot goes through Zenoh."""
+
+    def __init__(self, maxlen: int) -> None:
+        super().__init__(maxlen)
+        self.owner: int | None = None
+
+    def get_all(self, timeout: float) -> list[Any]:
+        if self.owner is not None and threading.get_ident() != self.owner:
+            if timeout > 0:
+                time.sleep(timeout)
+            return []
+        return super().get_all(timeout)
+
+
+def loop_impact_bench(rate_hz: float = 1000.0, duration_s: float = 20.0, repeat: int = 1) -> dict[str, Any]:
+    """Period-error p99 with telemetry off vs published at the loop rate, in one command."""
+    from dataclasses import replace
+
+    from wamrt.api.daemon_api import DaemonApi
+    from wamrt.api.harness import free_tcp_port
+    from wamrt.config import ZenohSettings, load_config
+    from wamrt.rt.bench import run_loop_bench
+
+    runs: list[dict[str, Any]] = []
+    for i in range(repeat):
+        for mode in ("off", "on"):
+            port = free_tcp_port()
+            cfg = load_config(None)
+            cfg = replace(cfg, zenoh=ZenohSettings(listen=(f"tcp/127.0.0.1:{port}",), arm="bench"))
+            holder: dict[str, Any] = {}
+
+            def attach(
+                daemon: Any, cfg: Any = cfg, port: int = port, holder: dict[str, Any] = holder
+            ) -> None:
+                daemon.telemetry = _OwnedQueue(256)
+                daemon.events = _OwnedQueue(256)
+                api = DaemonApi(daemon, cfg)
+                daemon.telemetry.owner = daemon.events.owner = api._thread.ident
+                holder["api"] = api
+                holder["sub"] = subprocess.Popen(
+                    [
+                        sys.executable,
+                        "-m",
+                        "wamrt.api.bench",
+                        "--endpoint",
+                        f"tcp/127.0.0.1:{port}",
+                        "--key",
+                        "wam/bench/state",
+                        "--duration",
+                        str(duration_s),
+                    ],
+                    stdout=subprocess.PIPE,
+                    text=True,
+                )
+                time.sleep(1.0)  # the subscriber connects
+
+            if mode == "off":
+                r = run_loop_bench(rate_hz=rate_hz, duration_s=duration_s, telemetry_hz=1.0, config=cfg)
+            else:
+                r = run_loop_bench(
+                    rate_hz=rate_hz, duration_s=duration_s, telemetry_hz=rate_hz, config=cfg, on_daemon=attach
+                )
+                api = holder.get("api")
+                if api is not None:
+                    r["published"] = api.published
+                    api.close()
+                sub = holder.get("sub")
+                if sub is not None:
+                    out, _ = sub.communicate(timeout=duration_s + 30)
+                    try:
+                        r["subscriber"] = json.loads(out.strip().splitlines()[-1])
+                    except (ValueError, IndexError):
+                        r["subscriber"] = None
+            runs.append({"run": i, "telemetry": mode, **r})
+    off = [r["period_error_us"]["p99"] for r in runs if r["telemetry"] == "off"]
+    on = [r["period_error_us"]["p99"] for r in runs if r["telemetry"] == "on"]
+    p_off, p_on = statistics.median(off), statistics.median(on)
+    return {
+        "rate_hz": rate_hz,
+        "duration_s": duration_s,
+        "repeat": repeat,
+        "period_error_us_p99_off": p_off,
+        "period_error_us_p99_on": p_on,
+        "ratio_on_over_off": p_on / p_off if p_off > 0 else float("nan"),
+        "runs": [
+            {
+                "telemetry": r["telemetry"],
+                "period_error_us": r["period_error_us"],
+                "compute_us": r["compute_us"],
+                "overruns": r["overruns"],
+                "cycles": r["cycles"],
+                "mode_at_end": r["mode_at_end"],
+                "published": r.get("published"),
+                "subscriber": r.get("subscriber"),
+                "cyclictest_us": r.get("cyclictest_us"),
+            }
+            for r in runs
+        ],
+    }
+
+
+def _subscriber_main(argv: list[str] | None = None) -> int:
+    """``python -m wamrt.api.bench --endpoint E --key K --duration S``: count state messages, print JSON."""
+    import zenoh
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--endpoint", required=True)
+    ap.add_argument("--key", required=True)
+    ap.add_argument("--duration", type=float, required=True)
+    a = ap.parse_args(argv)
+    zc = zenoh.Config()
+    zc.insert_json5("mode", '"peer"')
+    zc.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
+    zc.insert_json5("connect/endpoints", json.dumps([a.endpoint]))
+    zc.insert_json5("scouting/multicast/enabled", "false")
+    counter = StateCounter()
+    with zenoh.open(zc) as s:
+        sub = s.declare_subscriber(a.key, lambda smp: counter.feed(smp.payload.to_bytes()))
+        time.sleep(a.duration)
+        sub.undeclare()
+    print(json.dumps(counter.report()))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(_subscriber_main())
