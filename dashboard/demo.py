@@ -73,7 +73,16 @@ EMULATOR_FIFO_PRIORITY = 70
 daemon's loop (``[loop] priority``, 80) when permitted, as ``wamrt bench`` places it."""
 
 
+def _die_with_parent() -> None:  # runs in the child between fork and exec
+    """SIGTERM the child when the demo process dies, even by SIGKILL (Linux PR_SET_PDEATHSIG)."""
+    with contextlib.suppress(Exception):
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGTERM), 0, 0, 0)
+
+
 def _emulator_priority() -> None:  # runs in the child between fork and exec
+    _die_with_parent()
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(EMULATOR_FIFO_PRIORITY))
     except (OSError, AttributeError):
@@ -154,7 +163,7 @@ class DemoStack:
             return ""
 
     def _spawn(self, name: str, args: list[str], config: Path) -> None:
-        preexec = _emulator_priority if name == "emulator" and self.rt_emulator else None
+        preexec = _emulator_priority if name == "emulator" and self.rt_emulator else _die_with_parent
         log = self.log_path(name).open("wb")
         self._logs[name] = log
         env = dict(os.environ, PYTHONUNBUFFERED="1")
