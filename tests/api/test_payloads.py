@@ -179,3 +179,36 @@ def test_token_creation_is_atomic_across_processes(tmp_path) -> None:  # type: i
     assert len(tokens) == 1 and len(next(iter(tokens))) == 64
     assert stat.S_IMODE(os.stat(path).st_mode) == 0o600
     assert os.listdir(tmp_path / "d") == ["token"]
+
+
+def test_fast_state_bytes_equal_the_reference_formatting() -> None:
+    """``state_bytes`` (used by the publishers) is byte-for-byte ``dumps(state_message(...))``."""
+    import random
+
+    rnd = random.Random(6)
+    odd = [0.0, -0.0, 1e-300, 1e300, math.nan, math.inf, -math.inf, 1, 3]
+
+    def f() -> float:
+        return rnd.choice(odd) if rnd.random() < 0.3 else rnd.uniform(-1e3, 1e3)
+
+    def m() -> tuple[float, float, float, float]:
+        return (f(), f(), f(), f())
+
+    for i in range(500):
+        vecs = {k: (f(), f()) for k in ("q", "qd_hat", "tau", "x", "x_d", "xd_hat", "f_hat", "i_e", "s")}
+        snap = _snapshot(
+            t=rnd.choice([1.0, 123.456, math.nan, 5]), seq=i + 1, mode=rnd.choice(["active", "idle"]),
+            fault=rnd.choice(["", 'é"\\\n x', "estop"]), imp_effective=ImpedanceParams(m(), m(), m()),
+            tank_j=f(), period_error_us=f(), compute_us=f(), overruns=rnd.randint(0, 10**12), **vecs,
+        )  # fmt: skip
+        gains = {"L": [f(), f()], "gé": [f()]}
+        p99 = rnd.choice([None, f()])
+        loop = {
+            "period_error_us_p99": p99,
+            "compute_us": payloads.num(snap.compute_us),
+            "overruns": snap.overruns,
+            "period_error_us": payloads.num(snap.period_error_us),
+            "telemetry_dropped": i,
+        }
+        ref = payloads.dumps(payloads.state_message(snap, gains, loop))
+        assert payloads.state_bytes(snap, payloads.observer_json(gains), p99, i) == ref

@@ -88,6 +88,7 @@ class DaemonApi:
         self._gains: Mapping[str, Any] = {}
         with contextlib.suppress(Exception):
             self._gains = daemon.pipeline.observer.gains()
+        self._observer = payloads.observer_json(self._gains)
         self._stats = LoopStats(daemon)
         self._stop = threading.Event()
         self.rpc = RpcServer(
@@ -121,23 +122,23 @@ class DaemonApi:
                 time.sleep(0.1)
 
     def _publish_states(self, snaps: list[Any]) -> None:
+        """``payloads.state_bytes``: the same bytes as ``dumps(state_message(...))`` at a third of the cost
+        (this thread shares the GIL with the loop)."""
         d = self.daemon
         self._stats.update()
-        loop = {
-            "period_error_us_p99": self._stats.p99,
-            "compute_us": 0.0,
-            "overruns": 0,
-            "period_error_us": 0.0,
-            "telemetry_dropped": d.telemetry.dropped,
-        }
+        p99 = self._stats.p99
+        dropped = d.telemetry.dropped
+        put = self._state_pub.put
         for s in snaps:
             if s.gains:
-                self._gains = s.gains
-            loop["compute_us"] = payloads.num(s.compute_us)
-            loop["period_error_us"] = payloads.num(s.period_error_us)
-            loop["overruns"] = s.overruns
-            self._state_pub.put(payloads.dumps(payloads.state_message(s, self._gains, loop)))
+                self._set_gains(s.gains)
+            put(payloads.state_bytes(s, self._observer, p99, dropped))
             self.published += 1
+
+    def _set_gains(self, gains: Mapping[str, Any]) -> None:
+        if gains != self._gains:
+            self._gains = gains
+            self._observer = payloads.observer_json(gains)
 
     # -- RPC ---------------------------------------------------------------------------------------------
 

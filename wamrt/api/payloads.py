@@ -219,3 +219,110 @@ def ok(result: Mapping[str, Any]) -> bytes:
 
 def error(reason: str) -> bytes:
     return dumps({"ok": False, "error": reason})
+
+
+# -- fast state formatting -------------------------------------------------------------------------------
+# ``state_bytes`` gives exactly ``dumps(state_message(snap, gains, loop))`` (same key order, float repr,
+# non-finite numbers as null, ASCII-escaped strings) for the ``loop`` object the daemon API sends, in one
+# %-format of pre-formatted numbers: about 10x cheaper than building the dict and walking it (``_finite``).
+
+_enc_str = json.encoder.encode_basestring_ascii
+_float_repr = float.__repr__
+
+
+def _jnum(v: Any) -> str:
+    """A JSON number as ``num`` + ``dumps`` would write it (``float(v)``; NaN/inf -> null)."""
+    f = float(v)
+    return _float_repr(f) if f - f == 0.0 else "null"
+
+
+def _jraw(v: Any) -> str:
+    """A value as ``dumps`` would write it, without ``num``'s float conversion (``t``, p99, ints)."""
+    if v is None:
+        return "null"
+    if type(v) is float:
+        return _float_repr(v) if v - v == 0.0 else "null"
+    if type(v) is int:
+        return int.__repr__(v)
+    return json.dumps(_finite(v), separators=(",", ":"), allow_nan=False, default=str)
+
+
+def _imp_fmt(prefix: str) -> str:
+    m = "[[%s,%s],[%s,%s]]"
+    return f'"{prefix}":{{"M_d":{m},"B_d":{m},"K_d":{m}}}'
+
+
+_STATE_FMT = (
+    '{"t":%s,"seq":%s,"controller":%s,"mode":%s,"fault":%s,'
+    + ",".join(f'"{k}":[%s,%s]' for k in ("q", "qd_hat", "tau", "x", "x_d", "xd_hat", "f_hat", "i_e", "s"))
+    + ',"observer":%s,"impedance":{'
+    + _imp_fmt("effective")
+    + ","
+    + _imp_fmt("target")
+    + '},"tank":%s,"loop":{"period_error_us_p99":%s,"compute_us":%s,"overruns":%s,'
+    '"period_error_us":%s,"telemetry_dropped":%s}}'
+)
+STATE_NUMBERS = 18 + 24
+"""The flat numbers of a state: the nine 2-vectors q .. s, then impedance effective M_d, B_d, K_d and
+target M_d, B_d, K_d (row-major 2x2 each)."""
+
+
+def observer_json(gains: Mapping[str, Iterable[float]]) -> str:
+    """The state's ``observer`` object (format once per change of the gains)."""
+    return "{" + ",".join(f"{_enc_str(str(k))}:[{','.join(map(_jnum, v))}]" for k, v in gains.items()) + "}"
+
+
+def state_bytes_flat(
+    t: Any,
+    seq: int,
+    controller: str,
+    mode: str,
+    fault: str,
+    numbers: Iterable[float],
+    observer: str,
+    tank: float,
+    p99: float | None,
+    compute_us: float,
+    overruns: int,
+    period_error_us: float,
+    dropped: int,
+) -> bytes:
+    """``state`` from flat values (``numbers``: see ``STATE_NUMBERS``; ``observer``: ``observer_json``)."""
+    nums = tuple(map(_jnum, numbers))
+    return (
+        _STATE_FMT
+        % (
+            _jraw(t),
+            _jraw(seq),
+            _enc_str(controller),
+            _enc_str(mode),
+            _enc_str(fault),
+            *nums[:18],
+            observer,
+            *nums[18:],
+            _jnum(tank),
+            _jraw(p99),
+            _jnum(compute_us),
+            _jraw(overruns),
+            _jnum(period_error_us),
+            _jraw(dropped),
+        )
+    ).encode()
+
+
+def snapshot_numbers(snap: Any) -> tuple[float, ...]:
+    """The ``STATE_NUMBERS`` flat numbers of a daemon ``Snapshot``."""
+    e, g = snap.imp_effective, snap.imp_target
+    return (
+        *snap.q, *snap.qd_hat, *snap.tau, *snap.x, *snap.x_d, *snap.xd_hat, *snap.f_hat, *snap.i_e, *snap.s,
+        *e.M_d, *e.B_d, *e.K_d, *g.M_d, *g.B_d, *g.K_d,
+    )  # fmt: skip
+
+
+def state_bytes(snap: Any, observer: str, p99: float | None, dropped: int) -> bytes:
+    """``dumps(state_message(snap, gains, loop))`` with the daemon API's ``loop`` object (p99, this
+    snapshot's compute_us, overruns, period_error_us, ``dropped``); ``observer``: ``observer_json(gains)``."""
+    return state_bytes_flat(
+        snap.t, snap.seq, snap.controller, snap.mode, snap.fault, snapshot_numbers(snap), observer,
+        snap.tank_j, p99, snap.compute_us, snap.overruns, snap.period_error_us, dropped,
+    )  # fmt: skip
