@@ -38,7 +38,7 @@ CONTROLLERS = ("smc", "id", "position", "gravity", "idle")
 IMPEDANCE_NAMES = ("M_d", "B_d", "K_d")
 IMPEDANCE_UNITS = {"M_d": "kg", "B_d": "N s/m", "K_d": "N/m"}
 DEFAULT_BOUNDS = {"M_d": (0.1, 50.0), "B_d": (0.0, 2000.0), "K_d": (0.0, 5000.0)}
-FORCE_SCALE_M_PER_N = 0.01
+FORCE_SCALE_M_PER_N = 0.02
 """Arrow length per newton."""
 STALE_S = 1.0
 """No ``state`` for this long: the banner says the daemon is not reachable."""
@@ -179,10 +179,10 @@ class Dashboard:
         self.ref_marker = sc.add_icosphere("/reference", radius=0.012, color=(25, 113, 194))
         zero = np.zeros((1, 2, 3), dtype=np.float32)
         self.arrow_est = sc.add_arrows(
-            "/force/estimated", zero, (232, 89, 12), shaft_radius=0.006, head_radius=0.014, head_length=0.03
+            "/force/estimated", zero, (232, 89, 12), shaft_radius=0.008, head_radius=0.02, head_length=0.04
         )
         self.arrow_true = sc.add_arrows(
-            "/force/true", zero, (43, 138, 62), shaft_radius=0.006, head_radius=0.014, head_length=0.03
+            "/force/true", zero, (43, 138, 62), shaft_radius=0.008, head_radius=0.02, head_length=0.04
         )
 
     # -- GUI ------------------------------------------------------------------------------------------

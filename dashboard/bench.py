@@ -167,10 +167,14 @@ def measure_latency(page: Any, tap: StateTap, trials: int) -> dict[str, Any]:
 
     def timed_click(locator: Any, pred: Callable[[dict[str, Any]], bool], out: list[float]) -> None:
         nonlocal failures
-        page.evaluate("window.__wamrtClick = null")
-        t_before = time.time()
-        locator.click()
-        t_clicked = _last_click_s(page)
+        try:
+            page.evaluate("window.__wamrtClick = null")
+            t_before = time.time()
+            locator.click()
+            t_clicked = _last_click_s(page)
+        except Exception:  # a starved browser: count it, go on
+            failures += 1
+            return
         t1 = tap.wait_for(pred, t_before, 5.0)
         if t1 is None or t_clicked is None:
             failures += 1
@@ -180,26 +184,35 @@ def measure_latency(page: Any, tap: StateTap, trials: int) -> dict[str, Any]:
 
     for k in range(trials - n_ctrl):
         value = base + 10.0 * (1 + k % 2)
-        kd_box.fill(f"{value:g}")
-        kd_box.press("Enter")
+        try:
+            kd_box.fill(f"{value:g}")
+            kd_box.press("Enter")
+        except Exception:
+            failures += 1
+            continue
         time.sleep(0.15)  # the typed value reaches the dashboard before the click
         timed_click(apply, _kd_is(value), kd_ms)
         time.sleep(0.1)
     for k in range(n_ctrl):
         name = "id" if k % 2 == 0 else "smc"
-        select.click()
         option = page.get_by_role("option", name=name, exact=True)
-        option.wait_for()
+        try:
+            select.click()
+            option.wait_for()
+        except Exception:
+            failures += 1
+            continue
         time.sleep(0.3)  # the list's opening transition
         timed_click(option, _controller_is(name), ctrl_ms)
         time.sleep(0.3)
-    if tap.latest().get("controller") != "smc":
-        select.click()
-        page.get_by_role("option", name="smc", exact=True).click()
-    kd_box.fill(f"{base:g}")
-    kd_box.press("Enter")
-    time.sleep(0.15)
-    apply.click()
+    with contextlib.suppress(Exception):  # leave the daemon as found
+        if tap.latest().get("controller") != "smc":
+            select.click()
+            page.get_by_role("option", name="smc", exact=True).click()
+        kd_box.fill(f"{base:g}")
+        kd_box.press("Enter")
+        time.sleep(0.15)
+        apply.click()
     return {
         "kd_ms": _summary(kd_ms),
         "controller_ms": _summary(ctrl_ms),
@@ -245,15 +258,12 @@ def run_dashboard_bench(
         c1, w1 = proc_cpu_s(dash_pid), time.time()
         result["loop_without_browser"] = _loop_figures(tap.window(w0, w1))
         result["dashboard_cpu_without_browser"] = (c1 - c0) / (w1 - w0)
-        # As in the browser tests: the browser runs beside the system at a lower priority (it inherits
-        # this process's niceness; the three processes were started before).
-        os.nice(10)
         with sync_playwright() as p:
             exe = CHROMIUM if Path(CHROMIUM).exists() else "chromium"
             browser = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
             page = browser.new_page(viewport={"width": 1600, "height": 1000})
-            page.set_default_timeout(30_000)
-            page.goto(stack.url, timeout=60_000)
+            page.set_default_timeout(60_000)
+            page.goto(stack.url, timeout=90_000)
             page.get_by_role("button", name="Apply impedance").wait_for(timeout=60_000)
             time.sleep(2.0)
             # 2. browser connected, plotting
@@ -265,7 +275,16 @@ def run_dashboard_bench(
             recv = tap.window(w0, w1)
             result["state_rate_hz"] = len(recv) / (w1 - w0)
             # 3. latency
-            result["latency"] = measure_latency(page, tap, trials)
+            try:
+                result["latency"] = measure_latency(page, tap, trials)
+            except Exception:
+                shot = Path(tempfile.gettempdir()) / "wamrt-dashboard-bench-failure.png"
+                with contextlib.suppress(Exception):
+                    page.screenshot(path=str(shot), timeout=10_000)
+                print(
+                    f"latency trials failed; screenshot {shot}; dashboard log:\n{stack.log_tail('dashboard')}"
+                )
+                raise
             browser.close()
     finally:
         result["stop_s"] = stack.stop()

@@ -93,18 +93,16 @@ def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
 
 @pytest.fixture(scope="module")
 def page(stack: Any) -> Iterator[Any]:
-    import os
-
     from playwright.sync_api import sync_playwright
 
-    # The browser (software WebGL) inherits a lower priority than the system's processes, started before.
-    os.nice(10)
+    # No extra niceness for the browser: the daemon's loop and the emulator run SCHED_FIFO (when
+    # permitted), and a niced browser starves on a machine loaded by other work.
     with sync_playwright() as p:
         exe = CHROMIUM if Path(CHROMIUM).exists() else str(shutil.which("chromium"))
         browser = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
         ctx = browser.new_context(viewport={"width": 1600, "height": 1000}, accept_downloads=True)
         pg = ctx.new_page()
-        pg.set_default_timeout(30_000)
+        pg.set_default_timeout(60_000)
         pg.goto(stack.url, timeout=60_000)
         pg.get_by_role("button", name="Apply impedance").wait_for(timeout=60_000)
         yield pg
