@@ -198,6 +198,7 @@ class Dashboard:
                 "Reset fault", color="yellow", hint="release the E-stop and clear the daemon's fault"
             )
             self.arm_status = gui.add_markdown("")
+            self.events_md = gui.add_markdown("")
         with gui.add_folder("Controller", expand_by_default=True):
             self.ctrl: Any = gui.add_dropdown("Controller", CONTROLLERS, initial_value="smc")
             self.ctrl_status = gui.add_markdown("")
@@ -230,7 +231,7 @@ class Dashboard:
                         series=cast(
                             Any,
                             (
-                                {"label": "t (s)"},
+                                {"label": "t - now (s)"},
                                 *({"label": lab, "stroke": col, "width": 1.5} for _, lab, col in series),
                             ),
                         ),
@@ -395,6 +396,16 @@ class Dashboard:
             and time.monotonic() > self._pending_ctrl_until
         ):
             self.ctrl.value = ctrl  # another operator (or the daemon's fallback) changed it
+        evs = list(self.link.events)[-5:]
+        if evs:
+            lines = ["**events** (newest last)"]
+            for ev in evs:
+                detail = ev.get("detail")
+                text = (
+                    ", ".join(f"{k}: {v}" for k, v in detail.items()) if isinstance(detail, dict) else detail
+                )
+                lines.append(f"- `{ev.get('kind', '?')}` {text}")
+            self.events_md.content = "\n".join(lines)
         imp = st.get("impedance", {})
         eff = imp.get("effective", {}) if isinstance(imp, dict) else {}
         tgt = imp.get("target", {}) if isinstance(imp, dict) else {}
@@ -441,6 +452,7 @@ class Dashboard:
         if len(data) < 2:
             return
         t = column(data, "t")
+        t = t - t[-1]  # seconds before the newest sample (the CSV keeps the daemon's clock)
         for handle, (_, series) in zip(self.plots, PLOTS, strict=True):
             handle.data = (t, *(column(data, name) for name, _, _ in series))
         self.plot_updates += 1
