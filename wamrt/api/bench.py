@@ -139,8 +139,11 @@ class _OwnedQueue(DropOldestQueue[Any]):
         return super().get_all(timeout)
 
 
-def loop_impact_bench(rate_hz: float = 1000.0, duration_s: float = 20.0, repeat: int = 1) -> dict[str, Any]:
-    """Period-error p99 with telemetry off vs published at the loop rate, in one command."""
+def loop_impact_bench(
+    rate_hz: float = 1000.0, duration_s: float = 20.0, repeat: int = 1, publisher: str | None = None
+) -> dict[str, Any]:
+    """Period-error p99 with telemetry off vs published at the loop rate, in one command. ``publisher``:
+    ``DaemonApi``'s (``process`` | ``thread``; None: its default)."""
     from dataclasses import replace
 
     from wamrt.api.daemon_api import DaemonApi
@@ -161,8 +164,11 @@ def loop_impact_bench(rate_hz: float = 1000.0, duration_s: float = 20.0, repeat:
             ) -> None:
                 daemon.telemetry = _OwnedQueue(256)
                 daemon.events = _OwnedQueue(256)
-                api = DaemonApi(daemon, cfg)
-                daemon.telemetry.owner = daemon.events.owner = api._thread.ident
+                api = DaemonApi(daemon, cfg, publisher=publisher)
+                if isinstance(daemon.telemetry, _OwnedQueue):  # "thread"; "process" put its ring there
+                    daemon.telemetry.owner = api._thread.ident
+                daemon.events.owner = api._thread.ident
+                holder["publisher"] = api.publisher
                 holder["api"] = api
                 holder["sub"] = subprocess.Popen(
                     [
@@ -189,8 +195,10 @@ def loop_impact_bench(rate_hz: float = 1000.0, duration_s: float = 20.0, repeat:
                 )
                 api = holder.get("api")
                 if api is not None:
-                    r["published"] = api.published
                     api.close()
+                    r["published"] = api.published
+                    r["publisher"] = api.publisher
+                    r["state_dropped"] = api.state_dropped if api.publisher == "thread" else None
                 sub = holder.get("sub")
                 if sub is not None:
                     out, _ = sub.communicate(timeout=duration_s + 30)
@@ -217,6 +225,7 @@ def loop_impact_bench(rate_hz: float = 1000.0, duration_s: float = 20.0, repeat:
                 "overruns": r["overruns"],
                 "cycles": r["cycles"],
                 "mode_at_end": r["mode_at_end"],
+                "publisher": r.get("publisher"),
                 "published": r.get("published"),
                 "subscriber": r.get("subscriber"),
                 "cyclictest_us": r.get("cyclictest_us"),

@@ -43,7 +43,7 @@ def cmd_telemetry_bench(args: argparse.Namespace) -> int:
     if args.target == "rate":
         result = bench.rate_bench(args.duration, args.telemetry_rate, args.rate)
     else:
-        result = bench.loop_impact_bench(args.rate, args.duration, args.repeat)
+        result = bench.loop_impact_bench(args.rate, args.duration, args.repeat, args.publisher)
     print(json.dumps(result, indent=2))
     return 0
 
@@ -68,4 +68,10 @@ def register(sub: Any) -> None:
     c.add_argument("--rate", type=_positive, default=500.0, help="control loop rate, Hz (default 500)")
     c.add_argument("--telemetry-rate", type=_positive, default=100.0, help="rate target: state rate, Hz")
     c.add_argument("--repeat", type=int, default=1, help="loop target: off/on pairs (median reported)")
+    c.add_argument(
+        "--publisher",
+        choices=("process", "thread"),
+        default=None,
+        help="loop target: state publisher (default: the daemon's, WAMRT_TELEMETRY_PUBLISHER or process)",
+    )
     c.set_defaults(func=cmd_telemetry_bench)

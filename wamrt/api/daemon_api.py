@@ -1,8 +1,16 @@
 """The daemon's Zenoh API (``serve(daemon, cfg)``, called by ``wamrt daemon``).
 
-- ``wam/<arm>/state``: one JSON message per telemetry snapshot (``[telemetry] rate_hz``), published by a
-  thread of its own that drains the daemon's drop-oldest telemetry queue; ``seq`` gaps mean dropped
-  snapshots. ``wam/<arm>/events``: the daemon's events.
+- ``wam/<arm>/state``: one JSON message per telemetry snapshot (``[telemetry] rate_hz``); ``seq`` gaps
+  mean dropped snapshots. Two publishers (``publisher=``, else ``WAMRT_TELEMETRY_PUBLISHER``, else
+  ``DEFAULT_PUBLISHER``):
+
+  - ``"process"``: the daemon's ``telemetry`` queue is replaced by a shared-memory ring
+    (``wamrt.api.shm_ring.RingWriter``: the loop packs each snapshot into a fixed-size record, a few us)
+    and a publisher process (``wamrt.api.publisher_proc``, a Zenoh client of this session) formats and
+    publishes: no JSON work holds the daemon's GIL. Falls back to ``"thread"`` if the process cannot start;
+  - ``"thread"``: a thread of this process drains the drop-oldest queue, formats and publishes.
+
+- ``wam/<arm>/events``: the daemon's events (a thread of this process, both publishers).
 - ``wam/<arm>/alive``: a liveliness token while the daemon runs.
 - ``wam/<arm>/rpc/{get,set_controller,set_impedance,reset_fault}``: queryables (``wamrt.api.rpc``).
 
@@ -14,10 +22,15 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import json
 import logging
+import os
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Mapping
+from dataclasses import asdict
 from typing import Any
 
 from wamrt.api import payloads
@@ -32,6 +45,10 @@ log = logging.getLogger(__name__)
 P99_WINDOW_S = 2.0
 """The state's ``loop.period_error_us_p99`` covers the last this many seconds of cycles."""
 P99_EVERY_S = 0.25
+PUBLISHERS = ("process", "thread")
+DEFAULT_PUBLISHER = "process"
+PUBLISHER_START_S = 30.0
+"""How long the publisher process may take to import, connect and declare (a slow, loaded machine)."""
 
 
 class LoopStats:
@@ -65,8 +82,24 @@ class LoopStats:
             self.p99 = v[int(0.99 * (len(v) - 1))]
 
 
+def publisher_kind(cfg: ProcessConfig, publisher: str | None = None) -> str:
+    """``publisher``, else ``[telemetry] publisher`` (when the config has it), else the
+    ``WAMRT_TELEMETRY_PUBLISHER`` environment variable, else ``DEFAULT_PUBLISHER``."""
+    kind = (
+        publisher
+        or getattr(cfg.telemetry, "publisher", None)
+        or os.environ.get("WAMRT_TELEMETRY_PUBLISHER")
+        or DEFAULT_PUBLISHER
+    )
+    if kind not in PUBLISHERS:
+        raise ValueError(f"telemetry publisher: expected one of {', '.join(PUBLISHERS)}, got {kind!r}")
+    return kind
+
+
 class DaemonApi:
-    def __init__(self, daemon: Any, cfg: ProcessConfig, session: Any = None) -> None:
+    def __init__(
+        self, daemon: Any, cfg: ProcessConfig, session: Any = None, publisher: str | None = None
+    ) -> None:
         import zenoh
 
         self.daemon = daemon
@@ -75,7 +108,7 @@ class DaemonApi:
         self.token = read_or_create_token(cfg.auth.token_file)
         self._own_session = session is None
         self.session = session if session is not None else open_session(cfg, "daemon")
-        self.published = 0
+        self._published = 0
         self.events_published = 0
         json_enc = zenoh.Encoding.APPLICATION_JSON
         self._state_pub = self.session.declare_publisher(
@@ -100,8 +133,116 @@ class DaemonApi:
                 keys.rpc("reset_fault"): self._reset_fault,
             },
         )
-        self._thread = threading.Thread(target=self._publish_loop, name="wamrt-telemetry", daemon=True)
+        self.publisher = publisher_kind(cfg, publisher)
+        self._ring: Any = None
+        self._proc: subprocess.Popen[str] | None = None
+        self._queue: Any = None
+        if self.publisher == "process":
+            try:
+                self._start_process()
+            except Exception as e:
+                log.warning("telemetry publisher process failed (%s): publishing from a thread", e)
+                self._stop_process()
+                self.publisher = "thread"
+        target = self._side_loop if self.publisher == "process" else self._publish_loop
+        self._thread = threading.Thread(target=target, name="wamrt-telemetry", daemon=True)
         self._thread.start()
+
+    # -- telemetry through the publisher process ---------------------------------------------------------
+
+    def _start_process(self) -> None:
+        from wamrt.api.shm_ring import RingWriter
+
+        d = self.daemon
+        self._ring = RingWriter(4096, self._gains)
+        self._spawn()
+        self._queue = d.telemetry
+        d.telemetry = self._ring  # the loop writes records from its next snapshot on
+
+    def _spawn(self) -> None:
+        opts = {
+            "zenoh": asdict(self.cfg.zenoh),
+            "rate_hz": float(self.cfg.telemetry.rate_hz),
+            "avoid_cpu": self.cfg.loop.cpu if self.cfg.loop.cpu >= 0 else None,
+        }
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "wamrt.api.publisher_proc", self._ring.name],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        self._proc = proc
+        assert proc.stdin is not None and proc.stdout is not None
+        proc.stdin.write(json.dumps(opts) + "\n")
+        proc.stdin.close()
+        ready: list[str] = []
+        t = threading.Thread(target=lambda: ready.append(proc.stdout.readline()), daemon=True)  # type: ignore[union-attr]
+        t.start()
+        t.join(PUBLISHER_START_S)
+        if not ready or ready[0].strip() != "ready":
+            raise RuntimeError(f"not ready after {PUBLISHER_START_S} s (exit code {proc.poll()})")
+
+    def _side_loop(self) -> None:
+        """Process publisher: events, the loop's p99 into the ring (4 Hz), restart a dead publisher."""
+        d = self.daemon
+        next_p99 = 0.0
+        while not self._stop.is_set():
+            try:
+                for ev in d.events.get_all(P99_EVERY_S):
+                    self._events_pub.put(payloads.dumps(ev))
+                    self.events_published += 1
+                now = time.monotonic()
+                if now >= next_p99:
+                    next_p99 = now + P99_EVERY_S
+                    self._stats.update()
+                    self._ring.set_p99(self._stats.p99)
+                    if self._proc is not None and self._proc.poll() is not None and not self._stop.is_set():
+                        log.warning("telemetry publisher process ended (%s): restart", self._proc.returncode)
+                        self._spawn()
+            except Exception:
+                if self._stop.is_set():
+                    return
+                log.exception("telemetry side thread")
+                self._stop.wait(1.0)
+
+    def _stop_process(self) -> None:
+        d = self.daemon
+        if self._queue is not None and d.telemetry is self._ring:
+            d.telemetry = self._queue
+        if self._ring is not None:
+            self._ring.stop()
+        proc = self._proc
+        if proc is not None:
+            try:
+                proc.wait(3.0)
+            except subprocess.TimeoutExpired:
+                proc.terminate()
+                try:
+                    proc.wait(2.0)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+            if proc.stdout is not None:
+                proc.stdout.close()
+        if self._ring is not None:
+            time.sleep(0.05)  # a put the loop may be in when the queue was swapped back
+            self._ring.close()
+
+    @property
+    def published(self) -> int:
+        """State messages published so far."""
+        if self.publisher == "process" and self._ring is not None and self._ring.is_open:
+            return int(self._ring.published)
+        return self._published
+
+    @property
+    def state_dropped(self) -> int:
+        """Snapshots lost before publication (``loop.telemetry_dropped``)."""
+        if self.publisher == "process":
+            return int(self._ring.dropped)
+        return int(self.daemon.telemetry.dropped)
+
+    # -- telemetry from a thread of this process ---------------------------------------------------------
 
     # -- telemetry -------------------------------------------------------------------------------------
 
@@ -133,7 +274,7 @@ class DaemonApi:
             if s.gains:
                 self._set_gains(s.gains)
             put(payloads.state_bytes(s, self._observer, p99, dropped))
-            self.published += 1
+            self._published += 1
 
     def _set_gains(self, gains: Mapping[str, Any]) -> None:
         if gains != self._gains:
@@ -166,6 +307,9 @@ class DaemonApi:
     def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=2.0)
+        if self.publisher == "process":
+            self._stop_process()
+            self._published = self._ring.published_at_close
         self.rpc.close()
         for ent in (self._alive, self._state_pub, self._events_pub):
             with contextlib.suppress(Exception):

@@ -1,0 +1,113 @@
+"""The state publisher process (``[telemetry] publisher = "process"``, started by ``DaemonApi``).
+
+``python -m wamrt.api.publisher_proc RING_NAME`` with ``{"zenoh": {...ZenohSettings...}, "rate_hz": R,
+"avoid_cpu": C}`` on stdin: attaches to the daemon's shared-memory telemetry ring (``wamrt.api.shm_ring``),
+opens a Zenoh *client* session to the daemon's ``listen`` endpoints (the daemon routes it like any other
+client: every subscriber of the daemon sees ``wam/<arm>/state`` as before), and publishes one JSON state
+per record (``payloads.state_bytes_flat``: the same bytes as the in-process publisher). Ends when the
+daemon sets the ring's stop flag, when the daemon process ends (PR_SET_PDEATHSIG, parent check) or on
+SIGTERM. Prints ``ready`` on stdout once the publisher is declared.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import sys
+import time
+from dataclasses import replace
+from typing import Any
+
+from wamrt.api import payloads
+from wamrt.api.shm_ring import RingReader
+
+
+def _die_with_parent() -> None:
+    with contextlib.suppress(Exception):
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
+
+
+def _avoid_cpu(cpu: int) -> None:
+    with contextlib.suppress(Exception):
+        cpus = os.sched_getaffinity(0)
+        if cpu in cpus and len(cpus) > 1:
+            os.sched_setaffinity(0, cpus - {cpu})
+
+
+def main(argv: list[str] | None = None) -> int:
+    import zenoh
+
+    from wamrt.api.session import arm_keys, open_session
+    from wamrt.config import ProcessConfig, ZenohSettings
+
+    args = sys.argv[1:] if argv is None else argv
+    parent = os.getppid()
+    _die_with_parent()
+    stop = {"now": False}
+    signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__("now", True))
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the daemon, which stops us
+    opts: dict[str, Any] = json.loads(sys.stdin.readline())
+    z: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in opts["zenoh"].items()}
+    zs = ZenohSettings(**z)
+    cfg = ProcessConfig(zenoh=replace(zs, mode="client"))
+    if opts.get("avoid_cpu") is not None:
+        _avoid_cpu(int(opts["avoid_cpu"]))
+    ring = RingReader(args[0])
+    keys = arm_keys(cfg)
+    poll_s = min(0.005, 0.5 / float(opts.get("rate_hz", 100.0)))
+    session = open_session(cfg, "client")
+    pub = session.declare_publisher(
+        keys.state,
+        encoding=zenoh.Encoding.APPLICATION_JSON,
+        congestion_control=zenoh.CongestionControl.DROP,
+    )
+    print("ready", flush=True)
+    published = 0
+    observer_of: dict[tuple[Any, ...], str] = {}
+    fmt = payloads.state_bytes_flat
+    put = pub.put
+    n_checks = 0
+    try:
+        while not stop["now"] and not ring.stopped:
+            recs = ring.read_new()
+            if not recs:
+                time.sleep(poll_s)
+                n_checks += 1
+                if n_checks % 200 == 0 and os.getppid() != parent:
+                    break
+                continue
+            p99 = ring.p99
+            dropped = ring.dropped
+            for r in recs:
+                gk = tuple((k, *v) for k, v in r.gains.items())
+                obs = observer_of.get(gk)
+                if obs is None:
+                    if len(observer_of) > 256:
+                        observer_of.clear()
+                    obs = observer_of[gk] = payloads.observer_json(r.gains)
+                tank, perr, compute, overruns = r.tail
+                put(
+                    fmt(
+                        r.t, r.seq, r.controller, r.mode, r.fault, r.numbers, obs,
+                        tank, p99, compute, overruns, perr, dropped,
+                    )
+                )  # fmt: skip
+                published += 1
+            ring.report(published)
+    finally:
+        ring.report(published)
+        with contextlib.suppress(Exception):
+            pub.undeclare()
+        with contextlib.suppress(Exception):
+            session.close()
+        ring.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
