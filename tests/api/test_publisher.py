@@ -151,7 +151,7 @@ def test_no_torn_record_is_taken_across_processes() -> None:
         w.close()
     seen, bad, dropped, last = map(int, out.split())
     assert bad == 0
-    assert seen > 0 and last == n and seen + dropped >= n - 16
+    assert seen > 0 and last == n and seen + dropped == n
 
 
 # -- DaemonApi with both publishers ------------------------------------------------------------------

@@ -229,6 +229,7 @@ class RingReader:
         if self.next is None:
             first = int(SEQ.unpack_from(self._buf, _OFF_FIRST)[0])
             self.next = max(first, last - self.slots + 1)
+            self.dropped += self.next - first  # written before this reader came, already overwritten
         nxt = self.next
         if last < nxt:
             return []
