@@ -143,28 +143,35 @@ def loop_impact_bench(
     rate_hz: float = 1000.0, duration_s: float = 20.0, repeat: int = 1, publisher: str | None = None
 ) -> dict[str, Any]:
     """Period-error p99 with telemetry off vs published at the loop rate, in one command. ``publisher``:
-    ``DaemonApi``'s (``process`` | ``thread``; None: its default)."""
+    ``DaemonApi``'s (``process`` | ``thread``; None: its default); ``both``: each repeat runs off, thread
+    and process (interleaved, so that both see the same machine load), reported as ``..._on_thread``,
+    ``..._on_process`` (``..._on``: the default publisher)."""
     from dataclasses import replace
 
-    from wamrt.api.daemon_api import DaemonApi
+    from wamrt.api.daemon_api import DEFAULT_PUBLISHER, DaemonApi
     from wamrt.api.harness import free_tcp_port
     from wamrt.config import ZenohSettings, load_config
     from wamrt.rt.bench import run_loop_bench
 
     runs: list[dict[str, Any]] = []
+    kinds = ["thread", "process"] if publisher == "both" else [publisher]
     for i in range(repeat):
-        for mode in ("off", "on"):
+        for mode, kind in [("off", None), *(("on", k) for k in kinds)]:
             port = free_tcp_port()
             cfg = load_config(None)
             cfg = replace(cfg, zenoh=ZenohSettings(listen=(f"tcp/127.0.0.1:{port}",), arm="bench"))
             holder: dict[str, Any] = {}
 
             def attach(
-                daemon: Any, cfg: Any = cfg, port: int = port, holder: dict[str, Any] = holder
+                daemon: Any,
+                cfg: Any = cfg,
+                port: int = port,
+                holder: dict[str, Any] = holder,
+                kind: str | None = kind,
             ) -> None:
                 daemon.telemetry = _OwnedQueue(256)
                 daemon.events = _OwnedQueue(256)
-                api = DaemonApi(daemon, cfg, publisher=publisher)
+                api = DaemonApi(daemon, cfg, publisher=kind)
                 if isinstance(daemon.telemetry, _OwnedQueue):  # "thread"; "process" put its ring there
                     daemon.telemetry.owner = api._thread.ident
                 daemon.events.owner = api._thread.ident
@@ -208,8 +215,18 @@ def loop_impact_bench(
                         r["subscriber"] = None
             runs.append({"run": i, "telemetry": mode, **r})
     off = [r["period_error_us"]["p99"] for r in runs if r["telemetry"] == "off"]
-    on = [r["period_error_us"]["p99"] for r in runs if r["telemetry"] == "on"]
-    p_off, p_on = statistics.median(off), statistics.median(on)
+    p_off = statistics.median(off)
+    default = DEFAULT_PUBLISHER if publisher in (None, "both") else publisher
+    per_kind: dict[str, Any] = {}
+    for k in {r.get("publisher") for r in runs if r["telemetry"] == "on"}:
+        on = [r["period_error_us"]["p99"] for r in runs if r["telemetry"] == "on" and r.get("publisher") == k]
+        per_kind[f"period_error_us_p99_on_{k}"] = statistics.median(on)
+        per_kind[f"ratio_on_{k}_over_off"] = statistics.median(on) / p_off if p_off > 0 else float("nan")
+    on = [
+        r["period_error_us"]["p99"] for r in runs if r["telemetry"] == "on" and r.get("publisher") == default
+    ]
+    on = on or [r["period_error_us"]["p99"] for r in runs if r["telemetry"] == "on"]
+    p_on = statistics.median(on)
     return {
         "rate_hz": rate_hz,
         "duration_s": duration_s,
@@ -217,12 +234,21 @@ def loop_impact_bench(
         "period_error_us_p99_off": p_off,
         "period_error_us_p99_on": p_on,
         "ratio_on_over_off": p_on / p_off if p_off > 0 else float("nan"),
+        **dict(sorted(per_kind.items())),
         "runs": [
             {
                 "telemetry": r["telemetry"],
                 "period_error_us": r["period_error_us"],
                 "compute_us": r["compute_us"],
                 "overruns": r["overruns"],
+                "off_p99_same_repeat": next(
+                    (
+                        o["period_error_us"]["p99"]
+                        for o in runs
+                        if o["run"] == r["run"] and o["telemetry"] == "off"
+                    ),
+                    None,
+                ),
                 "cycles": r["cycles"],
                 "mode_at_end": r["mode_at_end"],
                 "publisher": r.get("publisher"),

@@ -70,8 +70,9 @@ def register(sub: Any) -> None:
     c.add_argument("--repeat", type=int, default=1, help="loop target: off/on pairs (median reported)")
     c.add_argument(
         "--publisher",
-        choices=("process", "thread"),
+        choices=("process", "thread", "both"),
         default=None,
-        help="loop target: state publisher (default: the daemon's, WAMRT_TELEMETRY_PUBLISHER or process)",
+        help="loop target: state publisher (default: the daemon's, WAMRT_TELEMETRY_PUBLISHER or process); "
+        "both: off, thread and process in each repeat",
     )
     c.set_defaults(func=cmd_telemetry_bench)

@@ -59,7 +59,8 @@ def main(argv: list[str] | None = None) -> int:
         _avoid_cpu(int(opts["avoid_cpu"]))
     ring = RingReader(args[0])
     keys = arm_keys(cfg)
-    poll_s = min(0.005, 0.5 / float(opts.get("rate_hz", 100.0)))
+    # batch a few records per wake-up (1 kHz: 2 ms, 100 Hz and below: 5 ms; the latency this adds)
+    poll_s = min(0.005, max(0.001, 2.0 / float(opts.get("rate_hz", 100.0))))
     session = open_session(cfg, "client")
     pub = session.declare_publisher(
         keys.state,
