@@ -49,7 +49,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             nominal=args.nominal,
             compensator=compensator,
         )
-        doc = write_results_doc(out / "summary.json", out / "results.md")
+        # The page sits beside the output folder (docs/results -> docs/results.md), figures linked inside.
+        doc = write_results_doc(out / "summary.json", out.parent / f"{out.name}.md")
         checks = summary.get("checks", {})
         for name, c in checks.items():
             if isinstance(c, dict) and "ok" in c:
