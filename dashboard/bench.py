@@ -2,7 +2,7 @@
 three-process system (``DemoStack``) with a headless Debian Chromium on the page.
 
 - latency: from a GUI action in the browser (the click on "Apply impedance" after typing a new K_d, or the
-  click on a controller in the selector), timed by the page's own event timestamp
+  click on a controller in the selector), timed by the page's own event timestamp of the ``pointerdown``
   (``performance.timeOrigin + event.timeStamp``, wall clock), to the first ``wam/<arm>/state`` sample
   carrying the new value, as received by a separate Zenoh subscriber in this process (wall clock, same
   machine). Includes the browser's event handling and websocket send, the dashboard, the Zenoh RPC, the
@@ -141,9 +141,11 @@ def _controller_is(name: str) -> Callable[[dict[str, Any]], bool]:
     return lambda s: s.get("controller") == name
 
 
+# The first event of the gesture (pointerdown): Mantine's Select commits an option on mousedown, before
+# ``click`` fires, so timing from ``click`` would miss part of the path.
 _CLICK_PROBE = (
-    "document.addEventListener('click', e => { window.__wamrtClick = performance.timeOrigin + e.timeStamp; },"
-    " true)"
+    "document.addEventListener('pointerdown', e => { window.__wamrtClick = performance.timeOrigin + "
+    "e.timeStamp; }, true)"
 )
 
 
