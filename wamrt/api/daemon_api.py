@@ -14,8 +14,11 @@
 - ``wam/<arm>/alive``: a liveliness token while the daemon runs.
 - ``wam/<arm>/rpc/{get,set_controller,set_impedance,reset_fault}``: queryables (``wamrt.api.rpc``).
 
-Nothing here runs in, or waits for, the loop thread: the publisher only reads the queues and the loop's
-timing ring, the RPC workers only call the daemon's thread-safe request methods.
+Nothing here waits for the loop thread, and the only code of this package the loop runs is
+``RingWriter.put`` (struct packing into shared memory, never blocking): the publishers only read the
+queues, the ring and the loop's timing ring, the RPC workers only call the daemon's thread-safe request
+methods. ``serve`` must be called before ``daemon.start()`` (as ``wamrt daemon`` does) or at least before
+the loop's snapshots matter: the ring replaces ``daemon.telemetry`` when the publisher process is ready.
 """
 
 from __future__ import annotations
