@@ -182,8 +182,12 @@ class FakeDaemon:
         return {"mode": "active"}
 
 
-@pytest.mark.parametrize("publisher", ["thread", "process"])
-def test_daemon_api_publishes_the_reference_bytes(publisher: str, tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("publisher", "sub_mode"), [("thread", "peer"), ("process", "peer"), ("process", "client")]
+)
+def test_daemon_api_publishes_the_reference_bytes(publisher: str, sub_mode: str, tmp_path: Path) -> None:
+    """``sub_mode = "client"``: a Zenoh client of the daemon (the dashboard) gets the publisher process's
+    states through the daemon's session too."""
     from wamrt.api.daemon_api import DaemonApi
     from wamrt.api.harness import free_tcp_port
     from wamrt.api.session import open_session
@@ -200,7 +204,7 @@ def test_daemon_api_publishes_the_reference_bytes(publisher: str, tmp_path: Path
     d._ring_i += 1024  # a second of cycles, 1.5 us period error each: loop.period_error_us_p99 = 1.5
     got: list[bytes] = []
     lock = threading.Lock()
-    sub_session = open_session(cfg, "client")
+    sub_session = open_session(replace(cfg, zenoh=replace(cfg.zenoh, mode=sub_mode)), "client")
     try:
         assert api.publisher == publisher
         assert (d.telemetry is not api._queue) if publisher == "process" else True
