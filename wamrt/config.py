@@ -273,6 +273,9 @@ class ZenohSettings:
 @dataclass(frozen=True, slots=True)
 class TelemetrySettings:
     rate_hz: float = 100.0
+    publisher: str = "process"
+    """process: a separate publisher process reads a shared-memory ring the loop writes (the loop's GIL is
+    never contended by JSON formatting); thread: a publisher thread in the daemon process."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -380,6 +383,8 @@ def config_from_table(table: dict[str, Any]) -> ProcessConfig:
         raise ConfigError(f"loop.rate_hz: must be within 50..1000 Hz, got {cfg.loop.rate_hz}")
     if not 0.0 < cfg.telemetry.rate_hz <= cfg.loop.rate_hz:
         raise ConfigError(f"telemetry.rate_hz: must be within (0, loop.rate_hz], got {cfg.telemetry.rate_hz}")
+    if cfg.telemetry.publisher not in ("process", "thread"):
+        raise ConfigError(f"telemetry.publisher: expected process or thread, got {cfg.telemetry.publisher!r}")
     if cfg.bus.interface not in ("auto", "socketcan", "udp_multicast", "virtual"):
         raise ConfigError(f"bus.interface: unknown interface {cfg.bus.interface!r}")
     return cfg

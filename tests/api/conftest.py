@@ -59,7 +59,9 @@ def validator(name: str) -> jsonschema.protocols.Validator:
     return cls(schema)  # type: ignore[no-any-return]
 
 
-@pytest.fixture(scope="package")
+# Module scope: each module's systems stop when it ends (a conftest in a directory without __init__.py has
+# no package node, so "package" scope would keep two daemons and two emulators running for the whole session).
+@pytest.fixture(scope="module")
 def arm_a(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LocalSystem]:
     """Arm ``wam0``: 500 Hz loop, 100 Hz telemetry (decimation 5)."""
     s = LocalSystem(
@@ -76,7 +78,7 @@ def arm_a(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LocalSystem]:
         s.close()
 
 
-@pytest.fixture(scope="package")
+@pytest.fixture(scope="module")
 def arm_b(arm_a: LocalSystem, tmp_path_factory: pytest.TempPathFactory) -> Iterator[LocalSystem]:
     """Arm ``wam1`` on its own bus port and Zenoh port, connected to arm A's daemon (one Zenoh network),
     sharing its token file; telemetry at the loop rate (every cycle is a snapshot)."""
@@ -96,14 +98,14 @@ def arm_b(arm_a: LocalSystem, tmp_path_factory: pytest.TempPathFactory) -> Itera
         s.close()
 
 
-@pytest.fixture(scope="package")
+@pytest.fixture(scope="module")
 def client_a(arm_a: LocalSystem) -> Iterator[Client]:
     with Client(arm_a.cfg) as c:
         arm_a.wait_ready(c, timeout=90.0)
         yield c
 
 
-@pytest.fixture(scope="package")
+@pytest.fixture(scope="module")
 def client_b(arm_b: LocalSystem) -> Iterator[Client]:
     with Client(arm_b.cfg) as c:
         arm_b.wait_ready(c, timeout=90.0)

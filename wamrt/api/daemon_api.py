@@ -86,12 +86,12 @@ class LoopStats:
 
 
 def publisher_kind(cfg: ProcessConfig, publisher: str | None = None) -> str:
-    """``publisher``, else ``[telemetry] publisher`` (when the config has it), else the
-    ``WAMRT_TELEMETRY_PUBLISHER`` environment variable, else ``DEFAULT_PUBLISHER``."""
+    """``publisher``, else the ``WAMRT_TELEMETRY_PUBLISHER`` environment variable (benchmarks), else
+    ``[telemetry] publisher``, else ``DEFAULT_PUBLISHER``."""
     kind = (
         publisher
-        or getattr(cfg.telemetry, "publisher", None)
         or os.environ.get("WAMRT_TELEMETRY_PUBLISHER")
+        or getattr(cfg.telemetry, "publisher", None)
         or DEFAULT_PUBLISHER
     )
     if kind not in PUBLISHERS:
