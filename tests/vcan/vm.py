@@ -7,7 +7,7 @@ The host kernel of the CI machine has no SocketCAN, so the vcan tests boot the h
    ``/lib/modules/<kver>/modules.dep`` and decompressed at build time: busybox ``insmod`` cannot read
    ``.ko.xz``/``.ko.zst``);
 2. mounts the host root read-only over 9p (``mount_tag=hostroot``), mounts proc, sysfs, devtmpfs and a
-   tmpfs ``/tmp`` inside it, creates ``vcan0`` and brings it up;
+   tmpfs ``/run`` (scratch: ``/run/wamrt-tmp``, TMPDIR) inside it, creates ``vcan0`` and brings it up;
 3. runs the job script (written by :func:`run_in_vm` into a host temp dir, read through 9p) in a chroot of
    the host root, which prints a begin marker, runs the command from the project dir and prints an end
    marker with its exit code on the serial console;
@@ -46,7 +46,10 @@ BEGIN = "WAMRT-VM-BEGIN"
 END = "WAMRT-VM-END"
 FAIL = "WAMRT-VM-FAIL"
 GUEST_PATH = "/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin"
-RECIPE_VERSION = "3"
+RECIPE_VERSION = "4"
+GUEST_TMP = "/run/wamrt-tmp"
+"""The guest's writable scratch directory (a tmpfs). The host's /tmp stays visible, read-only, because the
+project itself may live there (CI clones into a temporary folder)."""
 """Bump when the initramfs layout or init script changes (invalidates caches)."""
 
 INIT_SCRIPT = r"""#!/bin/busybox sh
@@ -82,9 +85,9 @@ mount -t devtmpfs devtmpfs /host/dev || fail "mount devtmpfs"
 mkdir -p /host/dev/shm /host/dev/pts 2>/dev/null
 mount -t tmpfs -o mode=1777 tmpfs /host/dev/shm 2>/dev/null
 mount -t devpts devpts /host/dev/pts 2>/dev/null
-mount -t tmpfs -o mode=1777 tmpfs /host/tmp || fail "mount tmpfs /tmp"
-mount -t tmpfs tmpfs /host/run 2>/dev/null
-cp /job.sh /host/tmp/wamrt-job.sh || fail "copy job"
+mount -t tmpfs -o mode=1777 tmpfs /host/run || fail "mount tmpfs /run"
+mkdir -p /host/run/wamrt-tmp && chmod 1777 /host/run/wamrt-tmp
+cp /job.sh /host/run/wamrt-job.sh || fail "copy job"
 ip link set lo up
 if [ -x /host/usr/sbin/ip ] || [ -x /host/sbin/ip ]; then
     chroot /host ip link add dev vcan0 type vcan || fail "ip link add vcan0"
@@ -93,7 +96,7 @@ else
     ip link add dev vcan0 type vcan || fail "busybox ip link add vcan0"
     ip link set up vcan0 || fail "busybox ip link set up vcan0"
 fi
-chroot /host /bin/sh /tmp/wamrt-job.sh
+chroot /host /bin/sh /run/wamrt-job.sh
 echo "guest: job shell exited with $?"
 sync
 poweroff -f
@@ -390,9 +393,9 @@ def _job_script(command: list[str], cwd: str, token: str, env: dict[str, str]) -
     venv_bin = os.path.join(cwd, ".venv", "bin")
     base_env = {
         "PATH": f"{venv_bin}:{GUEST_PATH}",
-        "HOME": "/tmp",
+        "HOME": GUEST_TMP,
         "LANG": "C.UTF-8",
-        "TMPDIR": "/tmp",
+        "TMPDIR": GUEST_TMP,
         "PYTHONDONTWRITEBYTECODE": "1",
         "PYTHONUNBUFFERED": "1",
         "WAMRT_IN_VM": "1",
