@@ -5,41 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import signal
 import sys
-import threading
 from typing import Any
 
+from wamrt.cli_args import number_in, port, stop_on_signals
 
-def _port(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from e
-    if not 1 <= v <= 65535:
-        raise argparse.ArgumentTypeError(f"port must be within 1..65535, got {v}")
-    return v
-
-
-def _rate(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from e
-    if not 50.0 <= v <= 1000.0:
-        raise argparse.ArgumentTypeError(f"rate must be within 50..1000 Hz, got {text}")
-    return v
-
-
-def _stop_event() -> threading.Event:
-    stop = threading.Event()
-
-    def handler(signum: int, frame: object) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
-    return stop
+RATE = number_in(50.0, 1000.0, "Hz")
 
 
 def cmd_dashboard(args: argparse.Namespace) -> int:
@@ -50,7 +21,7 @@ def cmd_dashboard(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s wamrt dashboard %(levelname)s %(message)s")
     cfg = load_config(args.config)
     token = None if args.read_only else read_token(cfg.auth.token_file)
-    stop = _stop_event()
+    stop = stop_on_signals()
     dash = Dashboard(cfg, host=args.host, port=args.port, token=token)
     if dash.port != args.port:
         logging.warning("port %d was taken; serving on %d", args.port, dash.port)
@@ -98,7 +69,7 @@ def register(sub: Any) -> None:
     c = sub.add_parser("dashboard", help="the viser operator dashboard (talks to the daemon over Zenoh)")
     c.add_argument("--config", help="configuration file (TOML)")
     c.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    c.add_argument("--port", type=_port, default=8080, help="HTTP port (default 8080)")
+    c.add_argument("--port", type=port, default=8080, help="HTTP port (default 8080)")
     c.add_argument("--read-only", action="store_true", help="never send control requests")
     c.set_defaults(func=cmd_dashboard)
 
@@ -111,8 +82,8 @@ def register(sub: Any) -> None:
     )
     c.add_argument("--bus", choices=("auto", "socketcan", "udp_multicast", "virtual"), default="auto")
     c.add_argument("--channel", default="", help="bus channel (default: the interface's default)")
-    c.add_argument("--rate", type=_rate, default=None, help="control rate, Hz (default: [loop] rate_hz)")
-    c.add_argument("--port", type=_port, default=8080, help="dashboard HTTP port (default 8080)")
+    c.add_argument("--rate", type=RATE, default=None, help="control rate, Hz (default: [loop] rate_hz)")
+    c.add_argument("--port", type=port, default=8080, help="dashboard HTTP port (default 8080)")
     c.add_argument("--host", default="127.0.0.1", help="dashboard bind address (default 127.0.0.1)")
     c.add_argument("--config", help="configuration file (TOML) for the three processes")
     c.add_argument(
@@ -132,7 +103,7 @@ def register(sub: Any) -> None:
         default=10.0,
         help="loop timing window with and without, s (default 10)",
     )
-    c.add_argument("--rate", type=_rate, default=500.0, help="control rate, Hz (default 500)")
+    c.add_argument("--rate", type=RATE, default=500.0, help="control rate, Hz (default 500)")
     c.add_argument("--json", action="store_true", help="print JSON")
     c.set_defaults(func=cmd_bench)
 

@@ -12,6 +12,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from wamrt.cli_args import positive
 from wamrt.config import ConfigError
 
 
@@ -94,16 +95,6 @@ def cmd_bench(args: argparse.Namespace) -> int:
 # -- parser -----------------------------------------------------------------------------------------------
 
 
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from e
-    if not (v > 0.0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
-    return v
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="wamrt",
@@ -128,8 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
         "adaptation figures.",
     )
     c.add_argument("--target", choices=("loop", "emulator", "bus", "estimation"), default="loop")
-    c.add_argument("--rate", type=_positive_float, default=500.0, help="control rate, Hz (default 500)")
-    c.add_argument("--duration", type=_positive_float, default=10.0, help="seconds (default 10)")
+    c.add_argument("--rate", type=positive, default=500.0, help="control rate, Hz (default 500)")
+    c.add_argument("--duration", type=positive, default=10.0, help="seconds (default 10)")
     c.add_argument("--json", action="store_true", help="print JSON")
     c.add_argument(
         "--soak",
@@ -138,7 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     c.add_argument(
         "--reply-timeout-us",
-        type=_positive_float,
+        type=positive,
         default=None,
         help="loop target: position-reply deadline, us (default: configured, at most 60%% of a period)",
     )

@@ -8,15 +8,7 @@ import signal
 import threading
 from typing import Any
 
-
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from e
-    if not (0.0 < v < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
-    return v
+from wamrt.cli_args import positive
 
 
 def cmd_record(args: argparse.Namespace) -> int:
@@ -51,7 +43,7 @@ def cmd_telemetry_bench(args: argparse.Namespace) -> int:
 def register(sub: Any) -> None:
     c = sub.add_parser("record", help="record all wam/** telemetry to MCAP (Foxglove, PlotJuggler)")
     c.add_argument("--out", required=True, help="output file (.mcap)")
-    c.add_argument("--duration", type=_positive, default=None, help="seconds (default: until Ctrl-C)")
+    c.add_argument("--duration", type=positive, default=None, help="seconds (default: until Ctrl-C)")
     c.add_argument("--key", default="wam/**", help="key expression to record (default wam/**)")
     c.add_argument("--config", help="configuration file (TOML): [zenoh] endpoints")
     c.set_defaults(func=cmd_record)
@@ -64,9 +56,9 @@ def register(sub: Any) -> None:
         "(--rate) to a subscriber process; prints both period-error p99 and the ratio.",
     )
     c.add_argument("--target", choices=("rate", "loop"), default="rate")
-    c.add_argument("--duration", type=_positive, default=30.0, help="seconds per run (default 30)")
-    c.add_argument("--rate", type=_positive, default=500.0, help="control loop rate, Hz (default 500)")
-    c.add_argument("--telemetry-rate", type=_positive, default=100.0, help="rate target: state rate, Hz")
+    c.add_argument("--duration", type=positive, default=30.0, help="seconds per run (default 30)")
+    c.add_argument("--rate", type=positive, default=500.0, help="control loop rate, Hz (default 500)")
+    c.add_argument("--telemetry-rate", type=positive, default=100.0, help="rate target: state rate, Hz")
     c.add_argument("--repeat", type=int, default=1, help="loop target: off/on pairs (median reported)")
     c.add_argument(
         "--publisher",

@@ -7,27 +7,11 @@ import json
 from pathlib import Path
 from typing import Any
 
+from wamrt.cli_args import number_in
 from wamrt.config import load_scenario
 
-
-def _duration(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from e
-    if not (0.0 < v <= 3600.0):
-        raise argparse.ArgumentTypeError(f"must be within (0, 3600] s, got {text!r}")
-    return v
-
-
-def _rate(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from e
-    if not (50.0 <= v <= 2000.0):
-        raise argparse.ArgumentTypeError(f"must be within 50..2000 Hz, got {text!r}")
-    return v
+DURATION = number_in(0.0, 3600.0, "s", lo_open=True)
+RATE = number_in(50.0, 2000.0, "Hz")
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
@@ -129,8 +113,8 @@ def register(sub: Any) -> None:
     c.add_argument("--controller", choices=("smc", "id", "position", "gravity", "idle"), default="smc")
     c.add_argument("--observer", choices=("hosm", "gmo", "fd", "truth"), default=None, help="default: hosm")
     c.add_argument("--scenario", help="scenario file (TOML); default: the paper scenario")
-    c.add_argument("--duration", type=_duration, default=10.0, help="simulated seconds (default 10)")
-    c.add_argument("--rate", type=_rate, default=500.0, help="control rate, Hz (default 500)")
+    c.add_argument("--duration", type=DURATION, default=10.0, help="simulated seconds (default 10)")
+    c.add_argument("--rate", type=RATE, default=500.0, help="control rate, Hz (default 500)")
     c.add_argument("--out", default="out/experiment", help="output directory")
     c.add_argument("--seed", type=int, default=0)
     c.add_argument(
@@ -146,14 +130,14 @@ def register(sub: Any) -> None:
 
     c = sub.add_parser("identify", help="excitation run on the emulator and least-squares identification")
     c.add_argument("--out", help="output JSON (default: the shipped identified set)")
-    c.add_argument("--duration", type=_duration, default=60.0)
+    c.add_argument("--duration", type=DURATION, default=60.0)
     c.add_argument("--seed", type=int, default=1)
     c.set_defaults(func=cmd_identify)
 
     c = sub.add_parser("train", help="train the neural torque compensator on identified-model residuals")
     c.add_argument("--out", help="output JSON weights (default: the shipped network)")
     c.add_argument("--identified", help="identified set to train against (default: the shipped one)")
-    c.add_argument("--duration", type=_duration, default=60.0)
+    c.add_argument("--duration", type=DURATION, default=60.0)
     c.add_argument("--epochs", type=int, default=1500)
     c.add_argument("--seed", type=int, default=0)
     c.set_defaults(func=cmd_train)

@@ -5,22 +5,10 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
-import signal
-import threading
 from typing import Any
 
+from wamrt.cli_args import stop_on_signals
 from wamrt.config import load_config, load_scenario
-
-
-def _wait_for_signal() -> threading.Event:
-    stop = threading.Event()
-
-    def handler(signum: int, frame: object) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
-    return stop
 
 
 def _api_hooks(kind: str) -> Any:
@@ -39,7 +27,7 @@ def cmd_daemon(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s wamrt daemon %(levelname)s %(message)s")
     cfg = load_config(args.config)
     daemon = make_daemon(cfg)
-    stop = _wait_for_signal()
+    stop = stop_on_signals()
     api = _api_hooks("daemon")
     server = api.serve(daemon, cfg) if api is not None else None
     daemon.start()
@@ -69,7 +57,7 @@ def cmd_emulator(args: argparse.Namespace) -> int:
         scenario,
         EmulatorOptions(cfg.bus.interface, cfg.bus.channel or None, cfg.bus.port or None),
     )
-    stop = _wait_for_signal()
+    stop = stop_on_signals()
     api = _api_hooks("emulator")
     server = api.serve(node, cfg) if api is not None else None
     node.start()
