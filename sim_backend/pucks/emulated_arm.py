@@ -184,6 +184,11 @@ class EmulatedArm:
                         on_step(now - last)
                 last = now
                 next_tick = max(next_tick + period_s, now)
+                # Frames that queued up while this process was not scheduled arrived in time: handle them
+                # before the safety puck's timers run, or a stall of the emulator itself would look like a
+                # lost heartbeat from the host.
+                while (pending := self.port.recv(0.0)) is not None:
+                    self.handle_frame(pending[0], pending[1])
                 self.tick()
 
 
