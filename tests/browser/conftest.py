@@ -15,17 +15,7 @@ from typing import Any
 
 import pytest
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
+from dashboard.bench import CHROMIUM, CHROMIUM_ARGS  # one launch recipe for tests and the benchmark
 
 
 def _skip_reason() -> str | None:
