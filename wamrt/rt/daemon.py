@@ -353,6 +353,10 @@ class ControlDaemon:
         # the collector's reach so that a full collection in the loop only walks what the loop allocates.
         gc.collect()
         gc.freeze()
+        # No automatic collections while the loop runs: a full collection stalls every thread for tens of
+        # milliseconds (seen as a lost heartbeat ~100 s into a run). What the loop allocates is acyclic
+        # tuples freed by reference counting; resident memory is watched by `wamrt bench --soak`.
+        gc.disable()
 
     def step(self) -> None:
         """One cycle: read, decide, compute, send, record (also usable lock-step, without ``run``)."""
