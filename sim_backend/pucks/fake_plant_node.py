@@ -40,6 +40,7 @@ def serve_stdin_commands(arm: EmulatedArm, stop: threading.Event) -> None:
                         "errors": arm.error_counts(),
                         "safety_mode": int(arm.safety.mode),
                         "faults": list(arm.safety.faults),
+                        "emulator_time_s": arm.plant.time(),
                     }
                 print(json.dumps(stats), flush=True)
             elif words[0] == "quit":

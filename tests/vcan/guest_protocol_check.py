@@ -123,44 +123,20 @@ def emulator_node(period_s: float, time_scale: float) -> int:
     see ``time_scale`` x the wall-clock time elapsed. The guest runs Python ~20x slower than the real
     host, so at 0.1 a 50 Hz guest loop is a 500 Hz loop in emulator time, as designed.
 
-    stdin commands: ``press <button>``, ``stats`` (one JSON line), ``quit``. Prints ``READY`` first.
+    stdin commands: those of ``fake_plant_node.serve_stdin_commands``. Prints ``READY`` first.
     """
     import threading
 
     from sim_backend.pucks.emulated_arm import EmulatedArm
     from sim_backend.pucks.fake_plant import FakePlant
+    from sim_backend.pucks.fake_plant_node import serve_stdin_commands
 
     bus = open_bus("socketcan", CHANNEL)
     plant = FakePlant()
     arm = EmulatedArm(FramePort(bus), plant)
     stop = threading.Event()
 
-    def commands() -> None:
-        for line in sys.stdin:
-            words = line.split()
-            if not words:
-                continue
-            if words[0] == "press" and len(words) == 2:
-                arm.press(words[1])
-            elif words[0] == "stats":
-                with arm.lock:
-                    stats = {
-                        "frames_in": arm.frames_in,
-                        "frames_out": arm.frames_out,
-                        "dropped": arm.dropped,
-                        "errors": arm.error_counts(),
-                        "safety_mode": int(arm.safety.mode),
-                        "faults": list(arm.safety.faults),
-                        "emulator_time_s": plant.time(),
-                    }
-                print(json.dumps(stats), flush=True)
-            elif words[0] == "quit":
-                break
-            else:
-                print(f"ERR unknown command {line.strip()!r}", flush=True)
-        stop.set()
-
-    threading.Thread(target=commands, daemon=True).start()
+    threading.Thread(target=serve_stdin_commands, args=(arm, stop), daemon=True).start()
     print("READY", flush=True)
     try:
         arm.run_forever(stop, on_step=lambda dt: plant.step(dt * time_scale), period_s=period_s)
