@@ -5,7 +5,12 @@ Held-out data: a separate excitation run of the same family (same settings, seed
 phases and a different motion), never samples of the training run. Residuals are against the measured
 torque smoothed like the derivative estimates (``tau``); ``raw_torque`` repeats them against the unfiltered
 torque. ``all`` uses every sample; ``moving`` only a joint's samples with estimated |qd| >= STICK_SPEED;
-``stiction`` the others, where the friction is a reaction torque no model of (q, qd, qdd) can predict."""
+``stiction`` the others, where the friction is a reaction torque no model of (q, qd, qdd) can predict.
+Model predictions are filtered like the measured torque (``identification.predict_torque``).
+
+Models in the reports: ``datasheet`` (the nominal start), ``identified_coulomb`` (least squares of the
+paper's Eq. (1): rigid body + Coulomb + viscous, rows slower than 0.15 rad/s left out), ``identified`` (the
+shipped set: Stribeck-aware least squares, ``stribeck_least_squares``), ``identified_plus_network``."""
 
 from __future__ import annotations
 
@@ -22,12 +27,14 @@ from wamrt.compensator.identification import (
     STICK_SPEED,
     ExcitationData,
     ExcitationSettings,
+    StribeckFit,
     base_model,
     excitation_run,
     least_squares,
-    model_torque,
     physical_params,
+    predict_torque,
     rms_per_joint,
+    stribeck_least_squares,
 )
 from wamrt.compensator.network import N_HIDDEN, NeuralCompensator, train_network
 from wamrt.model.model import PlanarWamModel
@@ -92,9 +99,17 @@ def _print_report(report: dict[str, Any]) -> None:
 
 
 def load_identified(path: str | Path = DEFAULT_IDENTIFIED_PATH) -> PlanarWamModel:
-    """The exact base-parameter model of an ``identify`` output."""
+    """The exact base-parameter model of an ``identify`` output (with its Stribeck term, if any)."""
     data = json.loads(Path(path).read_text())
     theta = np.array([data["base"][k] for k in BASE_NAMES])
+    sb = data.get("stribeck")
+    fit = StribeckFit(tuple(sb["excess"]), tuple(sb["vs"])) if sb else StribeckFit()
+    return base_model(theta, stribeck=fit)
+
+
+def coulomb_model(data: ExcitationData) -> PlanarWamModel:
+    """The paper's Eq. (1) least squares (Coulomb + viscous friction) on ``data``: the reports' baseline."""
+    theta, _ = least_squares(data.q, data.qd, data.qdd, data.tau)
     return base_model(theta)
 
 
@@ -108,19 +123,23 @@ def identify(
     st = ExcitationSettings(duration=duration)
     data = _run("excitation", st, seed)
     held = _run("held-out", ExcitationSettings(duration=max(20.0, duration / 2)), HELD_OUT_SEED)
-    theta, cond = least_squares(data.q, data.qd, data.qdd, data.tau)
-    model = base_model(theta)
+    theta, fit, cond = stribeck_least_squares(
+        data.q, data.qd, data.qdd, data.tau, data.qd_dry, data.smoothing
+    )
+    model = base_model(theta, stribeck=fit)
     ds = PlanarWamModel.from_params(DATASHEET_PARAMS)
     report = residual_report(
         held,
         {
-            "datasheet": model_torque(ds, held.q, held.qd, held.qdd),
-            "identified": model_torque(model, held.q, held.qd, held.qdd),
+            "datasheet": predict_torque(ds, held),
+            "identified_coulomb": predict_torque(coulomb_model(data), held),
+            "identified": predict_torque(model, held),
         },
     )
     out = {
         "base": dict(zip(BASE_NAMES, (float(v) for v in theta), strict=True)),
-        "params": physical_params(theta).to_dict(),
+        "stribeck": {"excess": list(fit.excess), "vs": list(fit.vs)},
+        "params": physical_params(theta, stribeck=fit).to_dict(),
         "condition_number": cond,
         "held_out_rms_torque_residual": report,
         "excitation": {"duration_s": duration, "seed": seed, "held_out_seed": HELD_OUT_SEED},
@@ -147,7 +166,7 @@ def train(
     model = load_identified(identified_path)
     data = _run("excitation", ExcitationSettings(duration=duration), TRAIN_SEED)
     held = _run("held-out", ExcitationSettings(duration=max(20.0, duration / 2)), HELD_OUT_SEED)
-    res = data.tau - model_torque(model, data.q, data.qd, data.qdd)
+    res = data.tau - predict_torque(model, data)
     x = np.hstack([data.q, data.qd, data.qdd])
     torch_threads(2)
     bar = tqdm(total=epochs, desc="training", unit="epoch", leave=False)
@@ -166,7 +185,7 @@ def train(
         bar.close()
     net = NeuralCompensator(w)
     ds = PlanarWamModel.from_params(DATASHEET_PARAMS)
-    tau_id = model_torque(model, held.q, held.qd, held.qdd)
+    tau_id = predict_torque(model, held)
     pred = np.array(
         [
             net.predict((r[0], r[1]), (r[2], r[3]), (r[4], r[5]))
@@ -176,7 +195,8 @@ def train(
     report = residual_report(
         held,
         {
-            "datasheet": model_torque(ds, held.q, held.qd, held.qdd),
+            "datasheet": predict_torque(ds, held),
+            "identified_coulomb": predict_torque(coulomb_model(data), held),
             "identified": tau_id,
             "identified_plus_network": tau_id + pred,
         },

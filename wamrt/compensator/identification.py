@@ -10,6 +10,16 @@ Linear-in-parameters form tau = Y(q, qd, qdd) theta, theta = BASE_NAMES below:
     fv1, fc1, fv2, fc2   viscous (N m s/rad) and Coulomb (N m) friction
     rotor2     reflected rotor inertia of joint 2 beyond c, kg m^2
 
+Stribeck-aware identification (``stribeck_least_squares``, the default of ``wamrt identify``): the dry
+friction of joint i is F_c + (F_s - F_c) exp(-(qd/v_s)^2), linear in F_c and the excess F_s - F_c for a
+fixed v_s, so theta is extended by the two excesses (``stribeck_regressor``) and v_s is found by a search
+(log grid, coordinate-wise per joint, then golden-section refinement) around a linear least squares.
+The excitation's torque is low-pass filtered (below), so the regressor is filtered alike ("parallel
+filtering"): the dry-friction columns, nonlinear in qd, are evaluated at a lightly smoothed rate
+(``ExcitationData.qd_dry``) and then passed through the torque's smoother, instead of being evaluated at the
+heavily smoothed rate (which would widen and flatten the Stribeck peak: measured, v_s 0.06-0.07 and excess
+0.22 N m instead of 0.05 and 0.32-0.37). ``predict_torque`` forms model predictions the same way.
+
 Units: q rad, qd rad/s, qdd rad/s^2, tau N m. The base parameters define a ``PlanarWamModel`` exactly
 (``base_model``: the derived constants are set directly, so kinematics, M, C, G and friction equal the
 regression's); ``physical_params`` maps them back to a ``PlanarWamParams`` (masses from a prior set,
@@ -33,7 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wamrt.model.dynamics import compute_all_terms
+from wamrt.model.dynamics import compute_all_terms, coulomb_bound
 from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
 from wamrt.model.params import DATASHEET_PARAMS, PlanarWamParams
@@ -97,13 +107,38 @@ def base_parameters(model: PlanarWamModel) -> np.ndarray:
     )
 
 
+@dataclass(frozen=True, slots=True)
+class StribeckFit:
+    """Identified Stribeck term per joint: excess F_s - F_c (N m, >= 0; 0 = no term) and v_s (rad/s)."""
+
+    excess: tuple[float, float] = (0.0, 0.0)
+    vs: tuple[float, float] = (0.0, 0.0)
+
+    def fields(self, theta: np.ndarray) -> dict[str, float]:
+        """The ``PlanarWamParams`` friction fields fs1, fs2, vs1, vs2 for base parameters theta."""
+        t = dict(zip(BASE_NAMES, (float(v) for v in theta), strict=True))
+        out: dict[str, float] = {}
+        for i, fc in ((0, t["fc1"]), (1, t["fc2"])):
+            on = self.excess[i] > 0.0 and self.vs[i] > 0.0
+            out[f"fs{i + 1}"] = fc + self.excess[i] if on else 0.0
+            out[f"vs{i + 1}"] = self.vs[i] if on else 0.0
+        return out
+
+
+NO_STRIBECK = StribeckFit()
+
+
 def physical_params(
-    theta: np.ndarray, prior: PlanarWamParams = DATASHEET_PARAMS, name: str = "identified"
+    theta: np.ndarray,
+    prior: PlanarWamParams = DATASHEET_PARAMS,
+    name: str = "identified",
+    stribeck: StribeckFit = NO_STRIBECK,
 ) -> PlanarWamParams:
     """A ``PlanarWamParams`` reproducing theta's gravity and the inertias a, c exactly (masses taken from
     ``prior``, which the base parameters cannot separate from the COM distances); the Coriolis coupling b
     then follows from the gravity-identified forearm first moment (the regression's pc, ps are not used)."""
     t = dict(zip(BASE_NAMES, (float(v) for v in theta), strict=True))
+    sf = stribeck.fields(theta)
     g = prior.gravity
     geo = PlanarWamModel.from_params(prior)
     l1, alpha1 = geo.l1, geo.alpha1
@@ -139,16 +174,33 @@ def physical_params(
         fc2=t["fc2"],
         rotor1=0.0,
         rotor2=t["rotor2"],
+        fs1=sf["fs1"],
+        fs2=sf["fs2"],
+        vs1=sf["vs1"],
+        vs2=sf["vs2"],
     )
 
 
-def base_model(theta: np.ndarray, params: PlanarWamParams | None = None) -> PlanarWamModel:
+def base_model(
+    theta: np.ndarray, params: PlanarWamParams | None = None, stribeck: StribeckFit = NO_STRIBECK
+) -> PlanarWamModel:
     """A ``PlanarWamModel`` whose dynamics equal Y theta exactly (g1b = 0, the shoulder gravity carried by
     g1a and beta1). ``params`` supplies geometry and is stored for reference (default: physical_params)."""
     t = dict(zip(BASE_NAMES, (float(v) for v in theta), strict=True))
-    p = params or physical_params(theta)
+    p = params or physical_params(theta, stribeck=stribeck)
+    sf = stribeck.fields(theta)
     p = dataclasses.replace(
-        p, fv1=t["fv1"], fc1=t["fc1"], fv2=t["fv2"], fc2=t["fc2"], rotor1=0.0, rotor2=t["rotor2"]
+        p,
+        fv1=t["fv1"],
+        fc1=t["fc1"],
+        fv2=t["fv2"],
+        fc2=t["fc2"],
+        rotor1=0.0,
+        rotor2=t["rotor2"],
+        fs1=sf["fs1"],
+        fs2=sf["fs2"],
+        vs1=sf["vs1"],
+        vs2=sf["vs2"],
     )
     geo = PlanarWamModel.from_params(p)
     return dataclasses.replace(
@@ -165,17 +217,176 @@ def base_model(theta: np.ndarray, params: PlanarWamParams | None = None) -> Plan
     )
 
 
-def model_torque(model: PlanarWamModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-    """Inverse dynamics (n, 2), N m, of a model on sample arrays (free space)."""
+def model_torque(
+    model: PlanarWamModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, friction: bool = True
+) -> np.ndarray:
+    """Inverse dynamics (n, 2), N m, of a model on sample arrays (free space); ``friction=False`` leaves
+    the whole friction term out."""
     out = np.zeros_like(q)
     for k in range(q.shape[0]):
         qk = (float(q[k, 0]), float(q[k, 1]))
         vk = (float(qd[k, 0]), float(qd[k, 1]))
         t = compute_all_terms(model, qk, vk)
         a0, a1 = float(qdd[k, 0]), float(qdd[k, 1])
-        out[k, 0] = t.M[0] * a0 + t.M[1] * a1 + t.Cqd[0] + t.G[0] + t.F[0]
-        out[k, 1] = t.M[2] * a0 + t.M[3] * a1 + t.Cqd[1] + t.G[1] + t.F[1]
+        f0, f1 = t.F if friction else (0.0, 0.0)
+        out[k, 0] = t.M[0] * a0 + t.M[1] * a1 + t.Cqd[0] + t.G[0] + f0
+        out[k, 1] = t.M[2] * a0 + t.M[3] * a1 + t.Cqd[1] + t.G[1] + f1
     return out
+
+
+def dry_friction(model: PlanarWamModel, v: np.ndarray) -> np.ndarray:
+    """The model's dry friction F_dry(v) sgn(v) (n, 2), N m (Coulomb or Stribeck; no viscous part)."""
+    out = np.zeros_like(v)
+    for i in range(2):
+        out[:, i] = [
+            coulomb_bound(model, i, float(x)) * (1.0 if x > 0 else (-1.0 if x < 0 else 0.0)) for x in v[:, i]
+        ]
+    return out
+
+
+def predict_torque(model: PlanarWamModel, data: ExcitationData) -> np.ndarray:
+    """A model's torque prediction (n, 2), N m, on excitation data, filtered like the measured ``tau``:
+    rigid body and viscous friction at the smoothed (q, qd, qdd); dry friction evaluated at the lightly
+    smoothed rate ``qd_dry`` and passed through the torque's smoother (parallel filtering, module doc).
+    Without ``qd_dry`` (Levant derivatives, unfiltered torque) the plain ``model_torque``."""
+    if data.qd_dry is None:
+        return model_torque(model, data.q, data.qd, data.qdd)
+    p = model.params
+    rb = model_torque(model, data.q, data.qd, data.qdd, friction=False)
+    visc = data.qd * np.array([p.fv1, p.fv2])
+    dry = dry_friction(model, data.qd_dry)
+    if data.smoothing > 0:
+        dry = gaussian_smooth(dry, data.smoothing)
+    return rb + visc + dry
+
+
+def _row_weights(qd: np.ndarray, tau: np.ndarray, min_speed: float) -> np.ndarray:
+    w = np.ones(2 * qd.shape[0])
+    s = np.sqrt(np.mean(tau * tau, axis=0))
+    w[0::2] = (np.abs(qd[:, 0]) >= min_speed) / max(s[0], 1e-9)
+    w[1::2] = (np.abs(qd[:, 1]) >= min_speed) / max(s[1], 1e-9)
+    return w
+
+
+def stribeck_regressor(
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    vs: tuple[float, float],
+    qd_dry: np.ndarray | None = None,
+    smoothing: int = 0,
+) -> np.ndarray:
+    """Y (2 n, 15): ``regressor``'s 13 columns plus the Stribeck excess columns sgn(v) exp(-(v/v_s)^2) of
+    joints 1 and 2 (for excess1, excess2 = F_s - F_c). The dry-friction columns (Coulomb sgn(v) and the
+    Stribeck ones) are evaluated at ``qd_dry`` (default qd) and smoothed by ``gaussian_smooth`` with
+    ``smoothing`` samples if > 0 (parallel filtering of the torque's smoother)."""
+    Y = regressor(q, qd, qdd)
+    v = qd if qd_dry is None else qd_dry
+    sg = np.sign(v)
+    st = sg * np.exp(-((v / np.asarray(vs, dtype=float)) ** 2))
+    if smoothing > 0:
+        sg = gaussian_smooth(sg, smoothing)
+        st = gaussian_smooth(st, smoothing)
+    Y[0::2, 9] = sg[:, 0]
+    Y[1::2, 11] = sg[:, 1]
+    S = np.zeros((Y.shape[0], 2))
+    S[0::2, 0] = st[:, 0]
+    S[1::2, 1] = st[:, 1]
+    return np.hstack([Y, S])
+
+
+VS_GRID = tuple(float(v) for v in np.geomspace(0.01, 0.5, 29))
+"""Candidate Stribeck velocities of the search, rad/s (log-spaced, 15 % apart)."""
+
+
+def stribeck_least_squares(
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    tau: np.ndarray,
+    qd_dry: np.ndarray | None = None,
+    smoothing: int = 0,
+    min_speed: float = 0.02,
+    vs_grid: tuple[float, ...] = VS_GRID,
+    sweeps: int = 2,
+) -> tuple[np.ndarray, StribeckFit, float]:
+    """Base parameters theta (13), the Stribeck term and cond(Y): minimise the weighted residual of
+    ``stribeck_regressor`` (joint rows scaled to equal RMS, rows slower than ``min_speed`` rad/s left out:
+    a stuck joint's friction is a reaction torque, no function of the state) over the linear parameters
+    for each candidate v_s (variable projection). v_s per joint: coordinate-wise search on ``vs_grid``
+    (``sweeps`` passes), then golden-section refinement inside the best grid cell. A negative excess (no
+    Stribeck peak in the data) is reported as no Stribeck term and theta refitted without it."""
+    y = tau.reshape(-1)
+    w = _row_weights(qd, tau, min_speed)
+    yw = y * w
+    # Columns that do not depend on v_s, computed once; the two Stribeck columns per candidate.
+    base = stribeck_regressor(q, qd, qdd, (1.0, 1.0), qd_dry, smoothing)[:, :13] * w[:, None]
+    v = qd if qd_dry is None else qd_dry
+
+    def columns(vs: tuple[float, float]) -> np.ndarray:
+        sg = np.sign(v)
+        st = sg * np.exp(-((v / np.asarray(vs, dtype=float)) ** 2))
+        if smoothing > 0:
+            st = gaussian_smooth(st, smoothing)
+        S = np.zeros((base.shape[0], 2))
+        S[0::2, 0] = st[:, 0]
+        S[1::2, 1] = st[:, 1]
+        return S * w[:, None]
+
+    def solve(vs: tuple[float, float]) -> tuple[np.ndarray, float]:
+        Yw = np.hstack([base, columns(vs)])
+        th, *_ = np.linalg.lstsq(Yw, yw, rcond=None)
+        r = Yw @ th - yw
+        return th, float(r @ r)
+
+    vs = (0.05, 0.05)
+    grid = list(vs_grid)
+    for _ in range(sweeps):
+        for i in (0, 1):
+            costs = []
+            for g in grid:
+                cand = (g, vs[1]) if i == 0 else (vs[0], g)
+                costs.append(solve(cand)[1])
+            k = int(np.argmin(costs))
+            vs = (grid[k], vs[1]) if i == 0 else (vs[0], grid[k])
+    # Golden-section refinement per joint inside the neighbouring grid points (log scale).
+    ratio = grid[1] / grid[0]
+    gr = (math.sqrt(5.0) - 1.0) / 2.0
+    for i in (0, 1):
+        lo, hi = math.log(vs[i] / ratio), math.log(vs[i] * ratio)
+
+        def cost(x: float, i: int = i, cur: tuple[float, float] = vs) -> float:
+            cand = (math.exp(x), cur[1]) if i == 0 else (cur[0], math.exp(x))
+            return solve(cand)[1]
+
+        a, b = hi - gr * (hi - lo), lo + gr * (hi - lo)
+        fa, fb = cost(a), cost(b)
+        for _ in range(20):
+            if fa < fb:
+                hi, b, fb = b, a, fa
+                a = hi - gr * (hi - lo)
+                fa = cost(a)
+            else:
+                lo, a, fa = a, b, fb
+                b = lo + gr * (hi - lo)
+                fb = cost(b)
+        x = 0.5 * (lo + hi)
+        vs = (math.exp(x), vs[1]) if i == 0 else (vs[0], math.exp(x))
+    th, _ = solve(vs)
+    excess = (float(th[13]), float(th[14]))
+    if min(excess) <= 0.0:
+        keep = [i for i in (0, 1) if excess[i] > 0.0]
+        cols = [base] + [columns(vs)[:, [i]] for i in keep]
+        Yw = np.hstack(cols)
+        sol, *_ = np.linalg.lstsq(Yw, yw, rcond=None)
+        th = np.zeros(15)
+        th[:13] = sol[:13]
+        for j, i in enumerate(keep):
+            th[13 + i] = sol[13 + j]
+        excess = (max(float(th[13]), 0.0), max(float(th[14]), 0.0))
+    Yw = np.hstack([base, columns(vs)])
+    fit = StribeckFit(excess, (vs[0] if excess[0] > 0 else 0.0, vs[1] if excess[1] > 0 else 0.0))
+    return th[:13], fit, float(np.linalg.cond(Yw))
 
 
 def least_squares(
@@ -188,10 +399,7 @@ def least_squares(
     (their torque is 0.2-0.7 N m here, the Stribeck excess 0.3-0.4 N m)."""
     Y = regressor(q, qd, qdd)
     y = tau.reshape(-1)
-    w = np.ones(2 * q.shape[0])
-    s = np.sqrt(np.mean(tau * tau, axis=0))
-    w[0::2] = (np.abs(qd[:, 0]) >= min_speed) / max(s[0], 1e-9)
-    w[1::2] = (np.abs(qd[:, 1]) >= min_speed) / max(s[1], 1e-9)
+    w = _row_weights(qd, tau, min_speed)
     Yw = Y * w[:, None]
     theta, *_ = np.linalg.lstsq(Yw, y * w, rcond=None)
     return theta, float(np.linalg.cond(Yw))
@@ -239,6 +447,9 @@ class ExcitationSettings:
     """Offline q_d, q_dd: ``gaussian`` (zero-phase smoothing + central differences) or ``levant``."""
     smoothing_samples: int = 5
     """Standard deviation of the zero-phase Gaussian smoother, samples (10 ms at 500 Hz)."""
+    dry_smoothing_samples: int = 2
+    """Standard deviation of the light smoother of q behind ``ExcitationData.qd_dry``, samples (4 ms):
+    enough to keep encoder quantisation (0.007 rad/s RMS velocity noise at 500 Hz) well below v_s."""
     velocity_cutoff: float = 180.0
     """Low-pass cut-off of the tracking loop's finite-difference velocity, rad/s."""
     friction_feedforward: str = "reference"
@@ -332,7 +543,9 @@ class ExcitationData:
     """One excitation run: samples at the control rate. q quantised encoder angles (rad), qd/qdd
     estimated offline from q (rad/s, rad/s^2), tau the measured (= applied) torque passed through the
     same zero-phase smoother as the derivative estimates (N m), tau_raw unfiltered; qd_true from the
-    emulator (diagnostics only, never used for fitting or masks)."""
+    emulator (diagnostics only, never used for fitting or masks). qd_dry: the rate from a light smoother
+    (rad/s), where the dry-friction columns are evaluated before the torque's smoother (``smoothing``
+    samples) is applied to them; None when the torque is not filtered (``derivatives = "levant"``)."""
 
     t: np.ndarray
     q: np.ndarray
@@ -341,6 +554,8 @@ class ExcitationData:
     tau: np.ndarray
     qd_true: np.ndarray
     tau_raw: np.ndarray
+    qd_dry: np.ndarray | None = None
+    smoothing: int = 0
 
     def trimmed(self, skip_s: float) -> ExcitationData:
         """Without the first and last ``skip_s`` seconds (differentiator transients)."""
@@ -355,6 +570,8 @@ class ExcitationData:
             self.tau[sl],
             self.qd_true[sl],
             self.tau_raw[sl],
+            None if self.qd_dry is None else self.qd_dry[sl],
+            self.smoothing,
         )
 
     def moving(self, stick_speed: float = STICK_SPEED) -> np.ndarray:
@@ -433,11 +650,11 @@ def excitation_run(
     # mismatch (0.07 N m RMS on joint 1) without touching the friction the model misses.
     if st.derivatives == "levant":
         qd, qdd = smooth_derivatives(Q, h, st.L)
-        tau_f = TAU.copy()
-    else:
-        qd, qdd = gaussian_derivatives(Q, h, st.smoothing_samples)
-        tau_f = gaussian_smooth(TAU, st.smoothing_samples)
-    return ExcitationData(T, Q, qd, qdd, tau_f, QDT, TAU)
+        return ExcitationData(T, Q, qd, qdd, TAU.copy(), QDT, TAU)
+    qd, qdd = gaussian_derivatives(Q, h, st.smoothing_samples)
+    tau_f = gaussian_smooth(TAU, st.smoothing_samples)
+    qd_dry = np.gradient(gaussian_smooth(Q, st.dry_smoothing_samples), h, axis=0)
+    return ExcitationData(T, Q, qd, qdd, tau_f, QDT, TAU, qd_dry, st.smoothing_samples)
 
 
 def rms_per_joint(residual: np.ndarray) -> list[float]:

@@ -2,6 +2,9 @@
 
     M(q) qdd + C(q, qd) qd + F_v qd + F_c sgn(qd) + G(q) = tau + J(q)^T F_ext
 
+with the Coulomb term optionally widened to a Stribeck curve, F_c -> F_c + (F_s - F_c) exp(-(qd/v_s)^2),
+when the parameter set has F_s > F_c and v_s > 0 (identified sets; ``PlanarWamParams.stribeck``).
+
 Units: q rad, qd rad/s, qdd rad/s^2, tau N m, F_ext N (force the environment exerts on the tool point).
 """
 
@@ -53,10 +56,27 @@ def gravity_torque(model: PlanarWamModel, q: Vec2) -> Vec2:
     )
 
 
-def friction_torque(model: PlanarWamModel, qd: Vec2) -> Vec2:
-    """Nominal friction F_v qd + F_c sgn(qd), N m (sgn(0) = 0)."""
+def coulomb_bound(model: PlanarWamModel, i: int, v: float) -> float:
+    """Magnitude of the nominal dry friction of joint i at rate v (rad/s), N m: F_c, or the Stribeck curve
+    F_c + (F_s - F_c) exp(-(v/v_s)^2) when the parameter set has one (F_s at rest)."""
     p = model.params
-    return (p.fv1 * qd[0] + p.fc1 * _sign(qd[0]), p.fv2 * qd[1] + p.fc2 * _sign(qd[1]))
+    if i == 0:
+        fc, ex, vs = p.fc1, p.fs1 - p.fc1, p.vs1
+    else:
+        fc, ex, vs = p.fc2, p.fs2 - p.fc2, p.vs2
+    if ex > 0.0 and vs > 0.0:
+        u = v / vs
+        return fc + ex * math.exp(-u * u)
+    return fc
+
+
+def friction_torque(model: PlanarWamModel, qd: Vec2) -> Vec2:
+    """Nominal friction F_v qd + F_dry(qd) sgn(qd), N m (sgn(0) = 0; F_dry = F_c or the Stribeck curve)."""
+    p = model.params
+    return (
+        p.fv1 * qd[0] + coulomb_bound(model, 0, qd[0]) * _sign(qd[0]),
+        p.fv2 * qd[1] + coulomb_bound(model, 1, qd[1]) * _sign(qd[1]),
+    )
 
 
 def nonlinear_effects(model: PlanarWamModel, q: Vec2, qd: Vec2, friction: bool = True) -> Vec2:
@@ -128,5 +148,8 @@ def compute_all_terms(model: PlanarWamModel, q: Vec2, qd: Vec2) -> DynamicsTerms
     cqd = (-bs * qd[1] * (2.0 * qd[0] + qd[1]), bs * qd[0] * qd[0])
     t2 = model.g2 * math.sin(phi + model.beta2)
     G = (-(model.g1a * math.sin(q[0] + model.beta1) + model.g1b * sa + t2), -t2)
-    F = (p.fv1 * qd[0] + p.fc1 * _sign(qd[0]), p.fv2 * qd[1] + p.fc2 * _sign(qd[1]))
+    if model.stribeck:
+        F = friction_torque(model, qd)
+    else:
+        F = (p.fv1 * qd[0] + p.fc1 * _sign(qd[0]), p.fv2 * qd[1] + p.fc2 * _sign(qd[1]))
     return DynamicsTerms(x, J, jdqd, M, cqd, G, F)

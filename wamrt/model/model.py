@@ -43,6 +43,8 @@ class PlanarWamModel:
     g2: float
     q2_singular: float
     """Elbow angle at which the forearm is aligned with the upper arm (det J = 0), rad."""
+    stribeck: bool = False
+    """The parameter set has a Stribeck term on either joint (``PlanarWamParams.stribeck``)."""
 
     @classmethod
     def from_params(cls, p: PlanarWamParams) -> PlanarWamModel:
@@ -76,4 +78,5 @@ class PlanarWamModel:
             g1b=g * p.m2 * l1,
             g2=g * p.m2 * r2,
             q2_singular=alpha1 - alpha2,
+            stribeck=any(e > 0.0 for e in p.stribeck[0]),
         )

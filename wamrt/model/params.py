@@ -46,6 +46,13 @@ class PlanarWamParams:
     fv2: float = 0.37
     fc1: float = 0.63
     fc2: float = 0.94
+    fs1: float = 0.0
+    """Static friction (the Stribeck curve's peak at qd = 0), N m; the Stribeck term is active when
+    fs > fc and vs > 0: bound F_c + (F_s - F_c) exp(-(qd/v_s)^2). 0 (default): Coulomb + viscous only."""
+    fs2: float = 0.0
+    vs1: float = 0.0
+    """Stribeck velocity, rad/s (0: no Stribeck term)."""
+    vs2: float = 0.0
     rotor1: float = 0.0
     """Reflected rotor inertia added to M11 (kg m^2); not modelled by default."""
     rotor2: float = 0.0
@@ -58,6 +65,13 @@ class PlanarWamParams:
     @property
     def fc(self) -> Vec2:
         return (self.fc1, self.fc2)
+
+    @property
+    def stribeck(self) -> tuple[Vec2, Vec2]:
+        """(excess F_s - F_c per joint, N m, and v_s per joint, rad/s); excess 0 where the term is off."""
+        e1 = self.fs1 - self.fc1 if (self.fs1 > self.fc1 and self.vs1 > 0.0) else 0.0
+        e2 = self.fs2 - self.fc2 if (self.fs2 > self.fc2 and self.vs2 > 0.0) else 0.0
+        return (e1, e2), (self.vs1 if e1 > 0.0 else 1.0, self.vs2 if e2 > 0.0 else 1.0)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
