@@ -31,6 +31,8 @@ class EmulatorOptions:
     interface: str = "auto"
     channel: str | None = None
     port: int | None = None
+    multicast_scope: str = "host"
+    """udp_multicast: host (loopback) | network; the same as the daemon's ``[bus] multicast_scope``."""
     tick_s: float = 0.001
     """How often physics and the safety puck's timers advance, s."""
     drop_probability: float = 0.0
@@ -46,7 +48,7 @@ class EmulatorNode:
         # A WAM is powered up resting at its home pose, where the host zeroes it (start-up step 5); the
         # scenario's start pose is where the daemon's reference then takes it.
         self.world.reset(HOME_PLANAR)
-        self._bus = open_bus(opts.interface, opts.channel, opts.port)
+        self._bus = open_bus(opts.interface, opts.channel, opts.port, opts.multicast_scope)
         self.port = FramePort(self._bus)
         self.arm = EmulatedArm(self.port, self.world, drop_probability=opts.drop_probability)
         self._stop = threading.Event()

@@ -241,6 +241,9 @@ class BusSettings:
     """Interface channel; empty = the interface's default (vcan0, the loopback multicast group, 'wam')."""
     port: int = 0
     """UDP port of ``udp_multicast`` (0: python-can's default); one port per arm keeps arms apart."""
+    multicast_scope: str = "host"
+    """``udp_multicast``: host (loopback only) | network (the default route's interface, for an emulator
+    on another machine); every process on one bus needs the same scope."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -387,6 +390,9 @@ def config_from_table(table: dict[str, Any]) -> ProcessConfig:
         raise ConfigError(f"telemetry.publisher: expected process or thread, got {cfg.telemetry.publisher!r}")
     if cfg.bus.interface not in ("auto", "socketcan", "udp_multicast", "virtual"):
         raise ConfigError(f"bus.interface: unknown interface {cfg.bus.interface!r}")
+    if cfg.bus.multicast_scope not in ("host", "network"):
+        scope = cfg.bus.multicast_scope
+        raise ConfigError(f"bus.multicast_scope: must be 'host' or 'network', not {scope!r}")
     return cfg
 
 

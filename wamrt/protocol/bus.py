@@ -3,8 +3,13 @@
 Interfaces:
 
 - ``socketcan``: channel ``vcan0`` (or ``can0``); kernel filters, kernel timestamps.
-- ``udp_multicast``: between processes on this host (IPv4 group ``239.74.163.2`` by default, hop limit 1,
-  so frames do not leave the machine); no delivery guarantee, never burst on it.
+- ``udp_multicast``: between processes on this host (IPv4 group ``239.74.163.2`` by default, hop limit 1);
+  no delivery guarantee, never burst on it. ``multicast_scope="host"`` (the default) confines the socket to
+  the loopback interface: frames are sent on ``lo`` and only the group's traffic arriving on ``lo`` is
+  joined (python-can alone sends on the default route's interface and joins on all of them, so frames
+  would leave the machine and every datagram cost a trip through the NIC driver: ~20 us per send here
+  against ~2 us on ``lo``); ``"network"`` keeps python-can's behaviour, for emulator and host on two
+  machines.
 - ``virtual``: inside one process, reliable and ordered; a finite ``rx_queue_size`` so a reader that stops
   reading cannot grow memory, and callers send with :data:`SEND_TIMEOUT_S` so a full queue never blocks.
 - ``auto``: ``socketcan`` on ``vcan0`` if ``/sys/class/net/vcan0`` exists, else ``udp_multicast``.
@@ -18,6 +23,7 @@ from __future__ import annotations
 import os
 import select
 import socket
+import struct
 import time
 from collections import deque
 
@@ -33,6 +39,8 @@ SEND_TIMEOUT_S = 0.005
 """Timeout every send in wamrt passes to python-can (virtual blocks forever with None)."""
 UDP_RCVBUF = 1 << 20
 """Receive buffer asked for on udp_multicast sockets (bytes): a stalled reader must not lose frames."""
+MULTICAST_SCOPES = ("host", "network")
+_LOOPBACK = socket.inet_aton("127.0.0.1")
 
 
 def resolve_interface(interface: str) -> str:
@@ -42,25 +50,67 @@ def resolve_interface(interface: str) -> str:
     return interface
 
 
-def open_bus(interface: str = "auto", channel: str | None = None, port: int | None = None) -> can.BusABC:
+def confine_to_host(bus: can.BusABC) -> None:
+    """Move a udp_multicast bus's group membership and outgoing interface to loopback (IPv4 groups).
+
+    The socket stays bound to the port on all addresses (python-can binds it so); :class:`FramePort` drops
+    datagrams whose source is not a loopback address, so unicast sent to the port from another machine is
+    never taken for a frame.
+    """
+    mc = bus._multicast  # type: ignore[attr-defined]
+    sock: socket.socket = mc._socket
+    if sock.family != socket.AF_INET:
+        raise ValueError(f"multicast_scope 'host' needs an IPv4 group, not {mc.group!r}")
+    group = socket.inet_aton(mc.group)
+    any_if = struct.pack("@I", socket.INADDR_ANY)
+    sock.setsockopt(socket.IPPROTO_IP, socket.IP_DROP_MEMBERSHIP, group + any_if)
+    sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, group + _LOOPBACK)
+    sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, _LOOPBACK)
+
+
+def is_host_confined(sock: socket.socket) -> bool:
+    """True if a multicast socket sends on loopback (see :func:`confine_to_host`)."""
+    try:
+        return sock.getsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, 4) == _LOOPBACK
+    except OSError:
+        return False
+
+
+def open_bus(
+    interface: str = "auto",
+    channel: str | None = None,
+    port: int | None = None,
+    multicast_scope: str = "host",
+) -> can.BusABC:
     """Open a bus by interface name with the options the puck protocol needs.
 
     ``channel``: socketcan interface name, multicast group address or virtual channel name (defaults above).
     ``port``: UDP port for ``udp_multicast`` (use a private one per test run to avoid cross-talk).
+    ``multicast_scope``: ``host`` (loopback only, the default) or ``network`` (udp_multicast only; every
+    process on one bus must use the same scope).
     """
+    if multicast_scope not in MULTICAST_SCOPES:
+        raise ValueError(f"multicast_scope must be one of {MULTICAST_SCOPES}, not {multicast_scope!r}")
     interface = resolve_interface(interface)
     if interface == "socketcan":
         return can.Bus(
             interface="socketcan", channel=channel or DEFAULT_SOCKETCAN_CHANNEL, receive_own_messages=False
         )
     if interface == "udp_multicast":
-        return can.Bus(
+        bus = can.Bus(
             interface="udp_multicast",
             channel=channel or DEFAULT_UDP_GROUP,
             port=port or DEFAULT_UDP_PORT,
             hop_limit=1,
             receive_own_messages=False,
         )
+        if multicast_scope == "host":
+            try:
+                confine_to_host(bus)
+            except (OSError, ValueError):
+                bus.shutdown()
+                raise
+        return bus
     if interface == "virtual":
         return can.Bus(
             interface="virtual",
@@ -121,6 +171,8 @@ class FramePort:
         self.received = 0
         self.echoes = 0
         self.malformed = 0
+        self.foreign = 0
+        """udp fast path on a host-confined bus: datagrams from a non-loopback source, dropped."""
         self.wait_s = 0.0
         """Total time spent blocked waiting for a frame (s)."""
         self.spin_s = 0.0
@@ -150,6 +202,7 @@ class FramePort:
         except OSError:
             pass
         self._sock = sock
+        self._host_only = is_host_confined(sock)
         self._dest = dest
         self._packb = msgpack.Packer(use_bin_type=True).pack
         self._unpackb = msgpack.unpackb
@@ -196,33 +249,32 @@ class FramePort:
     def _recv_fast(self, sock: socket.socket, timeout: float) -> tuple[int, bytes, float] | None:
         echo = self._echo
         waited = False
+        host_only = self._host_only
         while True:
             try:
-                raw = sock.recv(4096)
+                if host_only:
+                    raw, src = sock.recvfrom(4096)
+                    if not src[0].startswith("127."):
+                        self.foreign += 1
+                        continue
+                else:
+                    raw = sock.recv(4096)
             except BlockingIOError:
                 if waited or timeout <= 0.0:
                     return None
                 t0 = time.perf_counter()
                 if timeout <= self.spin_s:
-                    end = t0 + timeout  # (after an echo the remaining wait is re-spun: bounded by the caller)
-                    while True:
-                        try:
-                            raw = sock.recv(4096)
+                    end = t0 + timeout  # busy-poll (after an echo the caller re-waits what is left)
+                    while not (ready := self._select(self._rlist, (), (), 0.0)[0]):
+                        if time.perf_counter() >= end:
                             break
-                        except BlockingIOError:
-                            if time.perf_counter() >= end:
-                                raw = b""
-                                break
-                    self.wait_s += time.perf_counter() - t0
-                    if not raw:
-                        return None
                 else:
                     ready = self._select(self._rlist, (), (), timeout)[0]
-                    self.wait_s += time.perf_counter() - t0
-                    if not ready:
-                        return None
-                    waited = True
-                    continue
+                self.wait_s += time.perf_counter() - t0
+                if not ready:
+                    return None
+                waited = True
+                continue
             except OSError:
                 return None
             if echo and self._is_echo(raw):

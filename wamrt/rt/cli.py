@@ -55,7 +55,12 @@ def cmd_emulator(args: argparse.Namespace) -> int:
         scenario = type(scenario)(emulator=cfg.emulator)
     node = EmulatorNode(
         scenario,
-        EmulatorOptions(cfg.bus.interface, cfg.bus.channel or None, cfg.bus.port or None),
+        EmulatorOptions(
+            cfg.bus.interface,
+            cfg.bus.channel or None,
+            cfg.bus.port or None,
+            multicast_scope=cfg.bus.multicast_scope,
+        ),
     )
     stop = stop_on_signals()
     api = _api_hooks("emulator")

@@ -42,7 +42,7 @@ def make_daemon(cfg: ProcessConfig, bus_port: int | None = None) -> ControlDaemo
     bus_port = bus_port or cfg.bus.port or None
 
     def link() -> HostDriver:
-        port = FramePort(open_bus(cfg.bus.interface, channel, bus_port))
+        port = FramePort(open_bus(cfg.bus.interface, channel, bus_port, cfg.bus.multicast_scope))
         if cfg.loop.cpu >= 0:
             # A loop pinned to its own CPU busy-polls for the position replies instead of sleeping: no
             # wake-up latency per reply (unpinned, it would steal the CPU the emulator may need).

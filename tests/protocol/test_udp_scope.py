@@ -1,0 +1,104 @@
+"""udp_multicast confined to the host: frames travel on loopback only, and nothing from another address is
+taken for a frame."""
+
+from __future__ import annotations
+
+import random
+import socket
+import time
+
+import can
+import pytest
+
+from wamrt.config import ConfigError, config_from_table
+from wamrt.protocol.bus import FramePort, is_host_confined, open_bus
+
+
+def _port() -> int:
+    return random.randint(45000, 60000)
+
+
+def _recv(port: FramePort, timeout: float = 0.5) -> tuple[int, bytes] | None:
+    end = time.monotonic() + timeout
+    while (left := end - time.monotonic()) > 0.0:
+        frame = port.recv(left)
+        if frame is not None:
+            return frame[0], frame[1]
+    return None
+
+
+def _non_loopback_ipv4() -> str | None:
+    """This machine's address on its default route (no packet is sent by connecting a UDP socket)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.connect(("192.0.2.1", 9))
+        except OSError:
+            return None
+        addr = str(s.getsockname()[0])
+    return None if addr.startswith("127.") or addr == "0.0.0.0" else addr
+
+
+@pytest.fixture
+def udp_port() -> int:
+    return _port()
+
+
+def test_host_scope_exchanges_frames_on_loopback(udp_port: int) -> None:
+    a = FramePort(open_bus("udp_multicast", port=udp_port))
+    b = FramePort(open_bus("udp_multicast", port=udp_port))
+    try:
+        assert a._sock is not None and is_host_confined(a._sock)
+        assert a.send(0x123, b"\x01\x02")
+        assert _recv(b) == (0x123, b"\x01\x02")
+        assert b.send(0x124, b"\x03")
+        assert _recv(a) == (0x124, b"\x03")  # a's own echo of 0x123 is filtered, not returned
+        assert a.echoes == 1
+    finally:
+        a.close()
+        b.close()
+
+
+def test_unicast_from_another_address_is_dropped_and_counted(udp_port: int) -> None:
+    addr = _non_loopback_ipv4()
+    if addr is None:
+        pytest.skip("no non-loopback IPv4 address on this machine")
+    from can.interfaces.udp_multicast.utils import pack_message
+
+    rx = FramePort(open_bus("udp_multicast", port=udp_port))
+    tx = FramePort(open_bus("udp_multicast", port=udp_port))
+    raw = pack_message(can.Message(arbitration_id=0x55, data=b"\x09", is_extended_id=False))
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as inj:
+            inj.bind((addr, 0))
+            inj.sendto(raw, (addr, udp_port))
+        time.sleep(0.05)
+        assert tx.send(0x10, b"\x01")
+        assert _recv(rx) == (0x10, b"\x01")  # the injected datagram queued first was not taken for a frame
+        assert _recv(tx, 0.1) is None
+        # Unicast reaches one of the sockets sharing the port (SO_REUSEPORT); neither takes it for a frame.
+        assert rx.foreign + tx.foreign == 1
+        assert rx.received == 1 and tx.received == 0
+    finally:
+        rx.close()
+        tx.close()
+
+
+def test_network_scope_does_not_reach_a_host_scoped_bus(udp_port: int) -> None:
+    if _non_loopback_ipv4() is None:
+        pytest.skip("no non-loopback interface to send on")
+    host = FramePort(open_bus("udp_multicast", port=udp_port))
+    net = FramePort(open_bus("udp_multicast", port=udp_port, multicast_scope="network"))
+    try:
+        assert net._sock is not None and not is_host_confined(net._sock)
+        assert net.send(0x20, b"\x01")
+        assert _recv(host, 0.3) is None  # sent on the default route's interface: not on loopback
+    finally:
+        host.close()
+        net.close()
+
+
+def test_bad_scope_is_refused() -> None:
+    with pytest.raises(ValueError, match="multicast_scope"):
+        open_bus("udp_multicast", port=_port(), multicast_scope="everywhere")
+    with pytest.raises(ConfigError, match=r"bus\.multicast_scope"):
+        config_from_table({"bus": {"multicast_scope": "everywhere"}})
