@@ -464,10 +464,13 @@ class Dashboard:
         next_t = time.monotonic()
         while not self._stop.is_set():
             try:
-                self._update_scene()
-                if k % plot_every == 0:
-                    self._update_plots()
-                    self._update_status()
+                # One batch per tick: the browser applies it in one frame (frames are what a
+                # software-rendered browser cannot afford many of).
+                with self.server.atomic():
+                    self._update_scene()
+                    if k % plot_every == 0:
+                        self._update_plots()
+                        self._update_status()
             except Exception:
                 log.exception("dashboard update failed")
             k += 1

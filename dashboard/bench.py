@@ -143,15 +143,17 @@ def _controller_is(name: str) -> Callable[[dict[str, Any]], bool]:
 
 # The first event of the gesture (pointerdown): Mantine's Select commits an option on mousedown, before
 # ``click`` fires, so timing from ``click`` would miss part of the path.
+# ``__wamrtHandled`` is when the page's first handler ran: the gap from the event's timestamp is the
+# browser's input delay (its main thread busy rendering), reported apart from the rest of the path.
 _CLICK_PROBE = (
     "document.addEventListener('pointerdown', e => { window.__wamrtClick = performance.timeOrigin + "
-    "e.timeStamp; }, true)"
+    "e.timeStamp; window.__wamrtHandled = Date.now(); }, true)"
 )
 
 
-def _last_click_s(page: Any) -> float | None:
-    v = page.evaluate("window.__wamrtClick || null")
-    return float(v) / 1e3 if v is not None else None
+def _last_click_s(page: Any) -> tuple[float, float] | None:
+    v = page.evaluate("window.__wamrtClick ? [window.__wamrtClick, window.__wamrtHandled] : null")
+    return (float(v[0]) / 1e3, float(v[1]) / 1e3) if v is not None else None
 
 
 def measure_latency(page: Any, tap: StateTap, trials: int) -> dict[str, Any]:
@@ -159,6 +161,8 @@ def measure_latency(page: Any, tap: StateTap, trials: int) -> dict[str, Any]:
     kd_ms: list[float] = []
     ctrl_ms: list[float] = []
     dispatch_ms: list[float] = []
+    input_delay_ms: list[float] = []
+    handled_ms: list[float] = []
     failures = 0
     page.evaluate(_CLICK_PROBE)
     kd_box = page.get_by_label("K_d x", exact=True)
@@ -173,15 +177,18 @@ def measure_latency(page: Any, tap: StateTap, trials: int) -> dict[str, Any]:
             page.evaluate("window.__wamrtClick = null")
             t_before = time.time()
             locator.click()
-            t_clicked = _last_click_s(page)
+            clicked = _last_click_s(page)
         except Exception:  # a starved browser: count it, go on
             failures += 1
             return
         t1 = tap.wait_for(pred, t_before, 5.0)
-        if t1 is None or t_clicked is None:
+        if t1 is None or clicked is None:
             failures += 1
             return
+        t_clicked, t_handled = clicked
         dispatch_ms.append((t_clicked - t_before) * 1e3)
+        input_delay_ms.append((t_handled - t_clicked) * 1e3)
+        handled_ms.append((t1 - t_handled) * 1e3)
         out.append((t1 - t_clicked) * 1e3)
 
     for k in range(trials - n_ctrl):
@@ -220,6 +227,8 @@ def measure_latency(page: Any, tap: StateTap, trials: int) -> dict[str, Any]:
         "controller_ms": _summary(ctrl_ms),
         "all_ms": _summary(kd_ms + ctrl_ms),
         "playwright_dispatch_ms": _summary(dispatch_ms),
+        "browser_input_delay_ms": _summary(input_delay_ms),
+        "handler_to_state_ms": _summary(handled_ms),
         "failures": failures,
     }
 
@@ -314,6 +323,10 @@ def format_result(r: dict[str, Any]) -> str:
         f"    K_d apply: p50 {lat['kd_ms']['p50']:.1f}  p95 {lat['kd_ms']['p95']:.1f}   controller switch: "
         f"p50 {lat['controller_ms']['p50']:.1f}  p95 {lat['controller_ms']['p95']:.1f}  (Playwright dispatch "
         f"before the event, not counted: p50 {lat['playwright_dispatch_ms']['p50']:.0f})",
+        f"    of which the browser's input delay (event to its first handler, main thread busy): p50 "
+        f"{lat['browser_input_delay_ms']['p50']:.1f}  p95 {lat['browser_input_delay_ms']['p95']:.1f}; "
+        f"handler -> state: p50 {lat['handler_to_state_ms']['p50']:.1f}  "
+        f"p95 {lat['handler_to_state_ms']['p95']:.1f}",
         f"  dashboard CPU (fraction of a core): {r['dashboard_cpu_with_browser']:.3f} with a browser, "
         f"{r['dashboard_cpu_without_browser']:.3f} without (budget < {CPU_BUDGET}); "
         f"state received {r['state_rate_hz']:.1f} Hz",
