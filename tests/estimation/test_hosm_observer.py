@@ -182,3 +182,29 @@ def test_new_settings_validated() -> None:
         HosmObserver(MODEL, HosmSettings(force_cutoff=-1.0))
     with pytest.raises(ValueError, match="friction"):
         HosmObserver(MODEL, HosmSettings(friction="lugre"))  # type: ignore[arg-type]
+
+
+def test_stribeck_term_of_an_identified_model_explains_slow_sliding() -> None:
+    """Joints sliding slowly (0.03 rad/s, inside the Stribeck peak) on a plant with a known Stribeck curve
+    and no external force: an observer whose nominal model has the curve reads no external torque; one on
+    the Coulomb-only model reads the missing excess (F_s - F_c) exp(-(v/v_s)^2) as external."""
+    from wamrt.model.dynamics import inverse_dynamics
+
+    known = TRUE_PARAMS.with_(fc1=0.6, fs1=1.0, vs1=0.04, fc2=0.9, fs2=1.2, vs2=0.08)
+    plant = PlanarWamModel.from_params(known)
+    coulomb = PlanarWamModel.from_params(known.with_(fs1=0.0, fs2=0.0))
+    v, h = (0.03, -0.03), 0.002
+    q0 = (-0.8, 2.0)
+    excess = [
+        (1.0 - 0.6) * math.exp(-((v[0] / 0.04) ** 2)),
+        -(1.2 - 0.9) * math.exp(-((v[1] / 0.08) ** 2)),
+    ]
+    for model, expected in ((plant, (0.0, 0.0)), (coulomb, (-excess[0], -excess[1]))):
+        obs = HosmObserver(model)
+        obs.reset(q0, v)
+        for k in range(1, 1001):
+            q = (q0[0] + v[0] * k * h, q0[1] + v[1] * k * h)
+            qp = (q0[0] + v[0] * (k - 1) * h, q0[1] + v[1] * (k - 1) * h)
+            out = obs.update(q, inverse_dynamics(plant, qp, v, (0.0, 0.0)), h)
+        assert out.tau_ext_hat == pytest.approx(expected, abs=0.01), (model.stribeck, out.tau_ext_hat)
+        assert out.qd_hat == pytest.approx(v, abs=1e-3)

@@ -9,6 +9,9 @@ the nominal model acceleration as a known input (non-recursive form, see ``diffe
 
     f = M(q)^-1 (tau + dtau - C(q, x2hat) x2hat - F_v x2hat - F_c sgn(x2hat) - G(q))
 
+(with an identified Stribeck term, F_c sgn(x2hat) is followed by the excess (F_s - F_c) exp(-(x2hat/v_s)^2)
+sat(x2hat / stribeck_smoothing); see ``HosmSettings.stribeck_smoothing``)
+
 With k2 = 0 the paper's recursive injection lam1 |s1|^(1/2) sign(s1) equals g1 |e|^(1/3) sign(e) for
 g1 = lam1 sqrt(g0). Nominal gains (g0, g1, g2) = (2, 2.12, 1.1) (L^(1/3), L^(2/3), L) with L (rad/s^3) the
 bound on |d/dt| of the lumped disturbance acceleration; adapted per joint by ``adaptation``.
@@ -38,7 +41,7 @@ from wamrt.estimation.differentiators import (
     step_implicit,
 )
 from wamrt.model.cartesian import adaptive_damping, damped_inverse
-from wamrt.model.dynamics import compute_all_terms
+from wamrt.model.dynamics import compute_all_terms, coulomb_bound
 from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
 
@@ -86,12 +89,23 @@ class HosmSettings:
     paper's sgn. Measured: with sgn, an arm at rest makes x2hat toggle sign every step and f chatter by
     2 F_c / M (a 2-cycle of about 0.04 rad/s in x2hat). f is evaluated explicitly, so the saturation's slope
     must satisfy h F_c / (eps M_ii) < 1: 0.01 rad/s still cycles at 500 Hz on q2; 0.1 rad/s is stable."""
+    stribeck_smoothing: float = 0.02
+    """Width (rad/s) of the saturation sat(x2hat / eps) on the nominal model's Stribeck excess
+    (F_s - F_c) exp(-(x2hat/v_s)^2), used when the model has one (identified sets). The Coulomb part stays in
+    the implicit set-valued term (half-width F_c: widening the admissible set to F_s at rest let friction
+    absorb the contact torque of stuck joints, measured force RMS error 4.98 / 4.07 -> 7.28 / 5.36 % of
+    peak), the excess is explicit. Stability of the explicit term: h (F_s - F_c) / (eps M_ii) < 1, about
+    eps > 0.018 rad/s on q2 at 500 Hz. Measured (compare run, force error % of peak, x / z): without the
+    excess 4.98 / 4.07; eps 0.01 3.38 / 4.27 (q2 cycles: impedance error z 3.7 N); 0.02 3.58 / 2.99;
+    0.03 3.88 / 3.44; 0.05 4.04 / 3.21."""
 
     def validate(self) -> None:
         if self.force_cutoff < 0.0:
             raise ValueError("observer.force_cutoff: must be >= 0")
         if self.friction not in ("implicit", "smooth"):
             raise ValueError(f"observer.friction: expected 'implicit' or 'smooth', got {self.friction!r}")
+        if self.stribeck_smoothing <= 0.0:
+            raise ValueError("observer.stribeck_smoothing: must be > 0")
         if self.friction_smoothing < 0.0:
             raise ValueError("observer.friction_smoothing: must be >= 0")
         if self.discretisation not in SCHEMES:
@@ -125,6 +139,8 @@ class HosmObserver:
         self._wf = s.force_cutoff
         self._ifr = s.friction == "implicit"
         self._fc = (model.params.fc1, model.params.fc2)
+        self._stribeck = model.stribeck
+        self._es = s.stribeck_smoothing
         self._hf = -1.0
         self._af = 1.0
         self.reset((0.0, 0.0))
@@ -152,6 +168,8 @@ class HosmObserver:
         if self._ifr:
             p = self.model.params
             fr = (p.fv1 * x2[0], p.fv2 * x2[1])
+            if self._stribeck:
+                fr = (fr[0] + self._excess(0, x2[0]), fr[1] + self._excess(1, x2[1]))
         elif eps > 0.0:
             p = self.model.params
             u0 = x2[0] / eps
@@ -159,6 +177,8 @@ class HosmObserver:
             u0 = 1.0 if u0 > 1.0 else (-1.0 if u0 < -1.0 else u0)
             u1 = 1.0 if u1 > 1.0 else (-1.0 if u1 < -1.0 else u1)
             fr = (p.fv1 * x2[0] + p.fc1 * u0, p.fv2 * x2[1] + p.fc2 * u1)
+            if self._stribeck:
+                fr = (fr[0] + self._excess(0, x2[0]), fr[1] + self._excess(1, x2[1]))
         else:
             fr = t.F
         self._n = (t.Cqd[0] + fr[0] + t.G[0], t.Cqd[1] + fr[1] + t.G[1])
@@ -170,6 +190,12 @@ class HosmObserver:
         ji = damped_inverse(J, lam)
         f = (ji[0] * te[0] + ji[2] * te[1], ji[1] * te[0] + ji[3] * te[1])  # J^-T tau_ext
         return ObserverOutput(x2, f, te, (self.x1[0], self.x1[1]))
+
+    def _excess(self, i: int, v: float) -> float:
+        """The Stribeck excess of joint i at rate v (rad/s), sat(v / stribeck_smoothing) signed, N m."""
+        u = v / self._es
+        u = 1.0 if u > 1.0 else (-1.0 if u < -1.0 else u)
+        return (coulomb_bound(self.model, i, v) - self._fc[i]) * u
 
     def update(self, q_meas: Vec2, tau: Vec2, dt: float, dtau: Vec2 = (0.0, 0.0)) -> ObserverOutput:
         """Advance by dt (s) to the measurement q_meas (rad); tau, dtau (N m) were applied over dt."""
