@@ -48,7 +48,8 @@ def impedance_errors(
     x, xd, f = _pair(a, "x"), _pair(a, "xd"), _pair(a, "f")
     rx, rxd, rxdd = _pair(a, "ref_x"), _pair(a, "ref_xd"), _pair(a, "ref_xdd")
     xh_d, fh = _pair(a, "xhat_d"), _pair(a, "f_hat")
-    xm = _pair(a, "x")  # the measured-q FK differs from truth by encoder quantisation only
+    # The controllers' position: FK of the measured q (traces from before the xm column: the true x).
+    xm = _pair(a, "xm") if "xm_1" in a else x
     if xd.shape[0] >= 3:
         xdd = np.gradient(xd, dt, axis=0)
         xhdd = np.gradient(xh_d, dt, axis=0)
@@ -58,6 +59,23 @@ def impedance_errors(
     ie = (xdd - rxdd) @ Md.T + (xd - rxd) @ Bd.T + (x - rx) @ Kd.T - f
     ie_est = (xhdd - rxdd) @ Md.T + (xh_d - rxd) @ Bd.T + (xm - rx) @ Kd.T - fh
     return ie, ie_est
+
+
+def impedance_error_terms(a: dict[str, np.ndarray], imp: ImpedanceParams, dt: float) -> dict[str, np.ndarray]:
+    """The four terms of the ground-truth I_e (each (n, 2), N): inertia M_d (X_dd - X_dd_d), damping
+    B_d (X_d - X_d_d), stiffness K_d (X - X_d) and -F_ext; their sum is ``impedance_errors(...)[0]``."""
+    Md = np.array(imp.M_d).reshape(2, 2)
+    Bd = np.array(imp.B_d).reshape(2, 2)
+    Kd = np.array(imp.K_d).reshape(2, 2)
+    x, xd, f = _pair(a, "x"), _pair(a, "xd"), _pair(a, "f")
+    rx, rxd, rxdd = _pair(a, "ref_x"), _pair(a, "ref_xd"), _pair(a, "ref_xdd")
+    xdd = np.gradient(xd, dt, axis=0) if xd.shape[0] >= 3 else np.zeros_like(xd)
+    return {
+        "inertia": (xdd - rxdd) @ Md.T,
+        "damping": (xd - rxd) @ Bd.T,
+        "stiffness": (x - rx) @ Kd.T,
+        "force": -f,
+    }
 
 
 def first_contact_time(a: dict[str, np.ndarray]) -> float | None:
@@ -114,6 +132,9 @@ def compute_metrics(
         "chattering_index": [float(v) for v in np.mean(dtau, axis=0)],
         "torque_rms": _rms(tau),
         # extras
+        "impedance_error_terms_rms": {
+            k: _rms(v, contact) for k, v in impedance_error_terms(a, imp, dt).items()
+        },
         "first_contact_s": t_c,
         "force_peak_norm": float(np.max(np.hypot(f[:, 0], f[:, 1]))) if f.shape[0] else 0.0,
         "penetration_max_m": float(np.max(a["penetration"])) if t.shape[0] else 0.0,

@@ -49,6 +49,8 @@ TRACE_FIELDS = (
     "qd_hat_2",
     "x_1",
     "x_2",
+    "xm_1",
+    "xm_2",
     "xd_1",
     "xd_2",
     "xhat_d_1",
@@ -72,7 +74,8 @@ TRACE_FIELDS = (
     "penetration",
     "compute_us",
 )
-"""Columns of the trace (suffix _1/_2: world x/z or joints q1/q2). x, xd, f, q, qd are ground truth."""
+"""Columns of the trace (suffix _1/_2: world x/z or joints q1/q2). x, xd, f, q, qd are ground truth; xm is
+the nominal forward kinematics of the measured (quantised) q, the position the controllers see."""
 
 
 def make_observer(
@@ -171,6 +174,7 @@ def run_loop(
         c["qd_1"][k], c["qd_2"][k] = truth.qd
         c["qd_hat_1"][k], c["qd_hat_2"][k] = qd_hat
         c["x_1"][k], c["x_2"][k] = truth.x
+        c["xm_1"][k], c["xm_2"][k] = terms.x
         c["xd_1"][k], c["xd_2"][k] = truth.xd
         xh = la.matvec(terms.J, qd_hat)
         c["xhat_d_1"][k], c["xhat_d_2"][k] = xh
