@@ -41,6 +41,26 @@ def apply_realtime(priority: int, cpu: int = -1, lock_memory: bool = True) -> li
     return warnings
 
 
+def keep_off_cpu(cpu: int) -> tuple[set[int], str | None]:
+    """Move the calling thread off ``cpu`` (the loop's): threads and processes it creates afterwards (the
+    Zenoh runtime, the telemetry publisher, helpers) inherit that and leave the loop's CPU to the loop.
+
+    Returns (the previous affinity, to restore; a warning or None). Nothing is changed when ``cpu`` < 0,
+    or when ``cpu`` is the only CPU this process may use.
+    """
+    before = os.sched_getaffinity(0)
+    if cpu < 0:
+        return before, None
+    others = before - {cpu}
+    if not others:
+        return before, f"CPU {cpu} is the only one available: the loop shares it with every other thread"
+    try:
+        os.sched_setaffinity(0, others)
+    except OSError as e:
+        return before, f"could not keep other threads off CPU {cpu} ({e})"
+    return before, None
+
+
 _latency_fd: int | None = None
 
 

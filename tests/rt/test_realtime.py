@@ -1,0 +1,42 @@
+"""Real-time settings that must work without privileges: keeping other threads off the loop's CPU."""
+
+from __future__ import annotations
+
+import os
+import threading
+
+import pytest
+
+from wamrt.rt.realtime import keep_off_cpu
+
+
+def test_keep_off_cpu_moves_this_thread_and_what_it_starts() -> None:
+    before = os.sched_getaffinity(0)
+    if len(before) < 2:
+        pytest.skip("needs two CPUs")
+    cpu = min(before)
+    try:
+        saved, warning = keep_off_cpu(cpu)
+        assert warning is None and saved == before
+        assert os.sched_getaffinity(0) == before - {cpu}
+        seen: list[set[int]] = []
+        t = threading.Thread(target=lambda: seen.append(os.sched_getaffinity(0)))
+        t.start()
+        t.join()
+        assert seen == [before - {cpu}]  # inherited by a thread created afterwards
+    finally:
+        os.sched_setaffinity(0, before)
+
+
+def test_keep_off_cpu_leaves_the_only_cpu_and_no_cpu_alone() -> None:
+    before = os.sched_getaffinity(0)
+    saved, warning = keep_off_cpu(-1)
+    assert warning is None and saved == before and os.sched_getaffinity(0) == before
+    only = min(before)
+    try:
+        os.sched_setaffinity(0, {only})
+        _, warning = keep_off_cpu(only)
+        assert warning is not None and "only one" in warning
+        assert os.sched_getaffinity(0) == {only}
+    finally:
+        os.sched_setaffinity(0, before)
