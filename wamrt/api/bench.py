@@ -6,6 +6,10 @@
 - ``loop``: ``run_loop_bench`` twice in one command: telemetry off (no publisher, 1 Hz snapshots drained
   in-process) and telemetry at the loop rate published on Zenoh to a subscriber process; prints the
   period-error p99 of both and their ratio.
+- ``interleaved``: one run with the publisher and a subscriber attached throughout, publishing switched
+  between the loop rate and off every ``segment`` s; period-error percentiles pooled per state. Separate
+  runs see different machines (on this VM a run's p99 is ~0.1 us or ~70 us depending on how many host
+  stalls of the vCPU it catches); alternating within seconds gives both states the same machine.
 """
 
 from __future__ import annotations
@@ -259,6 +263,96 @@ def loop_impact_bench(
             for r in runs
         ],
     }
+
+
+OFF_DECIMATION = 1 << 60
+"""A snapshot decimation that never comes round: publishing off."""
+
+
+def _pooled(ring: Any, mask: int, spans: list[tuple[int, int]]) -> list[float]:
+    return [ring[i & mask] for i0, i1 in spans for i in range(i0, i1)]
+
+
+def interleaved_impact_bench(
+    rate_hz: float = 1000.0, duration_s: float = 60.0, segment_s: float = 1.0
+) -> dict[str, Any]:
+    """Period error with state published at the loop rate vs not published, alternating every
+    ``segment_s`` within one run (the process publisher and a subscriber process stay attached)."""
+    from dataclasses import replace
+
+    from wamrt.api.daemon_api import DaemonApi
+    from wamrt.api.harness import free_tcp_port
+    from wamrt.config import ZenohSettings, load_config
+    from wamrt.rt.bench import _pcts, run_loop_bench
+
+    port = free_tcp_port()
+    cfg = load_config(None)
+    cfg = replace(cfg, zenoh=ZenohSettings(listen=(f"tcp/127.0.0.1:{port}",), arm="bench"))
+    holder: dict[str, Any] = {}
+    spans: dict[str, list[tuple[int, int]]] = {"on": [], "off": []}
+    stop = threading.Event()
+
+    def toggle(daemon: Any) -> None:
+        on = False
+        i0 = daemon._ring_i
+        while not stop.wait(segment_s):
+            i1 = daemon._ring_i
+            spans["on" if on else "off"].append((i0, i1))
+            on = not on
+            daemon._decim = 1 if on else OFF_DECIMATION
+            i0 = i1
+        daemon._decim = OFF_DECIMATION
+
+    def attach(daemon: Any) -> None:
+        daemon.telemetry = _OwnedQueue(256)
+        daemon.events = _OwnedQueue(256)
+        daemon._decim = OFF_DECIMATION
+        api = DaemonApi(daemon, cfg, publisher="process")
+        daemon.events.owner = api._thread.ident
+        holder["api"], holder["daemon"] = api, daemon
+        sub_args = ["--endpoint", f"tcp/127.0.0.1:{port}", "--key", "wam/bench/state"]
+        holder["sub"] = subprocess.Popen(
+            [sys.executable, "-m", "wamrt.api.bench", *sub_args, "--duration", str(duration_s)],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        time.sleep(1.0)  # the subscriber connects
+        t = threading.Thread(target=toggle, args=(daemon,), daemon=True)
+        t.start()
+        holder["toggler"] = t
+
+    try:
+        r = run_loop_bench(rate_hz=rate_hz, duration_s=duration_s, config=cfg, on_daemon=attach)
+    finally:
+        stop.set()
+        if "toggler" in holder:
+            holder["toggler"].join(timeout=2.0 * segment_s)
+        if "api" in holder:
+            holder["api"].close()
+    sub_report = None
+    if "sub" in holder:
+        out, _ = holder["sub"].communicate(timeout=duration_s + 30)
+        try:
+            sub_report = json.loads(out.strip().splitlines()[-1])
+        except (ValueError, IndexError):
+            sub_report = None
+    d = holder["daemon"]
+    mask = d._ring_n - 1
+    result: dict[str, Any] = {"rate_hz": rate_hz, "duration_s": duration_s, "segment_s": segment_s}
+    for state in ("off", "on"):
+        pe = _pooled(d.period_err_us, mask, spans[state])
+        result[f"period_error_us_{state}"] = _pcts(pe)
+        result[f"cycles_{state}"] = len(pe)
+        result[f"late_fraction_{state}"] = sum(1 for v in pe if v > 50.0) / max(1, len(pe))
+    p_off = result["period_error_us_off"]["p99"]
+    p_on = result["period_error_us_on"]["p99"]
+    result["ratio_p99_on_over_off"] = p_on / p_off if p_off > 0 else float("nan")
+    result["published"] = holder["api"].published if "api" in holder else None
+    result["subscriber"] = sub_report
+    result["whole_run"] = {k: r[k] for k in ("cycles", "period_error_us", "compute_us", "overruns")}
+    result["cyclictest_us"] = r.get("cyclictest_us")
+    result["mode_at_end"], result["fault"] = r["mode_at_end"], r["fault"]
+    return result
 
 
 def _subscriber_main(argv: list[str] | None = None) -> int:

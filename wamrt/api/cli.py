@@ -34,6 +34,8 @@ def cmd_telemetry_bench(args: argparse.Namespace) -> int:
     result: dict[str, Any]
     if args.target == "rate":
         result = bench.rate_bench(args.duration, args.telemetry_rate, args.rate)
+    elif args.target == "interleaved":
+        result = bench.interleaved_impact_bench(args.rate, args.duration, args.segment)
     else:
         result = bench.loop_impact_bench(args.rate, args.duration, args.repeat, args.publisher)
     print(json.dumps(result, indent=2))
@@ -53,9 +55,11 @@ def register(sub: Any) -> None:
         help="telemetry benchmarks: state rate and seq accounting; loop period error with telemetry on/off",
         description="rate: emulator + daemon processes, a subscriber counts wam/<arm>/state for --duration s "
         "(rate, seq gaps, latency). loop: run_loop_bench twice, telemetry off vs published at the loop rate "
-        "(--rate) to a subscriber process; prints both period-error p99 and the ratio.",
+        "(--rate) to a subscriber process; prints both period-error p99 and the ratio. interleaved: one run, "
+        "publishing at the loop rate switched on and off every --segment s, percentiles pooled per state.",
     )
-    c.add_argument("--target", choices=("rate", "loop"), default="rate")
+    c.add_argument("--target", choices=("rate", "loop", "interleaved"), default="rate")
+    c.add_argument("--segment", type=positive, default=1.0, help="interleaved: seconds per on/off segment")
     c.add_argument("--duration", type=positive, default=30.0, help="seconds per run (default 30)")
     c.add_argument("--rate", type=positive, default=500.0, help="control loop rate, Hz (default 500)")
     c.add_argument("--telemetry-rate", type=positive, default=100.0, help="rate target: state rate, Hz")
