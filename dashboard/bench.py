@@ -173,6 +173,9 @@ def measure_latency(page: Any, tap: StateTap, trials: int) -> dict[str, Any]:
 
     def timed_click(locator: Any, pred: Callable[[dict[str, Any]], bool], out: list[float]) -> None:
         nonlocal failures
+        if pred(tap.latest()):  # already true (an earlier trial's change arrived late): nothing to time
+            failures += 1
+            return
         try:
             page.evaluate("window.__wamrtClick = null")
             t_before = time.time()
