@@ -37,7 +37,9 @@ from wamrt.estimation.differentiators import (
     LEVANT_RATIOS,
     SCHEMES,
     Scheme,
+    filtering_gains,
     step_explicit,
+    step_filtering_implicit,
     step_implicit,
 )
 from wamrt.model.cartesian import adaptive_damping, damped_inverse
@@ -66,6 +68,13 @@ class HosmSettings:
     """Default chosen by measurement (``python -m wamrt.estimation.bench``, 500 Hz, true model, F = (8, -6)
     N): implicit settles to 3 % in 0.11 s with 0.002 N RMS error; explicit and homogeneous chatter
     (about 0.25 N RMS, never inside 3 %). With quantised encoders: 0.17 N (implicit) vs 0.26 N RMS."""
+    filtering: int = 0
+    """Filtering order n_f (0..3) of Levant & Livne's filtering differentiator in each joint's channel: the
+    output error q - x1hat is integrated n_f times before the injections, and the gains are those of the
+    order 2 + n_f differentiator for the same L (``differentiators.step_filtering_implicit``). Backward
+    Euler only (needs ``discretisation = "implicit"``), without the linear gains k1, k2, and with the
+    ``bounded`` or ``none`` adaptation (the gains are rebuilt from the adapted L_hat). 0 = the paper's
+    observer."""
     adaptation: AdaptationSettings = field(default_factory=AdaptationSettings)
     use_compensator: bool = True
     """Add the compensator's dtau to the nominal model inside f."""
@@ -114,6 +123,15 @@ class HosmSettings:
             raise ValueError("observer.L: must be positive")
         if min(self.k1) < 0.0 or min(self.k2) < 0.0 or min(self.ratios) <= 0.0:
             raise ValueError("observer: k1, k2 must be >= 0 and ratios > 0")
+        if not (isinstance(self.filtering, int) and 0 <= self.filtering <= 3):
+            raise ValueError(f"observer.filtering: expected an integer 0..3, got {self.filtering!r}")
+        if self.filtering > 0:
+            if self.discretisation != "implicit":
+                raise ValueError("observer.filtering: needs discretisation = 'implicit'")
+            if max(self.k1) > 0.0 or max(self.k2) > 0.0:
+                raise ValueError("observer.filtering: the linear gains k1, k2 must be 0")
+            if self.adaptation.law == "paper":
+                raise ValueError("observer.filtering: needs adaptation.law 'bounded' or 'none'")
         self.adaptation.validate()
 
 
@@ -143,6 +161,9 @@ class HosmObserver:
         self._es = s.stribeck_smoothing
         self._hf = -1.0
         self._af = 1.0
+        self._nf = s.filtering
+        self._Lf = [0.0, 0.0]
+        self._af_g: list[tuple[float, ...]] = [(), ()]
         self.reset((0.0, 0.0))
 
     def reset(self, q: Vec2, qd: Vec2 = (0.0, 0.0)) -> None:
@@ -153,6 +174,7 @@ class HosmObserver:
         self.zf = [0.0, 0.0]
         self.e = [0.0, 0.0]
         self.s1 = [0.0, 0.0]
+        self.w = [[0.0] * self._nf, [0.0] * self._nf]
         self._q = q
         for a in self.adapters:
             a.reset()
@@ -225,7 +247,17 @@ class HosmObserver:
             f = (f[0] - (M[3] * c0 - M[1] * c1) / d, f[1] - (M[0] * c1 - M[2] * c0) / d)
         for i in (0, 1):
             g0, g1, g2 = g[i]
-            if self._implicit:
+            if self._nf > 0:
+                L_hat = self.adapters[i].scale()
+                if L_hat != self._Lf[i]:
+                    self._af_g[i] = filtering_gains(L_hat, 2 + self._nf)
+                    self._Lf[i] = L_hat
+                xs = [*self.w[i], x1[i], x2[i], z[i]]
+                _, _, s1 = step_filtering_implicit(xs, q_meas[i], f[i], dt, self._af_g[i], self._nf)
+                self.w[i] = xs[: self._nf]
+                x1[i], x2[i], z[i] = xs[self._nf :]
+                e = q_meas[i] - x1[i]
+            elif self._implicit:
                 x1[i], x2[i], z[i], e, s1 = step_implicit(
                     x1[i], x2[i], z[i], q_meas[i], f[i], dt, g0, g1, g2, self._k1[i], self._k2[i]
                 )
