@@ -15,6 +15,7 @@ from wamrt.api.bench import StateCounter
 from wamrt.api.client import Client, query
 from wamrt.api.harness import LocalSystem, ensure_active
 from wamrt.api.record import read_mcap
+from wamrt.protocol.bus import DEFAULT_UDP_GROUP
 
 
 def test_state_arrives_at_the_configured_rate_with_every_seq_accounted(client_a: Client) -> None:
@@ -179,11 +180,12 @@ def test_nothing_listens_beyond_loopback(arm_a: LocalSystem, client_a: Client) -
             assert _loopback(addr), f"{kind} listens on {proto} {addr}:{port}"
         if kind == "daemon":
             assert any(p == arm_a.zenoh_port for _, _, p, _ in listening)
-        # UDP: no Zenoh scouting socket (7446); the only non-loopback UDP socket is the CAN bus's
-        # udp_multicast socket (python-can binds the group port on all addresses; hop limit 1).
+        # UDP: no Zenoh scouting socket (7446); the CAN bus's udp_multicast socket is bound to its group
+        # (joined on loopback only), never to a unicast address beyond loopback.
         for proto, addr, port, _ in (s for s in socks if s[0].startswith("udp")):
             assert port != 7446, f"{kind}: Zenoh multicast scouting socket"
-            assert _loopback(addr) or port == arm_a.bus_port, f"{kind} has {proto} {addr}:{port}"
+            group = port == arm_a.bus_port and addr == DEFAULT_UDP_GROUP
+            assert _loopback(addr) or group, f"{kind} has {proto} {addr}:{port}"
 
 
 def test_liveliness_tokens(client_a: Client) -> None:

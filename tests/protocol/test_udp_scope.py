@@ -1,5 +1,5 @@
-"""udp_multicast confined to the host: frames travel on loopback only, and nothing from another address is
-taken for a frame."""
+"""udp_multicast confined to the host: frames travel on loopback only, the socket is bound to the group (no
+unicast reaches it), and nothing sent on another interface is received."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import can
 import pytest
 
 from wamrt.config import ConfigError, config_from_table
-from wamrt.protocol.bus import FramePort, is_host_confined, open_bus
+from wamrt.protocol.bus import DEFAULT_UDP_GROUP, FramePort, is_host_confined, open_bus
 
 
 def _port() -> int:
@@ -58,25 +58,22 @@ def test_host_scope_exchanges_frames_on_loopback(udp_port: int) -> None:
         b.close()
 
 
-def test_unicast_from_another_address_is_dropped_and_counted(udp_port: int) -> None:
-    addr = _non_loopback_ipv4()
-    if addr is None:
-        pytest.skip("no non-loopback IPv4 address on this machine")
+def test_socket_is_bound_to_the_group_and_unicast_never_arrives(udp_port: int) -> None:
     from can.interfaces.udp_multicast.utils import pack_message
 
     rx = FramePort(open_bus("udp_multicast", port=udp_port))
     tx = FramePort(open_bus("udp_multicast", port=udp_port))
     raw = pack_message(can.Message(arbitration_id=0x55, data=b"\x09", is_extended_id=False))
     try:
+        assert rx._sock is not None and rx._sock.getsockname() == (DEFAULT_UDP_GROUP, udp_port)
+        targets = ["127.0.0.1"] + [a for a in (_non_loopback_ipv4(),) if a is not None]
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as inj:
-            inj.bind((addr, 0))
-            inj.sendto(raw, (addr, udp_port))
+            for addr in targets:
+                inj.sendto(raw, (addr, udp_port))
         time.sleep(0.05)
         assert tx.send(0x10, b"\x01")
-        assert _recv(rx) == (0x10, b"\x01")  # the injected datagram queued first was not taken for a frame
+        assert _recv(rx) == (0x10, b"\x01")  # the unicast datagrams sent first never arrived
         assert _recv(tx, 0.1) is None
-        # Unicast reaches one of the sockets sharing the port (SO_REUSEPORT); neither takes it for a frame.
-        assert rx.foreign + tx.foreign == 1
         assert rx.received == 1 and tx.received == 0
     finally:
         rx.close()

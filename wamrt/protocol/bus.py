@@ -8,8 +8,8 @@ Interfaces:
   the loopback interface: frames are sent on ``lo`` and only the group's traffic arriving on ``lo`` is
   joined (python-can alone sends on the default route's interface and joins on all of them, so frames
   would leave the machine and every datagram cost a trip through the NIC driver: ~20 us per send here
-  against ~2 us on ``lo``); ``"network"`` keeps python-can's behaviour, for emulator and host on two
-  machines.
+  against ~2 us on ``lo``), and its socket is bound to the group address, so no unicast datagram reaches
+  it; ``"network"`` keeps python-can's behaviour, for emulator and host on two machines.
 - ``virtual``: inside one process, reliable and ordered; a finite ``rx_queue_size`` so a reader that stops
   reading cannot grow memory, and callers send with :data:`SEND_TIMEOUT_S` so a full queue never blocks.
 - ``auto``: ``socketcan`` on ``vcan0`` if ``/sys/class/net/vcan0`` exists, else ``udp_multicast``.
@@ -41,6 +41,10 @@ UDP_RCVBUF = 1 << 20
 """Receive buffer asked for on udp_multicast sockets (bytes): a stalled reader must not lose frames."""
 MULTICAST_SCOPES = ("host", "network")
 _LOOPBACK = socket.inet_aton("127.0.0.1")
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
+IP_MULTICAST_ALL = getattr(socket, "IP_MULTICAST_ALL", 49)
+"""Linux: 0 = deliver only the groups this socket joined, on the interfaces it joined them (the default 1
+delivers every group any socket on the machine joined, on any interface)."""
 
 
 def resolve_interface(interface: str) -> str:
@@ -51,21 +55,34 @@ def resolve_interface(interface: str) -> str:
 
 
 def confine_to_host(bus: can.BusABC) -> None:
-    """Move a udp_multicast bus's group membership and outgoing interface to loopback (IPv4 groups).
+    """Give a udp_multicast bus a socket that lives on loopback only (IPv4 groups).
 
-    The socket stays bound to the port on all addresses (python-can binds it so); :class:`FramePort` drops
-    datagrams whose source is not a loopback address, so unicast sent to the port from another machine is
-    never taken for a frame.
+    python-can binds its socket to the port on all addresses and joins the group on the default route's
+    interface. The replacement is bound to the group address itself (so no unicast datagram, from anywhere,
+    is delivered to it), joins the group on ``lo`` only and sends there; python-can's wire format and its
+    own send/recv on the socket are unchanged.
     """
     mc = bus._multicast  # type: ignore[attr-defined]
-    sock: socket.socket = mc._socket
-    if sock.family != socket.AF_INET:
+    old: socket.socket = mc._socket
+    if old.family != socket.AF_INET:
         raise ValueError(f"multicast_scope 'host' needs an IPv4 group, not {mc.group!r}")
-    group = socket.inet_aton(mc.group)
-    any_if = struct.pack("@I", socket.INADDR_ANY)
-    sock.setsockopt(socket.IPPROTO_IP, socket.IP_DROP_MEMBERSHIP, group + any_if)
-    sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, group + _LOOPBACK)
-    sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, _LOOPBACK)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
+        if mc.timestamp_nanosecond:  # python-can's recv() reads the kernel timestamp from ancillary data
+            sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+        sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, struct.pack("@I", mc.hop_limit))
+        sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+        sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, _LOOPBACK)
+        sock.setsockopt(socket.IPPROTO_IP, IP_MULTICAST_ALL, 0)
+        sock.bind((mc.group, mc.port))
+        sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, socket.inet_aton(mc.group) + _LOOPBACK)
+    except OSError:
+        sock.close()
+        raise
+    old.close()
+    mc._socket = sock
 
 
 def is_host_confined(sock: socket.socket) -> bool:
@@ -171,8 +188,6 @@ class FramePort:
         self.received = 0
         self.echoes = 0
         self.malformed = 0
-        self.foreign = 0
-        """udp fast path on a host-confined bus: datagrams from a non-loopback source, dropped."""
         self.wait_s = 0.0
         """Total time spent blocked waiting for a frame (s)."""
         self.spin_s = 0.0
@@ -202,7 +217,6 @@ class FramePort:
         except OSError:
             pass
         self._sock = sock
-        self._host_only = is_host_confined(sock)
         self._dest = dest
         self._packb = msgpack.Packer(use_bin_type=True).pack
         self._unpackb = msgpack.unpackb
@@ -249,16 +263,9 @@ class FramePort:
     def _recv_fast(self, sock: socket.socket, timeout: float) -> tuple[int, bytes, float] | None:
         echo = self._echo
         waited = False
-        host_only = self._host_only
         while True:
             try:
-                if host_only:
-                    raw, src = sock.recvfrom(4096)
-                    if not src[0].startswith("127."):
-                        self.foreign += 1
-                        continue
-                else:
-                    raw = sock.recv(4096)
+                raw = sock.recv(4096)
             except BlockingIOError:
                 if waited or timeout <= 0.0:
                     return None
