@@ -101,6 +101,12 @@ PLOTS: tuple[tuple[str, tuple[tuple[str, str, str], ...]], ...] = (
         (("period_error_us_p99", "period error p99", "#c92a2a"), ("compute_us", "compute", "#495057")),
     ),
 )
+PLOT_TABS: tuple[tuple[str, tuple[int, ...]], ...] = (
+    ("Force", (0, 1, 2)),
+    ("Joints", (3, 4)),
+    ("Observer, loop", (5, 6)),
+)
+"""The plot panel's tabs: (title, indices into PLOTS), in PLOTS order."""
 
 
 class Dashboard:
@@ -216,31 +222,36 @@ class Dashboard:
             self.imp_table = gui.add_markdown("")
             self.imp_status = gui.add_markdown("")
         self.plot_panel = gui.add_panel()
-        with self.plot_panel.add_tab("Plots"):
-            self.pause = gui.add_checkbox(
-                "Pause", False, hint="freeze the plots; drag to zoom, double-click resets"
-            )
-            self.window_s = gui.add_number("Window (s)", 5.0, min=0.5, max=60.0, step=0.5)
-            self.btn_csv = gui.add_button("Export CSV", hint="the plotted window as CSV")
-            self.plots = []
-            empty = (np.zeros(1), np.full(1, np.nan), np.full(1, np.nan))
-            for title, series in PLOTS:
-                self.plots.append(
-                    gui.add_uplot(
-                        data=empty,
-                        series=cast(
-                            Any,
-                            (
-                                {"label": "t - now (s)"},
-                                *({"label": lab, "stroke": col, "width": 1.5} for _, lab, col in series),
-                            ),
-                        ),
-                        title=title,
-                        scales={"x": {"time": False}},
-                        legend={"show": True},
-                        aspect=2.6,
+        self.plots = []
+        empty = (np.zeros(1), np.full(1, np.nan), np.full(1, np.nan))
+        # A few plots per tab: the browser lays out and paints only the visible tab's (the hidden ones still
+        # receive their data), which is most of a software-rendered browser's work per update.
+        for k, (tab, indices) in enumerate(PLOT_TABS):
+            with self.plot_panel.add_tab(tab):
+                if k == 0:
+                    self.pause = gui.add_checkbox(
+                        "Pause", False, hint="freeze the plots; drag to zoom, double-click resets"
                     )
-                )
+                    self.window_s = gui.add_number("Window (s)", 5.0, min=0.5, max=60.0, step=0.5)
+                    self.btn_csv = gui.add_button("Export CSV", hint="the plotted window as CSV (all plots)")
+                for i in indices:
+                    title, series = PLOTS[i]
+                    self.plots.append(
+                        gui.add_uplot(
+                            data=empty,
+                            series=cast(
+                                Any,
+                                (
+                                    {"label": "t - now (s)"},
+                                    *({"label": lab, "stroke": col, "width": 1.5} for _, lab, col in series),
+                                ),
+                            ),
+                            title=title,
+                            scales={"x": {"time": False}},
+                            legend={"show": True},
+                            aspect=2.6,
+                        )
+                    )
         self.plot_panel.dock_left()
         self.plot_panel.set_width(620)
         self.btn_activate.on_click(lambda e: self._pendant("activate"))
