@@ -132,6 +132,8 @@ def run_loop_bench(
         loop=replace(cfg.loop, rate_hz=rate_hz, cpu=loop_cpu, reply_timeout_us=timeout_us),
         telemetry=TelemetrySettings(rate_hz=telemetry_hz or min(cfg.telemetry.rate_hz, rate_hz)),
         bus=replace(cfg.bus, interface="udp_multicast"),
+        # The loop's compute figure includes the torque compensator (the daemon's default runs without).
+        daemon=replace(cfg.daemon, compensator=cfg.daemon.compensator or "default"),
     )
     emu = FakeArmProcess(
         "udp_multicast",

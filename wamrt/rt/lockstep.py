@@ -8,9 +8,8 @@ from __future__ import annotations
 
 from wamrt.config import ProcessConfig, Scenario
 from wamrt.experiment.bus_plant import BusPlant
-from wamrt.model.model import PlanarWamModel
-from wamrt.model.params import PARAMETER_SETS
 from wamrt.rt.daemon import ControlDaemon
+from wamrt.rt.service import load_compensator, nominal_model
 
 
 class LockstepDaemon:
@@ -20,8 +19,9 @@ class LockstepDaemon:
         self.config = cfg = config or ProcessConfig()
         self.scenario = scenario or Scenario(emulator=cfg.emulator)
         self.plant = BusPlant(self.scenario, cfg.loop.rate_hz)
-        model = PlanarWamModel.from_params(PARAMETER_SETS.get(cfg.daemon.model, PARAMETER_SETS["datasheet"]))
-        self.daemon = ControlDaemon(cfg, lambda: self.plant.host, model)
+        model = nominal_model(cfg.daemon.model)
+        compensator = load_compensator(cfg.daemon.compensator)
+        self.daemon = ControlDaemon(cfg, lambda: self.plant.host, model, compensator)
         self.daemon.link = self.plant.host
 
     def bring_up(self, q0: tuple[float, float]) -> None:
