@@ -13,7 +13,9 @@ three-process system (``DemoStack``) with a headless Debian Chromium on the page
 - dashboard CPU: user + system time of the dashboard process over a window with a browser connected and
   100 Hz telemetry, as a fraction of one core (from /proc). Budget: < 0.5.
 - loop timing: the daemon's published ``loop`` figures (``period_error_us_p99``, overruns) over a window
-  without a browser and a window with the browser connected and plotting.
+  without a browser and a window with the browser connected and plotting; then (the budgeted figure) with
+  the page alternately closed and open on the dashboard, 5 s each (``interleaved_loop``). Budget: ratio of
+  the medians <= 1.1.
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ from typing import Any
 
 LATENCY_BUDGET_MS = 100.0
 CPU_BUDGET = 0.5
+LOOP_RATIO_BUDGET = 1.1
+"""Loop period-error p99 with a browser on the dashboard over without (median of the daemon's rolling p99)."""
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = [
     "--headless",
@@ -124,6 +128,38 @@ def _loop_figures(samples: list[dict[str, Any]]) -> dict[str, float]:
         "period_error_us_p99_max": max(pe) if pe else float("nan"),
         "overruns": float(ov[-1] - ov[0]) if len(ov) > 1 else 0.0,
     }
+
+
+def interleaved_loop(
+    page: Any, url: str, tap: StateTap, segments: int = 8, segment_s: float = 5.0, settle_s: float = 2.5
+) -> dict[str, Any]:
+    """The daemon's loop timing with the page alternately closed (``about:blank``) and open on the
+    dashboard, ``segment_s`` each, the first ``settle_s`` of each dropped (the page's load, the daemon's 2 s
+    rolling p99 window): both states see the same machine within seconds, as ``telemetry-bench --target
+    interleaved`` does for telemetry."""
+    p99: dict[str, list[float]] = {"without": [], "with": []}
+    overruns = {"without": 0, "with": 0}
+    for k in range(segments):
+        state = "with" if k % 2 else "without"
+        if state == "with":
+            page.goto(url, timeout=90_000)
+            page.get_by_role("button", name="Apply impedance").wait_for(timeout=60_000)
+        else:
+            page.goto("about:blank")
+        t0 = time.time()
+        time.sleep(segment_s)
+        samples = [s for s in tap.window(t0 + settle_s, time.time()) if isinstance(s.get("loop"), dict)]
+        p99[state] += [float(s["loop"]["period_error_us_p99"]) for s in samples]
+        ov = [int(s["loop"].get("overruns", 0)) for s in samples]
+        overruns[state] += ov[-1] - ov[0] if len(ov) > 1 else 0
+    out: dict[str, Any] = {"segments": segments, "segment_s": segment_s}
+    for state in ("without", "with"):
+        out[f"period_error_us_p99_median_{state}"] = _pct(p99[state], 0.5)
+        out[f"period_error_us_p99_max_{state}"] = max(p99[state]) if p99[state] else float("nan")
+        out[f"overruns_{state}"] = overruns[state]
+    base, with_ = out["period_error_us_p99_median_without"], out["period_error_us_p99_median_with"]
+    out["ratio_with_over_without"] = with_ / base if base > 0 else float("nan")
+    return out
 
 
 def _kd_target(st: dict[str, Any]) -> float:
@@ -299,6 +335,8 @@ def run_dashboard_bench(
                     f"latency trials failed; screenshot {shot}; dashboard log:\n{stack.log_tail('dashboard')}"
                 )
                 raise
+            # 4. loop timing, browser closed / open alternately
+            result["loop_interleaved"] = interleaved_loop(page, stack.url, tap)
             browser.close()
     finally:
         result["stop_s"] = stack.stop()
@@ -311,6 +349,7 @@ def run_dashboard_bench(
         lat <= LATENCY_BUDGET_MS
         and result["dashboard_cpu_with_browser"] < CPU_BUDGET
         and result["latency"]["failures"] == 0
+        and result["loop_interleaved"]["ratio_with_over_without"] <= LOOP_RATIO_BUDGET
     )
     return result
 
@@ -334,6 +373,14 @@ def format_result(r: dict[str, Any]) -> str:
         f"{r['dashboard_cpu_without_browser']:.3f} without (budget < {CPU_BUDGET}); "
         f"state received {r['state_rate_hz']:.1f} Hz",
     ]
+    li = r["loop_interleaved"]
+    lines.append(
+        f"  daemon loop, page closed / open alternately ({li['segments']} x {li['segment_s']:.0f} s): "
+        f"period error p99 median {li['period_error_us_p99_median_without']:.1f} / "
+        f"{li['period_error_us_p99_median_with']:.1f} us "
+        f"(ratio {li['ratio_with_over_without']:.2f}, budget <= {LOOP_RATIO_BUDGET}), overruns "
+        f"{li['overruns_without']} / {li['overruns_with']}"
+    )
     for key in ("loop_without_browser", "loop_with_browser"):
         f = r[key]
         lines.append(

@@ -8,6 +8,7 @@ Ground truth is offered through ``truth()`` only (published as ``wam/<arm>/sim/t
 
 from __future__ import annotations
 
+import gc
 import logging
 import threading
 from dataclasses import dataclass
@@ -82,6 +83,11 @@ class EmulatorNode:
             self.world._substep()
 
     def start(self) -> None:
+        # What exists now (PyBullet, the model, the bus) lives as long as the emulator: out of the
+        # collector's reach, so a full collection while serving walks only new objects (a long one would
+        # look to the host like lost position replies).
+        gc.collect()
+        gc.freeze()
         self._stop.clear()
         self._thread = threading.Thread(target=self.run, name="emulator", daemon=True)
         self._thread.start()
