@@ -90,7 +90,8 @@ def test_emulator_killed_then_restarted_without_restarting_the_daemon() -> None:
             assert daemon.reset_fault()["mode"] in ("disconnected", "idle")
             up = _wait(lambda: daemon.mode == "idle", 20.0)
             events += _drain_events(daemon)
-        assert up, (daemon.mode, daemon.fault)
+        link_stats = dict(getattr(daemon.link, "stats", {}))
+        assert up, (daemon.mode, daemon.fault, link_stats, emu2.stats())
         assert any(e["kind"] == "bus" and e["detail"].get("startup") == "ok" for e in events), events
         emu2.press("activate")
         assert _wait(lambda: daemon.mode == "active", 10.0), (daemon.mode, daemon.fault)
