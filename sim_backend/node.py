@@ -118,6 +118,7 @@ class EmulatorNode:
                 "frames_in": self.arm.frames_in,
                 "frames_out": self.arm.frames_out,
                 "dropped": self.arm.dropped,
+                "before_power_up": self.arm.before_power_up,
                 "errors": self.arm.error_counts(),
             }
 

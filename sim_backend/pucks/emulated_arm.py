@@ -49,6 +49,8 @@ class EmulatedArm:
         self.drop_probability = drop_probability
         self._rng = random.Random(seed)
         self.dropped = 0
+        self.before_power_up = 0
+        """Frames queued on the bus before :meth:`run_forever` began: discarded unanswered."""
         self.frames_in = 0
         self.frames_out = 0
         self.errors = ErrorCounter("emulated arm")
@@ -171,6 +173,11 @@ class EmulatedArm:
         """Serve the bus until ``stop_event`` is set: frames are answered as they arrive; every ``period_s``
         ``on_step(dt)`` (e.g. advance the plant by the wall-clock time elapsed) and :meth:`tick` run.
         """
+        # Frames that queued on our socket before we served (a host polling while this process started)
+        # were sent to pucks that were not powered yet: a real puck never sees them. Answering them all now
+        # would burst hundreds of stale replies onto the bus.
+        while self.port.recv(0.0) is not None:
+            self.before_power_up += 1
         last = time.monotonic()
         next_tick = last + period_s
         while not stop_event.is_set():

@@ -37,6 +37,7 @@ def serve_stdin_commands(arm: EmulatedArm, stop: threading.Event) -> None:
                         "frames_in": arm.frames_in,
                         "frames_out": arm.frames_out,
                         "dropped": arm.dropped,
+                        "before_power_up": arm.before_power_up,
                         "errors": arm.error_counts(),
                         "safety_mode": int(arm.safety.mode),
                         "faults": list(arm.safety.faults),
