@@ -128,6 +128,24 @@ class StribeckFit:
 NO_STRIBECK = StribeckFit()
 
 
+def _with_drive(p: PlanarWamParams, t: dict[str, float], sf: dict[str, float]) -> PlanarWamParams:
+    """``p`` with the joints' friction and rotor inertia from the base parameters ``t`` and
+    :meth:`StribeckFit.fields` (the rotor inertia of joint 1 is folded into ``a``)."""
+    return dataclasses.replace(
+        p,
+        fv1=t["fv1"],
+        fc1=t["fc1"],
+        fv2=t["fv2"],
+        fc2=t["fc2"],
+        rotor1=0.0,
+        rotor2=t["rotor2"],
+        fs1=sf["fs1"],
+        fs2=sf["fs2"],
+        vs1=sf["vs1"],
+        vs2=sf["vs2"],
+    )
+
+
 def physical_params(
     theta: np.ndarray,
     prior: PlanarWamParams = DATASHEET_PARAMS,
@@ -138,7 +156,6 @@ def physical_params(
     ``prior``, which the base parameters cannot separate from the COM distances); the Coriolis coupling b
     then follows from the gravity-identified forearm first moment (the regression's pc, ps are not used)."""
     t = dict(zip(BASE_NAMES, (float(v) for v in theta), strict=True))
-    sf = stribeck.fields(theta)
     g = prior.gravity
     geo = PlanarWamModel.from_params(prior)
     l1, alpha1 = geo.l1, geo.alpha1
@@ -157,7 +174,7 @@ def physical_params(
     beta1 = math.atan2(bx, ax)
     c1u, c1v = r1 * math.sin(beta1), r1 * math.cos(beta1)
     I1 = t["a"] - m1 * r1 * r1 - t["c"] - m2 * l1 * l1
-    return dataclasses.replace(
+    inertial = dataclasses.replace(
         prior,
         name=name,
         m1=m1,
@@ -168,17 +185,8 @@ def physical_params(
         c2u=c2u,
         c2v=c2v,
         I2=I2,
-        fv1=t["fv1"],
-        fc1=t["fc1"],
-        fv2=t["fv2"],
-        fc2=t["fc2"],
-        rotor1=0.0,
-        rotor2=t["rotor2"],
-        fs1=sf["fs1"],
-        fs2=sf["fs2"],
-        vs1=sf["vs1"],
-        vs2=sf["vs2"],
     )
+    return _with_drive(inertial, t, stribeck.fields(theta))
 
 
 def base_model(
@@ -188,20 +196,7 @@ def base_model(
     g1a and beta1). ``params`` supplies geometry and is stored for reference (default: physical_params)."""
     t = dict(zip(BASE_NAMES, (float(v) for v in theta), strict=True))
     p = params or physical_params(theta, stribeck=stribeck)
-    sf = stribeck.fields(theta)
-    p = dataclasses.replace(
-        p,
-        fv1=t["fv1"],
-        fc1=t["fc1"],
-        fv2=t["fv2"],
-        fc2=t["fc2"],
-        rotor1=0.0,
-        rotor2=t["rotor2"],
-        fs1=sf["fs1"],
-        fs2=sf["fs2"],
-        vs1=sf["vs1"],
-        vs2=sf["vs2"],
-    )
+    p = _with_drive(p, t, stribeck.fields(theta))
     geo = PlanarWamModel.from_params(p)
     return dataclasses.replace(
         geo,
