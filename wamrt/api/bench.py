@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import statistics
 import subprocess
@@ -143,6 +144,54 @@ class _OwnedQueue(DropOldestQueue[Any]):
         return super().get_all(timeout)
 
 
+def _bench_config() -> tuple[Any, int]:
+    """The default configuration with the daemon's Zenoh session on a free loopback port (arm ``bench``)."""
+    from dataclasses import replace
+
+    from wamrt.api.harness import free_tcp_port
+    from wamrt.config import ZenohSettings, load_config
+
+    port = free_tcp_port()
+    cfg = load_config(None)
+    return replace(cfg, zenoh=ZenohSettings(listen=(f"tcp/127.0.0.1:{port}",), arm="bench")), port
+
+
+def _attach_publisher(
+    daemon: Any, cfg: Any, port: int, duration_s: float, kind: str | None, holder: dict[str, Any]
+) -> None:
+    """Give the running daemon a ``DaemonApi`` (publisher ``kind``) that alone reads its queues, and start a
+    subscriber process counting ``state`` for ``duration_s``; both go into ``holder`` (``api``, ``sub``)."""
+    from wamrt.api.daemon_api import DaemonApi
+
+    daemon.telemetry = _OwnedQueue(256)
+    daemon.events = _OwnedQueue(256)
+    api = DaemonApi(daemon, cfg, publisher=kind)
+    if isinstance(daemon.telemetry, _OwnedQueue):  # "thread"; "process" put its ring there
+        daemon.telemetry.owner = api._thread.ident
+    daemon.events.owner = api._thread.ident
+    holder["api"] = api
+    sub_args = ["--endpoint", f"tcp/127.0.0.1:{port}", "--key", "wam/bench/state"]
+    holder["sub"] = subprocess.Popen(
+        [sys.executable, "-m", "wamrt.api.bench", *sub_args, "--duration", str(duration_s)],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(1.0)  # the subscriber connects
+
+
+def _subscriber_report(holder: dict[str, Any], duration_s: float) -> dict[str, Any] | None:
+    """The subscriber process's JSON report (None if it was not started or printed none)."""
+    sub = holder.get("sub")
+    if sub is None:
+        return None
+    out, _ = sub.communicate(timeout=duration_s + 30)
+    try:
+        report: dict[str, Any] = json.loads(out.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        return None
+    return report
+
+
 def loop_impact_bench(
     rate_hz: float = 1000.0, duration_s: float = 20.0, repeat: int = 1, publisher: str | None = None
 ) -> dict[str, Any]:
@@ -150,54 +199,18 @@ def loop_impact_bench(
     ``DaemonApi``'s (``process`` | ``thread``; None: its default); ``both``: each repeat runs off, thread
     and process (interleaved, so that both see the same machine load), reported as ``..._on_thread``,
     ``..._on_process`` (``..._on``: the default publisher)."""
-    from dataclasses import replace
-
-    from wamrt.api.daemon_api import DEFAULT_PUBLISHER, DaemonApi
-    from wamrt.api.harness import free_tcp_port
-    from wamrt.config import ZenohSettings, load_config
+    from wamrt.api.daemon_api import DEFAULT_PUBLISHER
     from wamrt.rt.bench import run_loop_bench
 
     runs: list[dict[str, Any]] = []
     kinds = ["thread", "process"] if publisher == "both" else [publisher]
     for i in range(repeat):
         for mode, kind in [("off", None), *(("on", k) for k in kinds)]:
-            port = free_tcp_port()
-            cfg = load_config(None)
-            cfg = replace(cfg, zenoh=ZenohSettings(listen=(f"tcp/127.0.0.1:{port}",), arm="bench"))
+            cfg, port = _bench_config()
             holder: dict[str, Any] = {}
-
-            def attach(
-                daemon: Any,
-                cfg: Any = cfg,
-                port: int = port,
-                holder: dict[str, Any] = holder,
-                kind: str | None = kind,
-            ) -> None:
-                daemon.telemetry = _OwnedQueue(256)
-                daemon.events = _OwnedQueue(256)
-                api = DaemonApi(daemon, cfg, publisher=kind)
-                if isinstance(daemon.telemetry, _OwnedQueue):  # "thread"; "process" put its ring there
-                    daemon.telemetry.owner = api._thread.ident
-                daemon.events.owner = api._thread.ident
-                holder["publisher"] = api.publisher
-                holder["api"] = api
-                holder["sub"] = subprocess.Popen(
-                    [
-                        sys.executable,
-                        "-m",
-                        "wamrt.api.bench",
-                        "--endpoint",
-                        f"tcp/127.0.0.1:{port}",
-                        "--key",
-                        "wam/bench/state",
-                        "--duration",
-                        str(duration_s),
-                    ],
-                    stdout=subprocess.PIPE,
-                    text=True,
-                )
-                time.sleep(1.0)  # the subscriber connects
-
+            attach = functools.partial(
+                _attach_publisher, cfg=cfg, port=port, duration_s=duration_s, kind=kind, holder=holder
+            )
             if mode == "off":
                 r = run_loop_bench(rate_hz=rate_hz, duration_s=duration_s, telemetry_hz=1.0, config=cfg)
             else:
@@ -210,13 +223,7 @@ def loop_impact_bench(
                     r["published"] = api.published
                     r["publisher"] = api.publisher
                     r["state_dropped"] = api.state_dropped if api.publisher == "thread" else None
-                sub = holder.get("sub")
-                if sub is not None:
-                    out, _ = sub.communicate(timeout=duration_s + 30)
-                    try:
-                        r["subscriber"] = json.loads(out.strip().splitlines()[-1])
-                    except (ValueError, IndexError):
-                        r["subscriber"] = None
+                r["subscriber"] = _subscriber_report(holder, duration_s)
             runs.append({"run": i, "telemetry": mode, **r})
     off = [r["period_error_us"]["p99"] for r in runs if r["telemetry"] == "off"]
     p_off = statistics.median(off)
@@ -278,16 +285,9 @@ def interleaved_impact_bench(
 ) -> dict[str, Any]:
     """Period error with state published at the loop rate vs not published, alternating every
     ``segment_s`` within one run (the process publisher and a subscriber process stay attached)."""
-    from dataclasses import replace
-
-    from wamrt.api.daemon_api import DaemonApi
-    from wamrt.api.harness import free_tcp_port
-    from wamrt.config import ZenohSettings, load_config
     from wamrt.rt.bench import _pcts, run_loop_bench
 
-    port = free_tcp_port()
-    cfg = load_config(None)
-    cfg = replace(cfg, zenoh=ZenohSettings(listen=(f"tcp/127.0.0.1:{port}",), arm="bench"))
+    cfg, port = _bench_config()
     holder: dict[str, Any] = {}
     spans: dict[str, list[tuple[int, int]]] = {"on": [], "off": []}
     stop = threading.Event()
@@ -304,19 +304,9 @@ def interleaved_impact_bench(
         daemon._decim = OFF_DECIMATION
 
     def attach(daemon: Any) -> None:
-        daemon.telemetry = _OwnedQueue(256)
-        daemon.events = _OwnedQueue(256)
         daemon._decim = OFF_DECIMATION
-        api = DaemonApi(daemon, cfg, publisher="process")
-        daemon.events.owner = api._thread.ident
-        holder["api"], holder["daemon"] = api, daemon
-        sub_args = ["--endpoint", f"tcp/127.0.0.1:{port}", "--key", "wam/bench/state"]
-        holder["sub"] = subprocess.Popen(
-            [sys.executable, "-m", "wamrt.api.bench", *sub_args, "--duration", str(duration_s)],
-            stdout=subprocess.PIPE,
-            text=True,
-        )
-        time.sleep(1.0)  # the subscriber connects
+        _attach_publisher(daemon, cfg, port, duration_s, "process", holder)
+        holder["daemon"] = daemon
         t = threading.Thread(target=toggle, args=(daemon,), daemon=True)
         t.start()
         holder["toggler"] = t
@@ -329,13 +319,7 @@ def interleaved_impact_bench(
             holder["toggler"].join(timeout=2.0 * segment_s)
         if "api" in holder:
             holder["api"].close()
-    sub_report = None
-    if "sub" in holder:
-        out, _ = holder["sub"].communicate(timeout=duration_s + 30)
-        try:
-            sub_report = json.loads(out.strip().splitlines()[-1])
-        except (ValueError, IndexError):
-            sub_report = None
+    sub_report = _subscriber_report(holder, duration_s)
     d = holder["daemon"]
     mask = d._ring_n - 1
     result: dict[str, Any] = {"rate_hz": rate_hz, "duration_s": duration_s, "segment_s": segment_s}
