@@ -222,10 +222,10 @@ class Dashboard:
             self.imp_table = gui.add_markdown("")
             self.imp_status = gui.add_markdown("")
         self.plot_panel = gui.add_panel()
-        self.plots = []
+        plots: dict[int, Any] = {}
         empty = (np.zeros(1), np.full(1, np.nan), np.full(1, np.nan))
         # A few plots per tab: the browser lays out and paints only the visible tab's (the hidden ones still
-        # receive their data), which is most of a software-rendered browser's work per update.
+        # receive their data).
         for k, (tab, indices) in enumerate(PLOT_TABS):
             with self.plot_panel.add_tab(tab):
                 if k == 0:
@@ -236,22 +236,21 @@ class Dashboard:
                     self.btn_csv = gui.add_button("Export CSV", hint="the plotted window as CSV (all plots)")
                 for i in indices:
                     title, series = PLOTS[i]
-                    self.plots.append(
-                        gui.add_uplot(
-                            data=empty,
-                            series=cast(
-                                Any,
-                                (
-                                    {"label": "t - now (s)"},
-                                    *({"label": lab, "stroke": col, "width": 1.5} for _, lab, col in series),
-                                ),
+                    plots[i] = gui.add_uplot(
+                        data=empty,
+                        series=cast(
+                            Any,
+                            (
+                                {"label": "t - now (s)"},
+                                *({"label": lab, "stroke": col, "width": 1.5} for _, lab, col in series),
                             ),
-                            title=title,
-                            scales={"x": {"time": False}},
-                            legend={"show": True},
-                            aspect=2.6,
-                        )
+                        ),
+                        title=title,
+                        scales={"x": {"time": False}},
+                        legend={"show": True},
+                        aspect=2.6,
                     )
+        self.plots = [plots[i] for i in range(len(PLOTS))]  # in PLOTS order, whatever the tabs
         self.plot_panel.dock_left()
         self.plot_panel.set_width(620)
         self.btn_activate.on_click(lambda e: self._pendant("activate"))
