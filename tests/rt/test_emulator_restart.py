@@ -83,13 +83,6 @@ def test_emulator_killed_then_restarted_without_restarting_the_daemon() -> None:
         assert result["mode"] == "disconnected"  # the link was lost: re-initialise
         up = _wait(lambda: daemon.mode == "idle", 20.0)
         events = _drain_events(daemon)
-        if not up and daemon.mode == "fault":
-            # The fresh emulator process can stall past hold_cycles on a loaded machine just after its
-            # start-up; an operator resets again. Still the same daemon, never restarted.
-            print(f"first bring-up faulted ({daemon.fault}); second reset")
-            assert daemon.reset_fault()["mode"] in ("disconnected", "idle")
-            up = _wait(lambda: daemon.mode == "idle", 20.0)
-            events += _drain_events(daemon)
         link_stats = dict(getattr(daemon.link, "stats", {}))
         assert up, (daemon.mode, daemon.fault, link_stats, emu2.stats())
         assert any(e["kind"] == "bus" and e["detail"].get("startup") == "ok" for e in events), events
