@@ -247,3 +247,27 @@ def test_status_reports_the_effective_state():
         assert math.isfinite(st["rate_hz"])
     finally:
         ld.close()
+
+
+def test_an_applied_request_is_published_in_the_next_cycle_not_at_the_next_decimated_sample():
+    ld = make()  # 500 Hz loop, 100 Hz telemetry: a sample every 5 cycles
+    try:
+        run_into_contact(ld)
+        d = ld.daemon
+        while d.cycle % d._decim != 0:  # just after a decimated sample: the next one is 5 cycles away
+            ld.step()
+        d.telemetry.get_all(0.0)
+        d.set_impedance({"K_d": [900.0, 900.0]})
+        ld.step()
+        snaps = d.telemetry.get_all(0.0)
+        assert len(snaps) == 1
+        assert snaps[0].imp_target.K_d[0] == pytest.approx(900.0)
+        ld.step(4)  # the cadence is kept: the decimated sample follows as before
+        assert len(d.telemetry.get_all(0.0)) == 1
+        with pytest.raises(RequestRejectedError):  # a rejected request publishes nothing extra
+            d.set_impedance({"K_d": [-1.0, 900.0]})
+        ld.step(1)
+        assert d.cycle % d._decim != 0
+        assert d.telemetry.get_all(0.0) == []
+    finally:
+        ld.close()

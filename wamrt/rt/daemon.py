@@ -158,6 +158,9 @@ class ControlDaemon:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._decim = max(1, round(self.rate_hz / config.telemetry.rate_hz))
+        self._snapshot_due = False
+        """An operator request was applied this cycle: publish its effect now, not at the next decimated
+        sample (up to 1 / telemetry rate later)."""
         n = 1 << 14
         self._ring_n = n
         self.period_err_us = array("d", [0.0] * n)
@@ -257,6 +260,7 @@ class ControlDaemon:
                 req.result = {"mode": self.mode}
             else:
                 raise RequestRejectedError(f"unknown request {req.kind!r}")
+            self._snapshot_due = True
         except RequestRejectedError as e:
             req.error = str(e)
         finally:
@@ -383,7 +387,8 @@ class ControlDaemon:
         self.compute_us[i] = self._last_compute
         self.rtt_us[i] = reading.rtt_s * 1e6
         self._ring_i += 1
-        if self.cycle % self._decim == 0:
+        if self._snapshot_due or self.cycle % self._decim == 0:
+            self._snapshot_due = False
             self._snapshot(reading)
 
     def _decide(self, reading: JointReading) -> Vec2:
