@@ -209,7 +209,11 @@ def measure_latency(page: Any, tap: StateTap, trials: int) -> dict[str, Any]:
     dispatch_ms: list[float] = []
     input_delay_ms: list[float] = []
     handled_ms: list[float] = []
-    failures = 0
+    failures: dict[str, int] = {}
+
+    def fail(kind: str) -> None:
+        failures[kind] = failures.get(kind, 0) + 1
+
     page.evaluate(_CLICK_PROBE)
     kd_box = page.get_by_label("K_d x", exact=True)
     apply = page.get_by_role("button", name="Apply impedance")
@@ -218,9 +222,8 @@ def measure_latency(page: Any, tap: StateTap, trials: int) -> dict[str, Any]:
     base = _kd_target(tap.latest()) or 200.0
 
     def timed_click(locator: Any, pred: Callable[[dict[str, Any]], bool], out: list[float]) -> None:
-        nonlocal failures
         if pred(tap.latest()):  # already true (an earlier trial's change arrived late): nothing to time
-            failures += 1
+            fail("already in state before the click")
             return
         try:
             page.evaluate("window.__wamrtClick = null")
@@ -228,11 +231,15 @@ def measure_latency(page: Any, tap: StateTap, trials: int) -> dict[str, Any]:
             locator.click()
             clicked = _last_click_s(page)
         except Exception:  # a starved browser: count it, go on
-            failures += 1
+            fail("click failed")
             return
         t1 = tap.wait_for(pred, t_before, 5.0)
-        if t1 is None or clicked is None:
-            failures += 1
+        if clicked is None:
+            fail("no pointerdown seen by the page")
+            return
+        if t1 is None:
+            st = tap.latest()
+            fail(f"not in state within 5 s (mode {st.get('mode')!r} {st.get('fault') or ''})")
             return
         t_clicked, t_handled = clicked
         dispatch_ms.append((t_clicked - t_before) * 1e3)
@@ -246,7 +253,7 @@ def measure_latency(page: Any, tap: StateTap, trials: int) -> dict[str, Any]:
             kd_box.fill(f"{value:g}")
             kd_box.press("Enter")
         except Exception:
-            failures += 1
+            fail("typing failed")
             continue
         time.sleep(0.15)  # the typed value reaches the dashboard before the click
         timed_click(apply, _kd_is(value), kd_ms)
@@ -258,7 +265,7 @@ def measure_latency(page: Any, tap: StateTap, trials: int) -> dict[str, Any]:
             select.click()
             option.wait_for()
         except Exception:
-            failures += 1
+            fail("selector did not open")
             continue
         time.sleep(0.3)  # the list's opening transition
         timed_click(option, _controller_is(name), ctrl_ms)
@@ -278,7 +285,8 @@ def measure_latency(page: Any, tap: StateTap, trials: int) -> dict[str, Any]:
         "playwright_dispatch_ms": _summary(dispatch_ms),
         "browser_input_delay_ms": _summary(input_delay_ms),
         "handler_to_state_ms": _summary(handled_ms),
-        "failures": failures,
+        "failures": sum(failures.values()),
+        "failure_kinds": failures,
     }
 
 
@@ -373,7 +381,8 @@ def format_result(r: dict[str, Any]) -> str:
         f"dashboard bench: loop {r['rate_hz']:.0f} Hz, telemetry {r['telemetry_hz']:.0f} Hz, "
         f"{r['cpu_count']} CPUs, load {r['load_avg_1m']:.2f}",
         f"  GUI -> state latency (ms): all p50 {lat['all_ms']['p50']:.1f}  p95 {lat['all_ms']['p95']:.1f}  "
-        f"max {lat['all_ms']['max']:.1f}  (n {lat['all_ms']['n']:.0f}, failures {lat['failures']}; "
+        f"max {lat['all_ms']['max']:.1f}  (n {lat['all_ms']['n']:.0f}, failures {lat['failures']} "
+        f"{lat.get('failure_kinds') or ''}; "
         f"budget p95 <= {LATENCY_BUDGET_MS:.0f})",
         f"    K_d apply: p50 {lat['kd_ms']['p50']:.1f}  p95 {lat['kd_ms']['p95']:.1f}   controller switch: "
         f"p50 {lat['controller_ms']['p50']:.1f}  p95 {lat['controller_ms']['p95']:.1f}  (Playwright dispatch "
