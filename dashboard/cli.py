@@ -51,17 +51,25 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from dashboard.bench import run_dashboard_bench
+    result: dict[str, Any]
+    if args.target == "loop":
+        from dashboard.loop_bench import browser_loop_bench, format_loop_result
 
-    result: dict[str, Any] = run_dashboard_bench(
-        trials=args.trials, cpu_window_s=args.duration, loop_s=args.loop_duration, rate_hz=args.rate
-    )
-    if args.json:
-        print(json.dumps(result, indent=2))
+        result = browser_loop_bench(
+            rate_hz=args.rate or 1000.0, duration_s=args.duration or 60.0, segment_s=args.segment
+        )
+        text = format_loop_result(result)
     else:
-        from dashboard.bench import format_result
+        from dashboard.bench import format_result, run_dashboard_bench
 
-        print(format_result(result))
+        result = run_dashboard_bench(
+            trials=args.trials,
+            cpu_window_s=args.duration or 10.0,
+            loop_s=args.loop_duration,
+            rate_hz=args.rate or 500.0,
+        )
+        text = format_result(result)
+    print(json.dumps(result, indent=2) if args.json else text)
     return 0 if result.get("pass", False) else 1
 
 
@@ -95,15 +103,30 @@ def register(sub: Any) -> None:
         "dashboard-bench",
         help="dashboard figures: GUI-to-state latency, dashboard CPU, loop timing with/without a browser",
     )
+    c.add_argument(
+        "--target",
+        choices=("page", "loop"),
+        default="page",
+        help="page: the demo system with a browser (latency, CPU, loop in the demo); loop: wamrt bench's "
+        "loop with the dashboard open / blank in a browser, interleaved (default page)",
+    )
     c.add_argument("--trials", type=int, default=40, help="GUI changes timed (default 40)")
-    c.add_argument("--duration", type=float, default=10.0, help="CPU measurement window, s (default 10)")
+    c.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="page: CPU window, s (default 10); loop: run, s (default 60)",
+    )
+    c.add_argument(
+        "--segment", type=float, default=5.0, help="loop: page open / blank segment, s (default 5)"
+    )
     c.add_argument(
         "--loop-duration",
         type=float,
         default=10.0,
         help="loop timing window with and without, s (default 10)",
     )
-    c.add_argument("--rate", type=RATE, default=500.0, help="control rate, Hz (default 500)")
+    c.add_argument("--rate", type=RATE, default=None, help="control rate, Hz (default page 500, loop 1000)")
     c.add_argument("--json", action="store_true", help="print JSON")
     c.set_defaults(func=cmd_bench)
 

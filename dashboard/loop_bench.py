@@ -1,0 +1,211 @@
+"""``wamrt dashboard-bench --target loop``: the daemon's loop timing with a browser on the dashboard vs
+without, as ``wamrt telemetry-bench --target interleaved`` measures publishing: one ``wamrt bench`` run (the
+loop at 1 kHz pinned to CPU 0 against the emulator process over udp_multicast, cyclictest beside it), the
+process publisher sending ``state`` at the dashboard's 100 Hz, a dashboard process on that Zenoh session,
+and a headless Chromium that alternately shows the dashboard and ``about:blank``, ``segment_s`` each.
+
+Per-cycle period errors are pooled per state: "with" counts ``segment_s`` of cycles from the moment the
+page has loaded (its "Apply impedance" button is there), so it is the page plotting and rendering, not its
+load; "without" counts ``segment_s`` after the blank page is shown. Both states see the same machine within
+seconds, so the host's stalls of this VM's vCPUs (which decide a separate run's p99) fall into both.
+
+Chromium runs on every CPU (not kept off the loop's, as the daemon's own helpers are): a browser on the
+robot's computer is not placed by us.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import urllib.request
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from dashboard.bench import CHROMIUM, CHROMIUM_ARGS, LOOP_RATIO_BUDGET, LOOP_RESOLUTION_US, loop_unaffected
+
+
+def _wait_http(url: str, timeout: float) -> bool:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        with contextlib.suppress(OSError), urllib.request.urlopen(url, timeout=2.0) as r:
+            if r.status == 200:
+                return True
+        time.sleep(0.2)
+    return False
+
+
+class BrowserToggler:
+    """A thread that owns Playwright: opens the dashboard in Chromium and switches the page between it and
+    ``about:blank`` every ``segment_s``, recording ring-index spans of the daemon's cycles per state."""
+
+    def __init__(self, daemon: Any, url: str, segment_s: float) -> None:
+        self.daemon = daemon
+        self.url = url
+        self.segment_s = segment_s
+        self.spans: dict[str, list[tuple[int, int]]] = {"with": [], "without": []}
+        self.load_s: list[float] = []
+        self.error: str | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="browser-toggler", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=30.0)
+
+    def _run(self) -> None:
+        from playwright.sync_api import sync_playwright
+
+        with contextlib.suppress(OSError):
+            os.sched_setaffinity(0, range(os.cpu_count() or 1))  # Chromium inherits this thread's CPUs
+        try:
+            with sync_playwright() as p:
+                exe = CHROMIUM if Path(CHROMIUM).exists() else "chromium"
+                browser = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
+                page = browser.new_page(viewport={"width": 1600, "height": 1000})
+                page.set_default_timeout(60_000)
+                k = 0
+                while not self._stop.is_set():
+                    state = "with" if k % 2 else "without"
+                    t_seg = time.monotonic()
+                    if state == "with":
+                        page.goto(self.url, timeout=90_000)
+                        page.get_by_role("button", name="Apply impedance").wait_for(timeout=60_000)
+                        self.load_s.append(time.monotonic() - t_seg)
+                    else:
+                        page.goto("about:blank")
+                    i0 = self.daemon._ring_i
+                    self._stop.wait(self.segment_s)
+                    self.spans[state].append((i0, self.daemon._ring_i))
+                    k += 1
+                browser.close()
+        except Exception as e:  # reported, not raised: the loop bench's own result still stands
+            self.error = f"{type(e).__name__}: {e}"
+
+
+def browser_loop_bench(
+    rate_hz: float = 1000.0, duration_s: float = 60.0, segment_s: float = 5.0
+) -> dict[str, Any]:
+    """Period error of the loop with the dashboard open in a browser vs a blank page, interleaved."""
+    from dashboard.demo import _write_config, free_port
+    from wamrt.api.bench import _attach_publisher, _bench_config, _pooled, _subscriber_report
+    from wamrt.config import TelemetrySettings
+    from wamrt.rt.bench import _pcts, run_loop_bench
+
+    cfg, zport = _bench_config()
+    cfg = replace(cfg, telemetry=TelemetrySettings(rate_hz=100.0))
+    tmp = Path(tempfile.mkdtemp(prefix="wamrt-dash-loop-"))
+    client = replace(
+        cfg, zenoh=replace(cfg.zenoh, mode="client", listen=(), connect=(f"tcp/127.0.0.1:{zport}",))
+    )
+    cc = tmp / "client.toml"
+    _write_config(client, cc)
+    http_port = free_port()
+    url = f"http://127.0.0.1:{http_port}"
+    holder: dict[str, Any] = {}
+    log = (tmp / "dashboard.log").open("wb")
+
+    def attach(daemon: Any) -> None:
+        _attach_publisher(daemon, cfg, zport, duration_s, "process", holder)
+        holder["dashboard"] = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "wamrt",
+                "dashboard",
+                "--config",
+                str(cc),
+                "--port",
+                str(http_port),
+                "--read-only",
+            ],
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+        )
+        if not _wait_http(url, 60.0):
+            raise RuntimeError(f"the dashboard did not start: see {tmp / 'dashboard.log'}")
+        toggler = BrowserToggler(daemon, url, segment_s)
+        holder["toggler"] = toggler
+        holder["daemon"] = daemon
+        toggler.start()
+
+    try:
+        r = run_loop_bench(
+            rate_hz=rate_hz, duration_s=duration_s, telemetry_hz=100.0, config=cfg, on_daemon=attach
+        )
+    finally:
+        if "toggler" in holder:
+            holder["toggler"].stop()
+        if "api" in holder:
+            holder["api"].close()
+        dash = holder.get("dashboard")
+        if dash is not None:
+            dash.terminate()
+            try:
+                dash.wait(10.0)
+            except subprocess.TimeoutExpired:
+                dash.kill()
+                dash.wait()
+        log.close()
+    sub_report = _subscriber_report(holder, duration_s)
+    d, toggler = holder["daemon"], holder["toggler"]
+    mask = d._ring_n - 1
+    result: dict[str, Any] = {"rate_hz": rate_hz, "duration_s": duration_s, "segment_s": segment_s}
+    for state in ("without", "with"):
+        pe = _pooled(d.period_err_us, mask, toggler.spans[state])
+        result[f"period_error_us_{state}"] = _pcts(pe)
+        result[f"cycles_{state}"] = len(pe)
+        result[f"segments_{state}"] = len(toggler.spans[state])
+        result[f"late_fraction_{state}"] = sum(1 for v in pe if v > 50.0) / max(1, len(pe))
+    p0, p1 = result["period_error_us_without"]["p99"], result["period_error_us_with"]["p99"]
+    result["ratio_p99_with_over_without"] = p1 / p0 if p0 > 0 else float("nan")
+    result["page_load_s"] = _pcts(toggler.load_s, ("p50", "max"))
+    result["browser_error"] = toggler.error
+    result["subscriber"] = sub_report
+    result["whole_run"] = {k: r[k] for k in ("cycles", "period_error_us", "compute_us", "overruns")}
+    result["cyclictest_us"] = r.get("cyclictest_us")
+    result["mode_at_end"], result["fault"] = r["mode_at_end"], r["fault"]
+    result["pass"] = bool(
+        toggler.error is None
+        and result["segments_with"] > 0
+        and result["segments_without"] > 0
+        and loop_unaffected(p0, p1)
+        and r["mode_at_end"] == "active"
+    )
+    with contextlib.suppress(OSError):
+        for f in tmp.iterdir():
+            f.unlink()
+        tmp.rmdir()
+    return result
+
+
+def format_loop_result(r: dict[str, Any]) -> str:
+    w0, w1 = r["period_error_us_without"], r["period_error_us_with"]
+    cyc = r.get("cyclictest_us") or {}
+    sub = r.get("subscriber") or {}
+    err = r.get("browser_error")
+    lines = [
+        f"dashboard loop bench: loop {r['rate_hz']:.0f} Hz for {r['duration_s']:.0f} s, page open / blank "
+        f"alternately every {r['segment_s']:.0f} s ({r['segments_with']} / {r['segments_without']} segments, "
+        f"page load p50 {r['page_load_s']['p50']:.1f} s)",
+        f"  period error p99 with the dashboard open {w1['p99']:.2f} us ({r['cycles_with']} cycles), blank "
+        f"{w0['p99']:.2f} us ({r['cycles_without']} cycles): ratio {r['ratio_p99_with_over_without']:.2f} "
+        f"(budget <= {LOOP_RATIO_BUDGET}x or within {LOOP_RESOLUTION_US:g} us)",
+        f"  late wake-ups (> 50 us): {100 * r['late_fraction_with']:.2f} % open, "
+        f"{100 * r['late_fraction_without']:.2f} % blank;  p99.9 {w1['p999']:.1f} / {w0['p999']:.1f} us",
+        f"  whole run: period error p99 {r['whole_run']['period_error_us']['p99']:.1f} us, overruns "
+        f"{r['whole_run']['overruns']}; cyclictest p99 {cyc.get('p99', float('nan'))} us; state received "
+        f"by a subscriber: {sub.get('rate_hz', float('nan')):.1f} Hz, seq gaps {sub.get('seq_gaps', '?')}",
+        f"  mode at end {r['mode_at_end']} {r['fault'] or ''}" + (f"  browser: {err}" if err else ""),
+        f"  result: {'PASS' if r['pass'] else 'FAIL'}",
+    ]
+    return "\n".join(lines)
