@@ -63,9 +63,8 @@ def main(argv: list[str] | None = None) -> int:
         os.nice(int(opts.get("nice", 10)))
     ring = RingReader(args[0])
     keys = arm_keys(cfg)
-    # Poll every 2 ms (at most the latency this adds; two records per wake-up at 1 kHz). An operator's
-    # change is published out of cadence the cycle it is applied, so this poll is most of its delay.
-    poll_s = min(0.002, max(0.001, 2.0 / float(opts.get("rate_hz", 100.0))))
+    # batch a few records per wake-up (1 kHz: 2 ms, 100 Hz and below: 5 ms; the latency this adds)
+    poll_s = min(0.005, max(0.001, 2.0 / float(opts.get("rate_hz", 100.0))))
     session = open_session(cfg, "client")
     pub = session.declare_publisher(
         keys.state,
