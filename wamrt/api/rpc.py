@@ -9,6 +9,7 @@ reason; it never reaches Zenoh or the daemon's loop.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import queue
 import threading
@@ -24,18 +25,22 @@ Handler = Callable[[bytes | None], Mapping[str, Any]]
 """Request payload -> result fields (``ok`` is added); raises RpcError (or anything) to reject."""
 
 QUEUE_DEPTH = 256
+_STOP = object()
+"""Put on a worker's queue by ``close``."""
 
 
 class RpcServer:
     def __init__(self, session: Any, handlers: Mapping[str, Handler]) -> None:
         self._stop = threading.Event()
         self._queryables: list[Any] = []
+        self._queues: list[queue.Queue[Any]] = []
         self._threads: list[threading.Thread] = []
         self.answered = 0
         self.rejected = 0
         self.busy = 0
         for key, handler in handlers.items():
             q: queue.Queue[Any] = queue.Queue(QUEUE_DEPTH)
+            self._queues.append(q)
             self._queryables.append(session.declare_queryable(key, self._enqueue(q)))
             t = threading.Thread(target=self._serve, args=(key, handler, q), name=f"rpc {key}", daemon=True)
             t.start()
@@ -51,11 +56,12 @@ class RpcServer:
         return callback
 
     def _serve(self, key: str, handler: Handler, q: queue.Queue[Any]) -> None:
-        while not self._stop.is_set():
-            try:
-                query = q.get(timeout=0.2)
-            except queue.Empty:
-                continue
+        # Blocks until a query (or ``close``'s sentinel) arrives: an idle worker never wakes, so it never
+        # asks for the GIL the loop thread holds between its system calls.
+        while True:
+            query = q.get()
+            if query is _STOP or self._stop.is_set():
+                return
             try:
                 with query:
                     self._answer(key, handler, query)
@@ -80,6 +86,14 @@ class RpcServer:
 
     def close(self) -> None:
         self._stop.set()
+        for q in self._queues:
+            while True:
+                try:
+                    q.put_nowait(_STOP)
+                    break
+                except queue.Full:  # a flooded worker: make room, the querier times out anyway
+                    with contextlib.suppress(queue.Empty):
+                        q.get_nowait()
         for t in self._threads:
             t.join(timeout=2.0)
         for qa in self._queryables:
