@@ -40,3 +40,31 @@ def test_keep_off_cpu_leaves_the_only_cpu_and_no_cpu_alone() -> None:
         assert os.sched_getaffinity(0) == {only}
     finally:
         os.sched_setaffinity(0, before)
+
+
+def test_raise_helper_priority_applies_to_the_thread_and_what_it_starts() -> None:
+    from wamrt.rt.realtime import raise_helper_priority
+
+    out: dict[str, object] = {}
+
+    def helper() -> None:  # a thread of its own: the test process's threads keep their priority
+        out["warning"] = raise_helper_priority(-5)
+        out["nice"] = os.getpriority(os.PRIO_PROCESS, 0)
+        child: list[int] = []
+        t = threading.Thread(target=lambda: child.append(os.getpriority(os.PRIO_PROCESS, 0)))
+        t.start()
+        t.join()
+        out["child"] = child[0]
+        out["again"] = raise_helper_priority(0)  # never lowers a priority already higher
+        out["nice_after"] = os.getpriority(os.PRIO_PROCESS, 0)
+
+    base = os.getpriority(os.PRIO_PROCESS, 0)
+    t = threading.Thread(target=helper)
+    t.start()
+    t.join()
+    assert os.getpriority(os.PRIO_PROCESS, 0) == base
+    if out["warning"] is not None:  # without CAP_SYS_NICE: a clear warning, nothing changed
+        assert "nice -5" in str(out["warning"]) and out["nice"] == base
+        return
+    assert out["nice"] == -5 and out["child"] == -5
+    assert out["again"] is None and out["nice_after"] == -5

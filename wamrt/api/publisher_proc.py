@@ -59,8 +59,9 @@ def main(argv: list[str] | None = None) -> int:
         _avoid_cpu(int(opts["avoid_cpu"]))
     # Telemetry is best effort: under CPU contention this process yields to the loop's peers (the
     # emulator or the bus, whose late replies hold the loop's cycles); the ring absorbs seconds of backlog.
+    # An absolute value: the daemon's helper threads (this process's parent) may run at a raised priority.
     with contextlib.suppress(OSError):
-        os.nice(int(opts.get("nice", 10)))
+        os.setpriority(os.PRIO_PROCESS, 0, int(opts.get("nice", 10)))
     ring = RingReader(args[0])
     keys = arm_keys(cfg)
     # batch a few records per wake-up (1 kHz: 2 ms, 100 Hz and below: 5 ms; the latency this adds)

@@ -117,7 +117,7 @@ def run_loop_bench(
     p999, max}, ``compute_us`` {p50, p99, max}, ``overruns``, ``missed_cycles``, ``cyclictest_us`` {p50,
     p99, max} or null; extras: ``rtt_us`` (GET P -> fourth reply), ``held_cycles`` (incomplete readings),
     the host's reply counters, ``mode_at_end``, ``fault`` and the placement."""
-    from wamrt.rt.realtime import keep_off_cpu
+    from wamrt.rt.realtime import keep_off_cpu, raise_helper_priority
     from wamrt.rt.service import make_daemon
 
     cfg = config or load_config(None)
@@ -140,8 +140,11 @@ def run_loop_bench(
         module="sim_backend.node",
         extra_args=("--cpu", str(other_cpu), "--priority", "70"),
     )
-    # As ``wamrt daemon`` does: this thread (and what it starts: telemetry, subscribers) off the loop's CPU.
+    # As ``wamrt daemon`` does: this thread (and what it starts: telemetry, subscribers) off the loop's CPU,
+    # at the helper threads' priority.
     affinity, _ = keep_off_cpu(loop_cpu)
+    nice = os.getpriority(os.PRIO_PROCESS, 0)
+    raise_helper_priority()
     daemon = make_daemon(cfg, bus_port=emu.port)
     daemon.resize_rings(int(rate_hz * (duration_s + 5)))
     result: dict[str, Any] = {"rate_hz": rate_hz, "duration_s": duration_s, "bus": "udp_multicast"}
@@ -197,6 +200,7 @@ def run_loop_bench(
         daemon.stop()
         with contextlib.suppress(OSError):
             os.sched_setaffinity(0, affinity)
+            os.setpriority(os.PRIO_PROCESS, 0, nice)
         emu_stats: dict[str, Any] = {}
         with contextlib.suppress(Exception):
             emu_stats = emu.stats()

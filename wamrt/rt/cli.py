@@ -21,16 +21,16 @@ def _api_hooks(kind: str) -> Any:
 
 
 def cmd_daemon(args: argparse.Namespace) -> int:
-    from wamrt.rt.realtime import keep_off_cpu
+    from wamrt.rt.realtime import keep_off_cpu, raise_helper_priority
     from wamrt.rt.service import make_daemon
     from wamrt.rt.watchdog import LoopWatchdog
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s wamrt daemon %(levelname)s %(message)s")
     cfg = load_config(args.config)
     # Before any other thread exists: Zenoh's runtime and the publisher process inherit this affinity.
-    _, warning = keep_off_cpu(cfg.loop.cpu)
-    if warning:
-        logging.warning("%s", warning)
+    for warning in (keep_off_cpu(cfg.loop.cpu)[1], raise_helper_priority()):
+        if warning:
+            logging.warning("%s", warning)
     daemon = make_daemon(cfg)
     stop = stop_on_signals()
     api = _api_hooks("daemon")

@@ -61,6 +61,26 @@ def keep_off_cpu(cpu: int) -> tuple[set[int], str | None]:
     return before, None
 
 
+HELPER_NICE = -10
+"""Nice value of the daemon's threads other than the loop (the Zenoh runtime, RPC workers, telemetry)."""
+
+
+def raise_helper_priority(nice: int = HELPER_NICE) -> str | None:
+    """Give the calling thread, and the threads it creates afterwards, nice ``nice`` (a warning if refused).
+
+    Why: the loop thread shares the GIL with them. A helper that holds it when the kernel preempts it for
+    an ordinary process (a browser, say) keeps the SCHED_FIFO loop waiting until it runs again; at a high
+    CFS weight it runs again at once, and is rarely preempted at all. They are idle almost all the time, so
+    the weight costs the rest of the machine nothing.
+    """
+    try:
+        if os.getpriority(os.PRIO_PROCESS, 0) > nice:
+            os.setpriority(os.PRIO_PROCESS, 0, nice)
+    except OSError as e:
+        return f"could not raise the helper threads' priority to nice {nice} ({e})"
+    return None
+
+
 _latency_fd: int | None = None
 
 
