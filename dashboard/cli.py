@@ -56,7 +56,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from dashboard.loop_bench import browser_loop_bench, format_loop_result
 
         result = browser_loop_bench(
-            rate_hz=args.rate or 1000.0, duration_s=args.duration or 60.0, segment_s=args.segment
+            rate_hz=args.rate or 1000.0,
+            duration_s=args.duration or 60.0,
+            segment_s=args.segment,
+            browser_cpus=args.browser_cpus,
         )
         text = format_loop_result(result)
     else:
@@ -125,6 +128,12 @@ def register(sub: Any) -> None:
         type=float,
         default=10.0,
         help="loop timing window with and without, s (default 10)",
+    )
+    c.add_argument(
+        "--browser-cpus",
+        choices=("all", "others"),
+        default="all",
+        help="loop: Chromium on every CPU, or kept off the loop's (an isolated loop CPU); default all",
     )
     c.add_argument("--rate", type=RATE, default=None, help="control rate, Hz (default page 500, loop 1000)")
     c.add_argument("--json", action="store_true", help="print JSON")

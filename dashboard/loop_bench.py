@@ -9,23 +9,26 @@ page has loaded (its "Apply impedance" button is there), so it is the page plott
 load; "without" counts ``segment_s`` after the blank page is shown. Both states see the same machine within
 seconds, so the host's stalls of this VM's vCPUs (which decide a separate run's p99) fall into both.
 
-Chromium runs on every CPU (not kept off the loop's, as the daemon's own helpers are): a browser on the
-robot's computer is not placed by us.
+``browser_cpus``: ``all`` (the default: a browser on the robot's computer is not placed by us, so it runs on
+every CPU, the loop's included) or ``others`` (kept off the loop's CPU, as on a host whose loop CPU is
+isolated, ``isolcpus=``; here it then shares one CPU with the emulator and cyclictest).
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import select
 import subprocess
 import sys
 import tempfile
 import threading
 import time
 import urllib.request
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from dashboard.bench import CHROMIUM, CHROMIUM_ARGS, LOOP_RATIO_BUDGET, LOOP_RESOLUTION_US, loop_unaffected
 
@@ -40,59 +43,100 @@ def _wait_http(url: str, timeout: float) -> bool:
     return False
 
 
-class BrowserToggler:
-    """A thread that owns Playwright: opens the dashboard in Chromium and switches the page between it and
-    ``about:blank`` every ``segment_s``, recording ring-index spans of the daemon's cycles per state."""
+def toggle_page(url: str, segment_s: float, out: IO[str], stop: Callable[[], bool] = lambda: False) -> None:
+    """Open ``url`` in Chromium and switch the page between it and ``about:blank`` every ``segment_s``,
+    writing ``begin <state>`` / ``end <state>`` (state ``with`` once the page has loaded, ``without``
+    once blank), ``load <s>`` and, on failure, ``error <reason>`` lines to ``out``, until ``stop()``."""
+    from playwright.sync_api import sync_playwright
 
-    def __init__(self, daemon: Any, url: str, segment_s: float) -> None:
-        self.daemon = daemon
+    def say(line: str) -> None:
+        out.write(line + "\n")
+        out.flush()
+
+    try:
+        with sync_playwright() as p:
+            exe = CHROMIUM if Path(CHROMIUM).exists() else "chromium"
+            browser = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
+            page = browser.new_page(viewport={"width": 1600, "height": 1000})
+            page.set_default_timeout(60_000)
+            k = 0
+            while not stop():
+                state = "with" if k % 2 else "without"
+                t_seg = time.monotonic()
+                if state == "with":
+                    page.goto(url, timeout=90_000)
+                    page.get_by_role("button", name="Apply impedance").wait_for(timeout=60_000)
+                    say(f"load {time.monotonic() - t_seg:.3f}")
+                else:
+                    page.goto("about:blank")
+                say(f"begin {state}")
+                time.sleep(segment_s)
+                say(f"end {state}")
+                k += 1
+            browser.close()
+    except Exception as e:
+        say(f"error {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}")
+
+
+class BrowserToggler:
+    """Runs :func:`toggle_page` in a child process (Playwright's client is busy Python: in the loop's
+    process it would contend for the loop's GIL, which a browser on the machine does not) on ``cpus``,
+    and turns its begin/end lines into spans of the loop's cycles: ``index()`` read as each line arrives."""
+
+    def __init__(
+        self, index: Callable[[], int], url: str, segment_s: float, cpus: set[int] | None = None
+    ) -> None:
+        self.index = index
+        self.cpus = cpus if cpus is not None else set(range(os.cpu_count() or 1))
         self.url = url
         self.segment_s = segment_s
         self.spans: dict[str, list[tuple[int, int]]] = {"with": [], "without": []}
         self.load_s: list[float] = []
         self.error: str | None = None
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="browser-toggler", daemon=True)
+        self._proc: subprocess.Popen[str] | None = None
+        self._reader = threading.Thread(target=self._read, name="browser-toggler", daemon=True)
 
     def start(self) -> None:
-        self._thread.start()
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "dashboard.loop_bench", self.url, str(self.segment_s)],
+            stdout=subprocess.PIPE,
+            stdin=subprocess.PIPE,
+            text=True,
+            preexec_fn=lambda: os.sched_setaffinity(0, self.cpus),  # Chromium inherits these CPUs
+        )
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self._proc is not None and self._proc.stdout is not None
+        begun: dict[str, int] = {}
+        for line in self._proc.stdout:
+            kind, _, arg = line.strip().partition(" ")
+            if kind == "begin":
+                begun[arg] = self.index()
+            elif kind == "end" and arg in begun:
+                self.spans[arg].append((begun.pop(arg), self.index()))
+            elif kind == "load":
+                self.load_s.append(float(arg))
+            elif kind == "error":
+                self.error = arg
 
     def stop(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=30.0)
-
-    def _run(self) -> None:
-        from playwright.sync_api import sync_playwright
-
-        with contextlib.suppress(OSError):
-            os.sched_setaffinity(0, range(os.cpu_count() or 1))  # Chromium inherits this thread's CPUs
+        proc = self._proc
+        if proc is None:
+            return
+        if proc.stdin is not None:
+            with contextlib.suppress(OSError):
+                proc.stdin.close()  # the child stops after its current segment
         try:
-            with sync_playwright() as p:
-                exe = CHROMIUM if Path(CHROMIUM).exists() else "chromium"
-                browser = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
-                page = browser.new_page(viewport={"width": 1600, "height": 1000})
-                page.set_default_timeout(60_000)
-                k = 0
-                while not self._stop.is_set():
-                    state = "with" if k % 2 else "without"
-                    t_seg = time.monotonic()
-                    if state == "with":
-                        page.goto(self.url, timeout=90_000)
-                        page.get_by_role("button", name="Apply impedance").wait_for(timeout=60_000)
-                        self.load_s.append(time.monotonic() - t_seg)
-                    else:
-                        page.goto("about:blank")
-                    i0 = self.daemon._ring_i
-                    self._stop.wait(self.segment_s)
-                    self.spans[state].append((i0, self.daemon._ring_i))
-                    k += 1
-                browser.close()
-        except Exception as e:  # reported, not raised: the loop bench's own result still stands
-            self.error = f"{type(e).__name__}: {e}"
+            proc.wait(30.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        self._reader.join(timeout=5.0)
 
 
 def browser_loop_bench(
-    rate_hz: float = 1000.0, duration_s: float = 60.0, segment_s: float = 5.0
+    rate_hz: float = 1000.0, duration_s: float = 60.0, segment_s: float = 5.0, browser_cpus: str = "all"
 ) -> dict[str, Any]:
     """Period error of the loop with the dashboard open in a browser vs a blank page, interleaved."""
     from dashboard.demo import _write_config, free_port
@@ -133,7 +177,10 @@ def browser_loop_bench(
         )
         if not _wait_http(url, 60.0):
             raise RuntimeError(f"the dashboard did not start: see {tmp / 'dashboard.log'}")
-        toggler = BrowserToggler(daemon, url, segment_s)
+        every = set(range(os.cpu_count() or 1))
+        loop_cpu = daemon.cfg.loop.cpu
+        cpus = every - {loop_cpu} if browser_cpus == "others" and len(every) > 1 else every
+        toggler = BrowserToggler(lambda: int(daemon._ring_i), url, segment_s, cpus)
         holder["toggler"] = toggler
         holder["daemon"] = daemon
         toggler.start()
@@ -159,7 +206,13 @@ def browser_loop_bench(
     sub_report = _subscriber_report(holder, duration_s)
     d, toggler = holder["daemon"], holder["toggler"]
     mask = d._ring_n - 1
-    result: dict[str, Any] = {"rate_hz": rate_hz, "duration_s": duration_s, "segment_s": segment_s}
+    result: dict[str, Any] = {
+        "rate_hz": rate_hz,
+        "duration_s": duration_s,
+        "segment_s": segment_s,
+        "browser_cpus": sorted(toggler.cpus),
+        "loop_cpu": d.cfg.loop.cpu,
+    }
     for state in ("without", "with"):
         pe = _pooled(d.period_err_us, mask, toggler.spans[state])
         result[f"period_error_us_{state}"] = _pcts(pe)
@@ -196,7 +249,8 @@ def format_loop_result(r: dict[str, Any]) -> str:
     lines = [
         f"dashboard loop bench: loop {r['rate_hz']:.0f} Hz for {r['duration_s']:.0f} s, page open / blank "
         f"alternately every {r['segment_s']:.0f} s ({r['segments_with']} / {r['segments_without']} segments, "
-        f"page load p50 {r['page_load_s']['p50']:.1f} s)",
+        f"page load p50 {r['page_load_s']['p50']:.1f} s); loop on CPU {r['loop_cpu']}, browser on CPUs "
+        f"{r['browser_cpus']}",
         f"  period error p99 with the dashboard open {w1['p99']:.2f} us ({r['cycles_with']} cycles), blank "
         f"{w0['p99']:.2f} us ({r['cycles_without']} cycles): ratio {r['ratio_p99_with_over_without']:.2f} "
         f"(budget <= {LOOP_RATIO_BUDGET}x or within {LOOP_RESOLUTION_US:g} us)",
@@ -209,3 +263,11 @@ def format_loop_result(r: dict[str, Any]) -> str:
         f"  result: {'PASS' if r['pass'] else 'FAIL'}",
     ]
     return "\n".join(lines)
+
+
+def _stdin_closed() -> bool:
+    return bool(select.select([sys.stdin], [], [], 0.0)[0]) and not sys.stdin.read(1)
+
+
+if __name__ == "__main__":  # the toggler's child process: URL SEGMENT_S; stops when stdin closes
+    toggle_page(sys.argv[1], float(sys.argv[2]), sys.stdout, _stdin_closed)

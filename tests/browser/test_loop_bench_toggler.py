@@ -1,6 +1,6 @@
-"""``dashboard-bench --target loop``'s browser toggler on a real headless Chromium: it alternates the page
-between the served page and ``about:blank``, and each state's span of loop cycles starts after the page is
-loaded and lasts one segment."""
+"""``dashboard-bench --target loop``'s browser toggler on a real headless Chromium in its own process: it
+alternates the page between the served page and ``about:blank``, each state's span of loop cycles starts
+after the page is loaded and lasts one segment, and it stops when asked."""
 
 from __future__ import annotations
 
@@ -31,13 +31,12 @@ class _Handler(http.server.BaseHTTPRequestHandler):
 
 
 class _Cycles:
-    """Stands in for the daemon: a ring index advancing at 1 kHz."""
+    """Stands in for the daemon's cycle counter: advancing at 1 kHz."""
 
     def __init__(self) -> None:
         self._t0 = time.monotonic()
 
-    @property
-    def _ring_i(self) -> int:
+    def __call__(self) -> int:
         return int((time.monotonic() - self._t0) * 1000.0)
 
 
@@ -55,7 +54,10 @@ def test_toggler_alternates_and_counts_one_segment_per_state_after_load() -> Non
         t_end = time.monotonic() + 60.0
         while time.monotonic() < t_end and len(t.spans["with"]) < 2:
             time.sleep(0.1)
+        t0 = time.monotonic()
         t.stop()
+        assert time.monotonic() - t0 < 10.0
+        assert t._proc is not None and t._proc.returncode == 0
         assert t.error is None
         assert len(t.spans["with"]) >= 2 and len(t.spans["without"]) >= 2
         spans = sorted(
