@@ -271,3 +271,38 @@ def test_an_applied_request_is_published_in_the_next_cycle_not_at_the_next_decim
         assert d.telemetry.get_all(0.0) == []
     finally:
         ld.close()
+
+
+def test_the_pipeline_reuses_the_observers_terms_and_they_equal_a_fresh_evaluation(monkeypatch):
+    from wamrt.model import dynamics
+    from wamrt.rt import pipeline
+
+    ld = make()
+    try:
+        run_into_contact(ld)
+        calls = []
+        real = dynamics.compute_all_terms
+
+        def counted(model, q, qd):
+            calls.append((q, qd))
+            return real(model, q, qd)
+
+        monkeypatch.setattr(pipeline, "compute_all_terms", counted)
+        d = ld.daemon
+        q = ld.plant.host.read().q_planar  # any measured pose
+        est, terms = d.pipeline.estimate(q, d.dt)
+        assert calls == []  # the HOSM observer's own evaluation at (q, qd_hat) was reused
+        assert terms == real(d.model, q, est.qd_hat)
+        obs = d.pipeline.observer
+        update = obs.update
+
+        def stale_update(*args):  # terms evaluated at another pose: not taken
+            out = update(*args)
+            obs.terms_at = ((9.0, 9.0), out.qd_hat, terms)
+            return out
+
+        monkeypatch.setattr(obs, "update", stale_update)
+        est, terms = d.pipeline.estimate(q, d.dt)
+        assert calls == [(q, est.qd_hat)] and terms == real(d.model, q, est.qd_hat)
+    finally:
+        ld.close()

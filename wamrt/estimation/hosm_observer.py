@@ -185,6 +185,8 @@ class HosmObserver:
         """Outputs at the measured q; caches M, C x2hat, F, G at (q, x2hat) for the next f."""
         x2 = (self.x2[0], self.x2[1])
         t = compute_all_terms(self.model, q, x2)
+        self.terms_at = (q, x2, t)
+        """The nominal terms at (q, qd_hat) of the last output, for a caller that needs them too."""
         self._M = M = t.M
         eps = self.settings.friction_smoothing
         if self._ifr:

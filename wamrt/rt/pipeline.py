@@ -73,6 +73,16 @@ class ControlPipeline:
         """Observer update with the torque applied over the last period, then the nominal terms."""
         est = self.observer.update(q, self.tau, dt, self.dtau)
         self.last_est = est
+        # An observer that evaluated this model at (q, qd_hat) itself (the HOSM observer's ``terms_at``)
+        # saves a second evaluation: the terms are a pure function of (model, q, qd).
+        at = getattr(self.observer, "terms_at", None)
+        if (
+            at is not None
+            and at[0] == q
+            and at[1] == est.qd_hat
+            and getattr(self.observer, "model", None) is self.model
+        ):
+            return est, at[2]
         return est, compute_all_terms(self.model, q, est.qd_hat)
 
     def switch(self, controller: Controller) -> None:
