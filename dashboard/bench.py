@@ -12,10 +12,14 @@ three-process system (``DemoStack``) with a headless Debian Chromium on the page
   Budget: p95 <= 100 ms.
 - dashboard CPU: user + system time of the dashboard process over a window with a browser connected and
   100 Hz telemetry, as a fraction of one core (from /proc). Budget: < 0.5.
-- loop timing: the daemon's published ``loop`` figures (``period_error_us_p99``, overruns) over a window
-  without a browser and a window with the browser connected and plotting; then (the budgeted figure) with
-  the page alternately closed and open on the dashboard, 5 s each (``interleaved_loop``). Budget: ratio of
-  the medians <= 1.1, or within 1 us (cyclictest's resolution; see ``LOOP_RESOLUTION_US``).
+- loop timing in the demo (shown, not budgeted): the daemon's published ``loop`` figures
+  (``period_error_us_p99``, overruns) over a window without a browser and a window with the browser
+  connected and plotting; then with the page alternately closed and open on the dashboard, 5 s each
+  (``interleaved_loop``). These are rolling 2 s p99s of an unpinned 500 Hz loop, which host stalls of this
+  VM swing between ~0.1 and ~100 us from one window to the next. The budgeted comparison is
+  ``--target loop`` (:mod:`dashboard.loop_bench`): ``wamrt bench``'s pinned 1 kHz loop, per-cycle period
+  errors pooled per state. Budget there: p99 with <= 1.1 x without, or within 1 us (cyclictest's
+  resolution; see ``LOOP_RESOLUTION_US``).
 """
 
 from __future__ import annotations
@@ -363,14 +367,12 @@ def run_dashboard_bench(
                 f.unlink()
             tmp.rmdir()
     lat = result["latency"]["all_ms"]["p95"]
+    # The loop figures here are the demo's (500 Hz, unpinned, rolling 2 s p99s): shown, not budgeted. The
+    # budgeted comparison is ``--target loop`` (dashboard.loop_bench), wamrt bench's per-cycle figures.
     result["pass"] = bool(
         lat <= LATENCY_BUDGET_MS
         and result["dashboard_cpu_with_browser"] < CPU_BUDGET
         and result["latency"]["failures"] == 0
-        and loop_unaffected(
-            result["loop_interleaved"]["period_error_us_p99_median_without"],
-            result["loop_interleaved"]["period_error_us_p99_median_with"],
-        )
     )
     return result
 
@@ -400,8 +402,7 @@ def format_result(r: dict[str, Any]) -> str:
         f"  daemon loop, page closed / open alternately ({li['segments']} x {li['segment_s']:.0f} s): "
         f"period error p99 median {li['period_error_us_p99_median_without']:.1f} / "
         f"{li['period_error_us_p99_median_with']:.1f} us "
-        f"(ratio {li['ratio_with_over_without']:.2f}; budget <= {LOOP_RATIO_BUDGET}x or within "
-        f"{LOOP_RESOLUTION_US:g} us), overruns "
+        f"(ratio {li['ratio_with_over_without']:.2f}; not budgeted here: see --target loop), overruns "
         f"{li['overruns_without']} / {li['overruns_with']}"
     )
     for key in ("loop_without_browser", "loop_with_browser"):
