@@ -52,7 +52,8 @@ def test_host_scope_exchanges_frames_on_loopback(udp_port: int) -> None:
         assert _recv(b) == (0x123, b"\x01\x02")
         assert b.send(0x124, b"\x03")
         assert _recv(a) == (0x124, b"\x03")  # a's own echo of 0x123 is filtered, not returned
-        assert a.echoes == 1
+        assert a.kernel_echo_filter and a.echoes == 0  # ... by the kernel: it never reached user space
+        assert a.received == 1 and _recv(a, 0.1) is None
     finally:
         a.close()
         b.close()
@@ -99,3 +100,37 @@ def test_bad_scope_is_refused() -> None:
         open_bus("udp_multicast", port=_port(), multicast_scope="everywhere")
     with pytest.raises(ConfigError, match=r"bus\.multicast_scope"):
         config_from_table({"bus": {"multicast_scope": "everywhere"}})
+
+
+def test_kernel_echo_filter_drops_only_our_own_frames(udp_port: int) -> None:
+    """Three ports on one group: each receives the other two's frames exactly once and never its own."""
+    ports = [FramePort(open_bus("udp_multicast", port=udp_port)) for _ in range(3)]
+    try:
+        assert all(p.kernel_echo_filter for p in ports)
+        for i, p in enumerate(ports):
+            assert p.send(0x100 + i, bytes([i]))
+        time.sleep(0.05)
+        for i, p in enumerate(ports):
+            got = set()
+            while (f := _recv(p, 0.1)) is not None:
+                got.add(f)
+            assert got == {(0x100 + j, bytes([j])) for j in range(3) if j != i}
+            assert p.received == 2 and p.echoes == 0
+    finally:
+        for p in ports:
+            p.close()
+
+
+def test_without_the_fast_path_echoes_are_compared_in_user_space(udp_port: int) -> None:
+    a = FramePort(open_bus("udp_multicast", port=udp_port), fast=False)
+    b = FramePort(open_bus("udp_multicast", port=udp_port))
+    try:
+        assert not a.kernel_echo_filter
+        assert a.send(0x123, b"\x01")
+        assert _recv(b) == (0x123, b"\x01")
+        assert b.send(0x124, b"\x03")
+        assert _recv(a) == (0x124, b"\x03")
+        assert a.echoes == 1
+    finally:
+        a.close()
+        b.close()

@@ -15,7 +15,9 @@ Interfaces:
 - ``auto``: ``socketcan`` on ``vcan0`` if ``/sys/class/net/vcan0`` exists, else ``udp_multicast``.
 
 ``receive_own_messages`` is always False (udp_multicast rejects True). Note that udp_multicast nevertheless
-delivers a socket's own datagrams back to it (multicast loopback): :class:`FramePort` filters those echoes.
+delivers a socket's own datagrams back to it (multicast loopback): :class:`FramePort` filters those echoes,
+on a host-confined socket in the kernel (it sends from a socket of its own and drops that socket's source
+port with a BPF filter), elsewhere by comparing with the frames it sent.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ UDP_RCVBUF = 1 << 20
 MULTICAST_SCOPES = ("host", "network")
 _LOOPBACK = socket.inet_aton("127.0.0.1")
 SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
+SO_ATTACH_FILTER = getattr(socket, "SO_ATTACH_FILTER", 26)
 IP_MULTICAST_ALL = getattr(socket, "IP_MULTICAST_ALL", 49)
 """Linux: 0 = deliver only the groups this socket joined, on the interfaces it joined them (the default 1
 delivers every group any socket on the machine joined, on any interface)."""
@@ -91,6 +94,47 @@ def is_host_confined(sock: socket.socket) -> bool:
         return sock.getsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, 4) == _LOOPBACK
     except OSError:
         return False
+
+
+def attach_bpf(sock: socket.socket, program: list[tuple[int, int, int, int]]) -> None:
+    """Attach a classic BPF socket filter (``(code, jt, jf, k)`` instructions); OSError if refused."""
+    import ctypes
+
+    insns = ctypes.create_string_buffer(b"".join(struct.pack("HBBI", *i) for i in program))
+    fprog = struct.pack("@HP", len(program), ctypes.addressof(insns))  # struct sock_fprog
+    sock.setsockopt(socket.SOL_SOCKET, SO_ATTACH_FILTER, fprog)
+
+
+def drop_source_port(port: int) -> list[tuple[int, int, int, int]]:
+    """A socket filter for UDP sockets (offset 0 is the UDP header) dropping datagrams from ``port``."""
+    return [
+        (0x28, 0, 0, 0),  # ldh [0]: the source port
+        (0x15, 0, 1, port),  # jeq #port: next (drop), else skip one (accept)
+        (0x06, 0, 0, 0),  # ret #0: drop
+        (0x06, 0, 0, 0xFFFFFFFF),  # ret #-1: accept whole
+    ]
+
+
+DROP_ALL = [(0x06, 0, 0, 0)]
+
+
+def loopback_sender(receiver: socket.socket) -> socket.socket:
+    """A socket that sends to a host-confined group from its own ephemeral port, so that ``receiver`` can
+    drop its own multicast loopback in the kernel (:func:`drop_source_port`); it never queues anything."""
+    snd = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        ttl = receiver.getsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL)
+        snd.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, struct.pack("@I", ttl))
+        snd.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+        snd.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, _LOOPBACK)
+        snd.bind(("127.0.0.1", 0))
+        attach_bpf(snd, DROP_ALL)
+        snd.setblocking(False)
+        attach_bpf(receiver, drop_source_port(snd.getsockname()[1]))
+    except OSError:
+        snd.close()
+        raise
+    return snd
 
 
 def open_bus(
@@ -161,8 +205,10 @@ class FramePort:
     (a msgpack map per frame, exactly what ``UdpMulticastBus`` sends and accepts) but skips the
     ``can.Message`` round trip: constant frames are packed once, our own echoes are recognised by their raw
     bytes before any decoding, frames are drained with non-blocking reads, and only a wait for a frame that
-    is not there yet blocks (``select`` with a microsecond timeout). The time spent blocked is accumulated in
-    :attr:`wait_s` (all interfaces), so a caller can tell waiting from working.
+    is not there yet blocks (``select`` with a microsecond timeout). On a host-confined socket our own echoes
+    never reach user space (see :func:`loopback_sender`; ``kernel_echo_filter``), which saves a receive per
+    frame sent. The time spent blocked is accumulated in :attr:`wait_s` (all interfaces), so a caller can
+    tell waiting from working.
     """
 
     ECHO_WINDOW = 64
@@ -194,6 +240,9 @@ class FramePort:
         """udp fast path: waits up to this long busy-poll instead of sleeping in ``select`` (a pinned
         real-time thread saves the wake-up latency; never use it on a CPU shared with the peer)."""
         self._sock: socket.socket | None = None
+        self._send_sock: socket.socket | None = None
+        self.kernel_echo_filter = False
+        """True when our own echoes are dropped by the kernel (``echoes`` then stays 0)."""
         if (fast is None or fast) and is_udp:
             self._setup_fast()
 
@@ -217,6 +266,14 @@ class FramePort:
         except OSError:
             pass
         self._sock = sock
+        self._send_sock = sock
+        if self._echo is not None and is_host_confined(sock):
+            try:
+                self._send_sock = loopback_sender(sock)
+                self._echo = None
+                self.kernel_echo_filter = True
+            except OSError:  # no socket filters here: compare with the frames sent instead
+                self._send_sock = sock
         self._dest = dest
         self._packb = msgpack.Packer(use_bin_type=True).pack
         self._unpackb = msgpack.unpackb
@@ -303,7 +360,7 @@ class FramePort:
 
     def send(self, arb_id: int, data: bytes) -> bool:
         """Send one frame; False (and counted) if python-can could not queue it."""
-        sock = self._sock
+        sock = self._send_sock
         if sock is not None:
             return self._send_fast(sock, arb_id, data)
         try:
@@ -359,4 +416,6 @@ class FramePort:
 
     def close(self) -> None:
         """Shut the bus down."""
+        if self._send_sock is not None and self._send_sock is not self._sock:
+            self._send_sock.close()
         self.bus.shutdown()
