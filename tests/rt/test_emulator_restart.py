@@ -84,7 +84,12 @@ def test_emulator_killed_then_restarted_without_restarting_the_daemon() -> None:
         up = _wait(lambda: daemon.mode == "idle", 20.0)
         events = _drain_events(daemon)
         link_stats = dict(getattr(daemon.link, "stats", {}))
-        assert up, (daemon.mode, daemon.fault, link_stats, emu2.stats())
+        port = getattr(daemon.link, "port", None)
+        port_stats = {
+            k: getattr(port, k, None) for k in ("sent", "received", "echoes", "malformed", "send_errors")
+        }
+        host_errors = dict(getattr(daemon.link, "errors", {}))
+        assert up, (daemon.mode, daemon.fault, link_stats, port_stats, host_errors, emu2.stats())
         assert any(e["kind"] == "bus" and e["detail"].get("startup") == "ok" for e in events), events
         emu2.press("activate")
         assert _wait(lambda: daemon.mode == "active", 10.0), (daemon.mode, daemon.fault)
