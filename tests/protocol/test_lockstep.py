@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import math
 
+import pytest
 from lockstep_support import LockStep, make_lockstep
 
 from sim_backend.pucks.fake_plant import HOME
 from wamrt.protocol import codec, ids, units
 from wamrt.protocol.bus import FramePort, open_bus
 from wamrt.protocol.codec import FieldState
-from wamrt.protocol.host_driver import EventKind, HostConfig, LinkState
+from wamrt.protocol.host_driver import EventKind, HostConfig, LinkState, StartupError
 from wamrt.protocol.properties import STAT_READY, MotorMode, MotorProp, SafetyMode, SafetyProp
 
 
@@ -305,3 +306,22 @@ def open_inject(ls: LockStep) -> FramePort:
     bus = open_bus("virtual", ls.sniffer.channel_info.split()[-1])
     ls.buses.append(bus)
     return FramePort(bus)
+
+
+def test_startup_fails_when_a_ready_puck_does_not_answer_get_p(lockstep: LockStep) -> None:
+    """STAT says ready but GET P goes unanswered: start-up fails (the caller retries) instead of
+    succeeding into an arm that faults at once."""
+    puck = lockstep.arm.motors[1]
+    handle = puck.handle
+
+    def no_position(parsed: ids.ParsedId, data: bytes, now: float) -> None:
+        if parsed.group and parsed.to == ids.GROUP_WAM and data == codec.GET_P_PAYLOAD:
+            return
+        handle(parsed, data, now)
+
+    puck.handle = no_position  # type: ignore[method-assign]
+    with pytest.raises(StartupError, match=r"pucks \[2\] do not answer GET P"):
+        lockstep.host.startup()
+    puck.handle = handle  # type: ignore[method-assign]
+    lockstep.host.startup()
+    assert lockstep.host.cycle().link is LinkState.OK

@@ -466,7 +466,14 @@ class HostDriver:
         self.safety_mode = self._read_safety_mode()
         self.estop = self.safety_mode == SafetyMode.ESTOP
         self.pen = codec.decode_pen(self.get_property(ids.SAFETY, int(SafetyProp.PEN)))
-        self._read_positions()
+        # A puck that reported STAT ready must also answer GET P: one that rebooted into its boot firmware
+        # since (power lost and back) answers neither, and the arm would fault at once. Failing here lets
+        # the caller retry the whole start-up, which wakes it again.
+        fresh = self._read_positions()
+        if fresh != 0xF:
+            silent = [n for n in ids.MOTOR_NODES if not fresh >> (n - 1) & 1]
+            raise StartupError(f"pucks {silent} do not answer GET P after start-up")
+        self._silent = 0  # a new session: the silent-cycle count (and its REPLIES_LOST event) starts over
         return StartupInfo(
             nodes=tuple(sorted(found)),
             woken=woken,
