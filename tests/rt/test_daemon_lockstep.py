@@ -306,3 +306,26 @@ def test_the_pipeline_reuses_the_observers_terms_and_they_equal_a_fresh_evaluati
         assert calls == [(q, est.qd_hat)] and terms == real(d.model, q, est.qd_hat)
     finally:
         ld.close()
+
+
+def test_reset_of_a_lost_link_does_not_fault_again_before_reinitialising():
+    """A reset while the link is still lost (the emulator restarting) leaves the daemon disconnected until
+    start-up runs again; the lost-reply count of the cleared fault does not fault it again in the same
+    cycle (seen as an intermittent failure of the emulator-restart test)."""
+    ld = make()
+    try:
+        ld.step(200)
+        ld.plant.arm.drop_probability = 1.0
+        n = 0
+        while ld.daemon.mode != "fault" and n < 100:
+            ld.step()
+            n += 1
+        assert ld.daemon.mode == "fault"
+        # The count the fault left behind when the last missing cycle was partial, not silent: at the limit.
+        ld.daemon._hold = ld.daemon.cfg.loop.hold_cycles
+        assert ld.daemon.reset_fault()["mode"] == "disconnected"
+        ld.step(3)
+        assert ld.daemon.mode == "disconnected", ld.daemon.fault
+        assert ld.daemon.fault == ""
+    finally:
+        ld.close()

@@ -254,6 +254,7 @@ class ControlDaemon:
                 if self.mode != "fault":
                     raise RequestRejectedError(f"no fault to reset (mode {self.mode})")
                 self.fault = ""
+                self._hold = 0  # the lost-reply count of the fault just cleared must not fault again
                 # A lost link is re-initialised (start-up again); otherwise the arm stays idle.
                 self._set_mode("disconnected" if self._link_lost() else "idle")
                 self._startup_retry_at = 0.0
@@ -371,6 +372,8 @@ class ControlDaemon:
         self.cycle += 1
         while self._requests:
             self._apply_request(self._requests.popleft())
+        if self.mode == "disconnected":  # a reset of a lost link: the loop re-initialises it first
+            return
         reading = link.read()
         self._last_reading = reading
         tau = self._decide(reading)
