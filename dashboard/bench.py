@@ -27,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import statistics
 import tempfile
 import threading
@@ -34,7 +35,10 @@ import time
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from playwright.sync_api import ViewportSize
 
 LATENCY_BUDGET_MS = 100.0
 CPU_BUDGET = 0.5
@@ -51,6 +55,8 @@ def loop_unaffected(without_us: float, with_us: float) -> bool:
 
 
 CHROMIUM = "/usr/bin/chromium"
+VIEWPORT: ViewportSize = {"width": 1600, "height": 1000}
+"""The browser window of the benchmarks and the browser tests (CSS px)."""
 CHROMIUM_ARGS = [
     "--headless",
     "--no-sandbox",
@@ -61,6 +67,11 @@ CHROMIUM_ARGS = [
     "--disable-component-update",
     "--disable-sync",
 ]
+
+
+def chromium_executable() -> str:
+    """Debian's Chromium (never a downloaded browser): /usr/bin/chromium, else ``chromium`` on PATH."""
+    return CHROMIUM if Path(CHROMIUM).exists() else shutil.which("chromium") or "chromium"
 
 
 def _pct(values: list[float], q: float) -> float:
@@ -331,9 +342,8 @@ def run_dashboard_bench(
         result["loop_without_browser"] = _loop_figures(tap.window(w0, w1))
         result["dashboard_cpu_without_browser"] = (c1 - c0) / (w1 - w0)
         with sync_playwright() as p:
-            exe = CHROMIUM if Path(CHROMIUM).exists() else "chromium"
-            browser = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
-            page = browser.new_page(viewport={"width": 1600, "height": 1000})
+            browser = p.chromium.launch(executable_path=chromium_executable(), args=CHROMIUM_ARGS)
+            page = browser.new_page(viewport=VIEWPORT)
             page.set_default_timeout(60_000)
             page.goto(stack.url, timeout=90_000)
             page.get_by_role("button", name="Apply impedance").wait_for(timeout=60_000)

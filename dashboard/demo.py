@@ -23,6 +23,7 @@ import tempfile
 import threading
 import time
 import urllib.request
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import IO, Any
@@ -94,6 +95,25 @@ def _write_config(cfg: ProcessConfig, path: Path) -> None:
     import tomli_w
 
     path.write_text(tomli_w.dumps(cfg.to_table()))
+
+
+def wait_http(
+    url: str,
+    timeout: float,
+    alive: Callable[[], bool] = lambda: True,
+    stop: threading.Event | None = None,
+) -> bool:
+    """True once ``url`` answers 200; False after ``timeout`` s, when ``alive()`` turns false (the server's
+    process died) or when ``stop`` is set."""
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end and not (stop is not None and stop.is_set()):
+        if not alive():
+            return False
+        with contextlib.suppress(OSError), urllib.request.urlopen(url, timeout=2.0) as r:
+            if r.status == 200:
+                return True
+        time.sleep(0.2)
+    return False
 
 
 class DemoStack:
@@ -240,15 +260,7 @@ class DemoStack:
 
     def wait_dashboard(self, timeout: float = 60.0, stop: threading.Event | None = None) -> bool:
         """Until the dashboard's HTTP port answers."""
-        t_end = time.monotonic() + timeout
-        while time.monotonic() < t_end and not (stop is not None and stop.is_set()):
-            if self.dead() is not None:
-                return False
-            with contextlib.suppress(OSError), urllib.request.urlopen(self.url, timeout=2.0) as r:
-                if r.status == 200:
-                    return True
-            time.sleep(0.2)
-        return False
+        return wait_http(self.url, timeout, alive=lambda: self.dead() is None, stop=stop)
 
     def reset_fault(self) -> dict[str, Any]:
         self.pendant("release")

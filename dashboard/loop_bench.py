@@ -24,23 +24,28 @@ import sys
 import tempfile
 import threading
 import time
-import urllib.request
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import IO, Any
 
-from dashboard.bench import CHROMIUM, CHROMIUM_ARGS, LOOP_RATIO_BUDGET, LOOP_RESOLUTION_US, loop_unaffected
+from dashboard.bench import (
+    CHROMIUM_ARGS,
+    LOOP_RATIO_BUDGET,
+    LOOP_RESOLUTION_US,
+    VIEWPORT,
+    chromium_executable,
+    loop_unaffected,
+)
 
 
-def _wait_http(url: str, timeout: float) -> bool:
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        with contextlib.suppress(OSError), urllib.request.urlopen(url, timeout=2.0) as r:
-            if r.status == 200:
-                return True
-        time.sleep(0.2)
-    return False
+def _wait_or_kill(proc: subprocess.Popen[Any], grace_s: float) -> None:
+    """Wait ``grace_s`` for a child asked to stop, then kill it."""
+    try:
+        proc.wait(grace_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
 
 
 def toggle_page(url: str, segment_s: float, out: IO[str], stop: Callable[[], bool] = lambda: False) -> None:
@@ -55,9 +60,8 @@ def toggle_page(url: str, segment_s: float, out: IO[str], stop: Callable[[], boo
 
     try:
         with sync_playwright() as p:
-            exe = CHROMIUM if Path(CHROMIUM).exists() else "chromium"
-            browser = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
-            page = browser.new_page(viewport={"width": 1600, "height": 1000})
+            browser = p.chromium.launch(executable_path=chromium_executable(), args=CHROMIUM_ARGS)
+            page = browser.new_page(viewport=VIEWPORT)
             page.set_default_timeout(60_000)
             k = 0
             while not stop():
@@ -127,11 +131,7 @@ class BrowserToggler:
         if proc.stdin is not None:
             with contextlib.suppress(OSError):
                 proc.stdin.close()  # the child stops after its current segment
-        try:
-            proc.wait(30.0)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        _wait_or_kill(proc, 30.0)
         self._reader.join(timeout=5.0)
 
 
@@ -139,7 +139,7 @@ def browser_loop_bench(
     rate_hz: float = 1000.0, duration_s: float = 60.0, segment_s: float = 5.0, browser_cpus: str = "all"
 ) -> dict[str, Any]:
     """Period error of the loop with the dashboard open in a browser vs a blank page, interleaved."""
-    from dashboard.demo import _write_config, free_port
+    from dashboard.demo import _write_config, free_port, wait_http
     from wamrt.api.bench import _attach_publisher, _bench_config, _pooled, _subscriber_report
     from wamrt.config import TelemetrySettings
     from wamrt.rt.bench import _pcts, run_loop_bench
@@ -175,7 +175,8 @@ def browser_loop_bench(
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
         )
-        if not _wait_http(url, 60.0):
+        dash = holder["dashboard"]
+        if not wait_http(url, 60.0, alive=lambda: dash.poll() is None):
             raise RuntimeError(f"the dashboard did not start: see {tmp / 'dashboard.log'}")
         every = set(range(os.cpu_count() or 1))
         loop_cpu = daemon.cfg.loop.cpu
@@ -197,11 +198,7 @@ def browser_loop_bench(
         dash = holder.get("dashboard")
         if dash is not None:
             dash.terminate()
-            try:
-                dash.wait(10.0)
-            except subprocess.TimeoutExpired:
-                dash.kill()
-                dash.wait()
+            _wait_or_kill(dash, 10.0)
         log.close()
     sub_report = _subscriber_report(holder, duration_s)
     d, toggler = holder["daemon"], holder["toggler"]

@@ -15,7 +15,12 @@ from typing import Any
 
 import pytest
 
-from dashboard.bench import CHROMIUM, CHROMIUM_ARGS  # one launch recipe for tests and the benchmark
+from dashboard.bench import (  # one launch recipe for tests and the benchmarks
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    VIEWPORT,
+    chromium_executable,
+)
 
 
 def _skip_reason() -> str | None:
@@ -88,9 +93,8 @@ def page(stack: Any) -> Iterator[Any]:
     # No extra niceness for the browser: the daemon's loop and the emulator run SCHED_FIFO (when
     # permitted), and a niced browser starves on a machine loaded by other work.
     with sync_playwright() as p:
-        exe = CHROMIUM if Path(CHROMIUM).exists() else str(shutil.which("chromium"))
-        browser = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
-        ctx = browser.new_context(viewport={"width": 1600, "height": 1000}, accept_downloads=True)
+        browser = p.chromium.launch(executable_path=chromium_executable(), args=CHROMIUM_ARGS)
+        ctx = browser.new_context(viewport=VIEWPORT, accept_downloads=True)
         pg = ctx.new_page()
         pg.set_default_timeout(60_000)
         pg.goto(stack.url, timeout=60_000)
