@@ -48,6 +48,9 @@ class ControlPipeline:
     ) -> None:
         self.model = model
         self.observer = observer
+        # An observer that evaluates this very model at (q, qd_hat) itself (the HOSM observer's
+        # ``terms_at``) saves a second evaluation: the terms are a pure function of (model, q, qd).
+        self._observer_terms = getattr(observer, "model", None) is model and hasattr(observer, "terms_at")
         self.controller = controller
         self.compensator = compensator
         self.blend_s = blend_s
@@ -73,16 +76,10 @@ class ControlPipeline:
         """Observer update with the torque applied over the last period, then the nominal terms."""
         est = self.observer.update(q, self.tau, dt, self.dtau)
         self.last_est = est
-        # An observer that evaluated this model at (q, qd_hat) itself (the HOSM observer's ``terms_at``)
-        # saves a second evaluation: the terms are a pure function of (model, q, qd).
-        at = getattr(self.observer, "terms_at", None)
-        if (
-            at is not None
-            and at[0] == q
-            and at[1] == est.qd_hat
-            and getattr(self.observer, "model", None) is self.model
-        ):
-            return est, at[2]
+        if self._observer_terms:
+            at = self.observer.terms_at  # type: ignore[attr-defined]
+            if at[0] == q and at[1] == est.qd_hat:
+                return est, at[2]
         return est, compute_all_terms(self.model, q, est.qd_hat)
 
     def switch(self, controller: Controller) -> None:
