@@ -200,6 +200,7 @@ def run_loop_bench(
         daemon.stop()
         with contextlib.suppress(OSError):
             os.sched_setaffinity(0, affinity)
+        with contextlib.suppress(OSError):
             os.setpriority(os.PRIO_PROCESS, 0, nice)
         emu_stats: dict[str, Any] = {}
         with contextlib.suppress(Exception):
