@@ -272,8 +272,8 @@ class FramePort:
                 self._send_sock = loopback_sender(sock)
                 self._echo = None
                 self.kernel_echo_filter = True
-            except OSError:  # no socket filters here: compare with the frames sent instead
-                self._send_sock = sock
+            except OSError:  # no socket filters here: send from ``sock``, compare with the frames sent
+                pass
         self._dest = dest
         self._packb = msgpack.Packer(use_bin_type=True).pack
         self._unpackb = msgpack.unpackb
