@@ -8,7 +8,7 @@ import logging
 import sys
 from typing import Any
 
-from wamrt.cli_args import number_in, port, stop_on_signals
+from wamrt.cli_args import number_in, port, positive, stop_on_signals
 
 RATE = number_in(50.0, 1000.0, "Hz")
 
@@ -116,18 +116,18 @@ def register(sub: Any) -> None:
     c.add_argument("--trials", type=int, default=40, help="GUI changes timed (default 40)")
     c.add_argument(
         "--duration",
-        type=float,
+        type=positive,
         default=None,
         help="page: CPU window, s (default 10); loop: run, s (default 60)",
     )
     c.add_argument(
-        "--segment", type=float, default=5.0, help="loop: page open / blank segment, s (default 5)"
+        "--segment", type=positive, default=5.0, help="loop: page open / blank segment, s (default 5)"
     )
     c.add_argument(
         "--loop-duration",
-        type=float,
+        type=positive,
         default=10.0,
-        help="loop timing window with and without, s (default 10)",
+        help="page: loop timing window with and without a browser, s (default 10)",
     )
     c.add_argument(
         "--browser-cpus",

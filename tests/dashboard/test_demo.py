@@ -97,3 +97,22 @@ def test_demo_rejects_a_bad_port() -> None:
         [sys.executable, "-m", "wamrt", "demo", "--port", "0"], capture_output=True, text=True, timeout=60
     )
     assert r.returncode == 2
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--target", "loop", "--segment", "0"],
+        ["--target", "loop", "--duration", "-5"],
+        ["--target", "loop", "--segment", "nan"],
+        ["--loop-duration", "inf"],
+        ["--target", "loop", "--browser-cpus", "some"],
+        ["--target", "bogus"],
+    ],
+)
+def test_dashboard_bench_rejects_bad_arguments_before_starting_anything(args: list[str]) -> None:
+    r = subprocess.run(
+        [sys.executable, "-m", "wamrt", "dashboard-bench", *args], capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 2
+    assert "dashboard-bench" in r.stderr and "error" in r.stderr
