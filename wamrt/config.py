@@ -7,8 +7,10 @@ safety, auth, emulator). A *scenario* file configures one experiment: any of ``[
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import math
+import sys
 import tomllib
 import types
 import typing
@@ -76,12 +78,35 @@ def _coerce(value: Any, tp: Any, key: str) -> Any:
     return value
 
 
+def field_types(cls: type) -> dict[str, Any]:
+    """The declared type of every field of dataclass ``cls``.
+
+    A class compiled by mypyc (``wamrt.native``) keeps only runtime classes in ``__annotations__``
+    (``tuple[float, float]`` becomes ``type``), so its annotations are read from the source it was compiled
+    from and evaluated in its module's namespace."""
+    hints = typing.get_type_hints(cls)
+    module = sys.modules.get(cls.__module__)
+    path = str(getattr(module, "__file__", "") or "")
+    if module is None or path.endswith(".py") or not any(h is type for h in hints.values()):
+        return hints
+    from wamrt.native import source_path
+
+    tree = ast.parse(source_path(cls.__module__).read_text())
+    node = next(n for n in ast.walk(tree) if isinstance(n, ast.ClassDef) and n.name == cls.__name__)
+    namespace = dict(vars(module))
+    return {
+        a.target.id: eval(ast.unparse(a.annotation), namespace)  # the class's own source, not input
+        for a in node.body
+        if isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name)
+    }
+
+
 def build_dataclass(cls: type[T], table: dict[str, Any], section: str, base: T | None = None) -> T:
     """Build dataclass ``cls`` from a TOML table; keys missing keep the defaults (or ``base``'s values).
 
     Unknown keys and wrong types raise ConfigError naming ``section.key``. Non-finite floats are rejected.
     """
-    hints = typing.get_type_hints(cls)
+    hints = field_types(cls)
     names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     values: dict[str, Any] = {}
     for key, value in table.items():

@@ -273,37 +273,41 @@ def test_an_applied_request_is_published_in_the_next_cycle_not_at_the_next_decim
         ld.close()
 
 
-def test_the_pipeline_reuses_the_observers_terms_and_they_equal_a_fresh_evaluation(monkeypatch):
-    from wamrt.model import dynamics
-    from wamrt.rt import pipeline
+class _StaleTerms:
+    """The daemon's observer, whose cached terms claim another pose (a stale cache must not be taken)."""
+
+    def __init__(self, obs):
+        self.inner, self.model = obs, obs.model
+        self.terms_at = obs.terms_at
+
+    def update(self, *args):
+        out = self.inner.update(*args)
+        self.terms_at = ((9.0, 9.0), out.qd_hat, self.inner.terms_at[2])
+        return out
+
+
+def test_the_pipeline_reuses_the_observers_terms_and_they_equal_a_fresh_evaluation():
+    from wamrt.model.dynamics import compute_all_terms
+    from wamrt.model.model import PlanarWamModel
+    from wamrt.rt.pipeline import ControlPipeline
 
     ld = make()
     try:
         run_into_contact(ld)
-        calls = []
-        real = dynamics.compute_all_terms
-
-        def counted(model, q, qd):
-            calls.append((q, qd))
-            return real(model, q, qd)
-
-        monkeypatch.setattr(pipeline, "compute_all_terms", counted)
         d = ld.daemon
+        obs = d.pipeline.observer
         q = ld.plant.host.read().q_planar  # any measured pose
         est, terms = d.pipeline.estimate(q, d.dt)
-        assert calls == []  # the HOSM observer's own evaluation at (q, qd_hat) was reused
-        assert terms == real(d.model, q, est.qd_hat)
-        obs = d.pipeline.observer
-        update = obs.update
-
-        def stale_update(*args):  # terms evaluated at another pose: not taken
-            out = update(*args)
-            obs.terms_at = ((9.0, 9.0), out.qd_hat, terms)
-            return out
-
-        monkeypatch.setattr(obs, "update", stale_update)
-        est, terms = d.pipeline.estimate(q, d.dt)
-        assert calls == [(q, est.qd_hat)] and terms == real(d.model, q, est.qd_hat)
+        assert terms is obs.terms_at[2]  # the HOSM observer's own evaluation at (q, qd_hat), reused
+        assert terms == compute_all_terms(d.model, q, est.qd_hat)
+        # Evaluated afresh: when the cache is of another pose, or the observer's model is another object.
+        for p in (
+            ControlPipeline(d.model, _StaleTerms(obs), d.pipeline.controller),
+            ControlPipeline(PlanarWamModel.from_params(d.model.params), obs, d.pipeline.controller),
+        ):
+            est, terms = p.estimate(q, d.dt)
+            assert terms is not obs.terms_at[2]
+            assert terms == compute_all_terms(d.model, q, est.qd_hat)
     finally:
         ld.close()
 

@@ -47,3 +47,7 @@ class ValueRangeError(ProtocolError):
     """A value does not fit the width of its field (16-/32-bit property, 22-bit position)."""
 
     kind = "value_range"
+
+
+class StartupError(RuntimeError):
+    """The arm did not answer as a 4-DOF WAM (missing pucks, wrong firmware, safety not idle...)."""

@@ -24,11 +24,12 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import Any
 
 from wamrt.protocol import codec, ids, units
 from wamrt.protocol.bus import FramePort
 from wamrt.protocol.codec import FieldState, PenState
-from wamrt.protocol.errors import ProtocolError
+from wamrt.protocol.errors import ProtocolError, StartupError
 from wamrt.protocol.properties import (
     MOTOR_TABLE,
     MOTOR_VERS,
@@ -50,10 +51,6 @@ Vec4 = units.Vec4
 HOME: Vec4 = (0.0, -2.0, 0.0, 3.13)
 """libbarrett's wam4 home pose (rad), used to zero the pucks."""
 ZERO_TORQUE: Vec4 = (0.0, 0.0, 0.0, 0.0)
-
-
-class StartupError(RuntimeError):
-    """The arm did not answer as a 4-DOF WAM (missing pucks, wrong firmware, safety not idle...)."""
 
 
 class LinkState(Enum):
@@ -90,7 +87,8 @@ class DriverEvent:
 
     kind: EventKind
     cycle: int
-    value: object = None
+    value: Any = None
+    """REPLIES_LOST / RESTORED: the silent cycles (int); SAFETY_MODE: the mode; SAFETY_FAULT: the field."""
 
 
 @dataclass(frozen=True, slots=True)
