@@ -100,8 +100,17 @@ def attach_bpf(sock: socket.socket, program: list[tuple[int, int, int, int]]) ->
     """Attach a classic BPF socket filter (``(code, jt, jf, k)`` instructions); OSError if refused."""
     import ctypes
 
-    insns = ctypes.create_string_buffer(b"".join(struct.pack("HBBI", *i) for i in program))
-    fprog = struct.pack("@HP", len(program), ctypes.addressof(insns))  # struct sock_fprog
+    insns = ctypes.create_string_buffer(b"".join([struct.pack("HBBI", *i) for i in program]))
+    _attach_program(sock, insns, len(program))
+
+
+def _attach_program(sock: socket.socket, insns: object, n: int) -> None:
+    # ``insns`` is a parameter so that the caller's reference keeps the buffer alive through the call:
+    # compiled code (wamrt.native) releases a local after its last use, and the kernel reads the
+    # instructions through the raw address in ``sock_fprog``.
+    import ctypes
+
+    fprog = struct.pack("@HP", n, ctypes.addressof(insns))  # type: ignore[arg-type]  # struct sock_fprog
     sock.setsockopt(socket.SOL_SOCKET, SO_ATTACH_FILTER, fprog)
 
 
