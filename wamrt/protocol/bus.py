@@ -326,25 +326,36 @@ class FramePort:
             self._echo.append(raw)
         return True
 
+    def _wait_readable(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` s for the socket to become readable, busy-polling when the wait fits in
+        ``spin_s``; the time goes to :attr:`wait_s`."""
+        t0 = time.perf_counter()
+        if timeout <= self.spin_s:
+            end = t0 + timeout
+            while not (ready := self._select(self._rlist, (), (), 0.0)[0]):
+                if time.perf_counter() >= end:
+                    break
+        else:
+            ready = self._select(self._rlist, (), (), timeout)[0]
+        self.wait_s += time.perf_counter() - t0
+        return bool(ready)
+
     def _recv_fast(self, sock: socket.socket, timeout: float) -> tuple[int, bytes, float] | None:
         echo = self._echo
         waited = False
+        if timeout <= self.spin_s and not self._select(self._rlist, (), (), 0.0)[0]:
+            # Nothing queued: poll (or return) before receiving. A receive that finds nothing raises
+            # BlockingIOError, which costs more than the poll, and a busy-polling loop would pay it for
+            # every reply of every cycle.
+            if timeout <= 0.0 or not self._wait_readable(timeout):
+                return None
+            waited = True
         while True:
             try:
                 raw = sock.recv(4096)
             except BlockingIOError:
-                if waited or timeout <= 0.0:
-                    return None
-                t0 = time.perf_counter()
-                if timeout <= self.spin_s:
-                    end = t0 + timeout  # busy-poll (after an echo the caller re-waits what is left)
-                    while not (ready := self._select(self._rlist, (), (), 0.0)[0]):
-                        if time.perf_counter() >= end:
-                            break
-                else:
-                    ready = self._select(self._rlist, (), (), timeout)[0]
-                self.wait_s += time.perf_counter() - t0
-                if not ready:
+                # After an echo (or a poll that raced with another reader) the caller re-waits what is left.
+                if waited or timeout <= 0.0 or not self._wait_readable(timeout):
                     return None
                 waited = True
                 continue
