@@ -12,7 +12,7 @@ PYTEST_ARGS ?=
 # systemd-analyze, QEMU + a Debian kernel + busybox for the real-SocketCAN VM tests.
 SYSTEM_PACKAGES := chromium rt-tests systemd qemu-system-x86 linux-image-amd64 busybox-static kmod
 
-.PHONY: run test venv sysdeps lint typecheck pytest experiment clean
+.PHONY: run test venv native sysdeps lint typecheck pytest experiment clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -21,6 +21,11 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 venv: $(STAMP)
+
+# The control loop's modules compiled with mypyc, in place (a no-op when current; interpreted without a
+# C compiler). See wamrt/native.py.
+native: $(STAMP)
+	$(PY) -m wamrt.native_build
 
 # System packages, installed only when running as root and only if something is missing.
 $(SYSSTAMP):
@@ -42,16 +47,17 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(VENV)/bin/mypy wamrt sim_backend dashboard
 
-pytest: $(STAMP) $(SYSSTAMP)
-	$(PY) -m pytest -q $(PYTEST_ARGS)
+pytest: $(STAMP) $(SYSSTAMP) native
+	WAMRT_REQUIRE_NATIVE=1 $(PY) -m pytest -q $(PYTEST_ARGS)
 
 test: lint typecheck pytest
 
-run: $(STAMP)
+run: $(STAMP) native
 	$(VENV)/bin/wamrt demo
 
-experiment: $(STAMP)
+experiment: $(STAMP) native
 	$(VENV)/bin/wamrt experiment --compare --out out/experiment
 
 clean:
-	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) out build .pytest_cache .mypy_cache .ruff_cache
+	find wamrt -name '*.so' -delete

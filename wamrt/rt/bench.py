@@ -115,7 +115,7 @@ def run_loop_bench(
 
     Output keys (``shared/design/interfaces.md``): ``rate_hz``, ``cycles``, ``period_error_us`` {p50, p99,
     p999, max}, ``compute_us`` {p50, p99, max}, ``overruns``, ``missed_cycles``, ``cyclictest_us`` {p50,
-    p99, max} or null; extras: ``rtt_us`` (GET P -> fourth reply), ``held_cycles`` (incomplete readings),
+    p99, max} or null; extras: ``hot_path`` (compiled or interpreted, :mod:`wamrt.native`), ``rtt_us`` (GET P -> fourth reply), ``held_cycles`` (incomplete readings),
     the host's reply counters, ``mode_at_end``, ``fault`` and the placement."""
     from wamrt.rt.realtime import keep_off_cpu, raise_helper_priority
     from wamrt.rt.service import make_daemon
@@ -252,6 +252,9 @@ def run_loop_bench(
     if cyclic is not None and cyclic["p99"] > 0:
         result["period_error_p99_over_cyclictest_p99"] = result["period_error_us"]["p99"] / cyclic["p99"]
     result["mean_compute_us"] = statistics.fmean(ct) if ct else float("nan")
+    from wamrt import native
+
+    result["hot_path"] = native.describe()
     return result
 
 

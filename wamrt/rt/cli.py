@@ -38,7 +38,11 @@ def cmd_daemon(args: argparse.Namespace) -> int:
     daemon.start()
     wd = LoopWatchdog(lambda: daemon.cycle if daemon.mode != "disconnected" else daemon.seq)
     wd.start()
-    logging.info("running at %.0f Hz on bus %s", cfg.loop.rate_hz, cfg.bus.interface)
+    from wamrt import native
+
+    logging.info(
+        "running at %.0f Hz on bus %s, hot path %s", cfg.loop.rate_hz, cfg.bus.interface, native.describe()
+    )
     try:
         while not stop.wait(1.0):
             pass
