@@ -115,8 +115,9 @@ def run_loop_bench(
 
     Output keys (``shared/design/interfaces.md``): ``rate_hz``, ``cycles``, ``period_error_us`` {p50, p99,
     p999, max}, ``compute_us`` {p50, p99, max}, ``overruns``, ``missed_cycles``, ``cyclictest_us`` {p50,
-    p99, max} or null; extras: ``hot_path`` (compiled or interpreted, :mod:`wamrt.native`), ``rtt_us`` (GET P -> fourth reply), ``held_cycles`` (incomplete readings),
-    the host's reply counters, ``mode_at_end``, ``fault`` and the placement."""
+    p99, max} or null; extras: ``hot_path`` (compiled or interpreted, :mod:`wamrt.native`), ``rtt_us``
+    (GET P -> fourth reply), ``held_cycles`` (incomplete readings), the host's reply counters,
+    ``mode_at_end``, ``fault`` and the placement."""
     from wamrt.rt.realtime import keep_off_cpu, raise_helper_priority
     from wamrt.rt.service import make_daemon
 
