@@ -148,6 +148,13 @@ def run_loop_bench(
     raise_helper_priority()
     daemon = make_daemon(cfg, bus_port=emu.port)
     daemon.resize_rings(int(rate_hz * (duration_s + 5)))
+    # Snapshots go where ``wamrt daemon``'s default (process) publisher has the loop write them: a
+    # shared-memory ring, never a wake-up of another thread. Nobody reads it here; ``on_daemon`` may attach
+    # a real publisher, which brings its own ring.
+    from wamrt.api.shm_ring import RingWriter
+
+    ring = RingWriter(4096)
+    daemon.telemetry = ring
     result: dict[str, Any] = {"rate_hz": rate_hz, "duration_s": duration_s, "bus": "udp_multicast"}
     rss: list[float] = []
     try:
@@ -164,10 +171,9 @@ def run_loop_bench(
             on_daemon(daemon)
         drain_stop = threading.Event()
 
-        def drain() -> None:  # the telemetry consumer: keeps the queue moving as a publisher would
+        def drain() -> None:  # the event consumer: keeps the queue moving as the daemon's API would
             while not drain_stop.is_set():
-                daemon.telemetry.get_all(0.1)
-                daemon.events.get_all(0.0)
+                daemon.events.get_all(0.1)
 
         threading.Thread(target=drain, daemon=True).start()
         time.sleep(0.5)  # settle (first contact transients, lazy allocations)
@@ -207,6 +213,7 @@ def run_loop_bench(
         with contextlib.suppress(Exception):
             emu_stats = emu.stats()
         emu.close()
+        ring.close()
     pe = _ring_values(daemon.period_err_us, ring0, ring1)
     ct = _ring_values(daemon.compute_us, ring0, ring1)
     rtt = [v for v in _ring_values(daemon.rtt_us, ring0, ring1) if v == v]

@@ -65,6 +65,16 @@ class ArmLink(Protocol):
     def set_idle(self) -> None: ...
 
 
+class SnapshotSink(Protocol):
+    """Where the loop puts its snapshots: a ``DropOldestQueue`` (read by a thread) or the publisher
+    process's shared-memory ring (``wamrt.api.shm_ring.RingWriter``); ``put`` never blocks."""
+
+    @property
+    def dropped(self) -> int: ...
+    def put(self, item: Snapshot) -> None: ...
+    def get_all(self, timeout: float) -> list[Any]: ...
+
+
 class RequestRejectedError(ValueError):
     """A rejected operator request; the message is the reason."""
 
@@ -151,7 +161,7 @@ class ControlDaemon:
         self.fault = ""
         self.seq = 0
         self.cycle = 0
-        self.telemetry: DropOldestQueue[Snapshot] = DropOldestQueue(256)
+        self.telemetry: SnapshotSink = DropOldestQueue[Snapshot](256)
         self.events: DropOldestQueue[dict[str, Any]] = DropOldestQueue(256)
         self._requests: collections.deque[_Request] = collections.deque()
         self._req_lock = threading.Lock()
