@@ -75,7 +75,7 @@ def test_emulator_killed_then_restarted_without_restarting_the_daemon() -> None:
         c0 = daemon.cycle
         time.sleep(0.3)
         assert daemon.cycle > c0 + 10
-        assert daemon._thread is not None and daemon._thread.is_alive()
+        assert daemon._loop_thread is not None and daemon._loop_thread.is_alive()
 
         # A new emulator on the same bus; reset the fault: start-up runs again, then activate.
         emu2 = FakeArmProcess("udp_multicast", port=emu.port, module="sim_backend.node")

@@ -133,13 +133,7 @@ class ControlDaemon:
         self._link_factory = link_factory
         self.link: ArmLink | None = None
         self._clock = clock
-        if observer_factory is None:
-            from wamrt.estimation.factory import make_observer
-
-            def observer_factory() -> Any:
-                return make_observer(config.daemon.observer, model, dict(config.observer), self.rate_hz)
-
-        self._observer_factory = observer_factory
+        self._observer_factory = observer_factory or self._configured_observer
         if config.daemon.controller not in CONTROLLER_NAMES:
             raise ConfigError(f"daemon.controller: unknown controller {config.daemon.controller!r}")
         self._controllers = {
@@ -148,7 +142,7 @@ class ControlDaemon:
         self.controller_name = config.daemon.controller
         self.pipeline = ControlPipeline(
             model,
-            observer_factory(),
+            self._observer_factory(),
             self._controllers[self.controller_name],
             compensator,
             config.daemon.switch_blend_s,
@@ -166,7 +160,7 @@ class ControlDaemon:
         self._requests: collections.deque[_Request] = collections.deque()
         self._req_lock = threading.Lock()
         self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._loop_thread: threading.Thread | None = None
         self._decim = max(1, round(self.rate_hz / config.telemetry.rate_hz))
         self._snapshot_due = False
         """An operator request was applied this cycle: publish its effect now, not at the next decimated
@@ -198,12 +192,17 @@ class ControlDaemon:
         self._last_compute = 0.0
         self.warnings: list[str] = []
 
+    def _configured_observer(self) -> Any:
+        from wamrt.estimation.factory import make_observer
+
+        return make_observer(self.cfg.daemon.observer, self.model, dict(self.cfg.observer), self.rate_hz)
+
     # -- operator requests (any thread) ----------------------------------------------------------------
 
     def _submit(self, kind: str, value: Any, timeout: float = 0.5) -> dict[str, Any]:
         req = _Request(kind, value, threading.Event())
         with self._req_lock:
-            if self._thread is None or not self._thread.is_alive():
+            if self._loop_thread is None or not self._loop_thread.is_alive():
                 # No loop thread (lock-step use, tests): apply now.
                 self._apply_request(req)
             else:
@@ -311,13 +310,13 @@ class ControlDaemon:
 
     def start(self) -> None:
         self._stop.clear()
-        self._thread = threading.Thread(target=self.run, name="wamrt-loop", daemon=True)
-        self._thread.start()
+        self._loop_thread = threading.Thread(target=self.run, name="wamrt-loop", daemon=True)
+        self._loop_thread.start()
 
     def stop(self) -> None:
         self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=3.0)
+        if self._loop_thread is not None:
+            self._loop_thread.join(timeout=3.0)
 
     def run(self) -> None:
         """The fixed-rate loop (call in its own thread; applies real-time settings when permitted)."""
