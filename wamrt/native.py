@@ -42,9 +42,12 @@ MODULES: tuple[str, ...] = (
     "wamrt.protocol.units",
     "wamrt.protocol.bus",
     "wamrt.protocol.host_driver",
+    "wamrt.rt.reference",
+    "wamrt.rt.scheduler",
+    "wamrt.rt.daemon",
 )
-"""Compiled, in dependency order. What stays interpreted: the daemon's bookkeeping, the rarely used
-controllers and observers (they still run, interpreted, when selected), everything off the loop."""
+"""Compiled, in dependency order. What stays interpreted: the rarely used controllers and observers (they
+still run, interpreted, when selected), the hand-offs and everything off the loop."""
 
 PURE_ENV = "WAMRT_PURE"
 """Set to 1 to import every module of the group from its source."""
