@@ -284,6 +284,9 @@ class LoopSettings:
     """How long a cycle waits for the four position replies, us."""
     hold_cycles: int = 20
     """Cycles the last command is held on lost replies before faulting."""
+    safety_poll_ms: float = 50.0
+    """Period of the safety puck's MODE read while running, ms (PEN is read the cycle after); the design's
+    50 ms. 0: never (the safety puck is then asked only when the position replies stop)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -409,6 +412,8 @@ def config_from_table(table: dict[str, Any]) -> ProcessConfig:
     cfg.impedance.params()
     if not 50.0 <= cfg.loop.rate_hz <= 1000.0:
         raise ConfigError(f"loop.rate_hz: must be within 50..1000 Hz, got {cfg.loop.rate_hz}")
+    if cfg.loop.safety_poll_ms < 0.0:
+        raise ConfigError(f"loop.safety_poll_ms: must be >= 0, got {cfg.loop.safety_poll_ms}")
     if not 0.0 < cfg.telemetry.rate_hz <= cfg.loop.rate_hz:
         raise ConfigError(f"telemetry.rate_hz: must be within (0, loop.rate_hz], got {cfg.telemetry.rate_hz}")
     if cfg.telemetry.publisher not in ("process", "thread"):

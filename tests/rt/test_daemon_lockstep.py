@@ -333,3 +333,17 @@ def test_reset_of_a_lost_link_does_not_fault_again_before_reinitialising():
         assert ld.daemon.fault == ""
     finally:
         ld.close()
+
+
+def test_the_safety_puck_is_polled_every_50_ms_at_any_rate_or_never():
+    """The daemon's driver reads MODE (and PEN the cycle after) every ``loop.safety_poll_ms``, whatever the
+    rate (what a poll period does on the bus: ``test_safety_poll_adds_two_frames_per_period``)."""
+    from wamrt.config import ConfigError, config_from_table
+    from wamrt.rt.service import host_config
+
+    for rate, cycles in ((1000.0, 50), (500.0, 25), (50.0, 2)):
+        cfg = config_from_table({"loop": {"rate_hz": rate}, "telemetry": {"rate_hz": 50.0}})
+        assert host_config(cfg).safety_poll_cycles == cycles
+    assert host_config(config_from_table({"loop": {"safety_poll_ms": 0.0}})).safety_poll_cycles == 0
+    with pytest.raises(ConfigError, match=r"loop\.safety_poll_ms: must be >= 0"):
+        config_from_table({"loop": {"safety_poll_ms": -5.0}})

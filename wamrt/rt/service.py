@@ -33,7 +33,12 @@ def load_compensator(spec: str) -> TorqueCompensator | None:
 
 
 def host_config(cfg: ProcessConfig) -> HostConfig:
-    return HostConfig(reply_timeout_s=cfg.loop.reply_timeout_us * 1e-6, silent_limit=cfg.loop.hold_cycles)
+    lc = cfg.loop
+    # MODE at phase 0 and PEN at phase 1 of the poll period: at least two cycles.
+    poll = max(2, round(lc.safety_poll_ms * 1e-3 * lc.rate_hz)) if lc.safety_poll_ms > 0.0 else 0
+    return HostConfig(
+        reply_timeout_s=lc.reply_timeout_us * 1e-6, silent_limit=lc.hold_cycles, safety_poll_cycles=poll
+    )
 
 
 def make_daemon(cfg: ProcessConfig, bus_port: int | None = None) -> ControlDaemon:
