@@ -168,6 +168,10 @@ class StartupInfo:
     counters: dict[str, int] = field(default_factory=dict)
 
 
+_POSITION_REPLY_INDEX: dict[int, int] = {rid: i for i, rid in enumerate(ids.POSITION_REPLY_IDS)}
+"""Position reply id of motor puck i+1 -> i."""
+
+
 def _no_pump() -> None:
     pass
 
@@ -193,20 +197,16 @@ class HostDriver:
         self.ipnm: Vec4 = (units.DEFAULT_IPNM,) * 4
         self.errors: dict[str, int] = {}
         """Malformed or unexpected frames, per kind."""
-        self.stats: dict[str, int] = dict.fromkeys(
-            (
-                "cycles",
-                "missing_replies",
-                "late_replies",
-                "tentative_replies",
-                "duplicate_replies",
-                "silent_cycles",
-                "safety_polls",
-                "frames_sent",
-                "frames_received",
-            ),
-            0,
-        )
+        # Counters (see ``stats``): plain ints, not a dict, since several change every cycle.
+        self.n_cycles = 0
+        self.n_missing_replies = 0
+        self.n_late_replies = 0
+        self.n_tentative_replies = 0
+        self.n_duplicate_replies = 0
+        self.n_silent_cycles = 0
+        self.n_safety_polls = 0
+        self.n_frames_sent = 0
+        self.n_frames_received = 0
         self.safety_mode: SafetyMode | None = None
         self.pen: PenState | None = None
         self.estop = False
@@ -226,10 +226,25 @@ class HostDriver:
         self._get_mode = codec.encode_get(int(SafetyProp.MODE))
         self._get_pen = codec.encode_get(int(SafetyProp.PEN))
 
+    @property
+    def stats(self) -> dict[str, int]:
+        """Reply and frame counters since construction (a new dict on every call)."""
+        return {
+            "cycles": self.n_cycles,
+            "missing_replies": self.n_missing_replies,
+            "late_replies": self.n_late_replies,
+            "tentative_replies": self.n_tentative_replies,
+            "duplicate_replies": self.n_duplicate_replies,
+            "silent_cycles": self.n_silent_cycles,
+            "safety_polls": self.n_safety_polls,
+            "frames_sent": self.n_frames_sent,
+            "frames_received": self.n_frames_received,
+        }
+
     # --- frames ----------------------------------------------------------------------------------------
 
     def _send(self, arb_id: int, data: bytes) -> None:
-        self.stats["frames_sent"] += 1
+        self.n_frames_sent += 1
         self.port.send(arb_id, data)
         self.pump()
 
@@ -244,7 +259,7 @@ class HostDriver:
         frame = self.port.recv(timeout)
         if frame is None:
             return False
-        self.stats["frames_received"] += 1
+        self.n_frames_received += 1
         self._dispatch(frame[0], frame[1])
         return True
 
@@ -253,6 +268,13 @@ class HostDriver:
             pass
 
     def _dispatch(self, arb_id: int, data: bytes) -> None:
+        i = _POSITION_REPLY_INDEX.get(arb_id)
+        if i is not None:  # four per cycle: straight to the position bookkeeping
+            try:
+                self._on_position(i, codec.decode_position(data))
+            except ProtocolError as exc:
+                self._error(exc.kind, f"{arb_id:#x} {data.hex()}: {exc}")
+            return
         try:
             parsed = ids.parse_id(arb_id)
         except ProtocolError as exc:
@@ -288,13 +310,13 @@ class HostDriver:
             # Before this cycle's GET P (or after the window): an answer to an earlier request.
             if self._owed & bit:
                 self._owed &= ~bit
-                self.stats["late_replies"] += 1
+                self.n_late_replies += 1
             else:
-                self.stats["duplicate_replies"] += 1
+                self.n_duplicate_replies += 1
             self._counts[i] = counts
             return
         if self._fresh & bit:
-            self.stats["duplicate_replies"] += 1
+            self.n_duplicate_replies += 1
             self._counts[i] = counts
             return
         if self._owed & bit and not self._tentative & bit:
@@ -305,7 +327,7 @@ class HostDriver:
             return
         # Certainly an answer to this GET P: tentative replies received before it were late.
         if self._tentative:
-            self.stats["late_replies"] += (
+            self.n_late_replies += (
                 (self._tentative & 1)
                 + (self._tentative >> 1 & 1)
                 + (self._tentative >> 2 & 1)
@@ -516,7 +538,7 @@ class HostDriver:
             self._poll_rx(remaining)
         self._collecting = False
         if self._tentative:  # nothing contradicted them: the previous request had been lost
-            self.stats["tentative_replies"] += 1
+            self.n_tentative_replies += 1
             self._fresh |= self._tentative
             self._tentative = 0
         self._owed = 0xF & ~self._fresh
@@ -555,10 +577,10 @@ class HostDriver:
         cfg = self.cfg
         self._cycle += 1
         cyc = self._cycle
-        self.stats["cycles"] += 1
+        self.n_cycles += 1
         t_req = self.clock()
         port = self.port
-        w0 = port.wait_s if hasattr(port, "wait_s") else 0.0
+        w0 = port.wait_s
         rtt = self._collect_positions(cfg.reply_timeout_s)
         fresh = self._fresh
         replies = (fresh & 1) + (fresh >> 1 & 1) + (fresh >> 2 & 1) + (fresh >> 3 & 1)
@@ -569,16 +591,16 @@ class HostDriver:
             link = LinkState.PARTIAL
         else:
             link = LinkState.SILENT
-        self.stats["missing_replies"] += 4 - replies
+        self.n_missing_replies += 4 - replies
         if link is LinkState.SILENT:
             self._silent += 1
-            self.stats["silent_cycles"] += 1
+            self.n_silent_cycles += 1
             if self._silent == cfg.silent_limit:
                 self._events.append(DriverEvent(EventKind.REPLIES_LOST, cyc, self._silent))
             k = self._silent - cfg.silent_query_cycles
             if k >= 0 and k % 5 == 0:
                 self._send(ids.ID_HOST_TO_SAFETY, self._get_mode)
-                self.stats["safety_polls"] += 1
+                self.n_safety_polls += 1
         else:
             if self._silent >= cfg.silent_limit:
                 self._events.append(DriverEvent(EventKind.REPLIES_RESTORED, cyc, self._silent))
@@ -590,7 +612,7 @@ class HostDriver:
             phase = cyc % poll
             if phase == 0:
                 self._send(ids.ID_HOST_TO_SAFETY, self._get_mode)
-                self.stats["safety_polls"] += 1
+                self.n_safety_polls += 1
             elif phase == 1 and cyc > 1:
                 self._send(ids.ID_HOST_TO_SAFETY, self._get_pen)
         c = self._counts
@@ -614,7 +636,7 @@ class HostDriver:
             estop=self.estop,
             rtt_s=rtt,
             events=events,
-            wait_s=(port.wait_s - w0) if hasattr(port, "wait_s") else 0.0,
+            wait_s=port.wait_s - w0,
         )
 
     def set_idle(self) -> None:
