@@ -43,7 +43,7 @@ from wamrt.model import linalg2 as la
 from wamrt.model.kinematics import forward_kinematics, jacobian
 from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
-from wamrt.protocol.host_driver import EventKind, JointReading, LinkState
+from wamrt.protocol.host_driver import EventKind, HostDriver, JointReading, LinkState
 from wamrt.protocol.properties import SafetyMode
 from wamrt.rt.handoff import DropOldestQueue
 from wamrt.rt.pipeline import ControlPipeline, TorqueCompensator
@@ -54,15 +54,6 @@ from wamrt.trajectory import CartesianRef
 log = logging.getLogger(__name__)
 
 MODES = ("disconnected", "idle", "active", "fault")
-
-
-class ArmLink(Protocol):
-    """What the daemon needs of the host driver (``wamrt.protocol.host_driver.HostDriver``)."""
-
-    def startup(self) -> Any: ...
-    def read(self) -> JointReading: ...
-    def send_torques(self, tau: tuple[float, float]) -> None: ...
-    def set_idle(self) -> None: ...
 
 
 class SnapshotSink(Protocol):
@@ -120,7 +111,7 @@ class ControlDaemon:
     def __init__(
         self,
         config: ProcessConfig,
-        link_factory: Callable[[], ArmLink],
+        link_factory: Callable[[], HostDriver],
         model: PlanarWamModel,
         compensator: TorqueCompensator | None = None,
         observer_factory: Callable[[], Any] | None = None,
@@ -131,7 +122,9 @@ class ControlDaemon:
         self.dt = 1.0 / self.rate_hz
         self.model = model
         self._link_factory = link_factory
-        self.link: ArmLink | None = None
+        self.link: HostDriver | None = None
+        """The arm's host driver (a concrete class: the loop's calls into it are then direct calls of
+        compiled code, see ``wamrt.native``)."""
         self._clock = clock
         self._observer_factory = observer_factory or self._configured_observer
         if config.daemon.controller not in CONTROLLER_NAMES:
