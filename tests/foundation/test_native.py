@@ -154,3 +154,20 @@ def test_the_loop_modules_unit_tests_pass_interpreted() -> None:
         timeout=600,
     )
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
+
+
+def test_config_sees_the_declared_field_types_of_compiled_settings_classes() -> None:
+    """mypyc keeps only runtime classes in a compiled dataclass's annotations; the config reads them from
+    the source, so TOML lists still become the declared tuples (and are checked) either way."""
+    from typing import Literal
+
+    from wamrt.config import ConfigError, build_dataclass, field_types
+    from wamrt.control.smc_impedance import SmcImpedanceSettings
+    from wamrt.estimation.hosm_observer import HosmSettings
+
+    assert field_types(SmcImpedanceSettings)["K_g"] == tuple[float, float]
+    assert field_types(SmcImpedanceSettings)["switching"] == Literal["sign", "boundary", "implicit"]
+    s = build_dataclass(HosmSettings, {"L": [40, 400], "adaptation": {"dead_zone": [1e-4, 2e-4]}}, "observer")
+    assert s.L == (40.0, 400.0) and s.adaptation.dead_zone == (1e-4, 2e-4)
+    with pytest.raises(ConfigError, match=r"observer\.L: expected 2 values"):
+        build_dataclass(HosmSettings, {"L": [1.0]}, "observer")
