@@ -288,9 +288,8 @@ class HostDriver:
             self._error("unknown_node", f"{arb_id:#x}")
             return
         try:
-            if parsed.group and parsed.to == ids.GROUP_POSITION and frm in ids.MOTOR_NODES:
-                self._on_position(frm - 1, codec.decode_position(data))
-            elif parsed.group and parsed.to == ids.GROUP_PROPERTY:
+            # (Position replies of the motor pucks were dispatched above, by id.)
+            if parsed.group and parsed.to == ids.GROUP_PROPERTY:
                 prop, value = codec.decode_reply(data)
                 table = SAFETY_TABLE if frm == ids.SAFETY else MOTOR_TABLE
                 if not table.known(prop):
