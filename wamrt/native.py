@@ -122,4 +122,7 @@ def status() -> dict[str, object]:
 def describe() -> str:
     """One line for benchmarks and logs."""
     s = status()
-    return "compiled (mypyc)" if s["compiled"] else f"interpreted ({s['reason']}; run `make native`)"
+    if s["compiled"]:
+        return "compiled (mypyc)"
+    hint = "" if s["reason"] == f"{PURE_ENV} is set" else "; run `make native`"
+    return f"interpreted ({s['reason']}{hint})"
