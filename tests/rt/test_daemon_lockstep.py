@@ -347,3 +347,18 @@ def test_the_safety_puck_is_polled_every_50_ms_at_any_rate_or_never():
     assert host_config(config_from_table({"loop": {"safety_poll_ms": 0.0}})).safety_poll_cycles == 0
     with pytest.raises(ConfigError, match=r"loop\.safety_poll_ms: must be >= 0"):
         config_from_table({"loop": {"safety_poll_ms": -5.0}})
+
+
+def test_each_cycle_records_its_compute_time_and_the_parts_of_it():
+    ld = make()
+    ld.step(200)
+    d = ld.daemon
+    n = d._ring_i
+    assert n == 200
+    for i in range(n):
+        read, decide, total = d.read_us[i], d.decide_us[i], d.compute_us[i]
+        assert read > 0.0 and decide > 0.0, (i, read, decide)
+        # The rest of the compute is the torque frame's clamp and send: never negative.
+        assert read + decide <= total + 1e-6, (i, read, decide, total)
+    # The parts are per-cycle figures, not copies of one another or of the total.
+    assert len({round(d.read_us[i], 3) for i in range(n)}) > 10

@@ -115,7 +115,9 @@ def run_loop_bench(
 
     Output keys (``shared/design/interfaces.md``): ``rate_hz``, ``cycles``, ``period_error_us`` {p50, p99,
     p999, max}, ``compute_us`` {p50, p99, max}, ``overruns``, ``missed_cycles``, ``cyclictest_us`` {p50,
-    p99, max} or null; extras: ``hot_path`` (compiled or interpreted, :mod:`wamrt.native`), ``rtt_us``
+    p99, max} or null; extras: ``compute_parts_us`` (p50 and p99 of the compute's parts: ``read``, the
+    driver's GET P and replies; ``decide``, observer, compensator and controller; ``send``, the torque
+    frame), ``hot_path`` (compiled or interpreted, :mod:`wamrt.native`), ``rtt_us``
     (GET P -> fourth reply), ``held_cycles`` (incomplete readings), the host's reply counters,
     ``mode_at_end``, ``fault`` and the placement."""
     from wamrt.rt.realtime import keep_off_cpu, raise_helper_priority
@@ -216,12 +218,23 @@ def run_loop_bench(
         ring.close()
     pe = _ring_values(daemon.period_err_us, ring0, ring1)
     ct = _ring_values(daemon.compute_us, ring0, ring1)
+    rd = _ring_values(daemon.read_us, ring0, ring1)
+    dc = _ring_values(daemon.decide_us, ring0, ring1)
     rtt = [v for v in _ring_values(daemon.rtt_us, ring0, ring1) if v == v]
     n_rel = cycles + overruns
     result.update(
         cycles=cycles,
         period_error_us=_pcts(pe),
         compute_us=_pcts(ct, ("p50", "p99", "max")),
+        compute_parts_us={
+            f"{part}_{k}": v
+            for part, values in (
+                ("read", rd),
+                ("decide", dc),
+                ("send", [c - r - d for c, r, d in zip(ct, rd, dc, strict=True)]),
+            )
+            for k, v in _pcts(values, ("p50", "p99")).items()
+        },
         overruns=overruns,
         missed_cycles=overruns,
         missed_fraction=overruns / max(1, n_rel),

@@ -162,6 +162,11 @@ class ControlDaemon:
         self._ring_n = n
         self.period_err_us = array("d", [0.0] * n)
         self.compute_us = array("d", [0.0] * n)
+        self.read_us = array("d", [0.0] * n)
+        """Per cycle, us: the driver's read (GET P, replies, bookkeeping; waiting excluded) ..."""
+        self.decide_us = array("d", [0.0] * n)
+        """... and the decision (observer, compensator, controller, limits); the rest of ``compute_us`` is the
+        torque frame's clamp and send."""
         self.rtt_us = array("d", [0.0] * n)
         """GET P -> fourth fresh reply per cycle, us (NaN when the set was incomplete)."""
         self._ring_i = 0
@@ -377,8 +382,10 @@ class ControlDaemon:
         if self.mode == "disconnected":  # a reset of a lost link: the loop re-initialises it first
             return
         reading = link.read()
+        c1 = time.perf_counter()
         self._last_reading = reading
         tau = self._decide(reading)
+        c2 = time.perf_counter()
         limit = self.cfg.safety.torque_limit
         clamped = (max(-limit[0], min(limit[0], tau[0])), max(-limit[1], min(limit[1], tau[1])))
         if clamped != tau:
@@ -390,6 +397,8 @@ class ControlDaemon:
         i = self._ring_i & (self._ring_n - 1)
         self.period_err_us[i] = self._last_period_err
         self.compute_us[i] = self._last_compute
+        self.read_us[i] = (c1 - c0 - reading.wait_s) * 1e6
+        self.decide_us[i] = (c2 - c1) * 1e6
         self.rtt_us[i] = reading.rtt_s * 1e6
         self._ring_i += 1
         if self._snapshot_due or self.cycle % self._decim == 0:
@@ -565,6 +574,8 @@ class ControlDaemon:
         self._ring_n = n
         self.period_err_us = array("d", [0.0] * n)
         self.compute_us = array("d", [0.0] * n)
+        self.read_us = array("d", [0.0] * n)
+        self.decide_us = array("d", [0.0] * n)
         self.rtt_us = array("d", [0.0] * n)
         self._ring_i = 0
 
