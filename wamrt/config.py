@@ -280,6 +280,10 @@ class LoopSettings:
     """CPU to pin the loop thread to (-1: no affinity)."""
     spin_us: float = 200.0
     """Busy-wait margin before each release, us."""
+    warm_up: bool = True
+    """During that spin, poll the bus socket and, 40 us before the release, send one datagram to the
+    port's own sender socket, where the kernel drops it (udp_multicast, host scope; nothing on other
+    buses): the cycle's first system calls then find the kernel's send path warm (``FramePort.warm_up``)."""
     reply_timeout_us: float = 600.0
     """How long a cycle waits for the four position replies, us."""
     hold_cycles: int = 20

@@ -134,3 +134,42 @@ def test_without_the_fast_path_echoes_are_compared_in_user_space(udp_port: int) 
     finally:
         a.close()
         b.close()
+
+
+def _udp_out_datagrams() -> int:
+    with open("/proc/net/snmp") as f:
+        rows = [line.split() for line in f if line.startswith("Udp:")]
+    return int(rows[1][rows[0].index("OutDatagrams")])
+
+
+def test_warm_up_sends_a_datagram_that_reaches_no_port_on_the_bus(udp_port: int) -> None:
+    """``FramePort.warm_up`` goes through the kernel's send path (counted in /proc/net/snmp) to the sender's
+    own socket, whose filter drops it: neither port receives anything, and no frame is counted as sent."""
+    a = FramePort(open_bus("udp_multicast", port=udp_port))
+    b = FramePort(open_bus("udp_multicast", port=udp_port))
+    try:
+        out0 = _udp_out_datagrams()
+        for _ in range(50):
+            a.warm_up()
+            a.spin_poll()
+        assert _udp_out_datagrams() - out0 >= 50
+        assert _recv(b, 0.1) is None and _recv(a, 0.05) is None
+        assert a.sent == 0 and b.received == 0 and a.malformed == 0 and b.malformed == 0
+        assert a.send(0x125, b"\x07")  # the bus is unaffected
+        assert _recv(b) == (0x125, b"\x07")
+    finally:
+        a.close()
+        b.close()
+
+
+def test_warm_up_is_a_no_op_off_the_udp_fast_path() -> None:
+    channel = f"warm-{_port()}"
+    v = FramePort(open_bus("virtual", channel=channel))
+    w = FramePort(open_bus("virtual", channel=channel))
+    try:
+        v.warm_up()
+        v.spin_poll()
+        assert v.sent == 0 and _recv(w, 0.05) is None
+    finally:
+        v.close()
+        w.close()

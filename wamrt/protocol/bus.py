@@ -22,6 +22,7 @@ port with a BPF filter), elsewhere by comparing with the frames it sent.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import select
 import socket
@@ -203,6 +204,10 @@ def from_message(msg: can.Message) -> tuple[int, bytes] | None:
     return msg.arbitration_id, bytes(msg.data)
 
 
+_WARM_UP_DATAGRAM = bytes(160)
+"""The size of a packed frame (:meth:`FramePort.warm_up`)."""
+
+
 class FramePort:
     """Send and receive (arbitration id, payload) pairs on a python-can bus, never blocking forever.
 
@@ -250,6 +255,7 @@ class FramePort:
         real-time thread saves the wake-up latency; never use it on a CPU shared with the peer)."""
         self._sock: socket.socket | None = None
         self._send_sock: socket.socket | None = None
+        self._warm_dest: tuple[str, int] | None = None
         self.kernel_echo_filter = False
         """True when our own echoes are dropped by the kernel (``echoes`` then stays 0)."""
         if (fast is None or fast) and is_udp:
@@ -281,6 +287,7 @@ class FramePort:
                 self._send_sock = loopback_sender(sock)
                 self._echo = None
                 self.kernel_echo_filter = True
+                self._warm_dest = self._send_sock.getsockname()
             except OSError:  # no socket filters here: send from ``sock``, compare with the frames sent
                 pass
         self._dest = dest
@@ -393,6 +400,24 @@ class FramePort:
         if self._echo is not None:
             self._echo.append((arb_id, data))
         return True
+
+    def spin_poll(self) -> None:
+        """Poll the socket without receiving (udp fast path; a no-op otherwise): for a loop's spin before
+        its release, which then enters the kernel on every turn instead of only reading the clock."""
+        if self._sock is not None:
+            self._select(self._rlist, (), (), 0.0)
+
+    def warm_up(self) -> None:
+        """Send one frame-sized datagram to the sender socket's own address, where its filter drops it
+        (host-confined udp fast path; a no-op otherwise). Nothing reaches the bus or any other socket.
+
+        Why: on this project's VM the first ``sendto`` of a cycle cost 10-15 us p50, the next one within
+        ~50 us about 4-6 us (measured, ``wamrt bench`` ``compute_parts_us``): the kernel's send path goes
+        cold between cycles. A loop calls this in the spin just before its release, so that the cycle's GET
+        P finds it warm."""
+        if self._warm_dest is not None and self._send_sock is not None:
+            with contextlib.suppress(OSError):
+                self._send_sock.sendto(_WARM_UP_DATAGRAM, self._warm_dest)
 
     def _is_echo(self, key: object) -> bool:
         echo = self._echo

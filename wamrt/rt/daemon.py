@@ -337,7 +337,7 @@ class ControlDaemon:
                     self._stop.wait(0.05)
                     self._publish_idle_snapshot()
                     continue
-            rel = clock.wait()
+            rel = clock.wait(self.link.port if lc.warm_up and self.link is not None else None)
             if rel.missed:
                 self.overruns += rel.missed
             self._last_period_err = (rel.wake_ns - rel.release_ns) / 1000.0

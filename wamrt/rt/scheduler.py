@@ -7,7 +7,7 @@ releases are skipped (not run late back-to-back) and counted in ``missed``.
 from __future__ import annotations
 
 import time
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 
 class Release(NamedTuple):
@@ -21,14 +21,26 @@ class Release(NamedTuple):
     """Releases skipped before this one (0 normally)."""
 
 
-class FixedRateClock:
-    """Absolute-deadline periodic releases. ``spin_us``: busy-wait margin before each release, us."""
+class SpinWork(Protocol):
+    """What the final spin before a release may do besides reading the clock (each call a few us at most)."""
 
-    def __init__(self, rate_hz: float, spin_us: float = 200.0) -> None:
+    def spin_poll(self) -> None:
+        """Called on every turn of the spin."""
+
+    def warm_up(self) -> None:
+        """Called once, ``warm_lead_us`` before the release."""
+
+
+class FixedRateClock:
+    """Absolute-deadline periodic releases. ``spin_us``: busy-wait margin before each release, us;
+    ``warm_lead_us``: how long before the release :meth:`wait` calls ``SpinWork.warm_up``, us."""
+
+    def __init__(self, rate_hz: float, spin_us: float = 200.0, warm_lead_us: float = 40.0) -> None:
         if not (0.0 < rate_hz <= 10000.0):
             raise ValueError(f"rate_hz must be within (0, 10000], got {rate_hz}")
         self.period_ns = round(1e9 / rate_hz)
         self.spin_ns = max(0, round(spin_us * 1000.0))
+        self.warm_lead_ns = max(0, round(warm_lead_us * 1000.0))
         self._k = 0
         self._t0 = time.monotonic_ns()
         self.missed_total = 0
@@ -37,8 +49,8 @@ class FixedRateClock:
         self._k = 0
         self._t0 = time.monotonic_ns()
 
-    def wait(self) -> Release:
-        """Block until the next release and return its timing."""
+    def wait(self, work: SpinWork | None = None) -> Release:
+        """Block until the next release and return its timing; ``work``: see :class:`SpinWork`."""
         self._k += 1
         target = self._t0 + self._k * self.period_ns
         now = time.monotonic_ns()
@@ -52,8 +64,21 @@ class FixedRateClock:
         remaining = target - now
         if remaining > self.spin_ns:
             time.sleep((remaining - self.spin_ns) / 1e9)
-        while True:
-            now = time.monotonic_ns()
-            if now >= target:
-                break
+        if work is None:
+            while True:
+                now = time.monotonic_ns()
+                if now >= target:
+                    break
+        else:
+            warm_at = target - self.warm_lead_ns
+            warmed = False
+            while True:
+                now = time.monotonic_ns()
+                if now >= target:
+                    break
+                if not warmed and now >= warm_at:
+                    work.warm_up()
+                    warmed = True
+                else:
+                    work.spin_poll()
         return Release(self._k, target, now, int(missed))

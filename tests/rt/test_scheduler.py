@@ -1,0 +1,76 @@
+"""The fixed-rate release clock: absolute deadlines, skipped and counted overruns, and the work its final
+spin does (a poll on every turn, one warm-up just before the release). Margins hold on a loaded machine;
+``wamrt bench`` measures the timing itself."""
+
+from __future__ import annotations
+
+import itertools
+import time
+
+import pytest
+
+from wamrt.rt.scheduler import FixedRateClock
+
+
+class RecordingWork:
+    def __init__(self) -> None:
+        self.polls = 0
+        self.warm_ns: list[int] = []
+
+    def spin_poll(self) -> None:
+        self.polls += 1
+
+    def warm_up(self) -> None:
+        self.warm_ns.append(time.monotonic_ns())
+
+
+def test_releases_are_on_an_absolute_grid_and_never_early() -> None:
+    clock = FixedRateClock(500.0, spin_us=300.0)
+    rels = [clock.wait() for _ in range(100)]
+    period = clock.period_ns
+    for a, b in itertools.pairwise(rels):
+        assert b.release_ns - a.release_ns == period * (b.k - a.k)  # no drift, whatever the wake-ups
+    assert all(r.wake_ns >= r.release_ns for r in rels)
+    late = sorted(r.wake_ns - r.release_ns for r in rels)
+    assert late[len(late) // 2] < 2_000_000  # median wake-up within 2 ms even on a loaded machine
+
+
+def test_an_overrun_skips_the_releases_it_missed_and_counts_them() -> None:
+    clock = FixedRateClock(100.0)
+    first = clock.wait()
+    time.sleep(0.045)  # a 45 ms cycle at 10 ms: the releases in between are gone
+    late = clock.wait()
+    assert late.missed >= 3 and clock.missed_total == late.missed
+    assert late.k == first.k + 1 + late.missed
+    assert (late.release_ns - first.release_ns) % clock.period_ns == 0
+    assert late.wake_ns >= late.release_ns and late.release_ns > first.release_ns + 40_000_000
+
+
+def test_the_spin_polls_and_warms_up_once_within_the_lead_before_each_release() -> None:
+    clock = FixedRateClock(500.0, spin_us=400.0, warm_lead_us=100.0)
+    work = RecordingWork()
+    warmed = 0
+    for _ in range(50):
+        n0 = len(work.warm_ns)
+        rel = clock.wait(work)
+        calls = work.warm_ns[n0:]
+        assert len(calls) <= 1  # at most once per release
+        if calls:
+            warmed += 1
+            # Never before the lead (a preempted spin may call it late, never early) and the release waits
+            # for the clock, not for the warm-up.
+            assert calls[0] >= rel.release_ns - 100_000
+            assert rel.wake_ns >= rel.release_ns
+    # A wake-up from the sleep that lands past the release skips the spin (and the warm-up) of that cycle;
+    # on a normal machine nearly every release is warmed.
+    assert warmed >= 40
+    assert work.polls > 50
+
+
+def test_without_spin_work_nothing_is_called_and_the_rate_is_validated() -> None:
+    clock = FixedRateClock(1000.0)
+    rel = clock.wait()
+    assert rel.wake_ns >= rel.release_ns
+    for bad in (0.0, -5.0, 20000.0):
+        with pytest.raises(ValueError, match="rate_hz"):
+            FixedRateClock(bad)
