@@ -38,6 +38,7 @@ MODULES: tuple[str, ...] = (
     "wamrt.compensator.network",
     "wamrt.rt.pipeline",
     "wamrt.protocol.ids",
+    "wamrt.protocol.udp_wire",
     "wamrt.protocol.codec",
     "wamrt.protocol.units",
     "wamrt.protocol.bus",

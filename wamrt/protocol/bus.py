@@ -32,6 +32,8 @@ from collections import deque
 
 import can
 
+from wamrt.protocol.udp_wire import pack_frame, unpack_frame
+
 DEFAULT_VIRTUAL_CHANNEL = "wamrt"
 DEFAULT_UDP_GROUP = "239.74.163.2"
 DEFAULT_UDP_PORT = 43113
@@ -217,12 +219,12 @@ class FramePort:
 
     On ``udp_multicast`` (``fast``, the default there) the port uses python-can's own socket and wire format
     (a msgpack map per frame, exactly what ``UdpMulticastBus`` sends and accepts) but skips the
-    ``can.Message`` round trip: constant frames are packed once, our own echoes are recognised by their raw
-    bytes before any decoding, frames are drained with non-blocking reads, and only a wait for a frame that
-    is not there yet blocks (``select`` with a microsecond timeout). On a host-confined socket our own echoes
-    never reach user space (see :func:`loopback_sender`; ``kernel_echo_filter``), which saves a receive per
-    frame sent. The time spent blocked is accumulated in :attr:`wait_s` (all interfaces), so a caller can
-    tell waiting from working.
+    ``can.Message`` round trip and the map (:mod:`wamrt.protocol.udp_wire`): constant frames are packed
+    once, our own echoes are recognised by their raw bytes before any decoding, frames are drained with
+    non-blocking reads, and only a wait for a frame that is not there yet blocks (``select`` with a
+    microsecond timeout). On a host-confined socket our own echoes never reach user space (see
+    :func:`loopback_sender`; ``kernel_echo_filter``), which saves a receive per frame sent. The time spent
+    blocked is accumulated in :attr:`wait_s` (all interfaces), so a caller can tell waiting from working.
     """
 
     ECHO_WINDOW = 64
@@ -265,12 +267,10 @@ class FramePort:
 
     def _setup_fast(self) -> None:
         try:
-            import msgpack
-
             mc = self.bus._multicast  # type: ignore[attr-defined]
             sock: socket.socket = mc._socket
             dest = mc._send_destination
-        except (AttributeError, ImportError):
+        except AttributeError:
             return  # another python-can layout: stay on the public API
         sock.setblocking(False)
         mc._last_send_timeout = 0.0  # python-can's own send() must not undo the non-blocking mode
@@ -291,8 +291,6 @@ class FramePort:
             except OSError:  # no socket filters here: send from ``sock``, compare with the frames sent
                 pass
         self._dest = dest
-        self._packb = msgpack.Packer(use_bin_type=True).pack
-        self._unpackb = msgpack.unpackb
         self._packed: dict[tuple[int, bytes], bytes] = {}
         self._select = select.select
         self._rlist = [sock]
@@ -301,22 +299,7 @@ class FramePort:
         key = (arb_id, data)
         raw = self._packed.get(key)
         if raw is None:
-            # Same map as python-can's udp_multicast pack_message for a classic, standard-id data frame.
-            raw = self._packb(
-                {
-                    "timestamp": 0.0,
-                    "arbitration_id": arb_id,
-                    "is_extended_id": False,
-                    "is_remote_frame": False,
-                    "is_error_frame": False,
-                    "channel": None,
-                    "dlc": len(data),
-                    "data": data,
-                    "is_fd": False,
-                    "bitrate_switch": False,
-                    "error_state_indicator": False,
-                }
-            )
+            raw = pack_frame(arb_id, data)
             if len(self._packed) < self.PACK_CACHE and len(data) <= 4:
                 self._packed[key] = raw  # requests and short replies repeat; torque frames mostly do not
         return raw
@@ -372,16 +355,14 @@ class FramePort:
                 self.echoes += 1
                 continue
             try:
-                d = self._unpackb(raw)
-                if d["is_error_frame"] or d["is_remote_frame"] or d["is_extended_id"] or d["is_fd"]:
-                    continue
-                arb_id = d["arbitration_id"]
-                data = bytes(d["data"])
+                frame = unpack_frame(raw)
             except Exception:
                 self.malformed += 1
                 continue
+            if frame is None:
+                continue
             self.received += 1
-            return arb_id, data, time.time()
+            return frame[0], frame[1], time.time()
 
     # --- public API ---------------------------------------------------------------------------------------
 
