@@ -142,7 +142,11 @@ class ImpedanceRamp:
     def update(self, dt: float, x_err: Vec2 = (0.0, 0.0), xd_err: Vec2 = (0.0, 0.0)) -> ImpedanceParams:
         """Advance the ramp by dt (s); x_err, xd_err (m, m/s) feed the energy tank."""
         eff, tgt = self.effective, self.target
-        if eff == tgt:
+        if eff is not tgt and eff == tgt:
+            # Arrived (or set to what it already was): share the target object, so that every later cycle
+            # compares identities and not the dataclass fields (whose generated __eq__ is interpreted).
+            self.effective = eff = tgt
+        if eff is tgt:
             if self.tank is not None:
                 self.tank.fill(xd_err, eff.B_d, dt)
             return eff

@@ -118,6 +118,14 @@ class ControlDaemon:
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.cfg = config
+        sl = config.safety
+        # The loop's limits as plain attributes of this (compiled) class: a read through the configuration's
+        # dataclasses is a generic attribute lookup per field per cycle.
+        self._torque_limit: Vec2 = (sl.torque_limit[0], sl.torque_limit[1])
+        self._velocity_limit: Vec2 = (sl.velocity_limit[0], sl.velocity_limit[1])
+        self._workspace_x: Vec2 = (sl.workspace_x[0], sl.workspace_x[1])
+        self._workspace_z: Vec2 = (sl.workspace_z[0], sl.workspace_z[1])
+        self._hold_limit: int = config.loop.hold_cycles
         self.rate_hz = config.loop.rate_hz
         self.dt = 1.0 / self.rate_hz
         self.model = model
@@ -386,7 +394,7 @@ class ControlDaemon:
         self._last_reading = reading
         tau = self._decide(reading)
         c2 = time.perf_counter()
-        limit = self.cfg.safety.torque_limit
+        limit = self._torque_limit
         clamped = (max(-limit[0], min(limit[0], tau[0])), max(-limit[1], min(limit[1], tau[1])))
         if clamped != tau:
             self.clamped_cycles += 1
@@ -424,7 +432,7 @@ class ControlDaemon:
             # measurement: the observer is not fed, the last command is held, and too many in a row fault.
             self._hold += 1
             self.held_cycles += 1
-            if self._hold > self.cfg.loop.hold_cycles:
+            if self._hold > self._hold_limit:
                 self._fault(f"no complete position reply for {self._hold} cycles")
                 return (0.0, 0.0)
             return self.pipeline.tau  # hold the last command
@@ -454,11 +462,11 @@ class ControlDaemon:
         xd_hat = la.matvec(terms.J, est.qd_hat)
         imp = self.ramp.update(self.dt, la.sub(terms.x, ref.x), la.sub(xd_hat, ref.xd))
         # Safety limits on the estimates.
-        vl = self.cfg.safety.velocity_limit
+        vl = self._velocity_limit
         if abs(est.qd_hat[0]) > vl[0] or abs(est.qd_hat[1]) > vl[1]:
             self._fault(f"joint velocity limit exceeded: {est.qd_hat[0]:.2f}, {est.qd_hat[1]:.2f} rad/s")
             return (0.0, 0.0)
-        wx, wz = self.cfg.safety.workspace_x, self.cfg.safety.workspace_z
+        wx, wz = self._workspace_x, self._workspace_z
         if not (wx[0] <= terms.x[0] <= wx[1] and wz[0] <= terms.x[1] <= wz[1]):
             self._fault(f"workspace limit: tool at ({terms.x[0]:.3f}, {terms.x[1]:.3f}) m")
             return (0.0, 0.0)
