@@ -95,3 +95,20 @@ def test_bad_arguments_raise():
         run_experiment(Scenario(), "smc", "truth", 0.1, None, bus="tcp", compensator=None)
     with pytest.raises(ConfigError, match="duration"):
         run_experiment(Scenario(), "smc", "truth", -1.0, None, compensator=None)
+
+
+def test_partial_truth_observers_replace_exactly_one_estimate():
+    """Diagnosis aids: the HOSM observer with its force (or its velocity) taken from the plant."""
+    from wamrt.experiment.cli import OBSERVER_CHOICES
+    from wamrt.experiment.runner import OBSERVER_KINDS
+
+    assert OBSERVER_CHOICES == OBSERVER_KINDS
+    runs = {
+        kind: run_experiment(Scenario(), "smc", kind, 2.5, None, seed=0, plots=False)
+        for kind in ("hosm", "truth-force", "truth-velocity")
+    }
+    hosm, tf, tv = runs["hosm"], runs["truth-force"], runs["truth-velocity"]
+    assert max(tf["force_estimate_rms_error"]) < 1e-9 < min(tf["velocity_estimate_rms_error"])
+    assert max(tv["velocity_estimate_rms_error"]) < 1e-9 < min(tv["force_estimate_rms_error"])
+    assert min(hosm["force_estimate_rms_error"]) > 1e-3 and min(hosm["velocity_estimate_rms_error"]) > 1e-4
+    assert tf["observer"] == "truth-force" and tv["observer"] == "truth-velocity"

@@ -10,6 +10,9 @@ from typing import Any
 from wamrt.cli_args import number_in
 from wamrt.config import load_scenario
 
+OBSERVER_CHOICES = ("hosm", "gmo", "fd", "truth", "truth-velocity", "truth-force")
+"""``runner.OBSERVER_KINDS``, without importing the runner (and PyBullet) to parse arguments."""
+
 DURATION = number_in(0.0, 3600.0, "s", lo_open=True)
 RATE = number_in(50.0, 2000.0, "Hz")
 
@@ -111,7 +114,12 @@ def register(sub: Any) -> None:
         help="headless, deterministic lock-step run of the paper scenario (metrics, trace, plots)",
     )
     c.add_argument("--controller", choices=("smc", "id", "position", "gravity", "idle"), default="smc")
-    c.add_argument("--observer", choices=("hosm", "gmo", "fd", "truth"), default=None, help="default: hosm")
+    c.add_argument(
+        "--observer",
+        choices=OBSERVER_CHOICES,
+        default=None,
+        help="default: hosm; truth*: ground truth (all, or one HOSM output), for diagnosis only",
+    )
     c.add_argument("--scenario", help="scenario file (TOML); default: the paper scenario")
     c.add_argument("--duration", type=DURATION, default=10.0, help="simulated seconds (default 10)")
     c.add_argument("--rate", type=RATE, default=500.0, help="control rate, Hz (default 500)")

@@ -27,7 +27,7 @@ from wamrt.control.factory import make_controller
 from wamrt.estimation.base import Observer
 from wamrt.experiment.metrics import compute_metrics
 from wamrt.experiment.plant import Plant, make_plant
-from wamrt.experiment.truth_observer import TruthObserver
+from wamrt.experiment.truth_observer import PartialTruthObserver, TruthObserver
 from wamrt.model import linalg2 as la
 from wamrt.model.ik import inverse_kinematics
 from wamrt.model.linalg2 import Vec2
@@ -35,7 +35,7 @@ from wamrt.model.model import PlanarWamModel
 from wamrt.model.params import DATASHEET_PARAMS
 from wamrt.rt.pipeline import ControlPipeline, TorqueCompensator
 
-OBSERVER_KINDS = ("hosm", "gmo", "fd", "truth")
+OBSERVER_KINDS = ("hosm", "gmo", "fd", "truth", "truth-velocity", "truth-force")
 
 TRACE_FIELDS = (
     "t",
@@ -81,9 +81,13 @@ the nominal forward kinematics of the measured (quantised) q, the position the c
 def make_observer(
     kind: str, model: PlanarWamModel, table: dict[str, Any], rate_hz: float, plant: Plant
 ) -> Observer:
-    """An observer of ``kind`` (hosm|gmo|fd from ``wamrt.estimation.factory``; truth reads the plant)."""
+    """An observer of ``kind`` (hosm|gmo|fd from ``wamrt.estimation.factory``; truth reads the plant;
+    truth-velocity / truth-force: the HOSM observer with that output taken from the plant)."""
     if kind == "truth":
         return TruthObserver(model, plant.truth)
+    if kind in ("truth-velocity", "truth-force"):
+        inner = make_observer("hosm", model, table, rate_hz, plant)
+        return PartialTruthObserver(inner, model, plant.truth, kind.removeprefix("truth-"))
     if kind not in OBSERVER_KINDS:
         raise ConfigError(f"unknown observer {kind!r} (known: {', '.join(OBSERVER_KINDS)})")
     try:

@@ -1,6 +1,8 @@
-"""A debugging pseudo-observer that reads the emulator's ground truth (joint rates and contact force).
+"""Debugging pseudo-observers that read the emulator's ground truth (joint rates and contact force).
 
-Never use it to judge an observer; it is the "oracle" upper bound of the controllers' performance.
+Never use them to judge an observer. ``truth`` is the "oracle" upper bound of the controllers' performance;
+``truth-velocity`` and ``truth-force`` replace one of a real observer's two outputs with ground truth, which
+tells which estimate's error a controller's impedance error comes from.
 """
 
 from __future__ import annotations
@@ -8,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from sim_backend.world import Truth
-from wamrt.estimation.base import ObserverOutput
+from wamrt.estimation.base import Observer, ObserverOutput
 from wamrt.model import linalg2 as la
 from wamrt.model.kinematics import jacobian
 from wamrt.model.linalg2 import Vec2
@@ -35,3 +37,33 @@ class TruthObserver:
 
     def gains(self) -> dict[str, list[float]]:
         return {}
+
+
+class PartialTruthObserver:
+    """A real observer with one output replaced by ground truth: ``replace`` is ``velocity`` (the true qd,
+    rad/s) or ``force`` (the true contact force on the tool, world x-z, N, and its joint torque)."""
+
+    def __init__(
+        self, inner: Observer, model: PlanarWamModel, truth: Callable[[], Truth], replace: str
+    ) -> None:
+        if replace not in ("velocity", "force"):
+            raise ValueError(f"replace must be 'velocity' or 'force', got {replace!r}")
+        self.inner = inner
+        self.name = f"truth-{replace}"
+        self._model = model
+        self._truth = truth
+        self._velocity = replace == "velocity"
+
+    def reset(self, q: Vec2, qd: Vec2 = (0.0, 0.0)) -> None:
+        self.inner.reset(q, qd)
+
+    def update(self, q_meas: Vec2, tau: Vec2, dt: float, dtau: Vec2 = (0.0, 0.0)) -> ObserverOutput:
+        out = self.inner.update(q_meas, tau, dt, dtau)
+        tr = self._truth()
+        if self._velocity:
+            return ObserverOutput(tr.qd, out.f_ext_hat, out.tau_ext_hat, out.q_hat)
+        f = tr.f_contact
+        return ObserverOutput(out.qd_hat, f, la.tmatvec(jacobian(self._model, q_meas), f), out.q_hat)
+
+    def gains(self) -> dict[str, list[float]]:
+        return self.inner.gains()
