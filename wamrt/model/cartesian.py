@@ -6,8 +6,6 @@ M_c = J^-T M J^-1 (kg) and H = J^-T (C qd + F + G) - M_c J_dot qd (N).
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 from wamrt.model import linalg2 as la
 from wamrt.model.dynamics import DynamicsTerms
 from wamrt.model.linalg2 import Mat2, Vec2
@@ -33,7 +31,9 @@ def adaptive_damping(det_j: float, threshold: float = 0.02, max_damping: float =
     return max_damping * r
 
 
-class CartesianTerms(NamedTuple):
+class CartesianTerms:
+    """The Cartesian-space terms at one state (a plain class for the same reason as ``DynamicsTerms``)."""
+
     M_c: Mat2
     """Cartesian inertia, kg."""
     H: Vec2
@@ -42,6 +42,25 @@ class CartesianTerms(NamedTuple):
     """(Damped) inverse Jacobian."""
     damping: float
     """Damping used in J_inv, m (0 away from the singularity)."""
+
+    def __init__(self, M_c: Mat2, H: Vec2, J_inv: Mat2, damping: float) -> None:
+        self.M_c = M_c
+        self.H = H
+        self.J_inv = J_inv
+        self.damping = damping
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, CartesianTerms) and (self.M_c, self.H, self.J_inv, self.damping) == (
+            other.M_c,
+            other.H,
+            other.J_inv,
+            other.damping,
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return f"CartesianTerms(M_c={self.M_c}, H={self.H}, J_inv={self.J_inv}, damping={self.damping})"
 
 
 def cartesian_terms(t: DynamicsTerms, friction: bool = True) -> CartesianTerms:
