@@ -65,9 +65,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.target == "loop":
         import sys
 
+        from wamrt.config import load_config
         from wamrt.rt.bench import run_loop_bench
 
         result = run_loop_bench(
+            config=load_config(args.config),
             rate_hz=args.rate,
             duration_s=args.duration,
             reply_timeout_us=args.reply_timeout_us,
@@ -132,6 +134,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=positive,
         default=None,
         help="loop target: position-reply deadline, us (default: configured, at most 60%% of a period)",
+    )
+    c.add_argument(
+        "--config",
+        default=None,
+        help="loop target: daemon configuration (TOML) to run with, e.g. [loop] warm_up = false "
+        "(the bench sets rate, CPU, bus and compensator itself)",
     )
     c.set_defaults(func=cmd_bench)
 

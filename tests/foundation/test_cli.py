@@ -61,3 +61,10 @@ def test_token_is_created_private_and_stable(tmp_path):
 def test_bad_bench_argument_is_rejected():
     r = run("bench", "--rate", "nan")
     assert r.returncode == 2 and "rate" in r.stderr
+
+
+def test_bench_rejects_a_bad_configuration_before_starting_anything(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text("[loop]\nwarm_up = 'yes'\n")
+    r = run("bench", "--duration", "1", "--config", str(f))
+    assert r.returncode != 0 and "loop.warm_up" in r.stderr
