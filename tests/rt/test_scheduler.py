@@ -67,6 +67,17 @@ def test_the_spin_polls_and_warms_up_once_within_the_lead_before_each_release() 
     assert work.polls > 50
 
 
+def test_a_spin_that_starts_late_in_the_lead_skips_the_warm_up() -> None:
+    """A sleep that overshoots into the second half of the lead leaves no time for a warm-up: skipped."""
+    # The spin starts 200 us before the release, inside the second half of a 1000 us lead.
+    clock = FixedRateClock(500.0, spin_us=200.0, warm_lead_us=1000.0)
+    work = RecordingWork()
+    for _ in range(20):
+        clock.wait(work)
+    assert work.warm_ns == []
+    assert work.polls > 20  # it did spin
+
+
 def test_without_spin_work_nothing_is_called_and_the_rate_is_validated() -> None:
     clock = FixedRateClock(1000.0)
     rel = clock.wait()

@@ -28,7 +28,8 @@ class SpinWork(Protocol):
         """Called on every turn of the spin."""
 
     def warm_up(self) -> None:
-        """Called once, ``warm_lead_us`` before the release."""
+        """Called once, ``warm_lead_us`` before the release (skipped when the spin reaches that point only
+        in the second half of the lead)."""
 
 
 class FixedRateClock:
@@ -71,14 +72,18 @@ class FixedRateClock:
                     break
         else:
             warm_at = target - self.warm_lead_ns
+            # A warm-up is a system call of up to ~15 us: one that could not start in the first half of the
+            # lead (a late wake-up from the sleep) is skipped rather than allowed to delay the release.
+            warm_by = target - self.warm_lead_ns // 2
             warmed = False
             while True:
                 now = time.monotonic_ns()
                 if now >= target:
                     break
                 if not warmed and now >= warm_at:
-                    work.warm_up()
                     warmed = True
-                else:
-                    work.spin_poll()
+                    if now <= warm_by:
+                        work.warm_up()
+                        continue
+                work.spin_poll()
         return Release(self._k, target, now, int(missed))
