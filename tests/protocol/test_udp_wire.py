@@ -82,3 +82,19 @@ def test_frames_outside_classic_can_are_refused() -> None:
         pack_frame(-1, b"")
     with pytest.raises(ValueError, match="classic standard-id"):
         pack_frame(0x10, bytes(9))
+
+
+def test_a_port_counts_a_frame_it_cannot_send_and_sends_nothing() -> None:
+    from wamrt.protocol.bus import FramePort, open_bus
+
+    port = random.randint(45000, 60000)
+    a = FramePort(open_bus("udp_multicast", port=port))
+    b = FramePort(open_bus("udp_multicast", port=port))
+    try:
+        assert not a.send(0x800, b"\x01")  # an 11-bit id cannot be 0x800
+        assert not a.send(0x100, bytes(9))
+        assert a.send_errors == 2 and a.sent == 0
+        assert b.recv(0.1) is None
+    finally:
+        a.close()
+        b.close()

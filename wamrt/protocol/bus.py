@@ -305,10 +305,10 @@ class FramePort:
         return raw
 
     def _send_fast(self, sock: socket.socket, arb_id: int, data: bytes) -> bool:
-        raw = self._pack(arb_id, data)
         try:
+            raw = self._pack(arb_id, data)
             sock.sendto(raw, self._dest)
-        except OSError:
+        except (OSError, ValueError):  # ValueError: not a classic standard-id frame (udp_wire.pack_frame)
             self.send_errors += 1
             return False
         self.sent += 1
