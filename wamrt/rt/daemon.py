@@ -171,10 +171,11 @@ class ControlDaemon:
         self.period_err_us = array("d", [0.0] * n)
         self.compute_us = array("d", [0.0] * n)
         self.read_us = array("d", [0.0] * n)
-        """Per cycle, us: the driver's read (GET P, replies, bookkeeping; waiting excluded) ..."""
+        """Per cycle, us: the part of ``compute_us`` spent in the driver's read (GET P, the replies and the
+        bookkeeping, waiting excluded)."""
         self.decide_us = array("d", [0.0] * n)
-        """... and the decision (observer, compensator, controller, limits); the rest of ``compute_us`` is the
-        torque frame's clamp and send."""
+        """Per cycle, us: the part of ``compute_us`` spent deciding the torque (observer, compensator,
+        controller, limits). What is left of ``compute_us`` is the torque frame's clamp and send."""
         self.rtt_us = array("d", [0.0] * n)
         """GET P -> fourth fresh reply per cycle, us (NaN when the set was incomplete)."""
         self._ring_i = 0
