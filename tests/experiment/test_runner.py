@@ -99,10 +99,10 @@ def test_bad_arguments_raise():
 
 def test_partial_truth_observers_replace_exactly_one_estimate():
     """Diagnosis aids: the HOSM observer with its force (or its velocity) taken from the plant."""
-    from wamrt.experiment.cli import OBSERVER_CHOICES
-    from wamrt.experiment.runner import OBSERVER_KINDS
+    from wamrt.cli import build_parser
 
-    assert OBSERVER_CHOICES == OBSERVER_KINDS
+    for kind in ("truth-force", "truth-velocity"):  # offered by the command line
+        assert build_parser().parse_args(["experiment", "--observer", kind]).observer == kind
     runs = {
         kind: run_experiment(Scenario(), "smc", kind, 2.5, None, seed=0, plots=False)
         for kind in ("hosm", "truth-force", "truth-velocity")

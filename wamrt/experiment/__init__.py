@@ -1,0 +1,4 @@
+"""Lock-step experiments of the paper scenario: runner, metrics, plots, results page."""
+
+OBSERVER_KINDS = ("hosm", "gmo", "fd", "truth", "truth-velocity", "truth-force")
+"""What ``wamrt experiment --observer`` accepts (here, so that parsing arguments imports no PyBullet)."""

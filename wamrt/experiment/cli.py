@@ -9,9 +9,7 @@ from typing import Any
 
 from wamrt.cli_args import number_in
 from wamrt.config import load_scenario
-
-OBSERVER_CHOICES = ("hosm", "gmo", "fd", "truth", "truth-velocity", "truth-force")
-"""``runner.OBSERVER_KINDS``, without importing the runner (and PyBullet) to parse arguments."""
+from wamrt.experiment import OBSERVER_KINDS
 
 DURATION = number_in(0.0, 3600.0, "s", lo_open=True)
 RATE = number_in(50.0, 2000.0, "Hz")
@@ -116,7 +114,7 @@ def register(sub: Any) -> None:
     c.add_argument("--controller", choices=("smc", "id", "position", "gravity", "idle"), default="smc")
     c.add_argument(
         "--observer",
-        choices=OBSERVER_CHOICES,
+        choices=OBSERVER_KINDS,
         default=None,
         help="default: hosm; truth*: ground truth (all, or one HOSM output), for diagnosis only",
     )

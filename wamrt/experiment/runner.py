@@ -25,6 +25,7 @@ from wamrt.config import ConfigError, Scenario
 from wamrt.control.base import Controller
 from wamrt.control.factory import make_controller
 from wamrt.estimation.base import Observer
+from wamrt.experiment import OBSERVER_KINDS
 from wamrt.experiment.metrics import compute_metrics
 from wamrt.experiment.plant import Plant, make_plant
 from wamrt.experiment.truth_observer import PartialTruthObserver, TruthObserver
@@ -34,8 +35,6 @@ from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
 from wamrt.model.params import DATASHEET_PARAMS
 from wamrt.rt.pipeline import ControlPipeline, TorqueCompensator
-
-OBSERVER_KINDS = ("hosm", "gmo", "fd", "truth", "truth-velocity", "truth-force")
 
 TRACE_FIELDS = (
     "t",

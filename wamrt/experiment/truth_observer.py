@@ -17,6 +17,12 @@ from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
 
 
+def _true_force(model: PlanarWamModel, tr: Truth, q: Vec2) -> tuple[Vec2, Vec2]:
+    """The true contact force on the tool (world x-z, N) and its joint torque J(q)^T F (N m)."""
+    f = tr.f_contact
+    return f, la.tmatvec(jacobian(model, q), f)
+
+
 class TruthObserver:
     """Returns the true qd (rad/s) and the true contact force on the tool (world x-z, N)."""
 
@@ -31,8 +37,7 @@ class TruthObserver:
 
     def update(self, q_meas: Vec2, tau: Vec2, dt: float, dtau: Vec2 = (0.0, 0.0)) -> ObserverOutput:
         tr = self._truth()
-        f = tr.f_contact
-        tau_ext = la.tmatvec(jacobian(self._model, q_meas), f)
+        f, tau_ext = _true_force(self._model, tr, q_meas)
         return ObserverOutput(tr.qd, f, tau_ext, q_meas)
 
     def gains(self) -> dict[str, list[float]]:
@@ -62,8 +67,8 @@ class PartialTruthObserver:
         tr = self._truth()
         if self._velocity:
             return ObserverOutput(tr.qd, out.f_ext_hat, out.tau_ext_hat, out.q_hat)
-        f = tr.f_contact
-        return ObserverOutput(out.qd_hat, f, la.tmatvec(jacobian(self._model, q_meas), f), out.q_hat)
+        f, tau_ext = _true_force(self._model, tr, q_meas)
+        return ObserverOutput(out.qd_hat, f, tau_ext, out.q_hat)
 
     def gains(self) -> dict[str, list[float]]:
         return self.inner.gains()
