@@ -62,7 +62,7 @@ class PositionController:
             xdd[1] - st.K_D[1] * ev[1] - st.K_p[1] * e[1],
         )
         if not st.cancel_force:
-            inp = inp._replace(f_ext=(0.0, 0.0))
+            inp = inp.with_f_ext((0.0, 0.0))
         tau, self._damping = joint_space_law(inp, a, st.friction)
         self._e = e
         return tau

@@ -91,9 +91,27 @@ class DriverEvent:
     """REPLIES_LOST / RESTORED: the silent cycles (int); SAFETY_MODE: the mode; SAFETY_FAULT: the field."""
 
 
-@dataclass(frozen=True, slots=True)
+_READING_FIELDS = (
+    "cycle",
+    "t",
+    "q",
+    "counts",
+    "fresh",
+    "replies",
+    "link",
+    "silent_cycles",
+    "safety_mode",
+    "pen",
+    "estop",
+    "rtt_s",
+    "events",
+    "wait_s",
+)
+"""The fields of :class:`JointReading`, in declaration order."""
+
+
 class JointReading:
-    """Result of one cycle.
+    """Result of one cycle (read-only by convention: the driver builds a new one each cycle).
 
     ``q``: WAM joint angles J1..J4 (rad) from the counts via p2jp (stale counts of missing pucks reused);
     ``counts``: motor encoder counts; ``fresh``: bit i set if puck i+1 answered this cycle's GET P;
@@ -107,6 +125,10 @@ class JointReading:
     certainly answer this GET P), makes every tentative reply received before it stale (the pucks answer a
     GET P in a burst and the bus keeps order); a tentative reply nothing contradicted by the deadline is
     taken as this cycle's (the previous request was lost, not late).
+
+    A plain class, not a dataclass: compiled (``wamrt.native``), its construction is native, where a
+    frozen dataclass's generated ``__init__`` runs interpreted (a perf profile of the live loop put it at
+    about a fifth of the driver's read). Equal when every field is.
     """
 
     cycle: int
@@ -122,7 +144,69 @@ class JointReading:
     estop: bool
     rtt_s: float
     events: tuple[DriverEvent, ...]
-    wait_s: float = 0.0
+    wait_s: float
+
+    def __init__(
+        self,
+        cycle: int,
+        t: float,
+        q: Vec4,
+        counts: units.Int4,
+        fresh: int,
+        replies: int,
+        link: LinkState,
+        silent_cycles: int,
+        safety_mode: SafetyMode | None,
+        pen: PenState | None,
+        estop: bool,
+        rtt_s: float,
+        events: tuple[DriverEvent, ...],
+        wait_s: float = 0.0,
+    ) -> None:
+        self.cycle = cycle
+        self.t = t
+        self.q = q
+        self.counts = counts
+        self.fresh = fresh
+        self.replies = replies
+        self.link = link
+        self.silent_cycles = silent_cycles
+        self.safety_mode = safety_mode
+        self.pen = pen
+        self.estop = estop
+        self.rtt_s = rtt_s
+        self.events = events
+        self.wait_s = wait_s
+
+    def fields(self) -> tuple[Any, ...]:
+        """Every field, in declaration order."""
+        return (
+            self.cycle,
+            self.t,
+            self.q,
+            self.counts,
+            self.fresh,
+            self.replies,
+            self.link,
+            self.silent_cycles,
+            self.safety_mode,
+            self.pen,
+            self.estop,
+            self.rtt_s,
+            self.events,
+            self.wait_s,
+        )
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, JointReading) and self.fields() == other.fields()
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        names = _READING_FIELDS
+        return (
+            "JointReading(" + ", ".join(f"{k}={v!r}" for k, v in zip(names, self.fields(), strict=True)) + ")"
+        )
 
     @property
     def q_planar(self) -> tuple[float, float]:
