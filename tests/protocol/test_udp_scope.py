@@ -11,7 +11,13 @@ import can
 import pytest
 
 from wamrt.config import ConfigError, config_from_table
-from wamrt.protocol.bus import DEFAULT_UDP_GROUP, FramePort, is_host_confined, open_bus
+from wamrt.protocol.bus import (
+    DEFAULT_UDP_GROUP,
+    UDP_DATAGRAM_MAX,
+    FramePort,
+    is_host_confined,
+    open_bus,
+)
 
 
 def _port() -> int:
@@ -76,6 +82,31 @@ def test_socket_is_bound_to_the_group_and_unicast_never_arrives(udp_port: int) -
         assert _recv(rx) == (0x10, b"\x01")  # the unicast datagrams sent first never arrived
         assert _recv(tx, 0.1) is None
         assert rx.received == 1 and tx.received == 0
+    finally:
+        rx.close()
+        tx.close()
+
+
+def test_datagrams_are_read_whole_up_to_the_read_size_and_longer_ones_are_counted(udp_port: int) -> None:
+    """A 64-byte CAN FD frame fits the fast path's read (skipped whole: not a classic frame, not malformed);
+    a datagram longer than ``UDP_DATAGRAM_MAX`` arrives truncated, is counted malformed, and the port goes
+    on receiving."""
+    from can.interfaces.udp_multicast.utils import pack_message
+
+    rx = FramePort(open_bus("udp_multicast", port=udp_port))
+    tx = FramePort(open_bus("udp_multicast", port=udp_port))
+    fd = can.Message(arbitration_id=0x1ABCDEF, data=bytes(range(64)), is_fd=True, is_extended_id=True)
+    named = can.Message(arbitration_id=0x22, data=b"\x01", is_extended_id=False, channel="c" * 400)
+    assert len(pack_message(fd)) < UDP_DATAGRAM_MAX < len(pack_message(named))
+    try:
+        tx.bus.send(fd)  # python-can's own send: its socket, not the port's filtered sender
+        assert _recv(rx, 0.2) is None
+        assert rx.malformed == 0 and rx.received == 0
+        tx.bus.send(named)
+        assert _recv(rx, 0.2) is None
+        assert rx.malformed == 1
+        assert tx.send(0x10, b"\x01")
+        assert _recv(rx) == (0x10, b"\x01")
     finally:
         rx.close()
         tx.close()

@@ -44,6 +44,10 @@ SEND_TIMEOUT_S = 0.005
 """Timeout every send in wamrt passes to python-can (virtual blocks forever with None)."""
 UDP_RCVBUF = 1 << 20
 """Receive buffer asked for on udp_multicast sockets (bytes): a stalled reader must not lose frames."""
+UDP_DATAGRAM_MAX = 448
+"""Bytes the udp fast path reads per datagram: a classic frame in python-can's format is 162, a 64-byte
+CAN FD frame about 240, and a buffer this small is one of CPython's small-object allocations (about 0.1 us
+per receive less than 4096). A longer datagram arrives truncated and is counted as malformed."""
 MULTICAST_SCOPES = ("host", "network")
 _LOOPBACK = socket.inet_aton("127.0.0.1")
 SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
@@ -294,6 +298,11 @@ class FramePort:
         self._packed: dict[tuple[int, bytes], bytes] = {}
         self._select = select.select
         self._rlist = [sock]
+        # Zero-timeout polls go through a registered poll object: no fd sets to build from a list each
+        # call (about 0.33 against 0.8 us per poll here). Waits with a timeout stay with ``select``, whose
+        # timeout has microsecond resolution (``poll`` rounds up to whole milliseconds).
+        self._poller = select.poll()
+        self._poller.register(sock, select.POLLIN)
 
     def _pack(self, arb_id: int, data: bytes) -> bytes:
         key = (arb_id, data)
@@ -322,18 +331,18 @@ class FramePort:
         t0 = time.perf_counter()
         if timeout <= self.spin_s:
             end = t0 + timeout
-            while not (ready := self._select(self._rlist, (), (), 0.0)[0]):
+            while not (ready := bool(self._poller.poll(0))):
                 if time.perf_counter() >= end:
                     break
         else:
-            ready = self._select(self._rlist, (), (), timeout)[0]
+            ready = bool(self._select(self._rlist, (), (), timeout)[0])
         self.wait_s += time.perf_counter() - t0
-        return bool(ready)
+        return ready
 
     def _recv_fast(self, sock: socket.socket, timeout: float) -> tuple[int, bytes, float] | None:
         echo = self._echo
         waited = False
-        if timeout <= self.spin_s and not self._select(self._rlist, (), (), 0.0)[0]:
+        if timeout <= self.spin_s and not self._poller.poll(0):
             # Nothing queued: poll (or return) before receiving. A receive that finds nothing raises
             # BlockingIOError, which costs more than the poll, and a busy-polling loop would pay it for
             # every reply of every cycle.
@@ -342,7 +351,7 @@ class FramePort:
             waited = True
         while True:
             try:
-                raw = sock.recv(4096)
+                raw = sock.recv(UDP_DATAGRAM_MAX)
             except BlockingIOError:
                 # After an echo (or a poll that raced with another reader) the caller re-waits what is left.
                 if waited or timeout <= 0.0 or not self._wait_readable(timeout):
@@ -386,7 +395,7 @@ class FramePort:
         """Poll the socket without receiving (udp fast path; a no-op otherwise): for a loop's spin before
         its release, which then enters the kernel on every turn instead of only reading the clock."""
         if self._sock is not None:
-            self._select(self._rlist, (), (), 0.0)
+            self._poller.poll(0)
 
     def warm_up(self) -> None:
         """Send one frame-sized datagram to the sender socket's own address, where its filter drops it
