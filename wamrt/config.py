@@ -281,9 +281,10 @@ class LoopSettings:
     spin_us: float = 200.0
     """Busy-wait margin before each release, us."""
     warm_up: bool = True
-    """During that spin, poll the bus socket and, 40 us before the release, send one datagram to the
-    port's own sender socket, where the kernel drops it (udp_multicast, host scope; nothing on other
-    buses): the cycle's first system calls then find the kernel's send path warm (``FramePort.warm_up``)."""
+    """40 us before the release, send one datagram to the port's own sender socket, where the kernel drops
+    it (udp_multicast, host scope; nothing on other buses): the cycle's first system calls then find the
+    kernel's send path warm (``FramePort.warm_up``). The spin always does the driver's between-cycles work
+    (``HostDriver.spin_poll``: the safety poll, frames that arrived)."""
     reply_timeout_us: float = 600.0
     """How long a cycle waits for the four position replies, us."""
     hold_cycles: int = 20

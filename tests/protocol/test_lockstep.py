@@ -115,11 +115,30 @@ def test_safety_poll_adds_two_frames_per_period() -> None:
     ls.frames()
     ls.run(40)
     frames = ls.frames()
-    # 6 per cycle + GET MODE / MODE reply and, the cycle after, GET PEN / PEN reply every 10 cycles
+    # 6 per cycle + GET MODE / MODE reply and, the cycle after, GET PEN / PEN reply every 10 cycles. With
+    # nothing spinning between the cycles (lock-step), a cycle's requests go out at the next read.
     start = ls.host.stats["cycles"] - 40
-    polls = sum(1 for c in range(start + 1, start + 41) if c % 10 in (0, 1) and c > 1)
-    assert polls == 7
+    polls = sum(1 for c in range(start, start + 40) if c % 10 in (0, 1) and c > 1)
+    assert polls == 6
     assert len(frames) == 6 * 40 + 2 * polls
+
+
+def test_spin_poll_sends_the_scheduled_safety_requests_between_cycles() -> None:
+    ls = make_lockstep(config=HostConfig(safety_poll_cycles=10))
+    ls.host.startup()
+    while ls.host.stats["cycles"] % 10 != 9:
+        ls.run(1)
+    ls.frames()
+    ls.run(1)  # cycle 10k: schedules GET MODE, sends nothing extra
+    assert len(ls.frames()) == 6
+    polls = ls.host.stats["safety_polls"]
+    ls.host.spin_poll()
+    frames = ls.frames()  # the request, and the safety puck's answer (lock-step: at once)
+    assert len(frames) == 2 and frames[0] == (ids.ID_HOST_TO_SAFETY, codec.encode_get(int(SafetyProp.MODE)))
+    assert ls.host.stats["safety_polls"] == polls + 1
+    ls.host.spin_poll()  # sent once
+    ls.run(1)  # and not again by the next read
+    assert len(ls.frames()) == 6 and ls.host.stats["safety_polls"] == polls + 1
 
 
 def test_torques_ignored_when_idle(lockstep: LockStep) -> None:

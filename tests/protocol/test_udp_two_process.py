@@ -72,6 +72,29 @@ def test_startup_cycles_and_torque_fault(arm: FakeArmProcess) -> None:
     host.port.close()
 
 
+def test_the_safety_poll_and_its_reply_are_handled_between_cycles(arm: FakeArmProcess) -> None:
+    """On the udp fast path the loop's spin (``spin_poll``) sends the poll a read scheduled and dispatches
+    the reply as it arrives: the next cycle exchanges only its own six frames."""
+    host = _host(arm, safety_poll_cycles=4)
+    host.startup()
+    arm.press("activate")
+    assert host.wait_until_active(3.0) is not None
+    while host.stats["cycles"] % 4 != 3:
+        _run(host, 1)
+    _run(host, 1)  # schedules GET MODE
+    polls, sent, received = (host.stats[k] for k in ("safety_polls", "frames_sent", "frames_received"))
+    end = time.monotonic() + 0.5
+    while host.stats["frames_received"] == received and time.monotonic() < end:
+        host.spin_poll()
+    assert host.stats["safety_polls"] == polls + 1 and host.stats["frames_sent"] == sent + 1
+    assert host.stats["frames_received"] == received + 1  # the MODE reply, dispatched in the spin
+    assert host.safety_mode == SafetyMode.ACTIVE
+    host.cycle()
+    assert host.stats["frames_received"] == received + 5 and host.stats["frames_sent"] == sent + 3
+    assert host.errors == {}
+    host.port.close()
+
+
 def test_estop_detected_within_25_cycles(arm: FakeArmProcess) -> None:
     host = _host(arm)
     host.startup()

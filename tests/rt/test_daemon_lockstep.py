@@ -171,7 +171,8 @@ def test_estop_faults_within_25_cycles_and_requests_mid_fault_are_rejected():
         ld.step(200)
         ld.plant.arm.press("estop")
         cycles = 0
-        while ld.daemon.mode != "fault" and cycles < 25:
+        # The pendant's PEN fault may fault the daemon first; the reason names the E-stop once MODE is read.
+        while "estop" not in ld.daemon.fault and cycles < 25:
             ld.step()
             cycles += 1
         assert ld.daemon.mode == "fault" and "estop" in ld.daemon.fault, (cycles, ld.daemon.fault)

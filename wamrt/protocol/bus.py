@@ -391,6 +391,12 @@ class FramePort:
             self._echo.append((arb_id, data))
         return True
 
+    @property
+    def fast(self) -> bool:
+        """True on the udp_multicast fast path, where receiving (or finding nothing) costs about a
+        microsecond."""
+        return self._sock is not None
+
     def spin_poll(self) -> None:
         """Poll the socket without receiving (udp fast path; a no-op otherwise): for a loop's spin before
         its release, which then enters the kernel on every turn instead of only reading the clock."""

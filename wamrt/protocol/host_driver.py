@@ -236,6 +236,8 @@ class HostConfig:
     """Consecutive silent cycles that raise :attr:`EventKind.REPLIES_LOST`."""
     home: Vec4 = HOME
     ifault: int = 5
+    warm_up: bool = True
+    """:meth:`HostDriver.warm_up` warms the port's send path (``FramePort.warm_up``); False: a no-op."""
 
 
 @dataclass
@@ -309,6 +311,8 @@ class HostDriver:
         self._get_p_msg = codec.GET_P_PAYLOAD
         self._get_mode = codec.encode_get(int(SafetyProp.MODE))
         self._get_pen = codec.encode_get(int(SafetyProp.PEN))
+        self._queued: list[bytes] = []
+        """Safety-puck requests :meth:`read` scheduled, sent by :meth:`spin_poll` (or the next read)."""
 
     @property
     def stats(self) -> dict[str, int]:
@@ -654,10 +658,41 @@ class HostDriver:
         pt = units.joint_torque_to_puck(t4, self.ipnm)
         self._send(ids.ID_TORQUES, codec.encode_torques(pt[0], pt[1], pt[2], pt[3]))
 
+    def _send_queued(self) -> None:
+        for payload in self._queued:
+            self._send(ids.ID_HOST_TO_SAFETY, payload)
+            if payload is self._get_mode:
+                self.n_safety_polls += 1
+        self._queued.clear()
+
+    # --- between cycles ------------------------------------------------------------------------------
+
+    def spin_poll(self) -> None:
+        """Work for the loop's spin before its release (a :class:`wamrt.rt.scheduler.SpinWork`): send the
+        safety-puck requests the last :meth:`read` scheduled and, on the udp fast path, receive and dispatch
+        what has arrived (their replies, late position replies). So the low-rate safety poll's frames stay
+        out of the cycle, whose time is the controller's. Called on every turn of the spin: a few
+        microseconds at most (one frame handled), a poll of the socket otherwise."""
+        if self._queued:
+            self._send_queued()
+        port = self.port
+        if port.fast:
+            self._drain()
+
+    def warm_up(self) -> None:
+        """The spin's warm-up call (:class:`wamrt.rt.scheduler.SpinWork`): ``FramePort.warm_up`` unless
+        ``HostConfig.warm_up`` is off."""
+        if self.cfg.warm_up:
+            self.port.warm_up()
+
     def read(self) -> JointReading:
         """The first five frames of a cycle: GET P to group 4 and the four position replies (deadline),
-        plus link-state bookkeeping and the low-rate safety poll."""
+        plus link-state bookkeeping. Schedules the low-rate safety poll (MODE, and PEN the cycle after) for
+        :meth:`spin_poll`; requests still unsent when the next read starts (no spin between the cycles, as
+        in lock-step runs) go out first."""
         cfg = self.cfg
+        if self._queued:
+            self._send_queued()
         self._cycle += 1
         cyc = self._cycle
         self.n_cycles += 1
@@ -682,8 +717,7 @@ class HostDriver:
                 self._events.append(DriverEvent(EventKind.REPLIES_LOST, cyc, self._silent))
             k = self._silent - cfg.silent_query_cycles
             if k >= 0 and k % 5 == 0:
-                self._send(ids.ID_HOST_TO_SAFETY, self._get_mode)
-                self.n_safety_polls += 1
+                self._queued.append(self._get_mode)
         else:
             if self._silent >= cfg.silent_limit:
                 self._events.append(DriverEvent(EventKind.REPLIES_RESTORED, cyc, self._silent))
@@ -694,10 +728,9 @@ class HostDriver:
         if poll > 0:
             phase = cyc % poll
             if phase == 0:
-                self._send(ids.ID_HOST_TO_SAFETY, self._get_mode)
-                self.n_safety_polls += 1
+                self._queued.append(self._get_mode)
             elif phase == 1 and cyc > 1:
-                self._send(ids.ID_HOST_TO_SAFETY, self._get_pen)
+                self._queued.append(self._get_pen)
         c = self._counts
         counts = (c[0], c[1], c[2], c[3])
         if self._events:

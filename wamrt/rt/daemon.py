@@ -300,6 +300,12 @@ class ControlDaemon:
 
     def _fault(self, reason: str) -> None:
         if self.mode == "fault":
+            if reason == "estop" and "estop" not in self.fault:
+                # An E-stop learnt after the fault it caused (the pendant's PEN fault can arrive before the
+                # safety MODE): the operator must see it, since a reset cannot succeed until it is released.
+                self.fault = f"{self.fault}; estop"
+                self._event("fault", {"reason": self.fault})
+                log.warning("fault: %s", self.fault)
             return
         self.fault = reason
         self._set_mode("fault")
@@ -346,7 +352,7 @@ class ControlDaemon:
                     self._stop.wait(0.05)
                     self._publish_idle_snapshot()
                     continue
-            rel = clock.wait(self.link.port if lc.warm_up and self.link is not None else None)
+            rel = clock.wait(self.link)
             if rel.missed:
                 self.overruns += rel.missed
             self._last_period_err = (rel.wake_ns - rel.release_ns) / 1000.0

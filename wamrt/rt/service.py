@@ -37,7 +37,10 @@ def host_config(cfg: ProcessConfig) -> HostConfig:
     # MODE at phase 0 and PEN at phase 1 of the poll period: at least two cycles.
     poll = max(2, round(lc.safety_poll_ms * 1e-3 * lc.rate_hz)) if lc.safety_poll_ms > 0.0 else 0
     return HostConfig(
-        reply_timeout_s=lc.reply_timeout_us * 1e-6, silent_limit=lc.hold_cycles, safety_poll_cycles=poll
+        reply_timeout_s=lc.reply_timeout_us * 1e-6,
+        silent_limit=lc.hold_cycles,
+        safety_poll_cycles=poll,
+        warm_up=lc.warm_up,
     )
 
 
