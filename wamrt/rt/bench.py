@@ -50,10 +50,14 @@ def run_cyclictest(
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def parse_cyclictest_histogram(text: str) -> dict[str, float] | None:
-    """p50/p99/max (us) from cyclictest's ``-h`` histogram output."""
+def parse_cyclictest_histogram(text: str, late_us: float | None = None) -> dict[str, float] | None:
+    """p50/p99/max (us) from cyclictest's ``-h`` histogram output; with ``late_us``, also ``late_fraction``:
+    the fraction of wake-ups later than that (the machine's floor for a loop's missed releases, with
+    ``late_us`` half its period). Samples past the histogram's range (its overflows) count as late and
+    above every percentile bucket."""
     counts: dict[int, int] = {}
     maximum = None
+    overflows = 0
     for line in text.splitlines():
         m = re.match(r"^(\d+)\s+(\d+)", line)
         if m:
@@ -61,9 +65,13 @@ def parse_cyclictest_histogram(text: str) -> dict[str, float] | None:
         m2 = re.match(r"^# Max Latencies:\s+(\d+)", line)
         if m2:
             maximum = float(m2.group(1))
-    total = sum(counts.values())
+        m3 = re.match(r"^# Histogram Overflows:\s+(\d+)", line)
+        if m3:
+            overflows += int(m3.group(1))
+    total = sum(counts.values()) + overflows
     if total == 0:
         return None
+    top = maximum if maximum is not None else float(max(counts, default=0))
 
     def pct(q: float) -> float:
         acc = 0
@@ -71,9 +79,13 @@ def parse_cyclictest_histogram(text: str) -> dict[str, float] | None:
             acc += counts[us]
             if acc >= q * total:
                 return float(us)
-        return float(max(counts))
+        return top  # in the overflows
 
-    return {"p50": pct(0.5), "p99": pct(0.99), "max": maximum if maximum is not None else float(max(counts))}
+    out = {"p50": pct(0.5), "p99": pct(0.99), "max": top}
+    if late_us is not None:
+        late = sum(n for us, n in counts.items() if us > late_us) + overflows
+        out["late_fraction"] = late / total
+    return out
 
 
 def rss_mb() -> float:
@@ -268,7 +280,10 @@ def run_loop_bench(
     cyclic = None
     if with_cyclictest and cyc is not None:
         out, _ = cyc.communicate(timeout=duration_s + 30)
-        cyclic = parse_cyclictest_histogram(out)
+        cyclic = parse_cyclictest_histogram(out, late_us=0.5e6 / rate_hz)
+    if cyclic is not None:
+        # Wake-ups later than half a period: what a loop on this machine would count as missed releases.
+        result["cyclictest_late_fraction"] = cyclic.pop("late_fraction")
     result["cyclictest_us"] = cyclic
     if cyclic is not None and cyclic["p99"] > 0:
         result["period_error_p99_over_cyclictest_p99"] = result["period_error_us"]["p99"] / cyclic["p99"]
