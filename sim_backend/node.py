@@ -147,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.priority > 0 or args.cpu >= 0:
         from wamrt.rt.realtime import apply_realtime
 
-        for w in apply_realtime(args.priority, args.cpu, lock_memory=False):
+        for w in apply_realtime(args.priority, args.cpu):
             print(f"warning: {w}", file=sys.stderr)
     node = EmulatorNode(
         load_scenario(args.scenario),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -52,3 +53,17 @@ def test_a_real_cyclictest_run_parses() -> None:
     assert out is not None, text[-500:]
     assert 0.0 <= out["p50"] <= out["p99"] <= out["max"]
     assert 0.0 <= out["late_fraction"] <= 1.0
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="mlockall needs root (or a memlock limit)")
+def test_the_benchs_emulator_locks_its_memory() -> None:
+    """The emulator given real-time settings (as ``wamrt bench`` starts it) is locked in memory like the
+    daemon: unlocked, a machine's proactive reclaim (this VM's DAMON ``pageout`` scheme) can page out its
+    code, and touching it again stalls the emulated pucks for tens of milliseconds."""
+    from wamrt.protocol.bench import FakeArmProcess
+
+    with FakeArmProcess("udp_multicast", module="sim_backend.node", extra_args=("--cpu", "1")) as emu:
+        text = Path(f"/proc/{emu.proc.pid}/status").read_text()
+    status = dict(line.split(":", 1) for line in text.splitlines() if ":" in line)
+    locked_kb = int(status["VmLck"].split()[0])
+    assert locked_kb > 50_000, status["VmLck"]  # PyBullet, the interpreter and the world: all of it
