@@ -182,7 +182,6 @@ def test_warm_up_sends_a_datagram_that_reaches_no_port_on_the_bus(udp_port: int)
         out0 = _udp_out_datagrams()
         for _ in range(50):
             a.warm_up()
-            a.spin_poll()
         assert _udp_out_datagrams() - out0 >= 50
         assert _recv(b, 0.1) is None and _recv(a, 0.05) is None
         assert a.sent == 0 and b.received == 0 and a.malformed == 0 and b.malformed == 0
@@ -199,7 +198,6 @@ def test_warm_up_is_a_no_op_off_the_udp_fast_path() -> None:
     w = FramePort(open_bus("virtual", channel=channel))
     try:
         v.warm_up()
-        v.spin_poll()
         assert v.sent == 0 and _recv(w, 0.05) is None
     finally:
         v.close()

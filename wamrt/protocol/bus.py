@@ -397,12 +397,6 @@ class FramePort:
         microsecond."""
         return self._sock is not None
 
-    def spin_poll(self) -> None:
-        """Poll the socket without receiving (udp fast path; a no-op otherwise): for a loop's spin before
-        its release, which then enters the kernel on every turn instead of only reading the clock."""
-        if self._sock is not None:
-            self._poller.poll(0)
-
     def warm_up(self) -> None:
         """Send one frame-sized datagram to the sender socket's own address, where its filter drops it
         (host-confined udp fast path; a no-op otherwise). Nothing reaches the bus or any other socket.
