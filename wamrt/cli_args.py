@@ -36,6 +36,17 @@ def positive(text: str) -> float:
     return number_in(0.0, math.inf, lo_open=True)(text)
 
 
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        v = int(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from e
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
 def port(text: str) -> int:
     """An argparse type: a TCP/UDP port number."""
     try:

@@ -5,7 +5,9 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import pytest
 
+from wamrt.compensator.cli_support import compensation_summary, plant_model
 from wamrt.compensator.identification import (
     ExcitationSettings,
     base_model,
@@ -128,3 +130,34 @@ def test_gaussian_derivatives_are_exact_on_a_quadratic_and_filters_alike():
     # the torque smoother is the same kernel: a linear signal passes unchanged in the interior
     tau = np.stack([t, 2.0 * t], axis=1)
     assert np.max(np.abs(gaussian_smooth(tau, 5)[inner] - tau[inner])) < 1e-12
+
+
+def test_plant_model_carries_the_emulators_joint_friction():
+    from sim_backend.world import JointFriction
+    from wamrt.model.dynamics import coulomb_bound
+
+    fr = JointFriction()
+    m = plant_model()
+    for i in range(2):
+        assert coulomb_bound(m, i, 0.0) == pytest.approx(fr.static[i])
+        assert coulomb_bound(m, i, 1.0) == pytest.approx(fr.coulomb[i], abs=1e-12)
+        for v in (0.01, 0.05, 0.2):
+            assert coulomb_bound(m, i, v) == pytest.approx(fr.bound(i, v), rel=1e-12)
+    assert (m.params.fv1, m.params.fv2) == fr.viscous
+
+
+def test_compensation_summary_is_per_pairing_on_moving_samples():
+    rep = {
+        "moving": {
+            "datasheet": [0.8, 0.4],
+            "identified": [0.02, 0.04],
+            "identified_plus_network": [0.01, 0.03],
+            "identified_coulomb": [0.05, 0.05],
+        },
+        "all": {"datasheet": [9.0, 9.0]},
+    }
+    s = compensation_summary(rep)
+    # No network over Eq. (1) in this report: only the shipped pairing is summarised.
+    assert set(s) == {"identified"}
+    assert s["identified"]["reduction"] == pytest.approx([0.5, 0.25])
+    assert s["identified"]["datasheet_ratio"] == pytest.approx([80.0, 0.4 / 0.03])

@@ -68,3 +68,12 @@ def test_bench_rejects_a_bad_configuration_before_starting_anything(tmp_path):
     f.write_text("[loop]\nwarm_up = 'yes'\n")
     r = run("bench", "--duration", "1", "--config", str(f))
     assert r.returncode != 0 and "loop.warm_up" in r.stderr
+
+
+def test_bad_experiment_and_train_counts_are_rejected():
+    r = run("experiment", "--compare", "--ensemble", "0")
+    assert r.returncode == 2 and "--ensemble" in r.stderr and "must be >= 1" in r.stderr
+    r = run("train", "--epochs", "-5")
+    assert r.returncode == 2 and "--epochs" in r.stderr
+    r = run("train", "--lr", "nan")
+    assert r.returncode == 2 and "--lr" in r.stderr

@@ -10,7 +10,12 @@ Model predictions are filtered like the measured torque (``identification.predic
 
 Models in the reports: ``datasheet`` (the nominal start), ``identified_coulomb`` (least squares of the
 paper's Eq. (1): rigid body + Coulomb + viscous, rows slower than 0.15 rad/s left out), ``identified`` (the
-shipped set: Stribeck-aware least squares, ``stribeck_least_squares``), ``identified_plus_network``."""
+shipped set: Stribeck-aware least squares, ``stribeck_least_squares``), ``identified_plus_network``,
+``identified_coulomb_plus_network`` (the paper's pairing: Eq. (1) and a network trained on its residual) and
+``plant`` (the emulator's own parameters and joint friction: the floor of what any model of (q, qd, qdd)
+reaches through this data's smoothing). ``compensation`` in a train report: per joint, on moving samples,
+the fraction of each pairing's identified residual that its network removes and the datasheet residual
+over identified + network."""
 
 from __future__ import annotations
 
@@ -38,10 +43,14 @@ from wamrt.compensator.identification import (
 )
 from wamrt.compensator.network import N_HIDDEN, NeuralCompensator, train_network
 from wamrt.model.model import PlanarWamModel
-from wamrt.model.params import DATASHEET_PARAMS
+from wamrt.model.params import DATASHEET_PARAMS, TRUE_PARAMS
 
 TRAIN_SEED = 1
 HELD_OUT_SEED = 2
+#: Training defaults of ``wamrt train`` (Adam, cosine schedule): measured on the held-out run, 1500 epochs at
+#: 0.02 left the paper pairing's q2 network short of its fit (0.018-0.020 instead of 0.012-0.013 N m).
+TRAIN_EPOCHS = 4000
+TRAIN_LR = 0.05
 
 
 def torch_threads(n: int) -> None:
@@ -95,7 +104,34 @@ def _print_report(report: dict[str, Any]) -> None:
     )
     for subset in ("all", "moving", "stiction", "raw_torque"):
         for name, v in report[subset].items():
-            print(f"  {subset:10s} {name:24s} q1 {v[0]:.4f}  q2 {v[1]:.4f}")
+            print(f"  {subset:10s} {name:32s} q1 {v[0]:.4f}  q2 {v[1]:.4f}")
+    for base, c in report.get("compensation", {}).items():
+        red, dr = c["reduction"], c["datasheet_ratio"]
+        print(
+            f"compensation, moving samples, network over {base}: residual {100 * red[0]:.1f} % / "
+            f"{100 * red[1]:.1f} % lower (q1 / q2); datasheet residual {dr[0]:.1f} / {dr[1]:.1f} times higher"
+        )
+
+
+def plant_model() -> PlanarWamModel:
+    """The emulator's own model: ``TRUE_PARAMS`` with the world's joint friction (Coulomb, Stribeck peak,
+    viscous). Diagnostics only: the residual floor of the reports, never a nominal model."""
+    from sim_backend.drivers import world_config
+    from wamrt.config import EmulatorSettings
+
+    fr = world_config(EmulatorSettings(surface=False)).friction
+    p = TRUE_PARAMS.with_(
+        name="plant",
+        fc1=fr.coulomb[0],
+        fc2=fr.coulomb[1],
+        fv1=fr.viscous[0],
+        fv2=fr.viscous[1],
+        fs1=fr.static[0],
+        fs2=fr.static[1],
+        vs1=fr.stribeck_velocity[0],
+        vs2=fr.stribeck_velocity[1],
+    )
+    return PlanarWamModel.from_params(p)
 
 
 def load_identified(path: str | Path = DEFAULT_IDENTIFIED_PATH) -> PlanarWamModel:
@@ -134,6 +170,7 @@ def identify(
             "datasheet": predict_torque(ds, held),
             "identified_coulomb": predict_torque(coulomb_model(data), held),
             "identified": predict_torque(model, held),
+            "plant": predict_torque(plant_model(), held),
         },
     )
     out = {
@@ -151,25 +188,13 @@ def identify(
     return out
 
 
-def train(
-    out_path: str | Path = DEFAULT_NETWORK_PATH,
-    identified_path: str | Path = DEFAULT_IDENTIFIED_PATH,
-    duration: float = 60.0,
-    epochs: int = 2000,
-    seed: int = 0,
-    verbose: bool = True,
-    hidden: int = N_HIDDEN,
-) -> dict[str, Any]:
-    """Train the 6-8-2 network on tau - tau_identified from a fresh excitation run (the identification's
-    run, seed ``TRAIN_SEED``), leaving each joint's stiction samples out of its loss; print and return the
-    held-out RMS residual per joint for the datasheet model, the identified model, identified + network."""
-    model = load_identified(identified_path)
-    data = _run("excitation", ExcitationSettings(duration=duration), TRAIN_SEED)
-    held = _run("held-out", ExcitationSettings(duration=max(20.0, duration / 2)), HELD_OUT_SEED)
+def _fit_network(
+    label: str, data: ExcitationData, model: PlanarWamModel, epochs: int, lr: float, seed: int, hidden: int
+) -> NeuralCompensator:
+    """The network trained on ``data.tau - model`` (each joint's stiction samples out of its loss)."""
     res = data.tau - predict_torque(model, data)
     x = np.hstack([data.q, data.qd, data.qdd])
-    torch_threads(2)
-    bar = tqdm(total=epochs, desc="training", unit="epoch", leave=False)
+    bar = tqdm(total=epochs, desc=label, unit="epoch", leave=False)
     last = [0]
 
     def progress(epoch: int, loss: float) -> None:
@@ -179,33 +204,95 @@ def train(
 
     try:
         w = train_network(
-            x, res, epochs=epochs, seed=seed, progress=progress, hidden=hidden, mask=data.moving(STICK_SPEED)
+            x,
+            res,
+            epochs=epochs,
+            lr=lr,
+            seed=seed,
+            progress=progress,
+            hidden=hidden,
+            mask=data.moving(STICK_SPEED),
         )
     finally:
         bar.close()
-    net = NeuralCompensator(w)
-    ds = PlanarWamModel.from_params(DATASHEET_PARAMS)
-    tau_id = predict_torque(model, held)
-    pred = np.array(
+    return NeuralCompensator(w)
+
+
+def network_torque(net: NeuralCompensator, data: ExcitationData) -> np.ndarray:
+    """(n, 2) dtau (N m) of ``net`` along a recorded run's (q, qd, qdd)."""
+    return np.array(
         [
             net.predict((r[0], r[1]), (r[2], r[3]), (r[4], r[5]))
-            for r in np.hstack([held.q, held.qd, held.qdd])
+            for r in np.hstack([data.q, data.qd, data.qdd])
         ]
     )
+
+
+#: (identified + network, identified alone) pairs of a train report's ``compensation`` summary.
+PAIRINGS = (
+    ("identified_plus_network", "identified"),
+    ("identified_coulomb_plus_network", "identified_coulomb"),
+)
+
+
+def compensation_summary(report: dict[str, Any]) -> dict[str, Any]:
+    """Per pairing, on the moving samples of a residual report, per joint: ``reduction`` =
+    1 - RMS(identified + network) / RMS(identified), ``datasheet_ratio`` = RMS(datasheet) / RMS(identified +
+    network)."""
+    mv = report["moving"]
+    out: dict[str, Any] = {}
+    for net_name, base_name in PAIRINGS:
+        if net_name in mv and base_name in mv:
+            out[base_name] = {
+                "reduction": [1.0 - mv[net_name][i] / mv[base_name][i] for i in range(2)],
+                "datasheet_ratio": [mv["datasheet"][i] / mv[net_name][i] for i in range(2)],
+            }
+    return out
+
+
+def train(
+    out_path: str | Path = DEFAULT_NETWORK_PATH,
+    identified_path: str | Path = DEFAULT_IDENTIFIED_PATH,
+    duration: float = 60.0,
+    epochs: int = TRAIN_EPOCHS,
+    seed: int = 0,
+    verbose: bool = True,
+    hidden: int = N_HIDDEN,
+    lr: float = TRAIN_LR,
+) -> dict[str, Any]:
+    """Train the 6-8-2 network on tau - tau_identified from a fresh excitation run (the identification's
+    run, seed ``TRAIN_SEED``), leaving each joint's stiction samples out of its loss, and write it to
+    ``out_path``. For the report, a second network of the same settings is trained on the residual of the
+    paper's Eq. (1) least squares of the same run (the paper's pairing; not written). Print and return the
+    held-out RMS residual per joint of every model, with the ``compensation`` summary."""
+    model = load_identified(identified_path)
+    data = _run("excitation", ExcitationSettings(duration=duration), TRAIN_SEED)
+    held = _run("held-out", ExcitationSettings(duration=max(20.0, duration / 2)), HELD_OUT_SEED)
+    torch_threads(2)
+    net = _fit_network("training", data, model, epochs, lr, seed, hidden)
+    eq1 = coulomb_model(data)
+    net_eq1 = _fit_network("training, Eq. (1) pairing", data, eq1, epochs, lr, seed, hidden)
+    ds = PlanarWamModel.from_params(DATASHEET_PARAMS)
+    tau_id = predict_torque(model, held)
+    tau_eq1 = predict_torque(eq1, held)
     report = residual_report(
         held,
         {
             "datasheet": predict_torque(ds, held),
-            "identified_coulomb": predict_torque(coulomb_model(data), held),
+            "identified_coulomb": tau_eq1,
+            "identified_coulomb_plus_network": tau_eq1 + network_torque(net_eq1, held),
             "identified": tau_id,
-            "identified_plus_network": tau_id + pred,
+            "identified_plus_network": tau_id + network_torque(net, held),
+            "plant": predict_torque(plant_model(), held),
         },
     )
+    report["compensation"] = compensation_summary(report)
     net.to_json(
         out_path,
         {
             "held_out_rms_torque_residual": report,
             "epochs": epochs,
+            "lr": lr,
             "seed": seed,
             "hidden": hidden,
             "excitation": {"duration_s": duration, "seed": TRAIN_SEED, "held_out_seed": HELD_OUT_SEED},

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from wamrt.cli_args import number_in
+from wamrt.cli_args import number_in, positive, positive_int
 from wamrt.config import load_scenario
 from wamrt.experiment import OBSERVER_KINDS
 
@@ -33,6 +33,10 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             bus=args.bus,
             nominal=args.nominal,
             compensator=compensator,
+            ensemble=args.ensemble,
+            progress=(lambda k, n: print(f"ensemble member {k}/{n} done", flush=True))
+            if args.ensemble > 1
+            else None,
         )
         # The page sits beside the output folder (docs/results -> docs/results.md), figures linked inside.
         doc = write_results_doc(out / "summary.json", out.parent / f"{out.name}.md")
@@ -41,6 +45,14 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             if isinstance(c, dict) and "ok" in c:
                 verdict = "PASS" if c["ok"] else "FAIL"
                 print(f"{verdict}  {name}: {_short(c.get('value'))} (limit {_short(c.get('limit'))})")
+        ens = summary.get("ensemble")
+        if ens:
+            print(f"ensemble of {ens['members']} (start pose offsets k * {ens['offset_step_rad']:g} rad):")
+            for name, e in ens["checks"].items():
+                print(
+                    f"  {name}: median {_short(e['median'])}, range {_short(e['min'])} .. "
+                    f"{_short(e['max'])}, passed {e['passed']}/{ens['members']}"
+                )
         print(f"summary: {out / 'summary.json'}\nresults page: {doc}")
         return 0
     from wamrt.experiment.runner import run_experiment
@@ -94,14 +106,15 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 def cmd_train(args: argparse.Namespace) -> int:
     from wamrt.compensator.artifacts import DEFAULT_IDENTIFIED_PATH, DEFAULT_NETWORK_PATH
-    from wamrt.compensator.cli_support import train
+    from wamrt.compensator.cli_support import TRAIN_EPOCHS, TRAIN_LR, train
 
     train(
         out_path=args.out or DEFAULT_NETWORK_PATH,
         identified_path=args.identified or DEFAULT_IDENTIFIED_PATH,
         duration=args.duration,
-        epochs=args.epochs,
+        epochs=args.epochs or TRAIN_EPOCHS,
         seed=args.seed,
+        lr=args.lr or TRAIN_LR,
     )
     return 0
 
@@ -132,6 +145,12 @@ def register(sub: Any) -> None:
     c.add_argument("--nominal", default="identified", help="datasheet | true | identified | PATH")
     c.add_argument("--compensator", default="default", help="none | default | PATH (network weights)")
     c.add_argument("--compare", action="store_true", help="run smc, id, position (+ sign SMC) and compare")
+    c.add_argument(
+        "--ensemble",
+        type=positive_int,
+        default=1,
+        help="with --compare: repeat it N times from start poses 1e-9 rad apart; report each check's spread",
+    )
     c.set_defaults(func=cmd_experiment)
 
     c = sub.add_parser("identify", help="excitation run on the emulator and least-squares identification")
@@ -144,6 +163,7 @@ def register(sub: Any) -> None:
     c.add_argument("--out", help="output JSON weights (default: the shipped network)")
     c.add_argument("--identified", help="identified set to train against (default: the shipped one)")
     c.add_argument("--duration", type=DURATION, default=60.0)
-    c.add_argument("--epochs", type=int, default=1500)
+    c.add_argument("--epochs", type=positive_int, help="default 4000 (cli_support.TRAIN_EPOCHS)")
+    c.add_argument("--lr", type=positive, help="Adam learning rate, default 0.05 (cli_support.TRAIN_LR)")
     c.add_argument("--seed", type=int, default=0)
     c.set_defaults(func=cmd_train)

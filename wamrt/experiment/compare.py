@@ -3,6 +3,13 @@
 Writes ``<out>/<label>/`` per run (metrics.json, trace.npz, plots), the comparison figures (the paper's
 Figs. 10-14 and the switching baseline) and ``<out>/summary.json`` mapping each run label to its metrics,
 plus a ``checks`` table that evaluates the project's acceptance figures from the measured values.
+
+With an ensemble (``ensemble > 1``), the comparison is repeated with the plant started ``k * ENSEMBLE_STEP``
+rad off the scenario's pose on both joints (k = 1 .. n - 1; far below one encoder count, 8.5e-5 rad), and
+``summary["ensemble"]`` holds every check's values over the members (member 0 is the main comparison).
+The closed loop in contact is sensitive to such differences: a joint that reverses under the Stribeck
+peak sticks or slips depending on the sign of a velocity estimate near zero, so a single run's figures
+are one sample of a spread.
 """
 
 from __future__ import annotations
@@ -12,7 +19,12 @@ from pathlib import Path
 from typing import Any
 
 from wamrt.config import Scenario
-from wamrt.experiment.runner import TorqueCompensator, load_trace, run_experiment
+from wamrt.experiment.runner import (
+    TorqueCompensator,
+    compensator_training_report,
+    load_trace,
+    run_experiment,
+)
 
 RUNS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("smc", "smc", {}),
@@ -21,6 +33,9 @@ RUNS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("smc_sign", "smc", {"switching": "sign"}),
 )
 """(label, controller, overrides of [controller.<name>]) of the comparison runs."""
+
+ENSEMBLE_STEP = 1e-9
+"""Start-pose offset between ensemble members, rad (about 1e-5 of an encoder count)."""
 
 
 def _with_overrides(scenario: Scenario, name: str, overrides: dict[str, Any]) -> Scenario:
@@ -95,6 +110,26 @@ def checks(summary: dict[str, dict[str, Any]], wall_limit_s: float = 5.0) -> dic
     return out
 
 
+def ensemble_summary(members: list[dict[str, Any]]) -> dict[str, Any]:
+    """Every check over the ensemble's members: its values (one per member, a number or a per-axis list),
+    the per-axis median / min / max and how many members passed."""
+    import numpy as np
+
+    out: dict[str, Any] = {"members": len(members), "offset_step_rad": ENSEMBLE_STEP, "checks": {}}
+    for name in members[0]:
+        vals = [m[name]["value"] for m in members if name in m]
+        arr = np.array(vals, dtype=float).reshape(len(vals), -1)
+        out["checks"][name] = {
+            "values": vals,
+            "median": [float(v) for v in np.median(arr, axis=0)],
+            "min": [float(v) for v in arr.min(axis=0)],
+            "max": [float(v) for v in arr.max(axis=0)],
+            "passed": sum(1 for m in members if name in m and m[name]["ok"]),
+            "limit": members[0][name].get("limit", members[0][name].get("baseline")),
+        }
+    return out
+
+
 def compare(
     scenario: Scenario,
     out_dir: str | Path,
@@ -107,9 +142,14 @@ def compare(
     nominal: str = "identified",
     compensator: str | TorqueCompensator | None = "default",
     runs: tuple[tuple[str, str, dict[str, Any]], ...] = RUNS,
+    ensemble: int = 1,
+    progress: Any = None,
 ) -> dict[str, Any]:
     """Run ``runs`` on ``scenario``; write per-run outputs, comparison plots and ``summary.json``.
-    Returns the summary: {label: metrics, ..., "checks": {...}, "plots": {...}}."""
+    Returns the summary: {label: metrics, ..., "checks": {...}, "plots": {...}, "compensation": {...},
+    "ensemble": {...} (``ensemble > 1``)}. ``progress(done, total)`` is called after each ensemble member."""
+    if ensemble < 1:
+        raise ValueError(f"ensemble must be >= 1, got {ensemble}")
     from wamrt.experiment.plots import plot_compare
 
     out = Path(out_dir)
@@ -136,5 +176,34 @@ def compare(
         traces[label] = (cols, m)
     summary["checks"] = checks({k: v for k, v in summary.items() if isinstance(v, dict)})
     summary["plots"] = plot_compare(out, traces, scenario.impedance.params())
+    report = compensator_training_report(compensator)
+    if report is not None:
+        summary["compensation"] = report
+    if ensemble > 1:
+        members = [summary["checks"]]
+        for k in range(1, ensemble):
+            off = k * ENSEMBLE_STEP
+            member = {
+                label: run_experiment(
+                    _with_overrides(scenario, name, overrides),
+                    name,
+                    observer,
+                    duration,
+                    None,
+                    seed,
+                    rate_hz,
+                    bus,
+                    nominal=nominal,
+                    compensator=compensator,
+                    plots=False,
+                    label=label,
+                    start_offset=(off, off),
+                )
+                for label, name, overrides in runs
+            }
+            members.append(checks(member))
+            if progress is not None:
+                progress(k + 1, ensemble)
+        summary["ensemble"] = ensemble_summary(members)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
     return summary

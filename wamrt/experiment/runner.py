@@ -129,14 +129,16 @@ def run_loop(
     rate_hz: float,
     compensator: TorqueCompensator | None = None,
     shadows: Sequence[Observer] = (),
+    start_offset: Vec2 = (0.0, 0.0),
 ) -> tuple[dict[str, list[float]], dict[str, dict[str, list[float]]], float]:
     """Run the closed loop for ``duration`` s; return the trace columns, the shadow observers' estimates
-    (name -> qd_hat_1/2, f_hat_1/2 columns) and the loop's wall time (s)."""
+    (name -> qd_hat_1/2, f_hat_1/2 columns) and the loop's wall time (s). ``start_offset`` (rad) moves the
+    plant's start pose off the scenario's (ensembles of otherwise identical runs)."""
     dt = 1.0 / rate_hz
     n = round(duration * rate_hz)
     imp = scenario.impedance.params()
     sampler = scenario.trajectory.sampler()
-    q0 = start_pose(scenario, nominal)
+    q0 = la.add(start_pose(scenario, nominal), start_offset)
     meas = plant.reset(q0)
     observer.reset(meas.q)
     for sh in shadows:
@@ -234,6 +236,21 @@ def resolve_compensator(spec: str | TorqueCompensator | None) -> tuple[TorqueCom
         raise ConfigError(f"compensator {spec!r}: {e}") from e
 
 
+def compensator_training_report(spec: str | TorqueCompensator | None) -> dict[str, Any] | None:
+    """The held-out residual report ``wamrt train`` stored with a network file (``default`` or a path), or
+    None (no file, an object, or weights without a report)."""
+    if not isinstance(spec, str) or spec == "none":
+        return None
+    from wamrt.compensator.artifacts import DEFAULT_NETWORK_PATH
+
+    path = DEFAULT_NETWORK_PATH if spec == "default" else Path(spec)
+    try:
+        rep = json.loads(path.read_text()).get("training", {}).get("held_out_rms_torque_residual")
+    except (OSError, ValueError):
+        return None
+    return rep if isinstance(rep, dict) else None
+
+
 def run_experiment(
     scenario: Scenario,
     controller: str | Controller = "smc",
@@ -249,6 +266,7 @@ def run_experiment(
     shadow_observers: Sequence[str] | None = None,
     plots: bool = True,
     label: str | None = None,
+    start_offset: Vec2 = (0.0, 0.0),
 ) -> dict[str, Any]:
     """Run one deterministic lock-step experiment; return its metrics and, if ``out_dir`` is given, write
     ``metrics.json``, ``trace.npz`` and the plots there.
@@ -257,7 +275,7 @@ def run_experiment(
     ``observer``: hosm|gmo|fd|truth (settings from ``scenario.observer``); None: ``default_observer()``.
     ``nominal``: the model the controller and observers use; ``compensator``: the torque compensator.
     ``shadow_observers``: baselines run on the same data (default: gmo and fd when available, minus the
-    main one). ``seed`` seeds the emulator's noise.
+    main one). ``seed`` seeds the emulator's noise. ``start_offset``: see ``run_loop``.
     """
     import dataclasses
 
@@ -279,7 +297,9 @@ def run_experiment(
         if shadow_observers is None:
             shadow_observers = [k for k in ("gmo", "fd") if k in available_observers() and k != obs_kind]
         shadows = [make_observer(k, model, scenario.observer, rate_hz, plant) for k in shadow_observers]
-        cols, sh_cols, wall = run_loop(scenario, ctrl, obs, plant, model, duration, rate_hz, comp, shadows)
+        cols, sh_cols, wall = run_loop(
+            scenario, ctrl, obs, plant, model, duration, rate_hz, comp, shadows, start_offset
+        )
     finally:
         plant.close()
     metrics: dict[str, Any] = {
@@ -294,6 +314,7 @@ def run_experiment(
         "frames_per_cycle": plant.frames_per_cycle,
         "bus": bus,
         "seed": seed,
+        "start_offset_rad": list(start_offset),
         "nominal_model": model_label,
         "compensator": comp_label,
         "label": label or ctrl.name,
