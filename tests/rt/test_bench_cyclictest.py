@@ -8,7 +8,15 @@ from pathlib import Path
 
 import pytest
 
-from wamrt.rt.bench import parse_cyclictest_histogram, run_cyclictest
+from wamrt.rt.bench import (
+    clusters,
+    missed_release_events,
+    misses_near,
+    parse_cyclictest_histogram,
+    parse_cyclictest_samples,
+    run_cyclictest,
+    stall_attribution,
+)
 
 
 def _histogram(buckets: dict[int, int], overflows: int, maximum: int) -> str:
@@ -53,6 +61,48 @@ def test_a_real_cyclictest_run_parses() -> None:
     assert out is not None, text[-500:]
     assert 0.0 <= out["p50"] <= out["p99"] <= out["max"]
     assert 0.0 <= out["late_fraction"] <= 1.0
+    # Every sample too (-v), in order, the largest being the histogram's maximum.
+    samples = parse_cyclictest_samples(text)
+    assert len(samples) > 500
+    assert [c for c, _ in samples] == list(range(len(samples)))
+    assert max(us for _, us in samples) == out["max"]
+
+
+def test_missed_releases_are_found_in_the_release_times_and_merged() -> None:
+    p = 1_000_000  # 1 kHz
+    rel = [k * p for k in range(10)] + [k * p for k in range(13, 20)] + [k * p for k in range(2500, 2502)]
+    ev = missed_release_events(rel, p)
+    assert ev == [(10 * p, 3), (20 * p, 2480)]
+    assert missed_release_events([0, p, 2 * p], p) == []
+    # Jitter of the release clock's rounding does not count as a miss.
+    assert missed_release_events([0, p + 3, 2 * p - 2], p) == []
+    # Merged while each event is within a second of the previous one.
+    assert clusters([0, 5, 10**9 + 4, 10**9 + 6, 3 * 10**9], [1, 2, 3, 4, 5]) == [(0, 10), (3 * 10**9, 5)]
+    assert clusters([0, 10**9], [1, 1]) == [(0, 1), (10**9, 1)]
+    assert clusters([0, 5], [1, 2], gap_ns=4) == [(0, 1), (5, 2)]
+
+
+def test_misses_are_attributed_to_cyclictest_stalls_within_the_window() -> None:
+    s = 1_000_000_000
+    events = [(10 * s, 30), (130 * s + 100_000_000, 40), (200 * s, 5)]
+    late = [10 * s + 200_000_000, 130 * s]
+    assert misses_near(events, late, 250_000_000) == 70
+    assert misses_near(events, late, 50_000_000) == 0
+    assert misses_near(events, [], 250_000_000) == 0
+
+
+def test_stall_attribution_reads_the_samples_and_reports_clusters() -> None:
+    # cyclictest at 1 kHz started at t0: samples 120000..120004 late (a stall at 120 s), one more at 300 s.
+    t0 = 5 * 10**9
+    lines = [f"       0: {c:8d}: {us:7d}" for c, us in ((0, 12), (120_000, 9000), (120_004, 700))]
+    lines += ["       0:   120005:      20", "       0:   300000:     800", "000010 000003"]
+    miss = [(t0 + 50 * 10**9, 1), (t0 + 120 * 10**9 + 3_000_000, 9)]
+    out = stall_attribution(miss, "\n".join(lines) + "\n", t0, 1000.0)
+    assert out["missed_at_s"] == [[50.0, 1], [120.003, 9]]
+    assert out["cyclictest_late_at_s"] == [[120.0, 2, 9000], [300.0, 1, 800]]
+    assert out["missed_with_cyclictest_late"] == 9
+    bare = stall_attribution(miss, None, t0, 1000.0)
+    assert bare["cyclictest_late_at_s"] is None and bare["missed_with_cyclictest_late"] is None
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason="mlockall needs root (or a memlock limit)")

@@ -9,6 +9,7 @@ Timing margins are generous (a slow, loaded 2-core machine); the measured figure
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -71,6 +72,10 @@ def test_emulator_killed_then_restarted_without_restarting_the_daemon() -> None:
         time.sleep(1.0)
         assert daemon.mode == "active", daemon.fault
         _drain_events(daemon)
+        # The release times the bench reads: whole periods apart (more than one where releases were skipped).
+        i1 = daemon._ring_i
+        rel = [daemon.release_ns[i & (daemon._ring_n - 1)] for i in range(i1 - 200, i1)]
+        assert all(b > a and (b - a) % 2_000_000 == 0 for a, b in itertools.pairwise(rel)), rel
 
         # Kill the emulator (SIGKILL: no goodbye on the bus).
         emu.proc.kill()
@@ -81,6 +86,7 @@ def test_emulator_killed_then_restarted_without_restarting_the_daemon() -> None:
         faults = [e for e in events if e["kind"] == "fault"]
         assert faults, events
         latency_ms = (faults[0]["t"] - t_kill) * 1e3
+        assert abs(daemon.fault_at - faults[0]["t"]) < 0.01
         print(f"fault reported {latency_ms:.1f} ms after the kill: {faults[0]['detail']}")
         assert latency_ms < 1000.0  # the bench figure is ~hold_cycles periods (40 ms at 500 Hz)
         assert "position repl" in faults[0]["detail"]["reason"]

@@ -10,6 +10,7 @@ spent waiting for the four position replies (us).
 from __future__ import annotations
 
 import contextlib
+import itertools
 import os
 import re
 import shutil
@@ -43,11 +44,56 @@ def _pcts(values: list[float], keys: tuple[str, ...] = ("p50", "p99", "p999", "m
 def run_cyclictest(
     duration_s: float, interval_us: int, cpu: int, priority: int = 80
 ) -> subprocess.Popen[str] | None:
+    """cyclictest on ``cpu`` for ``duration_s``: a histogram (``-h``) and every sample (``-v``)."""
     exe = shutil.which("cyclictest")
     if exe is None:
         return None
     cmd = [exe, "-q", "-m", f"-p{priority}", f"-i{interval_us}", f"-a{cpu}", f"-D{int(duration_s)}", "-h2000"]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen([*cmd, "-v"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def parse_cyclictest_samples(text: str) -> list[tuple[int, int]]:
+    """(sample index, latency us) of thread 0 from cyclictest's ``-v`` lines (``0: <index>: <us>``)."""
+    return [
+        (int(m.group(1)), int(m.group(2)))
+        for m in re.finditer(r"^\s*0:\s*(\d+):\s*(\d+)\s*$", text, flags=re.MULTILINE)
+    ]
+
+
+def missed_release_events(release_ns: list[int], period_ns: int) -> list[tuple[int, int]]:
+    """(time ns, releases skipped) wherever consecutive executed releases are more than a period apart."""
+    out = []
+    for a, b in itertools.pairwise(release_ns):
+        n = round((b - a) / period_ns) - 1
+        if n > 0:
+            out.append((a + period_ns, n))
+    return out
+
+
+def clusters(times_ns: list[int], counts: list[int], gap_ns: int = 1_000_000_000) -> list[tuple[int, int]]:
+    """Events (sorted times) merged while less than ``gap_ns`` apart: (first time ns, summed count)."""
+    out: list[tuple[int, int]] = []
+    last = None
+    for t, n in zip(times_ns, counts, strict=True):
+        if last is not None and t - last < gap_ns:
+            out[-1] = (out[-1][0], out[-1][1] + n)
+        else:
+            out.append((t, n))
+        last = t
+    return out
+
+
+def misses_near(events: list[tuple[int, int]], late_ns: list[int], window_ns: int) -> int:
+    """How many of the skipped releases in ``events`` lie within ``window_ns`` of a time in ``late_ns``
+    (sorted): the loop's misses that coincide with a late wake-up of cyclictest on the other CPU."""
+    import bisect
+
+    hit = 0
+    for t, n in events:
+        i = bisect.bisect_left(late_ns, t - window_ns)
+        if i < len(late_ns) and late_ns[i] <= t + window_ns:
+            hit += n
+    return hit
 
 
 def parse_cyclictest_histogram(text: str, late_us: float | None = None) -> dict[str, float] | None:
@@ -191,6 +237,7 @@ def run_loop_bench(
 
         threading.Thread(target=drain, daemon=True).start()
         time.sleep(0.5)  # settle (first contact transients, lazy allocations)
+        cyc_t0_ns = time.monotonic_ns()
         cyc = run_cyclictest(duration_s, round(1e6 / rate_hz), other_cpu) if with_cyclictest else None
         link = daemon.link
         stats0 = dict(getattr(link, "stats", {}))
@@ -216,6 +263,7 @@ def run_loop_bench(
         stats1 = dict(getattr(link, "stats", {}))
         drain_stop.set()
         faults = daemon.fault
+        fault_at = daemon.fault_at if faults else 0.0  # the bench's daemon runs on time.monotonic
         mode = daemon.mode
     finally:
         daemon.stop()
@@ -233,6 +281,10 @@ def run_loop_bench(
     rd = _ring_values(daemon.read_us, ring0, ring1)
     dc = _ring_values(daemon.decide_us, ring0, ring1)
     rtt = [v for v in _ring_values(daemon.rtt_us, ring0, ring1) if v == v]
+    period_ns = round(1e9 / rate_hz)
+    miss_events = missed_release_events(
+        [int(v) for v in _ring_values(daemon.release_ns, ring0, ring1)], period_ns
+    )
     n_rel = cycles + overruns
     result.update(
         cycles=cycles,
@@ -278,12 +330,15 @@ def run_loop_bench(
             "samples": rss,
         }
     cyclic = None
+    cyc_out: str | None = None
     if with_cyclictest and cyc is not None:
-        out, _ = cyc.communicate(timeout=duration_s + 30)
-        cyclic = parse_cyclictest_histogram(out, late_us=0.5e6 / rate_hz)
+        cyc_out, _ = cyc.communicate(timeout=duration_s + 30)
+        cyclic = parse_cyclictest_histogram(cyc_out, late_us=0.5e6 / rate_hz)
     if cyclic is not None:
         # Wake-ups later than half a period: what a loop on this machine would count as missed releases.
         result["cyclictest_late_fraction"] = cyclic.pop("late_fraction")
+    result.update(stall_attribution(miss_events, cyc_out if cyclic is not None else None, cyc_t0_ns, rate_hz))
+    result["fault_at_s"] = round(fault_at - cyc_t0_ns / 1e9, 3) if fault_at else None
     result["cyclictest_us"] = cyclic
     if cyclic is not None and cyclic["p99"] > 0:
         result["period_error_p99_over_cyclictest_p99"] = result["period_error_us"]["p99"] / cyclic["p99"]
@@ -292,6 +347,45 @@ def run_loop_bench(
 
     result["hot_path"] = native.describe()
     return result
+
+
+STALL_WINDOW_S = 0.25
+"""A loop miss within this of a cyclictest late wake-up counts as the machine's (cyclictest's start is
+known only to a few ms, and a stall comes as a burst of late wake-ups over ~0.1-0.2 s)."""
+
+
+def stall_attribution(
+    miss_events: list[tuple[int, int]], cyclictest_out: str | None, cyc_t0_ns: int, rate_hz: float
+) -> dict[str, Any]:
+    """Where the loop's skipped releases were, and how many coincide with cyclictest's own late wake-ups
+    (later than half a period, on the other CPU) in the same run. Times are s after cyclictest's start.
+
+    Keys: ``missed_at_s`` [[t, releases skipped], ...] (merged within 1 s); ``cyclictest_late_at_s``
+    [[t, late wake-ups, max us], ...] (merged within 1 s); ``missed_with_cyclictest_late``: skipped
+    releases within ``STALL_WINDOW_S`` of one. The last two are null without cyclictest."""
+    out: dict[str, Any] = {
+        "missed_at_s": [
+            [round((t - cyc_t0_ns) / 1e9, 3), n]
+            for t, n in clusters([t for t, _ in miss_events], [n for _, n in miss_events])
+        ],
+        "cyclictest_late_at_s": None,
+        "missed_with_cyclictest_late": None,
+    }
+    if cyclictest_out is None:
+        return out
+    interval_ns = round(1e9 / rate_hz)
+    late = [(c, us) for c, us in parse_cyclictest_samples(cyclictest_out) if us > 0.5e6 / rate_hz]
+    late_ns = [cyc_t0_ns + c * interval_ns for c, _ in late]
+    groups = clusters(late_ns, [1] * len(late_ns))
+    worst = []
+    for g0, n in groups:
+        i = late_ns.index(g0)
+        worst.append(max(us for _, us in late[i : i + n]))
+    out["cyclictest_late_at_s"] = [
+        [round((g0 - cyc_t0_ns) / 1e9, 3), n, w] for (g0, n), w in zip(groups, worst, strict=True)
+    ]
+    out["missed_with_cyclictest_late"] = misses_near(miss_events, late_ns, round(STALL_WINDOW_S * 1e9))
+    return out
 
 
 def loop_settings_for(rate_hz: float) -> LoopSettings:

@@ -154,6 +154,9 @@ class ControlDaemon:
         self.ramp = ImpedanceRamp(config.impedance.params(), lim.ramp_time_s, tank)
         self.mode = "disconnected"
         self.fault = ""
+        self.fault_at = 0.0
+        """When the current (or last) fault was raised, s on the daemon's clock (``time.monotonic`` unless
+        a lock-step clock is given); 0 before the first."""
         self.seq = 0
         self.cycle = 0
         self.telemetry: SnapshotSink = DropOldestQueue[Snapshot](256)
@@ -178,6 +181,9 @@ class ControlDaemon:
         controller, limits). What is left of ``compute_us`` is the torque frame's clamp and send."""
         self.rtt_us = array("d", [0.0] * n)
         """GET P -> fourth fresh reply per cycle, us (NaN when the set was incomplete)."""
+        self.release_ns = array("q", [0] * n)
+        """The cycle's scheduled release, ns (``time.monotonic_ns``); a gap of more than one period between
+        consecutive entries is the releases skipped there."""
         self._ring_i = 0
         self.held_cycles = 0
         """Cycles whose reading was incomplete (a missing or stale puck): observer held, last torque sent."""
@@ -196,6 +202,7 @@ class ControlDaemon:
         self._i_e: Vec2 = (0.0, 0.0)
         self._prev_xd_hat: Vec2 = (0.0, 0.0)
         self._last_period_err = 0.0
+        self._last_release_ns = 0
         self._last_compute = 0.0
         self.warnings: list[str] = []
 
@@ -308,6 +315,7 @@ class ControlDaemon:
                 log.warning("fault: %s", self.fault)
             return
         self.fault = reason
+        self.fault_at = self._clock()
         self._set_mode("fault")
         self._event("fault", {"reason": reason})
         log.warning("fault: %s", reason)
@@ -356,6 +364,7 @@ class ControlDaemon:
             if rel.missed:
                 self.overruns += rel.missed
             self._last_period_err = (rel.wake_ns - rel.release_ns) / 1000.0
+            self._last_release_ns = rel.release_ns
             self.step()
 
     def _try_startup(self) -> None:
@@ -415,6 +424,7 @@ class ControlDaemon:
         self.read_us[i] = (c1 - c0 - reading.wait_s) * 1e6
         self.decide_us[i] = (c2 - c1) * 1e6
         self.rtt_us[i] = reading.rtt_s * 1e6
+        self.release_ns[i] = self._last_release_ns
         self._ring_i += 1
         if self._snapshot_due or self.cycle % self._decim == 0:
             self._snapshot_due = False
@@ -592,6 +602,7 @@ class ControlDaemon:
         self.read_us = array("d", [0.0] * n)
         self.decide_us = array("d", [0.0] * n)
         self.rtt_us = array("d", [0.0] * n)
+        self.release_ns = array("q", [0] * n)
         self._ring_i = 0
 
     def timing_percentiles(self) -> dict[str, float]:
