@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import collections
 import os
+import re
 import shutil
+import time
 from pathlib import Path
 
 import pytest
@@ -54,18 +57,27 @@ def test_an_empty_histogram_is_none() -> None:
 @pytest.mark.skipif(shutil.which("cyclictest") is None, reason="cyclictest (rt-tests) not installed")
 @pytest.mark.skipif(os.geteuid() != 0, reason="cyclictest's SCHED_FIFO and mlockall need root")
 def test_a_real_cyclictest_run_parses() -> None:
-    proc = run_cyclictest(1.0, 1000, 0)
-    assert proc is not None
-    text, _ = proc.communicate(timeout=30)
+    # 5 s at 200 us, read only at the end (as the bench does): more samples than cyclictest's 16384-sample
+    # ring plus a pipe's worth, so a printer blocked on an unread pipe would print overwritten values.
+    run = run_cyclictest(5.0, 200, 0)
+    assert run is not None
+    time.sleep(5.5)
+    text = run.finish(timeout=30)
     out = parse_cyclictest_histogram(text, late_us=500.0)
     assert out is not None, text[-500:]
     assert 0.0 <= out["p50"] <= out["p99"] <= out["max"]
     assert 0.0 <= out["late_fraction"] <= 1.0
     # Every sample too (-v), in order, the largest being the histogram's maximum.
     samples = parse_cyclictest_samples(text)
-    assert len(samples) > 500
+    assert len(samples) > 16384
     assert [c for c, _ in samples] == list(range(len(samples)))
     assert max(us for _, us in samples) == out["max"]
+    # The samples are the histogram's (the last few before exit may go unprinted): replayed values would
+    # differ in most buckets.
+    hist = {int(m[1]): int(m[2]) for m in re.finditer(r"^(\d+)\s+(\d+)", text, flags=re.MULTILINE)}
+    from_samples = collections.Counter(min(us, 1999) for _, us in samples)
+    diff = sum(abs(hist.get(k, 0) - from_samples.get(k, 0)) for k in set(hist) | set(from_samples))
+    assert diff < 0.01 * sum(hist.values()), diff
 
 
 def test_missed_releases_are_found_in_the_release_times_and_merged() -> None:

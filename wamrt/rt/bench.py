@@ -16,10 +16,12 @@ import re
 import shutil
 import statistics
 import subprocess
+import tempfile
 import threading
 import time
 from array import array
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 from wamrt.config import LoopSettings, ProcessConfig, TelemetrySettings, load_config
@@ -41,15 +43,41 @@ def _pcts(values: list[float], keys: tuple[str, ...] = ("p50", "p99", "p999", "m
     return out
 
 
-def run_cyclictest(
-    duration_s: float, interval_us: int, cpu: int, priority: int = 80
-) -> subprocess.Popen[str] | None:
-    """cyclictest on ``cpu`` for ``duration_s``: a histogram (``-h``) and every sample (``-v``)."""
+class CyclictestRun:
+    """A running cyclictest whose output goes to a temporary file, read by :meth:`finish`."""
+
+    def __init__(self, cmd: list[str]) -> None:
+        fd, path = tempfile.mkstemp(prefix="wamrt-cyclictest-", suffix=".txt")
+        self._path = Path(path)
+        with os.fdopen(fd, "w") as out:  # the child keeps its own copy of the descriptor
+            self.proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.DEVNULL, text=True)
+
+    def finish(self, timeout: float) -> str:
+        """Wait for the run to end; its whole output."""
+        try:
+            self.proc.wait(timeout)
+        finally:
+            if self.proc.poll() is None:
+                self.proc.kill()
+                self.proc.wait(5)
+        try:
+            return self._path.read_text()
+        finally:
+            self._path.unlink(missing_ok=True)
+
+
+def run_cyclictest(duration_s: float, interval_us: int, cpu: int, priority: int = 80) -> CyclictestRun | None:
+    """cyclictest on ``cpu`` for ``duration_s``: a histogram (``-h``) and every sample (``-v``); None when
+    it is not installed.
+
+    Its output goes to a file, not a pipe: with ``-v`` its printer blocks on a full pipe that nobody reads
+    during the run, falls more than its 16384-sample ring behind, and prints overwritten values (measured:
+    late wake-ups repeating every 16.384 s at 1 kHz)."""
     exe = shutil.which("cyclictest")
     if exe is None:
         return None
-    cmd = [exe, "-q", "-m", f"-p{priority}", f"-i{interval_us}", f"-a{cpu}", f"-D{int(duration_s)}", "-h2000"]
-    return subprocess.Popen([*cmd, "-v"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    timing = [f"-p{priority}", f"-i{interval_us}", f"-a{cpu}", f"-D{int(duration_s)}"]
+    return CyclictestRun([exe, "-q", "-m", *timing, "-h2000", "-v"])
 
 
 def parse_cyclictest_samples(text: str) -> list[tuple[int, int]]:
@@ -332,7 +360,7 @@ def run_loop_bench(
     cyclic = None
     cyc_out: str | None = None
     if with_cyclictest and cyc is not None:
-        cyc_out, _ = cyc.communicate(timeout=duration_s + 30)
+        cyc_out = cyc.finish(timeout=duration_s + 30)
         cyclic = parse_cyclictest_histogram(cyc_out, late_us=0.5e6 / rate_hz)
     if cyclic is not None:
         # Wake-ups later than half a period: what a loop on this machine would count as missed releases.
