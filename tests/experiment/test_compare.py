@@ -30,6 +30,7 @@ def test_ensemble_summary_reports_median_range_and_passes():
         return {
             "ratio": {"value": [r, 2 * r], "limit": 0.5, "ok": ok},
             "wall": {"value": w, "limit": 5.0, "ok": True},
+            "vs_gmo": {"value": [r, r], "baseline": [1.0, 1.0], "ok": True},
         }
 
     s = ensemble_summary([member(0.4, True, 1.0), member(0.9, False, 2.0), member(0.6, False, 3.0)])
@@ -39,6 +40,7 @@ def test_ensemble_summary_reports_median_range_and_passes():
     assert r["median"] == pytest.approx([0.6, 1.2]) and r["min"] == [0.4, 0.8] and r["max"] == [0.9, 1.8]
     assert r["passed"] == 1 and r["limit"] == 0.5
     assert s["checks"]["wall"]["median"] == [2.0] and s["checks"]["wall"]["passed"] == 3
+    assert s["checks"]["vs_gmo"]["limit"] is None  # each member's own baseline
 
 
 def test_compare_with_an_ensemble_writes_the_spread_and_the_results_page(tmp_path):

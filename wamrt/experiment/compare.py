@@ -125,7 +125,8 @@ def ensemble_summary(members: list[dict[str, Any]]) -> dict[str, Any]:
             "min": [float(v) for v in arr.min(axis=0)],
             "max": [float(v) for v in arr.max(axis=0)],
             "passed": sum(1 for m in members if name in m and m[name]["ok"]),
-            "limit": members[0][name].get("limit", members[0][name].get("baseline")),
+            # A baseline (e.g. the momentum observer's error) is each member's own: no single value.
+            "limit": members[0][name].get("limit"),
         }
     return out
 
