@@ -12,7 +12,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from wamrt.cli_args import positive
+from wamrt.cli_args import positive, positive_int
 from wamrt.config import ConfigError
 
 
@@ -76,6 +76,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
             soak=args.soak,
             progress=(lambda line: print(line, file=sys.stderr, flush=True)) if args.soak else None,
         )
+    elif args.target == "failover":
+        from wamrt.config import load_config
+        from wamrt.rt.bench import run_failover_bench
+
+        result = run_failover_bench(rate_hz=args.rate, repeats=args.repeats, config=load_config(args.config))
     elif args.target == "emulator":
         from sim_backend.bench import lockstep_cost
 
@@ -116,13 +121,18 @@ def build_parser() -> argparse.ArgumentParser:
         "bench",
         help="benchmarks: loop timing (vs cyclictest), emulator cost, bus round trips, estimator figures",
         description="loop: the daemon's period error and compute time against the emulator over "
-        "udp_multicast, with cyclictest in the same run; emulator: lock-step cost of one control period; "
+        "udp_multicast, with cyclictest in the same run; failover: kill the emulator mid-run, time the "
+        "daemon's fault and the recovery with a new emulator; emulator: lock-step cost of one control "
+        "period; "
         "bus: host driver against the emulated pucks between processes; estimation: differentiator and "
         "adaptation figures.",
     )
-    c.add_argument("--target", choices=("loop", "emulator", "bus", "estimation"), default="loop")
+    c.add_argument("--target", choices=("loop", "failover", "emulator", "bus", "estimation"), default="loop")
     c.add_argument("--rate", type=positive, default=500.0, help="control rate, Hz (default 500)")
     c.add_argument("--duration", type=positive, default=10.0, help="seconds (default 10)")
+    c.add_argument(
+        "--repeats", type=positive_int, default=3, help="failover target: emulator kills (default 3)"
+    )
     c.add_argument("--json", action="store_true", help="print JSON")
     c.add_argument(
         "--soak",

@@ -122,3 +122,17 @@ def test_emulator_killed_then_restarted_without_restarting_the_daemon() -> None:
         emu.close()
         if emu2 is not None:
             emu2.close()
+
+
+def test_the_failover_bench_times_a_kill_and_the_recovery() -> None:
+    from wamrt.rt.bench import run_failover_bench
+
+    r = run_failover_bench(rate_hz=500.0, repeats=1)
+    assert r["hold_cycles"] == load_config(None).loop.hold_cycles and r["hold_ms"] == 40.0
+    (latency,) = r["fault_latency_ms"]
+    # The fault comes after the held cycles (margin for a loaded machine; the bench prints the figure).
+    assert 0.0 < latency < 1000.0, r
+    assert r["fault_reasons"] == ["no position replies for 20 cycles"]
+    assert r["loop_ran_in_fault"] == [True]
+    (rec,) = r["recovery_s"]
+    assert rec is not None and rec < 30.0

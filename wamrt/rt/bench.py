@@ -418,3 +418,94 @@ def stall_attribution(
 
 def loop_settings_for(rate_hz: float) -> LoopSettings:
     return LoopSettings(rate_hz=rate_hz)
+
+
+def _wait_until(cond: Any, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.002)
+    return bool(cond())
+
+
+def _activate(daemon: Any, emu: FakeArmProcess, timeout: float = 20.0) -> bool:
+    """Press activate until the daemon runs active; a fault on the way (a stall of this VM can trip the
+    emulated safety puck's 50 ms heartbeat) is reset and activation retried."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if daemon.mode == "fault":
+            with contextlib.suppress(Exception):
+                daemon.reset_fault()
+        if daemon.mode == "idle":
+            emu.press("activate")
+        if _wait_until(lambda: daemon.mode in ("active", "fault"), 2.0) and daemon.mode == "active":
+            return True
+    return False
+
+
+def run_failover_bench(
+    rate_hz: float = 500.0, repeats: int = 3, config: ProcessConfig | None = None
+) -> dict[str, Any]:
+    """Kill the emulator (SIGKILL, no goodbye on the bus) while the arm is active, ``repeats`` times.
+
+    Each time: how long after the kill the daemon published its fault (``fault_latency_ms``; the daemon
+    holds the last command for ``hold_cycles`` periods first), its reason, whether the loop kept cycling in
+    fault (``loop_ran_in_fault``), and how long from starting a new emulator on the same bus, through
+    ``reset_fault`` (which re-initialises the link), to the arm active again (``recovery_s``). Placement as
+    in :func:`run_loop_bench`: the loop on CPU 0, the emulator on CPU 1 at SCHED_FIFO 70."""
+    from wamrt.rt.service import make_daemon
+
+    cfg = config or load_config(None)
+    n_cpu = os.cpu_count() or 1
+    loop_cpu = 0 if n_cpu > 1 else -1
+    other_cpu = 1 if n_cpu > 1 else 0
+    cfg = replace(
+        cfg,
+        loop=replace(cfg.loop, rate_hz=rate_hz, cpu=loop_cpu),
+        bus=replace(cfg.bus, interface="udp_multicast"),
+    )
+    extra = ("--cpu", str(other_cpu), "--priority", "70")
+    emu = FakeArmProcess("udp_multicast", module="sim_backend.node", extra_args=extra)
+    daemon = make_daemon(cfg, bus_port=emu.port)
+    out: dict[str, Any] = {
+        "rate_hz": rate_hz,
+        "hold_cycles": cfg.loop.hold_cycles,
+        "hold_ms": 1e3 * cfg.loop.hold_cycles / rate_hz,
+        "fault_latency_ms": [],
+        "fault_reasons": [],
+        "loop_ran_in_fault": [],
+        "recovery_s": [],
+    }
+    try:
+        daemon.start()
+        if not _wait_until(lambda: daemon.mode == "idle", 20.0) or not _activate(daemon, emu):
+            raise RuntimeError(f"the daemon did not come up: {daemon.mode} {daemon.fault}")
+        for _ in range(repeats):
+            time.sleep(1.0)
+            daemon.events.get_all(0.0)
+            emu.proc.kill()
+            t_kill = time.monotonic()
+            emu.proc.wait(5)
+            if not _wait_until(lambda: daemon.mode == "fault", 5.0):
+                raise RuntimeError(f"no fault within 5 s of killing the emulator (mode {daemon.mode})")
+            faults = [e for e in daemon.events.get_all(0.1) if e["kind"] == "fault"]
+            t_fault = float(faults[0]["t"]) if faults else daemon.fault_at
+            reason = faults[0]["detail"].get("reason") if faults else daemon.fault
+            out["fault_latency_ms"].append(round((t_fault - t_kill) * 1e3, 1))
+            out["fault_reasons"].append(reason)
+            c0 = daemon.cycle
+            time.sleep(0.2)
+            out["loop_ran_in_fault"].append(daemon.cycle > c0 + 0.1 * rate_hz)
+            emu.close()
+            emu = FakeArmProcess("udp_multicast", port=emu.port, module="sim_backend.node", extra_args=extra)
+            t0 = time.monotonic()
+            daemon.reset_fault()
+            up = _wait_until(lambda: daemon.mode == "idle", 20.0) and _activate(daemon, emu)
+            out["recovery_s"].append(round(time.monotonic() - t0, 2) if up else None)
+            if not up:
+                break
+    finally:
+        daemon.stop()
+        emu.close()
+    return out
