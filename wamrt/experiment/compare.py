@@ -157,21 +157,28 @@ def compare(
     out.mkdir(parents=True, exist_ok=True)
     summary: dict[str, Any] = {}
     traces: dict[str, tuple[dict[str, list[float]], dict[str, Any]]] = {}
-    for label, name, overrides in runs:
-        sc = _with_overrides(scenario, name, overrides)
-        m = run_experiment(
-            sc,
+
+    def one(label: str, name: str, overrides: dict[str, Any], k: int) -> dict[str, Any]:
+        """Run ``label``; member 0 writes its outputs and plots, later ensemble members nothing."""
+        off = k * ENSEMBLE_STEP
+        return run_experiment(
+            _with_overrides(scenario, name, overrides),
             name,
             observer,
             duration,
-            out / label,
+            out / label if k == 0 else None,
             seed,
             rate_hz,
             bus,
             nominal=nominal,
             compensator=compensator,
+            plots=k == 0,
             label=label,
+            start_offset=(off, off),
         )
+
+    for label, name, overrides in runs:
+        m = one(label, name, overrides, 0)
         summary[label] = m
         cols, _ = load_trace(out / label / "trace.npz")
         traces[label] = (cols, m)
@@ -183,26 +190,7 @@ def compare(
     if ensemble > 1:
         members = [summary["checks"]]
         for k in range(1, ensemble):
-            off = k * ENSEMBLE_STEP
-            member = {
-                label: run_experiment(
-                    _with_overrides(scenario, name, overrides),
-                    name,
-                    observer,
-                    duration,
-                    None,
-                    seed,
-                    rate_hz,
-                    bus,
-                    nominal=nominal,
-                    compensator=compensator,
-                    plots=False,
-                    label=label,
-                    start_offset=(off, off),
-                )
-                for label, name, overrides in runs
-            }
-            members.append(checks(member))
+            members.append(checks({label: one(label, name, ov, k) for label, name, ov in runs}))
             if progress is not None:
                 progress(k + 1, ensemble)
         summary["ensemble"] = ensemble_summary(members)

@@ -181,6 +181,20 @@ def _ring_values(ring: array, i0: int, i1: int) -> list[float]:
     return [ring[i & (n - 1)] for i in range(i0, i1)]
 
 
+def placement() -> tuple[int, int]:
+    """(loop CPU, emulator and cyclictest CPU) of the benches: 0 and 1, or (-1, 0) on one CPU (no pinning
+    of the loop)."""
+    n_cpu = os.cpu_count() or 1
+    return (0, 1) if n_cpu > 1 else (-1, 0)
+
+
+def bench_emulator(cpu: int, port: int | None = None) -> FakeArmProcess:
+    """The emulator process of the benches on udp_multicast: pinned to ``cpu`` at SCHED_FIFO 70 (when
+    permitted), on ``port`` (None: a fresh one)."""
+    rt = ("--cpu", str(cpu), "--priority", "70")
+    return FakeArmProcess("udp_multicast", port=port, module="sim_backend.node", extra_args=rt)
+
+
 def run_loop_bench(
     rate_hz: float = 1000.0,
     duration_s: float = 60.0,
@@ -210,9 +224,7 @@ def run_loop_bench(
     from wamrt.rt.service import make_daemon
 
     cfg = config or load_config(None)
-    n_cpu = os.cpu_count() or 1
-    loop_cpu = 0 if n_cpu > 1 else -1
-    other_cpu = 1 if n_cpu > 1 else 0
+    loop_cpu, other_cpu = placement()
     timeout_us = (
         reply_timeout_us if reply_timeout_us is not None else min(cfg.loop.reply_timeout_us, 0.6e6 / rate_hz)
     )
@@ -224,11 +236,7 @@ def run_loop_bench(
         # The loop's compute figure includes the torque compensator (the daemon's default runs without).
         daemon=replace(cfg.daemon, compensator=cfg.daemon.compensator or "default"),
     )
-    emu = FakeArmProcess(
-        "udp_multicast",
-        module="sim_backend.node",
-        extra_args=("--cpu", str(other_cpu), "--priority", "70"),
-    )
+    emu = bench_emulator(other_cpu)
     # As ``wamrt daemon`` does: this thread (and what it starts: telemetry, subscribers) off the loop's CPU,
     # at the helper threads' priority.
     affinity, _ = keep_off_cpu(loop_cpu)
@@ -406,9 +414,10 @@ def stall_attribution(
     late_ns = [cyc_t0_ns + c * interval_ns for c, _ in late]
     groups = clusters(late_ns, [1] * len(late_ns))
     worst = []
-    for g0, n in groups:
-        i = late_ns.index(g0)
+    i = 0
+    for _, n in groups:  # the groups cover ``late`` in order, n samples each
         worst.append(max(us for _, us in late[i : i + n]))
+        i += n
     out["cyclictest_late_at_s"] = [
         [round((g0 - cyc_t0_ns) / 1e9, 3), n, w] for (g0, n), w in zip(groups, worst, strict=True)
     ]
@@ -457,16 +466,13 @@ def run_failover_bench(
     from wamrt.rt.service import make_daemon
 
     cfg = config or load_config(None)
-    n_cpu = os.cpu_count() or 1
-    loop_cpu = 0 if n_cpu > 1 else -1
-    other_cpu = 1 if n_cpu > 1 else 0
+    loop_cpu, other_cpu = placement()
     cfg = replace(
         cfg,
         loop=replace(cfg.loop, rate_hz=rate_hz, cpu=loop_cpu),
         bus=replace(cfg.bus, interface="udp_multicast"),
     )
-    extra = ("--cpu", str(other_cpu), "--priority", "70")
-    emu = FakeArmProcess("udp_multicast", module="sim_backend.node", extra_args=extra)
+    emu = bench_emulator(other_cpu)
     daemon = make_daemon(cfg, bus_port=emu.port)
     out: dict[str, Any] = {
         "rate_hz": rate_hz,
@@ -498,7 +504,7 @@ def run_failover_bench(
             time.sleep(0.2)
             out["loop_ran_in_fault"].append(daemon.cycle > c0 + 0.1 * rate_hz)
             emu.close()
-            emu = FakeArmProcess("udp_multicast", port=emu.port, module="sim_backend.node", extra_args=extra)
+            emu = bench_emulator(other_cpu, port=emu.port)
             t0 = time.monotonic()
             daemon.reset_fault()
             up = _wait_until(lambda: daemon.mode == "idle", 20.0) and _activate(daemon, emu)
