@@ -41,6 +41,10 @@ DEFAULT_BOUNDS = {"M_d": (0.1, 50.0), "B_d": (0.0, 2000.0), "K_d": (0.0, 5000.0)
 FORCE_SCALE_M_PER_N = 0.02
 """Arrow length per newton."""
 STALE_S = 1.0
+# After an operator picks a controller, the selector is not synced back from ``state`` for this long (s):
+# viser sets the value on its event loop but runs the callback later on a worker thread, and a sync in
+# between would put the old controller back and make the callback request it.
+CTRL_HOLD_S = 2.5
 """No ``state`` for this long: the banner says the daemon is not reachable."""
 
 
@@ -326,7 +330,7 @@ class Dashboard:
         if event.client is None:  # set by the server (sync from state), not by an operator
             return
         name = str(self.ctrl.value)
-        self._pending_ctrl_until = time.monotonic() + 2.5
+        self._pending_ctrl_until = time.monotonic() + CTRL_HOLD_S
         r = self.link.set_controller(name)
         self._pending_ctrl_until = time.monotonic() + 0.5
         self._ctrl_message = self._show(r, f"controller {name}")
@@ -404,6 +408,7 @@ class Dashboard:
             and ctrl in CONTROLLERS
             and ctrl != self.ctrl.value
             and time.monotonic() > self._pending_ctrl_until
+            and time.time() - self.ctrl.update_timestamp > CTRL_HOLD_S  # viser's clock is time.time()
         ):
             self.ctrl.value = ctrl  # another operator (or the daemon's fallback) changed it
         evs = list(self.link.events)[-5:]

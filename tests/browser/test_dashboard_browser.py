@@ -44,6 +44,7 @@ def _set_number(page: Any, label: str, value: str) -> None:
 
 
 def test_page_loads_with_the_active_arm(stack: Any, page: Any) -> None:
+    _ensure_active(stack)
     _banner_mode(page, "active")
     assert "controller smc" in page.locator("#wamrt-banner").inner_text()
     assert page.get_by_text("Contact force x (N)").count() >= 1

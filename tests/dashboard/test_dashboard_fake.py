@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 from collections.abc import Iterator
 from dataclasses import replace
+from types import SimpleNamespace
 from typing import Any
 
 import pytest
@@ -69,6 +70,30 @@ def test_dashboard_receives_telemetry_and_sends_requests(fake: FakeSystem) -> No
 
         assert _messages.ShareUrlRequest not in d.server._websock_server._incoming_handlers
         assert d.server.request_share_url() is None
+    finally:
+        d.stop()
+
+
+def test_an_operator_pick_is_not_undone_before_its_callback_runs(fake: FakeSystem) -> None:
+    """viser stores a client's pick, then runs the callback on a worker thread; a state sync in between
+    must not put the daemon's controller back, or the callback would request the old one."""
+    from dashboard.app import CTRL_HOLD_S, Dashboard
+
+    d = Dashboard(_cfg(fake), port=free_port(), token="secret-token", plot_hz=20.0)
+    d.start()
+    try:
+        assert _wait(lambda: (d.store.latest_state or {}).get("controller") == "smc"), "no state"
+        time.sleep(CTRL_HOLD_S + 0.1)  # the seed's own write is past its hold
+        # What viser's message handler leaves before the callback runs (private, as there is no client).
+        d.ctrl._impl.value = "id"
+        d.ctrl._impl.update_timestamp = time.time()
+        d._update_status()
+        assert d.ctrl.value == "id"
+        d._on_controller(SimpleNamespace(client=object()))
+        assert fake.controller == "id"
+        # with no pick pending, the selector follows the daemon (another operator changed it)
+        fake.controller = "gravity"
+        assert _wait(lambda: d.ctrl.value == "gravity", CTRL_HOLD_S + 5.0)
     finally:
         d.stop()
 
