@@ -169,22 +169,26 @@ class ControlDaemon:
         self._snapshot_due = False
         """An operator request was applied this cycle: publish its effect now, not at the next decimated
         sample (up to 1 / telemetry rate later)."""
-        n = 1 << 14
-        self._ring_n = n
-        self.period_err_us = array("d", [0.0] * n)
-        self.compute_us = array("d", [0.0] * n)
-        self.read_us = array("d", [0.0] * n)
+        # Timing rings, one entry per cycle, the newest overwriting the oldest; sized by ``resize_rings``.
+        self._ring_n = 0
+        self._ring_i = 0
+        self.period_err_us = array("d")
+        """Per cycle, us: the loop's wake-up minus the cycle's scheduled release."""
+        self.compute_us = array("d")
+        """Per cycle, us: the cycle's work up to the torque frame sent, time blocked waiting for replies
+        excluded."""
+        self.read_us = array("d")
         """Per cycle, us: the part of ``compute_us`` spent in the driver's read (GET P, the replies and the
         bookkeeping, waiting excluded)."""
-        self.decide_us = array("d", [0.0] * n)
+        self.decide_us = array("d")
         """Per cycle, us: the part of ``compute_us`` spent deciding the torque (observer, compensator,
         controller, limits). What is left of ``compute_us`` is the torque frame's clamp and send."""
-        self.rtt_us = array("d", [0.0] * n)
+        self.rtt_us = array("d")
         """GET P -> fourth fresh reply per cycle, us (NaN when the set was incomplete)."""
-        self.release_ns = array("q", [0] * n)
+        self.release_ns = array("q")
         """The cycle's scheduled release, ns (``time.monotonic_ns``); a gap of more than one period between
         consecutive entries is the releases skipped there."""
-        self._ring_i = 0
+        self.resize_rings(0)
         self.held_cycles = 0
         """Cycles whose reading was incomplete (a missing or stale puck): observer held, last torque sent."""
         self._obs_dt = 0.0
