@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import io
+import re
 import time
 from pathlib import Path
 from typing import Any
@@ -50,14 +51,25 @@ def test_page_loads_with_the_active_arm(stack: Any, page: Any) -> None:
     assert page.get_by_text("Contact force x (N)").count() >= 1
 
 
+def _switch_failure(stack: Any, page: Any) -> str:
+    """What the daemon and the page said when a switch did not arrive (for the assertion message)."""
+    st = stack.watch.latest
+    shown = page.locator("p", has_text=re.compile(r"controller \S+( rejected)?:")).all_inner_texts()
+    return (
+        f"state: controller {st.get('controller')!r}, mode {st.get('mode')!r}, "
+        f"fault {st.get('fault')!r}; page: {shown!r}"
+    )
+
+
 def test_controller_selector_changes_the_daemon_state(stack: Any, page: Any) -> None:
     _ensure_active(stack)
     _select_controller(page, "id")
     st = stack.watch.wait_for(lambda s: s.get("controller") == "id", 20.0)
-    assert st is not None, f"state.controller is {stack.watch.latest.get('controller')!r}"
+    assert st is not None, _switch_failure(stack, page)
     _banner_mode(page, "active")
     _select_controller(page, "smc")
-    assert stack.watch.wait_for(lambda s: s.get("controller") == "smc", 20.0) is not None
+    st = stack.watch.wait_for(lambda s: s.get("controller") == "smc", 20.0)
+    assert st is not None, _switch_failure(stack, page)
 
 
 def test_valid_kd_reaches_the_daemon_and_is_shown_effective(stack: Any, page: Any) -> None:
