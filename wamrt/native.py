@@ -23,6 +23,7 @@ GROUP = "wamrt.hotpath"
 """The mypyc group: its shared library is the module ``wamrt.hotpath__mypyc``."""
 
 MODULES: tuple[str, ...] = (
+    "wamrt.values",
     "wamrt.model.linalg2",
     "wamrt.model.model",
     "wamrt.model.kinematics",

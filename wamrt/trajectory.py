@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass
 
 from wamrt.model.linalg2 import Vec2
+from wamrt.values import Value
 
 PRINTED_PHASE1 = {
     "x": (-0.4691, 0.0, 0.0, 0.7114, -0.5335, 0.1067),
@@ -27,20 +28,10 @@ PRINTED_PHASE1 = {
 """The paper's phase-1 coefficients, lowest power first (with the x0/z0 typos fixed)."""
 
 
-_CARTESIANREF_FIELDS = (
-    "x",
-    "xd",
-    "xdd",
-)
+class CartesianRef(Value):
+    """Reference tool point and its first two derivatives, world (x, z) (a value class: ``wamrt.values``)."""
 
-
-class CartesianRef:
-    """Reference tool point and its first two derivatives, world (x, z).
-
-    A plain class, not a NamedTuple: compiled (``wamrt.native``), its construction and field reads are
-    native, where a NamedTuple's ``__new__`` runs interpreted and each field read is a generic lookup.
-    Equal when every field is; not a tuple (no unpacking or indexing).
-    """
+    FIELDS = ("x", "xd", "xdd")
 
     x: Vec2
     """m"""
@@ -49,31 +40,10 @@ class CartesianRef:
     xdd: Vec2
     """m/s^2"""
 
-    def __init__(
-        self,
-        x: Vec2,
-        xd: Vec2,
-        xdd: Vec2,
-    ) -> None:
+    def __init__(self, x: Vec2, xd: Vec2, xdd: Vec2) -> None:
         self.x = x
         self.xd = xd
         self.xdd = xdd
-
-    def fields(self) -> tuple[Vec2, Vec2, Vec2]:
-        """(x, xd, xdd)."""
-        return (self.x, self.xd, self.xdd)
-
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, CartesianRef) and self.fields() == other.fields()
-
-    __hash__ = None  # type: ignore[assignment]
-
-    def __repr__(self) -> str:
-        return (
-            "CartesianRef("
-            + ", ".join(f"{k}={v!r}" for k, v in zip(_CARTESIANREF_FIELDS, self.fields(), strict=True))
-            + ")"
-        )
 
 
 def quintic(p0: float, v0: float, a0: float, p1: float, v1: float, a1: float, T: float) -> tuple[float, ...]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import math
 from typing import Any
 
@@ -12,7 +13,7 @@ from wamrt.control.base import ControlInput
 from wamrt.control.impedance import ImpedanceParams
 from wamrt.estimation.base import ObserverOutput
 from wamrt.model import TRUE_PARAMS, PlanarWamModel
-from wamrt.model.cartesian import CartesianTerms
+from wamrt.model.cartesian import CartesianTerms, cartesian_terms
 from wamrt.model.dynamics import DynamicsTerms, compute_all_terms
 from wamrt.protocol.host_driver import JointReading, LinkState
 from wamrt.trajectory import CartesianRef
@@ -75,6 +76,18 @@ CASES: list[tuple[type, Any, Any, str]] = [
         "xdd",
     ),
     (ControlInput, lambda: _input(), lambda: _input(dtau=(0.1, 0.0)), "dtau"),
+    (
+        DynamicsTerms,
+        _terms,
+        lambda: compute_all_terms(MODEL, (0.3, 1.1), (0.2, -0.5)),
+        "F",
+    ),
+    (
+        CartesianTerms,
+        lambda: cartesian_terms(_terms()),
+        lambda: CartesianTerms(*cartesian_terms(_terms()).fields()[:3], 0.5),
+        "damping",
+    ),
 ]
 
 
@@ -91,6 +104,21 @@ def test_equal_exactly_when_every_field_is_and_unhashable(
         hash(a)
     text = repr(a)
     assert text.startswith(cls.__name__ + "(") and f"{field}=" in text
+    assert [f"{k}=" in text for k in cls.FIELDS] == [True] * len(cls.FIELDS)
+    assert a.fields() == tuple(getattr(a, k) for k in cls.FIELDS)
+
+
+@pytest.mark.parametrize("cls", [c[0] for c in CASES], ids=[c[0].__name__ for c in CASES])
+def test_fields_name_every_declared_attribute_and_constructor_argument(cls: type) -> None:
+    """Equality and repr go by ``FIELDS``: a field left out of it would be ignored by ``==``. Read from the
+    source, as a compiled class keeps neither its annotations nor its signature."""
+    tree = ast.parse(native.source_path(cls.__module__).read_text())
+    node = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == cls.__name__)
+    declared = [
+        a.target.id for a in node.body if isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name)
+    ]
+    init = next(f for f in node.body if isinstance(f, ast.FunctionDef) and f.name == "__init__")
+    assert list(cls.FIELDS) == declared == [a.arg for a in init.args.args[1:]]
 
 
 def test_with_f_ext_replaces_only_the_force_estimate() -> None:

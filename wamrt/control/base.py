@@ -14,27 +14,13 @@ from wamrt.control.impedance import ImpedanceParams
 from wamrt.model.dynamics import DynamicsTerms
 from wamrt.model.linalg2 import Vec2
 from wamrt.trajectory import CartesianRef
-
-_CONTROLINPUT_FIELDS = (
-    "t",
-    "dt",
-    "q",
-    "qd",
-    "f_ext",
-    "ref",
-    "terms",
-    "impedance",
-    "dtau",
-)
+from wamrt.values import Value
 
 
-class ControlInput:
-    """Everything a controller may use in one cycle.
+class ControlInput(Value):
+    """Everything a controller may use in one cycle (a value class: ``wamrt.values``)."""
 
-    A plain class, not a NamedTuple: compiled (``wamrt.native``), its construction and field reads are
-    native, where a NamedTuple's ``__new__`` runs interpreted and each field read is a generic lookup.
-    Equal when every field is; not a tuple (no unpacking or indexing).
-    """
+    FIELDS = ("t", "dt", "q", "qd", "f_ext", "ref", "terms", "impedance", "dtau")
 
     t: float
     """Scenario time, s."""
@@ -77,28 +63,10 @@ class ControlInput:
         self.impedance = impedance
         self.dtau = dtau
 
-    def fields(
-        self,
-    ) -> tuple[float, float, Vec2, Vec2, Vec2, CartesianRef, DynamicsTerms, ImpedanceParams, Vec2]:
-        """(t, dt, q, qd, f_ext, ref, terms, impedance, dtau)."""
-        return (self.t, self.dt, self.q, self.qd, self.f_ext, self.ref, self.terms, self.impedance, self.dtau)
-
     def with_f_ext(self, f_ext: Vec2) -> ControlInput:
         """The same input with another force estimate (N, world x, z)."""
         return ControlInput(
             self.t, self.dt, self.q, self.qd, f_ext, self.ref, self.terms, self.impedance, self.dtau
-        )
-
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, ControlInput) and self.fields() == other.fields()
-
-    __hash__ = None  # type: ignore[assignment]
-
-    def __repr__(self) -> str:
-        return (
-            "ControlInput("
-            + ", ".join(f"{k}={v!r}" for k, v in zip(_CONTROLINPUT_FIELDS, self.fields(), strict=True))
-            + ")"
         )
 
 

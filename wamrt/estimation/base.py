@@ -7,22 +7,13 @@ from __future__ import annotations
 from typing import Protocol
 
 from wamrt.model.linalg2 import Vec2
-
-_OBSERVEROUTPUT_FIELDS = (
-    "qd_hat",
-    "f_ext_hat",
-    "tau_ext_hat",
-    "q_hat",
-)
+from wamrt.values import Value
 
 
-class ObserverOutput:
-    """An observer's estimates at one cycle.
+class ObserverOutput(Value):
+    """An observer's estimates at one cycle (a value class: ``wamrt.values``)."""
 
-    A plain class, not a NamedTuple: compiled (``wamrt.native``), its construction and field reads are
-    native, where a NamedTuple's ``__new__`` runs interpreted and each field read is a generic lookup.
-    Equal when every field is; not a tuple (no unpacking or indexing).
-    """
+    FIELDS = ("qd_hat", "f_ext_hat", "tau_ext_hat", "q_hat")
 
     qd_hat: Vec2
     """Estimated joint rates, rad/s."""
@@ -33,33 +24,11 @@ class ObserverOutput:
     q_hat: Vec2
     """Filtered joint angles, rad."""
 
-    def __init__(
-        self,
-        qd_hat: Vec2,
-        f_ext_hat: Vec2,
-        tau_ext_hat: Vec2,
-        q_hat: Vec2,
-    ) -> None:
+    def __init__(self, qd_hat: Vec2, f_ext_hat: Vec2, tau_ext_hat: Vec2, q_hat: Vec2) -> None:
         self.qd_hat = qd_hat
         self.f_ext_hat = f_ext_hat
         self.tau_ext_hat = tau_ext_hat
         self.q_hat = q_hat
-
-    def fields(self) -> tuple[Vec2, Vec2, Vec2, Vec2]:
-        """(qd_hat, f_ext_hat, tau_ext_hat, q_hat)."""
-        return (self.qd_hat, self.f_ext_hat, self.tau_ext_hat, self.q_hat)
-
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, ObserverOutput) and self.fields() == other.fields()
-
-    __hash__ = None  # type: ignore[assignment]
-
-    def __repr__(self) -> str:
-        return (
-            "ObserverOutput("
-            + ", ".join(f"{k}={v!r}" for k, v in zip(_OBSERVEROUTPUT_FIELDS, self.fields(), strict=True))
-            + ")"
-        )
 
 
 class Observer(Protocol):

@@ -9,6 +9,7 @@ from __future__ import annotations
 from wamrt.model import linalg2 as la
 from wamrt.model.dynamics import DynamicsTerms
 from wamrt.model.linalg2 import Mat2, Vec2
+from wamrt.values import Value
 
 
 def damped_inverse(J: Mat2, damping: float = 0.0) -> Mat2:
@@ -31,8 +32,10 @@ def adaptive_damping(det_j: float, threshold: float = 0.02, max_damping: float =
     return max_damping * r
 
 
-class CartesianTerms:
-    """The Cartesian-space terms at one state (a plain class for the same reason as ``DynamicsTerms``)."""
+class CartesianTerms(Value):
+    """The Cartesian-space terms at one state (a value class: ``wamrt.values``)."""
+
+    FIELDS = ("M_c", "H", "J_inv", "damping")
 
     M_c: Mat2
     """Cartesian inertia, kg."""
@@ -48,19 +51,6 @@ class CartesianTerms:
         self.H = H
         self.J_inv = J_inv
         self.damping = damping
-
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, CartesianTerms) and (self.M_c, self.H, self.J_inv, self.damping) == (
-            other.M_c,
-            other.H,
-            other.J_inv,
-            other.damping,
-        )
-
-    __hash__ = None  # type: ignore[assignment]
-
-    def __repr__(self) -> str:
-        return f"CartesianTerms(M_c={self.M_c}, H={self.H}, J_inv={self.J_inv}, damping={self.damping})"
 
 
 def cartesian_terms(t: DynamicsTerms, friction: bool = True) -> CartesianTerms:

@@ -14,6 +14,7 @@ import math
 
 from wamrt.model.linalg2 import Mat2, Vec2
 from wamrt.model.model import PlanarWamModel
+from wamrt.values import Value
 
 
 def _sign(v: float) -> float:
@@ -107,12 +108,11 @@ def forward_dynamics(
     return ((m[3] * r0 - m[1] * r1) / d, (m[0] * r1 - m[2] * r0) / d)
 
 
-class DynamicsTerms:
-    """Everything a controller or observer needs at one state, computed with shared trigonometry.
+class DynamicsTerms(Value):
+    """Everything a controller or observer needs at one state, computed with shared trigonometry (a value
+    class: ``wamrt.values``; built several times per control cycle)."""
 
-    A plain class, not a NamedTuple: compiled (``wamrt.native``), its construction and field reads are
-    native, where a NamedTuple's ``__new__`` runs interpreted and each field read is a generic lookup, both
-    several times per control cycle. Equal when every field is."""
+    FIELDS = ("x", "J", "Jd_qd", "M", "Cqd", "G", "F")
 
     x: Vec2
     """Tool point, m."""
@@ -134,19 +134,6 @@ class DynamicsTerms:
         self.Cqd = Cqd
         self.G = G
         self.F = F
-
-    def fields(self) -> tuple[Vec2, Mat2, Vec2, Mat2, Vec2, Vec2, Vec2]:
-        """(x, J, Jd_qd, M, Cqd, G, F)."""
-        return (self.x, self.J, self.Jd_qd, self.M, self.Cqd, self.G, self.F)
-
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, DynamicsTerms) and self.fields() == other.fields()
-
-    __hash__ = None  # type: ignore[assignment]
-
-    def __repr__(self) -> str:
-        x, J, Jd_qd, M, Cqd, G, F = self.fields()
-        return f"DynamicsTerms(x={x}, J={J}, Jd_qd={Jd_qd}, M={M}, Cqd={Cqd}, G={G}, F={F})"
 
 
 def compute_all_terms(model: PlanarWamModel, q: Vec2, qd: Vec2) -> DynamicsTerms:

@@ -44,6 +44,7 @@ from wamrt.protocol.properties import (
     SafetyMode,
     SafetyProp,
 )
+from wamrt.values import Value
 
 log = logging.getLogger(__name__)
 
@@ -91,26 +92,7 @@ class DriverEvent:
     """REPLIES_LOST / RESTORED: the silent cycles (int); SAFETY_MODE: the mode; SAFETY_FAULT: the field."""
 
 
-_READING_FIELDS = (
-    "cycle",
-    "t",
-    "q",
-    "counts",
-    "fresh",
-    "replies",
-    "link",
-    "silent_cycles",
-    "safety_mode",
-    "pen",
-    "estop",
-    "rtt_s",
-    "events",
-    "wait_s",
-)
-"""The fields of :class:`JointReading`, in declaration order."""
-
-
-class JointReading:
+class JointReading(Value):
     """Result of one cycle (read-only by convention: the driver builds a new one each cycle).
 
     ``q``: WAM joint angles J1..J4 (rad) from the counts via p2jp (stale counts of missing pucks reused);
@@ -126,10 +108,26 @@ class JointReading:
     GET P in a burst and the bus keeps order); a tentative reply nothing contradicted by the deadline is
     taken as this cycle's (the previous request was lost, not late).
 
-    A plain class, not a dataclass: compiled (``wamrt.native``), its construction is native, where a
-    frozen dataclass's generated ``__init__`` runs interpreted (a perf profile of the live loop put it at
-    about a fifth of the driver's read). Equal when every field is.
+    A value class (``wamrt.values``): a frozen dataclass's generated ``__init__`` was about a fifth of the
+    driver's read in a perf profile of the live loop.
     """
+
+    FIELDS = (
+        "cycle",
+        "t",
+        "q",
+        "counts",
+        "fresh",
+        "replies",
+        "link",
+        "silent_cycles",
+        "safety_mode",
+        "pen",
+        "estop",
+        "rtt_s",
+        "events",
+        "wait_s",
+    )
 
     cycle: int
     t: float
@@ -177,36 +175,6 @@ class JointReading:
         self.rtt_s = rtt_s
         self.events = events
         self.wait_s = wait_s
-
-    def fields(self) -> tuple[Any, ...]:
-        """Every field, in declaration order."""
-        return (
-            self.cycle,
-            self.t,
-            self.q,
-            self.counts,
-            self.fresh,
-            self.replies,
-            self.link,
-            self.silent_cycles,
-            self.safety_mode,
-            self.pen,
-            self.estop,
-            self.rtt_s,
-            self.events,
-            self.wait_s,
-        )
-
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, JointReading) and self.fields() == other.fields()
-
-    __hash__ = None  # type: ignore[assignment]
-
-    def __repr__(self) -> str:
-        names = _READING_FIELDS
-        return (
-            "JointReading(" + ", ".join(f"{k}={v!r}" for k, v in zip(names, self.fields(), strict=True)) + ")"
-        )
 
     @property
     def q_planar(self) -> tuple[float, float]:
