@@ -41,11 +41,11 @@ DEFAULT_BOUNDS = {"M_d": (0.1, 50.0), "B_d": (0.0, 2000.0), "K_d": (0.0, 5000.0)
 FORCE_SCALE_M_PER_N = 0.02
 """Arrow length per newton."""
 STALE_S = 1.0
-# After an operator picks a controller, the selector is not synced back from ``state`` for this long (s):
-# viser sets the value on its event loop but runs the callback later on a worker thread, and a sync in
-# between would put the old controller back and make the callback request it.
-CTRL_HOLD_S = 2.5
 """No ``state`` for this long: the banner says the daemon is not reachable."""
+CTRL_HOLD_S = 2.5
+"""After an operator picks a controller, the selector is not synced back from ``state`` for this long (s):
+viser sets the value on its event loop but runs the callback later on a worker thread, and a sync in
+between would put the old controller back and make the callback request it."""
 
 
 def urdf_path() -> Path:
