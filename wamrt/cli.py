@@ -123,9 +123,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="loop: the daemon's period error and compute time against the emulator over "
         "udp_multicast, with cyclictest in the same run; failover: kill the emulator mid-run, time the "
         "daemon's fault and the recovery with a new emulator; emulator: lock-step cost of one control "
-        "period; "
-        "bus: host driver against the emulated pucks between processes; estimation: differentiator and "
-        "adaptation figures.",
+        "period; bus: host driver against the emulated pucks between processes; estimation: "
+        "differentiator and adaptation figures.",
     )
     c.add_argument("--target", choices=("loop", "failover", "emulator", "bus", "estimation"), default="loop")
     c.add_argument("--rate", type=positive, default=500.0, help="control rate, Hz (default 500)")

@@ -9,6 +9,7 @@ spent waiting for the four position replies (us).
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import itertools
 import os
@@ -114,8 +115,6 @@ def clusters(times_ns: list[int], counts: list[int], gap_ns: int = 1_000_000_000
 def misses_near(events: list[tuple[int, int]], late_ns: list[int], window_ns: int) -> int:
     """How many of the skipped releases in ``events`` lie within ``window_ns`` of a time in ``late_ns``
     (sorted): the loop's misses that coincide with a late wake-up of cyclictest on the other CPU."""
-    import bisect
-
     hit = 0
     for t, n in events:
         i = bisect.bisect_left(late_ns, t - window_ns)
