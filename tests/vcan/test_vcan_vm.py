@@ -2,8 +2,11 @@
 
 One VM boot per module runs ``guest_protocol_check.py`` (python-can smoke check, then the emulated pucks
 in a second process against :class:`~wamrt.protocol.host_driver.HostDriver`) and prints one JSON line that
-the tests below judge. Python runs ~15-25x slower in the TCG guest, so the torque cycles run at
-:data:`RATE_HZ` (a GET P -> 4 replies round trip of the Python host and emulator takes ~8 ms there).
+the tests below judge. The guest's clock counts its instructions (``vm.ICOUNT``), so every time below is
+guest time, independent of what else the host runs; in it a GET P -> 4 replies round trip of the Python
+host and emulator takes ~0.7 ms, and the torque cycles run at :data:`RATE_HZ` with the emulator's time
+dilated (:data:`TIME_SCALE`) so that a host stall, which the guest still sees while it idles, stays well
+inside the safety puck's heartbeat window.
 
 Skipped, with the reason, when QEMU, a readable kernel image, busybox-static or the vcan/9p modules are
 missing (``make sysdeps`` installs them).
@@ -23,23 +26,28 @@ PROJECT = Path(__file__).resolve().parents[2]
 GUEST_SCRIPT = Path(__file__).resolve().with_name("guest_protocol_check.py")
 RESULT_PREFIX = "WAMRT-RESULT "
 RATE_HZ = 50.0
-"""Torque cycle rate in the guest (its CPU is ~20x slower than the host's)."""
+"""Torque cycle rate in the guest, Hz."""
 DURATION_S = 2.0
 TIME_SCALE = 0.1
-"""Emulator seconds per guest wall-clock second: 50 Hz in the ~20x slower guest = 500 Hz for the pucks'
-timers (50 ms heartbeat = 25 cycles, as on the real arm)."""
+"""Emulator seconds per guest second: 50 Hz in the guest = 500 Hz for the pucks' timers (50 ms heartbeat =
+25 cycles, as on the real arm), and the heartbeat window is 0.5 s of guest time: the guest's clock still
+follows the host's while it idles, so a stall of the whole host (this VM pauses both CPUs for up to ~0.1 s
+every 120 s) must not look like a silent host."""
 EMULATOR_PERIOD_S = 0.005
-"""Emulator plant/safety tick period in the guest (a 1-2 ms tick takes ~20 % of the guest CPU)."""
+"""Emulator plant/safety tick period in the guest, s."""
 SMOKE_FRAMES = 200
-VM_TIMEOUT_S = 200.0
-"""Wall-clock limit of the one VM run (boot ~7 s, imports ~4 s per process, checks ~15 s)."""
-MIN_OK_FRACTION = 0.02
-"""Cycles with all four position replies before the deadline. This is timing of a TCG guest on a shared
-2-core host (~100 % on an idle host, ~88 % under 3 CPU hogs, 3 % seen at load 4.4), so the test only asks
-that complete cycles happen; the correctness checks (zero protocol errors, every frame delivered once)
-are the point here, and tight timing belongs to the bus bench."""
-MAX_SILENT_FRACTION = 0.5
-"""Cycles with no reply before the deadline (a host-side stall of the QEMU thread)."""
+VM_TIMEOUT_S = 300.0
+"""Wall-clock limit of the one VM run (boot 16 s on a quiet host, 31 s with both CPUs busy; the whole run
+58-98 s wall)."""
+MIN_OK_FRACTION = 0.9
+"""Cycles with all four position replies before the deadline (18 ms; the round trip is ~0.7 ms of guest
+time). Measured with the counted clock: 100 % of the cycles, quiet or with two busy processes on the
+host. Without it (the guest's clock on the host's wall clock), 38 of 1000 cycles were incomplete on a quiet
+host and the safety puck faulted on the heartbeat with one busy process beside it."""
+MAX_SILENT_FRACTION = 0.05
+"""Cycles with no reply before the deadline."""
+MAX_RTT_P50_US = 5000.0
+"""GET P -> fourth reply, median, guest us (0.67 ms measured with the counted clock, 8.9-14 ms without)."""
 
 _AVAILABLE, _WHY = vm_available()
 needs_vm = pytest.mark.skipif(not _AVAILABLE, reason=f"vcan VM unavailable: {_WHY}")
@@ -137,9 +145,10 @@ def test_protocol_startup_and_torque_cycles_over_vcan(guest: dict[str, Any], rec
     # torque cycles
     n = round(RATE_HZ * DURATION_S)
     assert cyc["n"] == n
-    # timing in a TCG guest on a shared host: a few cycles may see their replies late (checked below to
-    # be late, not lost), but not many
+    # a few cycles may see their replies late (checked below to be late, not lost), but not many
     assert cyc["links"]["ok"] >= MIN_OK_FRACTION * n, f"incomplete cycles: {cyc['links']}"
+    # guest time counts instructions: a round trip is ~0.7 ms of it; on the host's wall clock it was ~10 ms
+    assert cyc["rtt"]["p50_us"] < MAX_RTT_P50_US, f"round trip {cyc['rtt']}: is the guest clock counted?"
     assert cyc["links"]["silent"] <= MAX_SILENT_FRACTION * n, f"silent cycles: {cyc['links']}"
     # a reply that missed its deadline and lands in the next cycle's window makes that cycle's own reply
     # look duplicated (position replies carry no sequence number): bounded by the misses
@@ -164,7 +173,7 @@ def test_protocol_startup_and_torque_cycles_over_vcan(guest: dict[str, Any], rec
 @needs_vm
 def test_vm_reports_guest_exit_code_and_output() -> None:
     """The harness returns the guest command's own exit code and output (a second, short boot)."""
-    res = run_in_vm(["sh", "-c", "echo hello-from-guest; ls /sys/class/net; exit 7"], 90.0, str(PROJECT))
+    res = run_in_vm(["sh", "-c", "echo hello-from-guest; ls /sys/class/net; exit 7"], 150.0, str(PROJECT))
     assert not res.timed_out, _tail(res.console)
     assert res.returncode == 7, _tail(res.console)
     assert "hello-from-guest" in res.output

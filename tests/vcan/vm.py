@@ -13,6 +13,14 @@ The host kernel of the CI machine has no SocketCAN, so the vcan tests boot the h
    marker with its exit code on the serial console;
 4. powers the guest off (``poweroff -f``; QEMU runs with ``-no-reboot``, so it exits).
 
+The guest's clock counts instructions (:data:`ICOUNT`), not the host's wall clock: the guest's timing is
+then what the guest itself executes, whatever else the host runs. With the default wall clock the guest's
+timers and wake-ups depend on when the host schedules QEMU's threads: a protocol round trip in the guest
+took ~10 ms of wall clock (670 k instructions), so one busy process elsewhere on this 2-core host, or
+a host that had just run the browser tests, pushed the guest's cycles past their reply window and its
+safety puck into a heartbeat fault. Counted, the same round trip is 0.67 ms of guest time with or
+without host load (``tests/vcan/test_vcan_vm.py`` records it).
+
 Public API: :func:`vm_available`, :func:`build_initramfs`, :func:`run_in_vm` (-> :class:`VmResult`).
 The initramfs is cached under ``<tempdir>/wamrt-vcan-vm/`` by kernel version and a hash of its recipe.
 """
@@ -46,11 +54,17 @@ BEGIN = "WAMRT-VM-BEGIN"
 END = "WAMRT-VM-END"
 FAIL = "WAMRT-VM-FAIL"
 GUEST_PATH = "/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin"
+ICOUNT = "shift=0,sleep=on"
+"""QEMU ``-icount``: guest time advances 1 ns per guest instruction (``shift=0``) while the guest runs, and
+at the wall clock's rate while it idles (``sleep=on``, so sleeps and timeouts in the guest still end).
+A host that preempts QEMU while the guest runs only stretches the wall time the run takes; guest time
+stands still meanwhile. (``sleep=off`` would also skip idle time, but then a guest waiting for a 9p read
+of the host's files jumps to its next timer at once and its own timeouts fire early.)"""
 RECIPE_VERSION = "4"
+"""Bump when the initramfs layout or init script changes (invalidates caches)."""
 GUEST_TMP = "/run/wamrt-tmp"
 """The guest's writable scratch directory (a tmpfs). The host's /tmp stays visible, read-only, because the
 project itself may live there (CI clones into a temporary folder)."""
-"""Bump when the initramfs layout or init script changes (invalidates caches)."""
 
 INIT_SCRIPT = r"""#!/bin/busybox sh
 # wamrt vcan test guest: load modules, mount the host root over 9p, create vcan0, run the job, power off.
@@ -419,8 +433,8 @@ def _job_script(command: list[str], cwd: str, token: str, env: dict[str, str]) -
 def qemu_command(
     kernel: KernelInfo, initramfs: Path, job_path: str, memory_mb: int = 1024, smp: int = 1
 ) -> list[str]:
-    """The QEMU argv: TCG (never KVM), ``smp`` CPUs, no default devices, serial console on stdio, host root
-    over 9p (read-only)."""
+    """The QEMU argv: TCG (never KVM) with an instruction-counted clock (:data:`ICOUNT`), ``smp`` CPUs, no
+    default devices, serial console on stdio, host root over 9p (read-only)."""
     append = " ".join(
         [
             "console=ttyS0",
@@ -437,6 +451,8 @@ def qemu_command(
         QEMU_BINARY,
         "-accel",
         "tcg",
+        "-icount",
+        ICOUNT,
         "-cpu",
         "max",
         "-m",
