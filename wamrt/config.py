@@ -344,10 +344,12 @@ class DaemonSettings:
     """Controller active after start-up (smc | id | position | gravity | idle)."""
     observer: str = "hosm"
     """hosm | gmo | fd."""
-    model: str = "datasheet"
-    """Nominal model: datasheet | true | identified | a path to an identified set (JSON)."""
-    compensator: str = ""
-    """Path to the network weights (JSON); empty: no compensator; "default": the shipped weights."""
+    model: str = "identified"
+    """Nominal model: identified (the shipped identified set, Stribeck friction included) | datasheet |
+    true | a path to an identified set (JSON)."""
+    compensator: str = "default"
+    """Network weights: "default" (the shipped network, trained on the identified model's residual) | a
+    path (JSON) | empty: no compensator."""
     reference: str = "paper-loop"
     """paper-loop: the paper scenario in a loop, joined to the arm's pose; hold: hold the pose."""
     switch_blend_s: float = 0.2

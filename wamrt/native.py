@@ -38,6 +38,7 @@ MODULES: tuple[str, ...] = (
     "wamrt.control.base",
     "wamrt.control.impedance_tuning",
     "wamrt.control.smc_impedance",
+    "wamrt.control.joint_move",
     "wamrt.compensator.network",
     "wamrt.rt.pipeline",
     "wamrt.protocol.ids",

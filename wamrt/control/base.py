@@ -20,7 +20,7 @@ from wamrt.values import Value
 class ControlInput(Value):
     """Everything a controller may use in one cycle (a value class: ``wamrt.values``)."""
 
-    FIELDS = ("t", "dt", "q", "qd", "f_ext", "ref", "terms", "impedance", "dtau")
+    FIELDS = ("t", "dt", "q", "qd", "f_ext", "ref", "terms", "impedance", "dtau", "friction")
 
     t: float
     """Scenario time, s."""
@@ -40,6 +40,9 @@ class ControlInput(Value):
     """Effective (ramped) target impedance."""
     dtau: Vec2
     """Torque the compensator predicts the nominal model misses (N m); add to the model's torque."""
+    friction: Vec2
+    """Joint friction the controller compensates, N m (``ControlPipeline``: the nominal friction along the
+    reference's joint rates, ``wamrt.model.dynamics.friction_feedforward``; default: ``terms.F``)."""
 
     def __init__(
         self,
@@ -52,6 +55,7 @@ class ControlInput(Value):
         terms: DynamicsTerms,
         impedance: ImpedanceParams,
         dtau: Vec2 = (0.0, 0.0),
+        friction: Vec2 | None = None,
     ) -> None:
         self.t = t
         self.dt = dt
@@ -62,11 +66,21 @@ class ControlInput(Value):
         self.terms = terms
         self.impedance = impedance
         self.dtau = dtau
+        self.friction = terms.F if friction is None else friction
 
     def with_f_ext(self, f_ext: Vec2) -> ControlInput:
         """The same input with another force estimate (N, world x, z)."""
         return ControlInput(
-            self.t, self.dt, self.q, self.qd, f_ext, self.ref, self.terms, self.impedance, self.dtau
+            self.t,
+            self.dt,
+            self.q,
+            self.qd,
+            f_ext,
+            self.ref,
+            self.terms,
+            self.impedance,
+            self.dtau,
+            self.friction,
         )
 
 
@@ -84,7 +98,3 @@ class Controller(Protocol):
 
     def deactivate(self) -> None:
         """Release internal state."""
-
-    def telemetry(self) -> dict[str, float | list[float]]:
-        """Internal values worth publishing (e.g. the sliding variable s)."""
-        ...

@@ -14,12 +14,43 @@ from wamrt.control.base import Controller
 from wamrt.control.gravity import GravityController, GravitySettings
 from wamrt.control.id_impedance import IdImpedanceController, IdImpedanceSettings
 from wamrt.control.idle import IdleController, IdleSettings
+from wamrt.control.joint_move import JointMoveController, JointMoveSettings
 from wamrt.control.position import PositionController, PositionSettings
 from wamrt.control.smc_impedance import SmcImpedanceController, SmcImpedanceSettings
 from wamrt.model.model import PlanarWamModel
 
 CONTROLLER_NAMES = ("smc", "id", "position", "gravity", "idle")
-"""Names ``make_controller`` accepts."""
+"""Names ``make_controller`` accepts (the operator's choices)."""
+TRACKING_NAMES = ("smc", "id", "position")
+"""Controllers that follow the reference: the daemon moves the arm between runs of the task in joint space
+(``make_mover``) while one of them is selected; gravity and idle leave the arm to the operator."""
+MOVER_NAME = "move"
+"""The ``[controller]`` sub-table of the joint-space move (``JointMoveSettings``); not an operator's
+choice."""
+
+
+def _check_table(table: dict[str, Any]) -> None:
+    for key, value in table.items():
+        if key not in CONTROLLER_NAMES and key != MOVER_NAME:
+            raise ConfigError(
+                f"unknown key 'controller.{key}' (expected sub-tables named "
+                f"{', '.join((*CONTROLLER_NAMES, MOVER_NAME))})"
+            )
+        if not isinstance(value, dict):
+            raise ConfigError(f"controller.{key}: expected a table, got {value!r}")
+
+
+def make_mover(model: PlanarWamModel, table: dict[str, Any] | None = None) -> JointMoveController:
+    """The joint-space move on ``model`` with settings from ``table["move"]``."""
+    table = dict(table or {})
+    _check_table(table)
+    try:
+        settings = build_dataclass(JointMoveSettings, table.get(MOVER_NAME, {}), "controller.move")
+        return JointMoveController(model, settings)
+    except ValueError as e:
+        if isinstance(e, ConfigError):
+            raise
+        raise ConfigError(str(e)) from e
 
 
 def make_controller(
@@ -32,13 +63,7 @@ def make_controller(
     """
     del model
     table = dict(table or {})
-    for key, value in table.items():
-        if key not in CONTROLLER_NAMES:
-            raise ConfigError(
-                f"unknown key 'controller.{key}' (expected sub-tables named {', '.join(CONTROLLER_NAMES)})"
-            )
-        if not isinstance(value, dict):
-            raise ConfigError(f"controller.{key}: expected a table, got {value!r}")
+    _check_table(table)
     if name not in CONTROLLER_NAMES:
         raise ConfigError(f"unknown controller {name!r} (known: {', '.join(CONTROLLER_NAMES)})")
     sub = table.get(name, {})

@@ -49,8 +49,8 @@ def joint_space_law(inp: ControlInput, a: Vec2, friction: bool) -> tuple[Vec2, f
     tau0 = mq[0] + t.Cqd[0] + t.G[0] - jf[0] + inp.dtau[0]
     tau1 = mq[1] + t.Cqd[1] + t.G[1] - jf[1] + inp.dtau[1]
     if friction:
-        tau0 += t.F[0]
-        tau1 += t.F[1]
+        tau0 += inp.friction[0]
+        tau1 += inp.friction[1]
     return (tau0, tau1), lam
 
 

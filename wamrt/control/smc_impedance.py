@@ -118,7 +118,7 @@ class SmcImpedanceController:
         st = self.settings
         imp = inp.impedance
         t = inp.terms
-        ct = cartesian_terms(t, friction=st.friction)
+        ct = cartesian_terms(t, st.friction, inp.friction)
         self._damping = ct.damping
         e = la.sub(t.x, inp.ref.x)
         ev = self._velocity_error(inp)

@@ -135,6 +135,60 @@ class HosmSettings:
         self.adaptation.validate()
 
 
+def coulomb_step(
+    v0: float,
+    v1: float,
+    m00: float,
+    m01: float,
+    m11: float,
+    fc0: float,
+    fc1: float,
+    dt: float,
+    coupled: bool,
+) -> tuple[float, float]:
+    """The Coulomb torques (c0, c1) of one backward-Euler step, N m.
+
+    With v (rad/s) the rates the step predicts without Coulomb friction and M^-1 = [[m00, m01], [m01, m11]],
+    the rates after the step are v' = v - dt M^-1 c. The exact law asks, per joint, c_i = fc_i sign(v'_i)
+    where v'_i != 0 and |c_i| <= fc_i where v'_i = 0 (the joint stops within the step, as stiction does):
+    the minimiser of 1/2 dt c^T M^-1 c - c^T v over the box |c_i| <= fc_i.
+
+    - Both joints held (the exact c = M v / dt lies in the box): that c, always. Solving each joint on
+      M^-1's diagonal instead leaves each held joint the other's friction through m01, which near the
+      folded arm (the WAM's home pose) is as large as m00: the rate estimates, and from them the
+      disturbance estimate, drift away from an arm at rest (a phantom external force of 5-20 N).
+    - Otherwise, ``coupled``: the exact law by projected Gauss-Seidel from the per-joint solution (a held
+      joint beside a moving one); not ``coupled``: each joint on M^-1's diagonal (``HosmSettings.friction``:
+      measured better in contact, see ``HosmObserver.free_motion``)."""
+    b0 = (v0 * m11 - m01 * v1) / ((m00 * m11 - m01 * m01) * dt)
+    b1 = (v1 * m00 - m01 * v0) / ((m00 * m11 - m01 * m01) * dt)
+    if -fc0 <= b0 <= fc0 and -fc1 <= b1 <= fc1:
+        return b0, b1
+    c0 = v0 / (dt * m00)
+    c0 = fc0 if c0 > fc0 else (-fc0 if c0 < -fc0 else c0)
+    c1 = v1 / (dt * m11)
+    c1 = fc1 if c1 > fc1 else (-fc1 if c1 < -fc1 else c1)
+    if not coupled:
+        return c0, c1
+    for _ in range(COULOMB_SWEEPS):
+        n0 = (v0 / dt - m01 * c1) / m00
+        n0 = fc0 if n0 > fc0 else (-fc0 if n0 < -fc0 else n0)
+        n1 = (v1 / dt - m01 * n0) / m11
+        n1 = fc1 if n1 > fc1 else (-fc1 if n1 < -fc1 else n1)
+        done = abs(n0 - c0) + abs(n1 - c1) < 1e-12
+        c0 = n0
+        c1 = n1
+        if done:
+            break
+    return c0, c1
+
+
+HELD_RELAX_S = 0.1
+"""In free motion, the time constant with which a held joint's disturbance estimate relaxes to zero, s."""
+COULOMB_SWEEPS = 12
+"""Projected Gauss-Seidel sweeps of ``coulomb_step`` at most (the 2x2 problem converges in a few)."""
+
+
 class HosmObserver:
     """The paper's adaptive HOSM observer on a nominal planar WAM model (implements ``Observer``)."""
 
@@ -164,6 +218,15 @@ class HosmObserver:
         self._nf = s.filtering
         self._Lf = [0.0, 0.0]
         self._af_g: list[tuple[float, ...]] = [(), ()]
+        self.free_motion = False
+        """The arm is known to move in free space (the daemon's joint-space moves): the friction model is the
+        plant's own kind, the whole Stribeck curve set-valued (F_s at rest), and a held joint beside a moving
+        one gets the exact coupled split (``coulomb_step``): what the encoders cannot tell from an external
+        torque is taken as friction. Off (the task phases, contact expected): the Coulomb part set-valued
+        (F_c), the Stribeck excess explicit, each joint's friction solved on M^-1's diagonal, which attributes
+        more of a held joint's torque to the environment; in contact, where q1 sits nearly still against the
+        surface while q2 slides, the exact split measured worse (16 start poses, paper scenario: force error
+        along z 3.0 -> 6.4 % of the peak, median), and so did an F_s-wide set (earlier measurements)."""
         self.reset((0.0, 0.0))
 
     def reset(self, q: Vec2, qd: Vec2 = (0.0, 0.0)) -> None:
@@ -171,6 +234,9 @@ class HosmObserver:
         self.x1 = [q[0], q[1]]
         self.x2 = [qd[0], qd[1]]
         self.z = [0.0, 0.0]
+        self.held = (False, False)
+        """Per joint: the last step found it held by friction (inside the friction set: at rest, the
+        external torque on it observable only beyond stiction). Implicit friction law only."""
         self.zf = [0.0, 0.0]
         self.e = [0.0, 0.0]
         self.s1 = [0.0, 0.0]
@@ -192,7 +258,7 @@ class HosmObserver:
         if self._ifr:
             p = self.model.params
             fr = (p.fv1 * x2[0], p.fv2 * x2[1])
-            if self._stribeck:
+            if self._stribeck and not self.free_motion:
                 fr = (fr[0] + self._excess(0, x2[0]), fr[1] + self._excess(1, x2[1]))
         elif eps > 0.0:
             p = self.model.params
@@ -235,18 +301,32 @@ class HosmObserver:
         f = ((M[3] * r0 - M[1] * r1) / d, (M[0] * r1 - M[2] * r0) / d)
         x1, x2, z, g = self.x1, self.x2, self.z, self._g
         if self._ifr:
-            # Backward-Euler Coulomb term per joint on the diagonal of M^-1 (see HosmSettings.friction).
-            # Measured in closed loop (wamrt experiment --compare) it beats the coupled 2x2 solve (which
-            # doubled the impedance error in z); both give admissible splits (|friction| <= F_c).
-            fc0, fc1 = self._fc
+            # Backward-Euler Coulomb term of both joints together (see HosmSettings.friction).
+            if self.free_motion and self._stribeck:
+                # In free motion the whole Stribeck curve is set-valued (F_s at rest): a joint held beside a
+                # moving one, or creeping, is held by up to F_s, not F_c (the torque between the two is the
+                # stiction the explicit excess term, sat(x2hat / eps), cannot model at rest).
+                fc0 = coulomb_bound(self.model, 0, x2[0])
+                fc1 = coulomb_bound(self.model, 1, x2[1])
+            else:
+                fc0, fc1 = self._fc
             m0, m1 = M[3] / d, M[0] / d
+            if self.free_motion:
+                # A held joint's share of the disturbance relaxes toward zero, before the friction solve (so
+                # that friction takes it over, and the implicit step, which keeps a held joint on its
+                # sample, does not put it back): the encoders cannot tell it from stiction, and in free
+                # space none is the likelier; otherwise the estimate keeps the value it had when the joint
+                # stuck, the contact force of a moment before, say.
+                k = dt / (HELD_RELAX_S + dt)
+                if self.held[0]:
+                    z[0] -= k * z[0]
+                if self.held[1]:
+                    z[1] -= k * z[1]
             v0 = x2[0] + dt * (f[0] + z[0])
             v1 = x2[1] + dt * (f[1] + z[1])
-            c0 = v0 / (dt * m0)
-            c1 = v1 / (dt * m1)
-            c0 = fc0 if c0 > fc0 else (-fc0 if c0 < -fc0 else c0)
-            c1 = fc1 if c1 > fc1 else (-fc1 if c1 < -fc1 else c1)
+            c0, c1 = coulomb_step(v0, v1, m0, -M[1] / d, m1, fc0, fc1, dt, self.free_motion)
             f = (f[0] - (M[3] * c0 - M[1] * c1) / d, f[1] - (M[0] * c1 - M[2] * c0) / d)
+            self.held = (-fc0 < c0 < fc0, -fc1 < c1 < fc1)
         for i in (0, 1):
             g0, g1, g2 = g[i]
             if self._nf > 0:

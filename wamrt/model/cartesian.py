@@ -53,8 +53,11 @@ class CartesianTerms(Value):
         self.damping = damping
 
 
-def cartesian_terms(t: DynamicsTerms, friction: bool = True) -> CartesianTerms:
-    """M_c and H from the joint-space terms; J^-1 damped near the singularity."""
+def cartesian_terms(
+    t: DynamicsTerms, friction: bool = True, friction_torque: Vec2 | None = None
+) -> CartesianTerms:
+    """M_c and H from the joint-space terms; J^-1 damped near the singularity. H includes the joint friction
+    (N m) ``friction_torque``, or the terms' own F when None, unless ``friction`` is False."""
     det_j = la.det(t.J)
     lam = adaptive_damping(det_j)
     j_inv = damped_inverse(t.J, lam)
@@ -62,6 +65,7 @@ def cartesian_terms(t: DynamicsTerms, friction: bool = True) -> CartesianTerms:
     m_c = la.matmul(j_inv_t, la.matmul(t.M, j_inv))
     n = (t.Cqd[0] + t.G[0], t.Cqd[1] + t.G[1])
     if friction:
-        n = (n[0] + t.F[0], n[1] + t.F[1])
+        fr = t.F if friction_torque is None else friction_torque
+        n = (n[0] + fr[0], n[1] + fr[1])
     h = la.sub(la.matvec(j_inv_t, n), la.matvec(m_c, t.Jd_qd))
     return CartesianTerms(m_c, h, j_inv, lam)

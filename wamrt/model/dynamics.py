@@ -79,6 +79,43 @@ def friction_torque(model: PlanarWamModel, qd: Vec2) -> Vec2:
     )
 
 
+def slewed_sign(previous: float, v: float, max_step: float) -> float:
+    """sgn(v) approached from ``previous`` by at most ``max_step`` (both in [-1, 1])."""
+    target = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+    d = target - previous
+    if d > max_step:
+        return previous + max_step
+    if d < -max_step:
+        return previous - max_step
+    return target
+
+
+def friction_with_sign(model: PlanarWamModel, qd: Vec2, sign: Vec2) -> Vec2:
+    """Nominal friction F_v qd + F_dry(qd) sign, N m, with the dry part's direction ``sign`` (per joint, in
+    [-1, 1]) given instead of sgn(qd) (``ControlPipeline``: sgn(qd) slew-limited)."""
+    p = model.params
+    return (
+        p.fv1 * qd[0] + coulomb_bound(model, 0, qd[0]) * sign[0],
+        p.fv2 * qd[1] + coulomb_bound(model, 1, qd[1]) * sign[1],
+    )
+
+
+def friction_along(model: PlanarWamModel, qd: Vec2, w: Vec2, band: float) -> Vec2:
+    """Friction compensation along an intended motion, N m: F_v qd + F_c sat(w / band) per joint, with w the
+    intended joint rate (rad/s), qd the estimated one and ``band`` > 0 (rad/s).
+
+    The Coulomb part only, not the Stribeck peak: a joint at rest (or creeping) whose compensation stays
+    within +-F_c is held by its stiction without a torque the HOSM observer's friction set (half-width F_c)
+    cannot explain, i.e. without a phantom external force; the tracking law supplies the rest of the
+    breakaway torque, F_s - F_c (0.32 / 0.41 N m), from a small error. Continuous in time when w is."""
+    p = model.params
+    u0 = w[0] / band
+    u1 = w[1] / band
+    u0 = 1.0 if u0 > 1.0 else (-1.0 if u0 < -1.0 else u0)
+    u1 = 1.0 if u1 > 1.0 else (-1.0 if u1 < -1.0 else u1)
+    return (p.fv1 * qd[0] + p.fc1 * u0, p.fv2 * qd[1] + p.fc2 * u1)
+
+
 def nonlinear_effects(model: PlanarWamModel, q: Vec2, qd: Vec2, friction: bool = True) -> Vec2:
     """n(q, qd) = C qd + G (+ friction), N m."""
     cv = coriolis_vector(model, q, qd)

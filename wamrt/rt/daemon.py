@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple, Protocol
 
 from wamrt.config import ConfigError, ProcessConfig
-from wamrt.control.factory import CONTROLLER_NAMES, make_controller
+from wamrt.control.factory import CONTROLLER_NAMES, TRACKING_NAMES, make_controller, make_mover
 from wamrt.control.impedance import ImpedanceParams, impedance_error
 from wamrt.control.impedance_tuning import (
     EnergyTank,
@@ -39,7 +39,9 @@ from wamrt.control.impedance_tuning import (
     ImpedanceRequestError,
     validate_request,
 )
+from wamrt.estimation.base import ObserverOutput
 from wamrt.model import linalg2 as la
+from wamrt.model.dynamics import gravity_torque
 from wamrt.model.kinematics import forward_kinematics, jacobian
 from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
@@ -54,6 +56,8 @@ from wamrt.trajectory import CartesianRef
 log = logging.getLogger(__name__)
 
 MODES = ("disconnected", "idle", "active", "fault")
+LATE_FRACTION = 0.25
+"""A cycle whose wake-up comes later than this fraction of a period after its release counts as late."""
 
 
 class SnapshotSink(Protocol):
@@ -141,6 +145,14 @@ class ControlDaemon:
             name: make_controller(name, model, dict(config.controller)) for name in CONTROLLER_NAMES
         }
         self.controller_name = config.daemon.controller
+        self._mover = make_mover(model, dict(config.controller))
+        self._moving = False
+        """The pipeline runs the joint-space move (the reference's approach and return segments, while a
+        tracking controller is selected: it takes over again when the move ends)."""
+        self._q: Vec2 = (0.0, 0.0)
+        self._qd_hat: Vec2 = (0.0, 0.0)
+        self.phase = "hold"
+        """The reference's segment this cycle (``wamrt.rt.reference.PHASES``), or hold."""
         self.pipeline = ControlPipeline(
             model,
             self._observer_factory(),
@@ -191,7 +203,18 @@ class ControlDaemon:
         self.resize_rings(0)
         self.held_cycles = 0
         """Cycles whose reading was incomplete (a missing or stale puck): observer held, last torque sent."""
-        self._obs_dt = 0.0
+        self.late_cycles = 0
+        """Cycles released late: skipped releases, or a wake-up later than ``LATE_FRACTION`` of a period."""
+        self._t_cycle = 0.0
+        """This cycle's time, s: the loop's wake-up (``time.monotonic``) when running, else cycle x period
+        (lock-step). The observer, the controllers and the reference advance by its differences."""
+        self._t_wake = 0.0
+        self._t_fresh = 0.0
+        """``_t_cycle`` of the last complete reading."""
+        self._t_irregular = -math.inf
+        """``_t_cycle`` of the last held or late cycle (telemetry: what the estimate went through)."""
+        self._dt_used = self.dt
+        self._max_gap = (config.loop.hold_cycles + 2) * self.dt
         self._seed_observer = True
         """Restart the observer at the next complete reading (after start-up: it has never seen the arm)."""
         self.overruns = 0
@@ -262,8 +285,13 @@ class ControlDaemon:
                     raise RequestRejectedError(f"fault active ({self.fault}): reset the fault first")
                 name = req.value
                 if name != self.controller_name:
-                    self.pipeline.switch(self._controllers[name])
                     self.controller_name = name
+                    if self._moving and name in TRACKING_NAMES:
+                        pass  # it takes over from the joint-space move when the move ends
+                    else:
+                        self._moving = False
+                        self._tell_observer(False)
+                        self.pipeline.switch(self._controllers[name])
                     self._event("controller", {"controller": name})
                 req.result = {"controller": name}
             elif req.kind == "impedance":
@@ -356,6 +384,7 @@ class ControlDaemon:
         for w in self.warnings:
             log.warning("%s", w)
         clock = FixedRateClock(self.rate_hz, lc.spin_us)
+        late_us = LATE_FRACTION * self.dt * 1e6
         while not self._stop.is_set():
             if self.mode == "disconnected":
                 self._try_startup()
@@ -365,10 +394,13 @@ class ControlDaemon:
                     self._publish_idle_snapshot()
                     continue
             rel = clock.wait(self.link)
-            if rel.missed:
-                self.overruns += rel.missed
             self._last_period_err = (rel.wake_ns - rel.release_ns) / 1000.0
             self._last_release_ns = rel.release_ns
+            self._t_wake = rel.wake_ns * 1e-9
+            if rel.missed or self._last_period_err > late_us:
+                self.overruns += rel.missed
+                self.late_cycles += 1
+                self._t_irregular = self._t_wake
             self.step()
 
     def _try_startup(self) -> None:
@@ -405,6 +437,7 @@ class ControlDaemon:
         if link is None:
             return
         self.cycle += 1
+        self._t_cycle = self._t_wake if self._t_wake > 0.0 else self.cycle * self.dt
         while self._requests:
             self._apply_request(self._requests.popleft())
         if self.mode == "disconnected":  # a reset of a lost link: the loop re-initialises it first
@@ -447,41 +480,58 @@ class ControlDaemon:
             self._fault("estop")
         if self.mode == "fault":
             return (0.0, 0.0)
-        self._obs_dt += self.dt
         if reading.fresh != 0xF:
             # Missing or stale pucks (PARTIAL: a stale motor of the J2/J3 pair makes J2 wrong) are a missing
             # measurement: the observer is not fed, the last command is held, and too many in a row fault.
             self._hold += 1
             self.held_cycles += 1
+            self._t_irregular = self._t_cycle
             if self._hold > self._hold_limit:
                 self._fault(f"no complete position reply for {self._hold} cycles")
                 return (0.0, 0.0)
             return self.pipeline.tau  # hold the last command
         self._hold = 0
         q = reading.q_planar
-        obs_dt = self._obs_dt if self._obs_dt < 4.0 * self.dt else self.dt
-        self._obs_dt = 0.0
-        if self._seed_observer:
-            self._seed_observer = False
-            self.pipeline.reset(q)  # at rest at the measured pose, controller inactive
-        est, terms = self.pipeline.estimate(q, obs_dt)
+        # The period actually elapsed since the last complete reading (held cycles and skipped releases
+        # included), bounded so that a long gap does not become one huge step.
+        gap = self._t_cycle - self._t_fresh
+        obs_dt = gap if 0.0 < gap < self._max_gap else self.dt
+        self._t_fresh = self._t_cycle
+        self._dt_used = obs_dt
         active = reading.safety_mode == SafetyMode.ACTIVE
         if not active:
+            # Idle: the motor pucks ignore the torque (braked), so a model driven by the commanded torque
+            # would read the brake as an external force. The observer restarts when the arm is activated.
             if self.mode == "active":
-                self.pipeline.deactivate()
                 self._ref = None
+            self.pipeline.reset(q)
+            self.pipeline.last_est = ObserverOutput((0.0, 0.0), (0.0, 0.0), (0.0, 0.0), q)
+            self._seed_observer = True
             self._set_mode("idle")
             self.ramp.snap()
             return (0.0, 0.0)
+        if self._seed_observer or self.mode != "active":
+            # Activation: the observer starts at rest at the measured pose (where the brake held the arm),
+            # and the controller acts at once, without the switch's blend: a blend from zero torque would
+            # let the released arm drop, and one from the holding torque would delay the friction
+            # compensation that breaks it free (every tracking controller starts at about that torque).
+            self._seed_observer = False
+            self.pipeline.reset(q)
+            self.pipeline.start_from(gravity_torque(self.model, q))
+        est, terms = self.pipeline.estimate(q, obs_dt)
         if self.mode != "active":
             self._set_mode("active")
-            self._t_active = self.cycle * self.dt
-            self._ref = self._make_reference(terms.x)
-            self.pipeline.deactivate()  # next control() activates bumplessly from zero torque
-        t = self.cycle * self.dt - self._t_active
+            self._t_active = self._t_cycle
+            self._ref = self._make_reference(q)
+            self._moving = False
+            self._tell_observer(False)
+            self.pipeline.switch(self._controllers[self.controller_name])
+        t = self._t_cycle - self._t_active
+        self._q = q
+        self._qd_hat = est.qd_hat
         ref = self._reference(t, terms.x)
         xd_hat = la.matvec(terms.J, est.qd_hat)
-        imp = self.ramp.update(self.dt, la.sub(terms.x, ref.x), la.sub(xd_hat, ref.xd))
+        imp = self.ramp.update(obs_dt, la.sub(terms.x, ref.x), la.sub(xd_hat, ref.xd))
         # Safety limits on the estimates.
         vl = self._velocity_limit
         if abs(est.qd_hat[0]) > vl[0] or abs(est.qd_hat[1]) > vl[1]:
@@ -492,14 +542,16 @@ class ControlDaemon:
             self._fault(f"workspace limit: tool at ({terms.x[0]:.3f}, {terms.x[1]:.3f}) m")
             return (0.0, 0.0)
         try:
-            tau = self.pipeline.control(t, self.dt, q, est, terms, ref, imp)
+            tau = self.pipeline.control(t, obs_dt, q, est, terms, ref, imp)
         except Exception as e:
             log.exception("controller %s failed", self.controller_name)
             self._event("controller", {"failed": self.controller_name, "error": str(e)})
             if self.controller_name != "gravity":
                 self.pipeline.switch(self._controllers["gravity"])
                 self.controller_name = "gravity"
-                tau = self.pipeline.control(t, self.dt, q, est, terms, ref, imp)
+                self._moving = False
+                self._tell_observer(False)
+                tau = self.pipeline.control(t, obs_dt, q, est, terms, ref, imp)
             else:
                 self._fault(f"controller failed: {e}")
                 return (0.0, 0.0)
@@ -508,26 +560,56 @@ class ControlDaemon:
         ):
             self._fault("non-finite value in the loop")
             return (0.0, 0.0)
-        xdd_hat = la.scale(self.rate_hz, la.sub(xd_hat, self._prev_xd_hat))
+        xdd_hat = la.scale(1.0 / obs_dt, la.sub(xd_hat, self._prev_xd_hat))
         self._prev_xd_hat = xd_hat
         self._i_e = impedance_error(imp, terms.x, xd_hat, xdd_hat, ref.x, ref.xd, ref.xdd, est.f_ext_hat)
         s = getattr(self.pipeline.controller, "s", None)
         self._s = s if isinstance(s, tuple) else (0.0, 0.0)
         return tau
 
-    def _make_reference(self, x_now: Vec2) -> LoopingReference | None:
+    @property
+    def reference(self) -> CartesianRef:
+        """The reference of the last cycle (world x-z; m, m/s, m/s^2)."""
+        return self._last_ref
+
+    def _tell_observer(self, free_motion: bool) -> None:
+        """Whether the arm is in a joint-space move (free space expected): an observer with that notion
+        (``HosmObserver.free_motion``) then splits the friction of a held joint exactly."""
+        obs = self.pipeline.observer
+        if hasattr(obs, "free_motion"):
+            obs.free_motion = free_motion
+
+    def _make_reference(self, q_now: Vec2) -> LoopingReference | None:
         if self.cfg.daemon.reference == "paper-loop":
-            return LoopingReference(x_now)
+            return LoopingReference(self.model, q_now)
         return None
 
     def _reference(self, t: float, x_now: Vec2) -> CartesianRef:
+        """The reference at t s since activation; runs the joint-space move during joint segments."""
         if self._ref is None:
+            self.phase = "hold"
             if self._last_ref.x == (0.0, 0.0) or self.mode != "active":
                 self._last_ref = CartesianRef(x_now, (0.0, 0.0), (0.0, 0.0))
             return self._last_ref
-        ref, _ = self._ref.sample(t)
-        self._last_ref = ref
-        return ref
+        sample = self._ref.sample(t, self._q)
+        self.phase = sample.phase
+        move = sample.joint is not None and self.controller_name in TRACKING_NAMES
+        if move:
+            self._mover.target = sample.joint
+        if move != self._moving:
+            self._moving = move
+            if move:
+                self.pipeline.switch(self._mover)
+            else:
+                # The move ended at rest in free space: the task starts as the lock-step experiment does,
+                # the observer restarted at the measured state (no disturbance) and the controller taking
+                # over at once (both laws give the holding torque there; a blend would overlap the task's
+                # first acceleration).
+                self.pipeline.observer.reset(self._q, self._qd_hat)
+                self.pipeline.switch(self._controllers[self.controller_name], blend=False)
+            self._tell_observer(move)
+        self._last_ref = sample.ref
+        return sample.ref
 
     # -- telemetry ----------------------------------------------------------------------------------------
 

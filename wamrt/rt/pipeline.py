@@ -17,10 +17,13 @@ from wamrt.control.impedance import ImpedanceParams
 from wamrt.estimation.base import Observer, ObserverOutput
 from wamrt.model import linalg2 as la
 from wamrt.model.cartesian import damped_inverse
-from wamrt.model.dynamics import DynamicsTerms, compute_all_terms
+from wamrt.model.dynamics import DynamicsTerms, compute_all_terms, friction_with_sign, slewed_sign
 from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
 from wamrt.trajectory import CartesianRef
+
+FRICTION_SLEW_S = 0.004
+"""Default ``ControlPipeline.friction_slew_s``, s."""
 
 
 class TorqueCompensator(Protocol):
@@ -45,8 +48,17 @@ class ControlPipeline:
         controller: Controller,
         compensator: TorqueCompensator | None = None,
         blend_s: float = 0.2,
+        friction_slew_s: float = FRICTION_SLEW_S,
     ) -> None:
         self.model = model
+        self.friction_slew_s = friction_slew_s
+        """The controllers compensate the nominal friction at the estimated rate, F_v qd_hat + F_dry(qd_hat)
+        sgn(qd_hat) (relay friction compensation: at a reversal or on a joint at rest the estimate's sign
+        flips and the torque with it, which is what breaks stiction). The dry part's sign moves from -1 to
+        +1 in at least this many s instead of in one cycle, which bounds a cycle's torque step to
+        2 F_s dt / slew (0.52 N m on q2 at 500 Hz instead of 2.6); 0: the plain sgn."""
+        self._fsign: Vec2 = (0.0, 0.0)
+        self._no_blend = False
         self.observer = observer
         # An observer that evaluates this very model at (q, qd_hat) itself (the HOSM observer's
         # ``terms_at``) saves a second evaluation: the terms are a pure function of (model, q, qd).
@@ -68,6 +80,7 @@ class ControlPipeline:
     def reset(self, q: Vec2) -> None:
         """Restart the observer at q (rad) at rest; the controller is inactive."""
         self.observer.reset(q)
+        self._fsign = (0.0, 0.0)
         self.tau = (0.0, 0.0)
         self.dtau = (0.0, 0.0)
         self.deactivate()
@@ -82,9 +95,12 @@ class ControlPipeline:
                 return est, at[2]
         return est, compute_all_terms(self.model, q, est.qd_hat)
 
-    def switch(self, controller: Controller) -> None:
-        """Use ``controller`` from the next ``control`` call (a cycle boundary)."""
+    def switch(self, controller: Controller, blend: bool = True) -> None:
+        """Use ``controller`` from the next ``control`` call (a cycle boundary); ``blend``: cross-fade from
+        the old one (False: a hand-over at rest, where both give about the same torque)."""
         self._pending = controller
+        if not blend:
+            self._no_blend = True
 
     def control(
         self,
@@ -103,7 +119,15 @@ class ControlPipeline:
             jd = abs(la.det(terms.J))
             j_inv = damped_inverse(terms.J, 0.0 if jd > 1e-3 else 0.05)
             dtau = self.compensator.predict(q, est.qd_hat, la.matvec(j_inv, la.sub(ref.xdd, terms.Jd_qd)))
-        inp = ControlInput(t, dt, q, est.qd_hat, est.f_ext_hat, ref, terms, imp, dtau)
+        friction = terms.F
+        if self.friction_slew_s > 0.0:
+            step = 2.0 * dt / self.friction_slew_s
+            qd = est.qd_hat
+            sg = self._fsign
+            sg = (slewed_sign(sg[0], qd[0], step), slewed_sign(sg[1], qd[1], step))
+            self._fsign = sg
+            friction = friction_with_sign(self.model, qd, sg)
+        inp = ControlInput(t, dt, q, est.qd_hat, est.f_ext_hat, ref, terms, imp, dtau, friction)
         if self._pending is not None:
             new = self._pending
             self._pending = None
@@ -117,7 +141,11 @@ class ControlPipeline:
             self.controller.activate(inp, self.tau)
             self._active = True
             self._alpha = 0.0
-            self._blending = True
+            self._blending = not self._no_blend
+            self._no_blend = False
+            if not self._blending and self._old is not None:
+                self._old.deactivate()
+                self._old = None
             self._src_offset = None
             if self._old is None:
                 self._blend_from = self.tau
@@ -147,6 +175,12 @@ class ControlPipeline:
         self.tau = tau
         self.dtau = dtau
         return tau
+
+    def start_from(self, tau: Vec2) -> None:
+        """The torque applied before the controller starts (N m): the next ``control`` activates the
+        controller with no blend (a start, not a switch: the previous torque was not the controller's)."""
+        self.tau = tau
+        self._no_blend = True
 
     def hold(self, tau: Vec2) -> None:
         """Record a torque applied without the controller (idle, hold on lost replies, fault)."""

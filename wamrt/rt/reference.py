@@ -1,16 +1,40 @@
 """The daemon's reference: the paper scenario run in a loop, joined smoothly to wherever the arm is.
 
-On activation at scenario time 0 from tool position x_now: an approach quintic from x_now to the paper's
-start point (at rest), then the paper trajectory (``t_paper`` s), then a quintic return to the start, and
-again. World frame x-z, m, s.
+On activation at scenario time 0 with the arm at rest at joint angles q_now:
+
+1. approach: a rest-to-rest quintic *in joint space* from q_now to the paper's start pose (inverse
+   kinematics, elbow-positive branch);
+2. the paper trajectory (``t_paper`` s, Cartesian);
+3. stop: a short Cartesian quintic from the paper's end state (position, velocity, acceleration) to rest a
+   little further along, ``STOP_S`` s;
+4. return: a rest-to-rest joint-space quintic from there back to the paper's start pose; then 2-4 again.
+
+Why the free-space segments are joint-space quintics: a rest-to-rest quintic moves each joint
+monotonically (its rate is zero only at the two ends), so no joint creeps through a reversal under
+stiction, where it would stick while the reference moves on and break away with a jolt. A Cartesian line
+from the WAM's home pose to the paper's start reverses q1 half-way, and a Cartesian quintic that inherits
+the paper's end acceleration (0.16 m/s^2 along z) over a 12 s return climbs 0.28 m and reverses q2 near
+the stretched arm. The segments' Cartesian reference is exact: x = FK(q), xd = J qd, xdd = J qdd + Jd qd.
+
+World frame x-z, m, s; joint angles rad.
 """
 
 from __future__ import annotations
 
-import math
-
+from wamrt.model import linalg2 as la
+from wamrt.model.ik import inverse_kinematics
+from wamrt.model.kinematics import forward_kinematics, jacobian, jacobian_dot
 from wamrt.model.linalg2 import Vec2
+from wamrt.model.model import PlanarWamModel
 from wamrt.trajectory import CartesianRef, PaperTrajectory, quintic
+from wamrt.values import Value
+
+JOINT_SPEED = 0.5
+"""Peak joint rate of the approach and return segments, rad/s."""
+STOP_S = 1.0
+"""Duration of the stop segment after the paper's motion, s."""
+MIN_MOVE_S = 1.0
+"""Shortest approach or return, s."""
 
 
 def _eval(c: tuple[float, ...], t: float) -> tuple[float, float, float]:
@@ -20,8 +44,8 @@ def _eval(c: tuple[float, ...], t: float) -> tuple[float, float, float]:
     return p, v, a
 
 
-class _Segment:
-    """A rest-to-state quintic per axis over ``duration`` s."""
+class _CartesianSegment:
+    """A quintic per world axis from one state to another over ``duration`` s."""
 
     def __init__(self, start: CartesianRef, end: CartesianRef, duration: float) -> None:
         self.duration = duration
@@ -35,32 +59,110 @@ class _Segment:
         return CartesianRef((px, pz), (vx, vz), (ax, az))
 
 
+class _JointSegment:
+    """A rest-to-rest quintic per joint from ``q0`` to ``q1`` (rad), sampled as a Cartesian reference."""
+
+    def __init__(self, model: PlanarWamModel, q0: Vec2, q1: Vec2, speed: float) -> None:
+        self.model = model
+        span = max(abs(q1[0] - q0[0]), abs(q1[1] - q0[1]))
+        # A rest-to-rest quintic's peak rate is 1.875 span / duration.
+        self.duration = max(MIN_MOVE_S, 1.875 * span / speed)
+        self.c0 = quintic(q0[0], 0.0, 0.0, q1[0], 0.0, 0.0, self.duration)
+        self.c1 = quintic(q0[1], 0.0, 0.0, q1[1], 0.0, 0.0, self.duration)
+
+    def joints(self, t: float) -> tuple[Vec2, Vec2, Vec2]:
+        """q (rad), qd (rad/s), qdd (rad/s^2) at t s into the segment."""
+        t = min(max(t, 0.0), self.duration)
+        p0, v0, a0 = _eval(self.c0, t)
+        p1, v1, a1 = _eval(self.c1, t)
+        return (p0, p1), (v0, v1), (a0, a1)
+
+    def sample(self, t: float) -> CartesianRef:
+        q, qd, qdd = self.joints(t)
+        J = jacobian(self.model, q)
+        xd = la.matvec(J, qd)
+        xdd = la.add(la.matvec(J, qdd), la.matvec(jacobian_dot(self.model, q, qd), qd))
+        return CartesianRef(forward_kinematics(self.model, q), xd, xdd)
+
+
+PHASES = ("approach", "paper", "stop", "return")
+"""The segments of the looping reference, in order (then paper, stop, return again)."""
+
+
+class ReferenceSample(Value):
+    """The reference at one instant (a value class: ``wamrt.values``)."""
+
+    FIELDS = ("ref", "paper_t", "phase", "joint")
+
+    ref: CartesianRef
+    """The tool point reference (world x-z; m, m/s, m/s^2)."""
+    paper_t: float
+    """The paper's own time, s (-1 outside the paper's motion)."""
+    phase: str
+    """One of ``PHASES``."""
+    joint: tuple[Vec2, Vec2, Vec2] | None
+    """(q, qd, qdd) of a joint-space segment (rad, rad/s, rad/s^2), else None."""
+
+    def __init__(
+        self, ref: CartesianRef, paper_t: float, phase: str, joint: tuple[Vec2, Vec2, Vec2] | None
+    ) -> None:
+        self.ref = ref
+        self.paper_t = paper_t
+        self.phase = phase
+        self.joint = joint
+
+
 class LoopingReference:
-    """approach -> paper (t_paper s) -> return -> paper -> ..."""
+    """approach -> paper (t_paper s) -> stop -> return -> paper -> stop -> return -> ...
+
+    Each joint-space move starts from the arm's measured pose (``sample``'s ``q_now`` when the move begins),
+    not from the Cartesian reference's end point: after the stop the arm rests where the surface holds it,
+    short of a reference that the paper puts 2 cm inside the body, and a move from the reference's pose
+    would start with that error, pulling against the friction it is meant to overcome.
+    """
 
     def __init__(
         self,
-        x_now: Vec2,
+        model: PlanarWamModel,
+        q_now: Vec2,
         trajectory: PaperTrajectory | None = None,
         t_paper: float = 10.0,
-        speed: float = 0.1,
+        speed: float = JOINT_SPEED,
     ) -> None:
+        self.model = model
+        self.speed = speed
         self.traj = trajectory or PaperTrajectory()
         self.sampler = self.traj.sampler()
         self.t_paper = t_paper
         start = self.sampler.sample(0.0)
-        rest_now = CartesianRef(x_now, (0.0, 0.0), (0.0, 0.0))
-        d = math.dist(x_now, start.x)
-        self.approach = _Segment(rest_now, start, max(0.5, 1.875 * d / speed))
+        self.q_start = inverse_kinematics(model, start.x, elbow_positive=True)
+        self.approach = _JointSegment(model, q_now, self.q_start, speed)
         end = self.sampler.sample(t_paper)
-        self.back = _Segment(end, start, max(1.0, 1.875 * math.dist(end.x, start.x) / speed))
-        self.cycle_s = t_paper + self.back.duration
+        # Rest after STOP_S where a constant deceleration from the end velocity would stop (half the
+        # distance the end velocity alone would cover); the quintic also absorbs the end acceleration.
+        rest = la.add(end.x, la.scale(0.5 * STOP_S, end.xd))
+        self.stop = _CartesianSegment(end, CartesianRef(rest, (0.0, 0.0), (0.0, 0.0)), STOP_S)
+        self._cycle0 = self.approach.duration
+        """Start of the current paper run, s since activation."""
+        self.back: _JointSegment | None = None
+        """The current return move (built when it begins)."""
 
-    def sample(self, t: float) -> tuple[CartesianRef, float]:
-        """The reference at time t since activation, and the paper's own time (-1 outside the paper run)."""
+    def sample(self, t: float, q_now: Vec2) -> ReferenceSample:
+        """The reference at time t (s since activation, never decreasing), the arm at ``q_now`` (rad)."""
         if t < self.approach.duration:
-            return self.approach.sample(t), -1.0
-        u = (t - self.approach.duration) % self.cycle_s
+            return ReferenceSample(self.approach.sample(t), -1.0, "approach", self.approach.joints(t))
+        u = t - self._cycle0
         if u < self.t_paper:
-            return self.sampler.sample(u), u
-        return self.back.sample(u - self.t_paper), -1.0
+            return ReferenceSample(self.sampler.sample(u), u, "paper", None)
+        u -= self.t_paper
+        if u < STOP_S:
+            return ReferenceSample(self.stop.sample(u), -1.0, "stop", None)
+        u -= STOP_S
+        if self.back is None:
+            self.back = _JointSegment(self.model, q_now, self.q_start, self.speed)
+        back = self.back
+        if u >= back.duration:  # the next paper run
+            self._cycle0 += self.t_paper + STOP_S + back.duration
+            self.back = None
+            return self.sample(t, q_now)
+        return ReferenceSample(back.sample(u), -1.0, "return", back.joints(u))

@@ -1,0 +1,95 @@
+"""The friction the pipeline hands the controllers: the nominal friction at the estimated rate, its dry part's
+sign slewed so that a cycle's step stays at 2 F_s dt / slew."""
+
+from __future__ import annotations
+
+import itertools
+
+import pytest
+
+from wamrt.compensator.artifacts import resolve_params
+from wamrt.control.base import ControlInput
+from wamrt.control.impedance import ImpedanceParams
+from wamrt.estimation.base import ObserverOutput
+from wamrt.model import PlanarWamModel
+from wamrt.model.dynamics import compute_all_terms
+from wamrt.model.linalg2 import Vec2
+from wamrt.rt.pipeline import FRICTION_SLEW_S, ControlPipeline
+from wamrt.trajectory import CartesianRef
+
+MODEL = PlanarWamModel.from_params(resolve_params("identified"))
+DT = 0.002
+Q = (-0.55, 2.0)
+
+
+class _Observer:
+    """Reports a scripted rate estimate and no force."""
+
+    name = "scripted"
+
+    def __init__(self, rates: list[Vec2]) -> None:
+        self.rates = iter(rates)
+
+    def reset(self, q: Vec2, qd: Vec2 = (0.0, 0.0)) -> None:
+        pass
+
+    def update(self, q: Vec2, tau: Vec2, dt: float, dtau: Vec2 = (0.0, 0.0)) -> ObserverOutput:
+        return ObserverOutput(next(self.rates), (0.0, 0.0), (0.0, 0.0), q)
+
+    def gains(self) -> dict[str, list[float]]:
+        return {}
+
+
+class _FrictionOut:
+    """A controller whose torque is the friction it is given."""
+
+    name = "friction-out"
+
+    def activate(self, inp: ControlInput, tau_prev: Vec2) -> None:
+        pass
+
+    def update(self, inp: ControlInput) -> Vec2:
+        return inp.friction
+
+    def deactivate(self) -> None:
+        pass
+
+
+def _frictions(rates: list[Vec2], slew: float) -> list[Vec2]:
+    pipe = ControlPipeline(MODEL, _Observer(rates), _FrictionOut(), None, blend_s=0.0, friction_slew_s=slew)
+    imp = ImpedanceParams((2.0, 0.0, 0.0, 2.0), (40.0, 0.0, 0.0, 40.0), (200.0, 0.0, 0.0, 200.0))
+    ref = CartesianRef((0.0, 0.5), (0.0, 0.0), (0.0, 0.0))
+    out = []
+    for _ in rates:
+        est, terms = pipe.estimate(Q, DT)
+        out.append(pipe.control(0.0, DT, Q, est, terms, ref, imp))
+    return out
+
+
+def _max_step(v: list[Vec2]) -> float:
+    return max(max(abs(a[0] - b[0]), abs(a[1] - b[1])) for a, b in itertools.pairwise(v))
+
+
+# an estimate that hovers around zero, flipping sign every cycle, then a reversal
+RATES = [(1e-3 * (-1) ** k, -1e-3 * (-1) ** k) for k in range(20)] + [
+    (0.05 - 0.01 * k, 0.05) for k in range(12)
+]
+
+
+def test_the_dry_friction_flips_over_two_cycles_at_500_hz() -> None:
+    fs = max(MODEL.params.fs1, MODEL.params.fs2)
+    steps = _max_step(_frictions(RATES, FRICTION_SLEW_S))
+    assert steps <= 2.0 * fs * DT / FRICTION_SLEW_S + 1e-3
+    assert steps < 1.5  # the daemon's bumpless-switch bound is 2 N m per cycle, for everything together
+
+
+def test_without_the_slew_it_steps_by_twice_the_static_friction() -> None:
+    """What the slew fixes: sgn(qd_hat) flips the feed-forward by 2 F_s in one cycle (2.6 N m on q2)."""
+    assert _max_step(_frictions(RATES, 0.0)) == pytest.approx(2.0 * MODEL.params.fs2, rel=0.02)
+
+
+def test_a_steady_rate_gets_the_nominal_friction() -> None:
+    rates = [(0.3, -0.2)] * 10
+    got = _frictions(rates, FRICTION_SLEW_S)[-1]
+    want = compute_all_terms(MODEL, Q, (0.3, -0.2)).F
+    assert got == pytest.approx(want, abs=1e-12)
