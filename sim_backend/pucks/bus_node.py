@@ -70,6 +70,15 @@ class BusNode:
         """Handle one frame addressed to this puck (at emulator time ``now`` s)."""
         raise NotImplementedError
 
+    def note_set_length(self, data: bytes) -> None:
+        """Count a SET shorter than DLC 6 (``short_set``): it is taken, with its 16-bit value.
+
+        No Barrett host sends one (libbarrett's ``Puck::setProperty`` and btclient's ``compile`` always
+        send DLC 6), and whether the real firmware takes it is not documented; the firmware's own replies
+        for 16-bit properties do use DLC 4, so the emulated pucks take it and make it visible."""
+        if len(data) != codec.SET_DLC:
+            self.errors.count("short_set", f"DLC {len(data)} SET {data.hex()}")
+
     def handle_safely(self, parsed: ids.ParsedId, data: bytes, now: float) -> None:
         """:meth:`handle`, counting protocol errors instead of raising them."""
         try:

@@ -142,6 +142,7 @@ class MotorPuck(BusNode):
         frame = codec.decode_property(data)
         if frame.is_set:
             assert frame.value is not None
+            self.note_set_length(data)
             self._handle_set(frame.prop, frame.value, now)
         elif frame.prop == MotorProp.P and self.stat == STAT_READY:
             self.emit(

@@ -224,6 +224,7 @@ class SafetyPuck(BusNode):
             self.reply_property(frame.prop)
             return
         assert frame.value is not None
+        self.note_set_length(data)
         prop, value = frame.prop, frame.value
         if not SAFETY_TABLE.known(prop):
             raise UnknownPropertyError(f"safety table has no property {prop}")

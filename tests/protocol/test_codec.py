@@ -18,7 +18,7 @@ from wamrt.protocol.errors import (
 )
 from wamrt.protocol.properties import BOOT_PROPS, MOTOR_TABLE, SAFETY_TABLE, MotorProp, SafetyProp
 
-# --- golden vectors from shared/design/wam-can-protocol.md ---------------------------------------------
+# --- golden vectors (docs/real-wam.md, the protocol in brief) ---------------------------------------------
 
 
 def test_golden_packed_torques() -> None:
@@ -40,9 +40,25 @@ def test_golden_position_minus_two() -> None:
     assert codec.decode_position(bytes.fromhex("7FFFFE")) == -2
 
 
-def test_golden_tl1_set() -> None:
-    # WIKI-SAFE example: safety TL1 = 4731 is DLC 4, AF 00 7B 12.
-    assert codec.encode_set(int(SafetyProp.TL1), 4731, wide=False) == bytes.fromhex("AF007B12")
+def test_six_byte_position_reply_is_read_from_its_first_three_bytes() -> None:
+    # A puck with a joint encoder appends the joint encoder's position (libbarrett motor_puck-inl.h:
+    # MotorPositionParser takes 3 or 6 bytes and reads bytes 0-2).
+    assert codec.decode_position(bytes.fromhex("BFFFFE80002A")) == -2
+    assert codec.decode_position(bytes.fromhex("80002ABFFFFE")) == 42
+
+
+def test_golden_tl1_reply_and_set() -> None:
+    # Barrett's wiki shows safety TL1 = 4731 as DLC 4, AF 00 7B 12: the form of a reply for a 16-bit
+    # property. A host SETs it with DLC 6, as libbarrett's Puck::setProperty always does.
+    assert codec.encode_reply(int(SafetyProp.TL1), 4731, wide=False) == bytes.fromhex("AF007B12")
+    assert codec.decode_set(bytes.fromhex("AF007B12")) == (47, 4731)
+    assert codec.encode_set(int(SafetyProp.TL1), 4731) == bytes.fromhex("AF007B120000")
+
+
+@given(st.integers(0, 127), st.integers(codec.INT16_MIN, codec.INT16_MAX))
+def test_every_set_is_dlc_6(prop: int, value: int) -> None:
+    data = codec.encode_set(prop, value)
+    assert len(data) == 6 and codec.decode_set(data) == (prop, value)
 
 
 def test_golden_get_p_and_ids() -> None:
@@ -98,7 +114,7 @@ def test_bad_ids() -> None:
 
 @given(st.integers(0, 127), st.integers(codec.INT32_MIN, codec.INT32_MAX))
 def test_set32_roundtrip(prop: int, value: int) -> None:
-    data = codec.encode_set(prop, value, wide=True)
+    data = codec.encode_set(prop, value)
     assert len(data) == 6
     assert codec.decode_set(data) == (prop, value)
     assert codec.decode_property(data) == (True, prop, value)
@@ -136,9 +152,11 @@ def test_malformed_property_frames(data: bytes, exc: type[ProtocolError]) -> Non
 
 def test_set_value_range() -> None:
     with pytest.raises(ValueRangeError):
-        codec.encode_set(5, 1 << 15, wide=False)
+        codec.encode_reply(5, 1 << 15, wide=False)
     with pytest.raises(ValueRangeError):
-        codec.encode_set(5, 1 << 31, wide=True)
+        codec.encode_set(5, 1 << 31)
+    with pytest.raises(ValueRangeError):
+        codec.encode_reply(5, 1 << 31, wide=True)
     with pytest.raises(ValueRangeError):
         codec.encode_get(128)
 
@@ -165,7 +183,7 @@ def test_wrap_position_is_low_22_bits(counts: int) -> None:
 def test_position_errors() -> None:
     with pytest.raises(ValueRangeError):
         codec.encode_position(codec.POSITION_MAX + 1)
-    for n in (0, 2, 4, 6, 8):
+    for n in (0, 2, 4, 5, 7, 8):
         with pytest.raises(WrongDlcError):
             codec.decode_position(bytes(n))
 

@@ -38,16 +38,16 @@ def test_startup_sequence_order(lockstep: LockStep) -> None:
     # only arm pucks answered it
     stat_repliers = {ids.parse_id(a).from_node for a, _ in frames[:40] if a & ids.GROUP_FLAG}
     assert stat_repliers == {1, 2, 3, 4, 10}
-    wake = codec.encode_set(int(MotorProp.STAT), STAT_READY, wide=False)
+    wake = codec.encode_set(int(MotorProp.STAT), STAT_READY)
     i_mode = _index(host, ids.ID_HOST_TO_SAFETY, codec.encode_get(int(SafetyProp.MODE)))
     i_wake = [_index(host, n, wake) for n in ids.MOTOR_NODES]
     i_cts = [_index(host, n, codec.encode_get(int(MotorProp.CTS))) for n in ids.MOTOR_NODES]
     i_ipnm = [_index(host, n, codec.encode_get(int(MotorProp.IPNM))) for n in ids.MOTOR_NODES]
-    i_idle = _index(host, ids.ID_GET_P_GROUP4, codec.encode_set(int(MotorProp.MODE), 0, wide=False))
-    i_ifault = _index(host, ids.ID_HOST_TO_SAFETY, codec.encode_set(int(SafetyProp.IFAULT), 5, wide=False))
+    i_idle = _index(host, ids.ID_GET_P_GROUP4, codec.encode_set(int(MotorProp.MODE), 0))
+    i_ifault = _index(host, ids.ID_HOST_TO_SAFETY, codec.encode_set(int(SafetyProp.IFAULT), 5))
     home = units.joint_to_counts(HOME)
     i_setp = [_index(host, n, codec.encode_set(int(MotorProp.P), home[n - 1])) for n in ids.MOTOR_NODES]
-    i_zero = _index(host, ids.ID_HOST_TO_SAFETY, codec.encode_set(int(SafetyProp.ZERO), 1, wide=False))
+    i_zero = _index(host, ids.ID_HOST_TO_SAFETY, codec.encode_set(int(SafetyProp.ZERO), 1))
     i_getp = _index(host, ids.ID_GET_P_GROUP4, codec.GET_P_PAYLOAD)
     assert 31 <= i_mode < i_wake[0]
     assert i_wake == sorted(i_wake) and i_wake[-1] < min(i_cts)
@@ -56,6 +56,9 @@ def test_startup_sequence_order(lockstep: LockStep) -> None:
     # every directed SET (but the wake) is followed by a GET STAT handshake to the same node
     for i in [i_ifault, *i_setp, i_zero]:
         assert host[i + 1] == (host[i][0], get_stat)
+    # every SET the host sends is DLC 6 (libbarrett's Puck::setProperty), 16-bit properties too
+    sets = [(a, d) for a, d in host if d and d[0] & 0x80 and a != ids.ID_TORQUES]
+    assert len(sets) >= 10 and all(len(d) == 6 for _, d in sets)
     # P replies are DLC 6 (32-bit), CTS too; IPNM DLC 4
     assert all(len(d) == 6 for a, d in frames if a in ids.PROPERTY_REPLY_IDS and d[0] == 0x80 | 68)
     assert all(len(d) == 4 for a, d in frames if a in ids.PROPERTY_REPLY_IDS and d[0] == 0x80 | 86)

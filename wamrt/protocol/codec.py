@@ -1,13 +1,16 @@
 """Pure encode/decode functions of the WAM puck protocol payloads (no python-can, no state).
 
 All functions take or return the 0-8 byte payload of one classic CAN frame; the arbitration id is handled by
-:mod:`wamrt.protocol.ids`. Layouts (`shared/design/wam-can-protocol.md`):
+:mod:`wamrt.protocol.ids`. Layouts (docs/real-wam.md, "The protocol in brief"):
 
 - GET: DLC 1, ``[id]`` (bit 7 clear).
-- SET and property reply: ``[0x80 | id, 0x00, value little-endian]``, DLC 6 (32-bit) or 4 (16-bit),
-  sign-extended from the top bit of the last byte.
+- SET: ``[0x80 | id, 0x00, value little-endian]``, always DLC 6 (libbarrett's ``Puck::setProperty`` and
+  btclient's ``compile`` never send a shorter one, whatever the property's width).
+- Property reply: the layout of a SET, DLC 6 (32-bit property) or 4 (16-bit), sign-extended from the top
+  bit of the last byte. A decoder takes both lengths (libbarrett's parser does).
 - Position reply: DLC 3, 22-bit big-endian two's complement, byte 0 = ``0x80 | (v >> 16 & 0x3F)``;
-  bits 7-6 of byte 0 are ignored on decode.
+  bits 7-6 of byte 0 are ignored on decode. Pucks with a joint encoder send DLC 6 (bytes 3-5: the joint
+  encoder, same packing); the motor position is the first three bytes either way.
 - Packed torques: DLC 8, ``[0xAA]`` + 56-bit big-endian string of four 14-bit two's-complement values,
   slot 1 first, saturated to +-8191 and floored before packing.
 
@@ -30,6 +33,9 @@ POSITION_BITS = 22
 POSITION_MIN = -(1 << (POSITION_BITS - 1))
 POSITION_MAX = (1 << (POSITION_BITS - 1)) - 1
 POSITION_DLC = 3
+POSITION_DLC_JOINT_ENCODER = 6
+"""A puck with a joint encoder appends the joint encoder's position (same packing) to its reply."""
+SET_DLC = 6
 
 TORQUE_BITS = 14
 TORQUE_LIMIT = 8191
@@ -73,30 +79,36 @@ def decode_get(data: bytes) -> int:
     return data[0]
 
 
-def encode_set(prop: int, value: int, wide: bool = True) -> bytes:
-    """SET (or property reply) payload: DLC 6 for a 32-bit value (``wide``), DLC 4 for a 16-bit one.
+def encode_set(prop: int, value: int) -> bytes:
+    """SET payload: always DLC 6, a signed 32-bit value (-2**31..2**31-1), as libbarrett sends it.
 
-    Values are signed: -2**31..2**31-1 (wide) or -2**15..2**15-1.
+    The width of the property does not change the frame; a value too wide for a 16-bit property is the
+    receiver's to refuse (the emulated pucks count it, ``value_range``).
     """
     _check_prop(prop)
+    if not INT32_MIN <= value <= INT32_MAX:
+        raise ValueRangeError(f"32-bit value out of range: {value}")
+    v = value & 0xFFFFFFFF
+    return bytes((SET_BIT | prop, 0, v & 0xFF, (v >> 8) & 0xFF, (v >> 16) & 0xFF, (v >> 24) & 0xFF))
+
+
+def encode_reply(prop: int, value: int, wide: bool) -> bytes:
+    """Property reply payload (sent to group 6): the layout of a SET, DLC 6 if ``wide`` (a 32-bit
+    property, -2**31..2**31-1) else DLC 4 (a 16-bit one, -2**15..2**15-1)."""
     if wide:
-        if not INT32_MIN <= value <= INT32_MAX:
-            raise ValueRangeError(f"32-bit value out of range: {value}")
-        v = value & 0xFFFFFFFF
-        return bytes((SET_BIT | prop, 0, v & 0xFF, (v >> 8) & 0xFF, (v >> 16) & 0xFF, (v >> 24) & 0xFF))
+        return encode_set(prop, value)
+    _check_prop(prop)
     if not INT16_MIN <= value <= INT16_MAX:
         raise ValueRangeError(f"16-bit value out of range: {value}")
     v = value & 0xFFFF
     return bytes((SET_BIT | prop, 0, v & 0xFF, (v >> 8) & 0xFF))
 
 
-def encode_reply(prop: int, value: int, wide: bool) -> bytes:
-    """Property reply payload (sent to group 6): identical to a SET, DLC 6 if ``wide`` else 4."""
-    return encode_set(prop, value, wide)
-
-
 def decode_set(data: bytes) -> tuple[int, int]:
-    """(property id, signed value) of a SET or reply payload (DLC 4 or 6, byte 0 bit 7 set, byte 1 = 0)."""
+    """(property id, signed value) of a SET or reply payload (DLC 4 or 6, byte 0 bit 7 set, byte 1 = 0).
+
+    DLC 4 is how pucks reply for 16-bit properties; as a SET it is shorter than any Barrett host sends
+    (the emulated pucks take it and count it, ``short_set``)."""
     n = len(data)
     if n not in (4, 6):
         raise WrongDlcError(f"SET/reply must have DLC 4 or 6, got {n}")
@@ -143,9 +155,11 @@ def encode_position(counts: int) -> bytes:
 
 
 def decode_position(data: bytes) -> int:
-    """Signed counts of a position reply (DLC 3); bits 7-6 of byte 0 are ignored."""
-    if len(data) != POSITION_DLC:
-        raise WrongDlcError(f"position reply must have DLC 3, got {len(data)}")
+    """Signed counts of a position reply: DLC 3, or DLC 6 from a puck with a joint encoder (the motor
+    position is the first three bytes, as libbarrett reads it); bits 7-6 of byte 0 are ignored."""
+    n = len(data)
+    if n != POSITION_DLC and n != POSITION_DLC_JOINT_ENCODER:
+        raise WrongDlcError(f"position reply must have DLC 3 or 6, got {n}")
     v = (data[0] & 0x3F) << 16 | data[1] << 8 | data[2]
     return v - (1 << POSITION_BITS) if v & 0x200000 else v
 

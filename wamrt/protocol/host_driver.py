@@ -449,11 +449,9 @@ class HostDriver:
     ) -> None:
         """SET ``prop`` = ``value`` on a node (or group); directed SETs are followed by a GET STAT handshake.
 
-        DLC 6 for 32-bit properties, 4 for 16-bit ones (of the target's table).
+        Always DLC 6, whatever the property's width, as libbarrett sends every SET.
         """
-        table = SAFETY_TABLE if to == ids.SAFETY and not group else MOTOR_TABLE
-        wide = table.width(prop) == 32
-        self._send(ids.make_id(group, ids.HOST, to), codec.encode_set(prop, value, wide))
+        self._send(ids.make_id(group, ids.HOST, to), codec.encode_set(prop, value))
         if handshake and not group:
             self.get_property(to, int(MotorProp.STAT))
 
@@ -504,7 +502,7 @@ class HostDriver:
         # Wake
         woken = tuple(n for n in ids.MOTOR_NODES if found[n] == STAT_RESET)
         for n in woken:
-            self._send(n, codec.encode_set(int(MotorProp.STAT), STAT_READY, wide=False))
+            self._send(n, codec.encode_set(int(MotorProp.STAT), STAT_READY))
             self.sleep(self.cfg.wake_spacing_s)
         if woken:
             self.sleep(self.cfg.wake_wait_s)
