@@ -57,3 +57,18 @@ def planar_from_counts(counts: Int4, offsets: Int4 = (0, 0, 0, 0), cts: int = DE
 def quantise(q: Vec2, cts: int = DEFAULT_CTS) -> Vec2:
     """The joint angles (rad) a host reads for true angles q: motor-space floor, then p2jp."""
     return planar_from_counts(planar_counts(q, cts=cts), cts=cts)
+
+
+JOINT_ENCODER_CPR: Int4 = (1578399, 655360, 655360, 327680)
+"""Counts per joint revolution of the optional joint encoders, J1..J4 (libbarrett ``config/wam4.conf``,
+``joint_encoder_counts``)."""
+
+
+def joint_encoder_counts(q4: Vec4) -> Int4:
+    """Joint-encoder counts for WAM joint angles J1..J4 (rad), zero at the joint zero."""
+    return (
+        math.floor(q4[0] * JOINT_ENCODER_CPR[0] / TWO_PI),
+        math.floor(q4[1] * JOINT_ENCODER_CPR[1] / TWO_PI),
+        math.floor(q4[2] * JOINT_ENCODER_CPR[2] / TWO_PI),
+        math.floor(q4[3] * JOINT_ENCODER_CPR[3] / TWO_PI),
+    )

@@ -9,6 +9,11 @@ position replies, its heartbeat). Two ways to run it:
 - real time: :meth:`EmulatedArm.run_forever` in a thread or process.
 
 Fault injection: each received frame is dropped with probability ``drop_probability`` (seeded).
+
+Variants (:class:`ArmVariant`), to test a host against arms it must refuse or handle: a 7-DOF arm (wrist
+pucks 5-7 in groups 0, 2, 4; they answer like pucks 1-4 but drive nothing: the plant is the 4-DOF one),
+pucks with joint encoders (6-byte position replies), other firmware versions, a safety puck in its boot
+firmware.
 """
 
 from __future__ import annotations
@@ -17,8 +22,9 @@ import random
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
-from sim_backend.encoders import motor_counts
+from sim_backend.encoders import joint_encoder_counts, motor_counts
 from sim_backend.pucks.bus_node import ErrorCounter
 from sim_backend.pucks.motor_puck import MotorPuck
 from sim_backend.pucks.plant_port import PlantPort
@@ -26,10 +32,39 @@ from sim_backend.pucks.safety_puck import SafetyPuck
 from wamrt.protocol import ids, units
 from wamrt.protocol.bus import FramePort
 from wamrt.protocol.errors import ProtocolError
-from wamrt.protocol.properties import MotorMode, MotorProp, SafetyMode
+from wamrt.protocol.properties import MOTOR_VERS, SAFETY_VERS, MotorMode, MotorProp, SafetyMode
 
 DEFAULT_BOOT_OFFSETS: units.Int4 = (1234, -5678, 910, -1112)
 """Arbitrary power-up encoder offsets (counts): the host must zero the arm to read joint angles."""
+WRIST_BOOT_COUNTS = (2345, -3456, 4567)
+"""Raw counts of the (immobile) wrist pucks 5-7 of the 7-DOF variant."""
+WRIST_IPNM = (6500, 6500, 17474)
+"""IPNM of wrist pucks 5-7 (btutil's defaults)."""
+DOFS = (4, 7)
+
+
+@dataclass(frozen=True, slots=True)
+class ArmVariant:
+    """What kind of WAM the emulated pucks are."""
+
+    dof: int = 4
+    """4, or 7: wrist pucks 5-7 answer too (the host must refuse a 7-DOF arm)."""
+    joint_encoders: bool = False
+    """Motor pucks 1-4 have joint encoders: ROLE option 0x4000, 6-byte position replies."""
+    motor_vers: int = MOTOR_VERS
+    """VERS the motor pucks' main firmware reports."""
+    safety_vers: int = SAFETY_VERS
+    """VERS the safety puck reports."""
+    safety_boot_firmware: bool = False
+    """The safety puck is in its boot firmware (STAT 0)."""
+
+    def __post_init__(self) -> None:
+        if self.dof not in DOFS:
+            raise ValueError(f"dof must be 4 or 7, not {self.dof!r}")
+        for name in ("motor_vers", "safety_vers"):
+            v = getattr(self, name)
+            if not 0 <= v <= 0x7FFF:
+                raise ValueError(f"{name} must be within 0..32767, not {v!r}")
 
 
 class EmulatedArm:
@@ -43,6 +78,7 @@ class EmulatedArm:
         drop_probability: float = 0.0,
         seed: int = 0,
         boot_offsets: units.Int4 = DEFAULT_BOOT_OFFSETS,
+        variant: ArmVariant | None = None,
     ) -> None:
         self.port = port
         self.plant = plant
@@ -55,11 +91,40 @@ class EmulatedArm:
         self.frames_out = 0
         self.errors = ErrorCounter("emulated arm")
         self.lock = threading.RLock()
+        self.variant = v = variant or ArmVariant()
+        je = v.joint_encoders
         self.motors = tuple(
-            MotorPuck(n, self._emitter(n), self._raw_counts, boot_offsets[n - 1]) for n in ids.MOTOR_NODES
+            MotorPuck(
+                n,
+                self._emitter(n),
+                self._raw_counter(n - 1),
+                boot_offsets[n - 1],
+                vers=v.motor_vers,
+                joint_counts=self._joint_counter(n - 1) if je else None,
+            )
+            for n in ids.MOTOR_NODES
         )
-        self.safety = SafetyPuck(self._emitter(ids.SAFETY), self._on_safety_mode)
-        self.pucks = (*self.motors, self.safety)
+        """Pucks 1-4: the plant's motors."""
+        self.wrist = tuple(
+            MotorPuck(
+                n,
+                self._emitter(n),
+                _constant(WRIST_BOOT_COUNTS[n - 5]),
+                vers=v.motor_vers,
+                ipnm=WRIST_IPNM[n - 5],
+            )
+            for n in range(5, v.dof + 1)
+        )
+        """Pucks 5-7 of the 7-DOF variant (empty on a 4-DOF arm): they answer, the plant has no wrist."""
+        motor_nodes = tuple(range(1, v.dof + 1))
+        self.safety = SafetyPuck(
+            self._emitter(ids.SAFETY),
+            self._on_safety_mode,
+            vers=v.safety_vers,
+            boot_firmware=v.safety_boot_firmware,
+            motor_nodes=motor_nodes,
+        )
+        self.pucks = (*self.motors, *self.wrist, self.safety)
         self._applied: units.Int4 = (0, 0, 0, 0)
         self.plant.set_joint_torques((0.0, 0.0, 0.0, 0.0))
 
@@ -67,6 +132,18 @@ class EmulatedArm:
 
     def _raw_counts(self) -> units.Int4:
         return motor_counts(self.plant.joint_positions())
+
+    def _raw_counter(self, i: int) -> Callable[[], int]:
+        def counts() -> int:
+            return self._raw_counts()[i]
+
+        return counts
+
+    def _joint_counter(self, i: int) -> Callable[[], int]:
+        def counts() -> int:
+            return joint_encoder_counts(self.plant.joint_positions())[i]
+
+        return counts
 
     def _emitter(self, node: int) -> Callable[[int, bytes], None]:
         def emit(arb_id: int, data: bytes) -> None:
@@ -81,7 +158,7 @@ class EmulatedArm:
         return emit
 
     def _on_safety_mode(self, old: SafetyMode, new: SafetyMode) -> None:
-        for m in self.motors:
+        for m in (*self.motors, *self.wrist):
             if new == SafetyMode.ESTOP:
                 m.set_powered(False)
             else:
@@ -131,6 +208,8 @@ class EmulatedArm:
         with self.lock:
             now = self.plant.time()
             for m in self.motors:
+                m.tick(now)
+            for m in self.wrist:
                 m.tick(now)
             elbow, tool = self.plant.elbow_and_tool_speed()
             self.safety.tick(now, elbow, tool)
@@ -197,6 +276,13 @@ class EmulatedArm:
                 while (pending := self.port.recv(0.0)) is not None:
                     self.handle_frame(pending[0], pending[1])
                 self.tick()
+
+
+def _constant(value: int) -> Callable[[], int]:
+    def counts() -> int:
+        return value
+
+    return counts
 
 
 class LockStepClock:

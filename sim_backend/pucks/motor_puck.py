@@ -1,15 +1,19 @@
-"""Emulated WAM motor puck (ids 1-4, firmware VERS 175).
+"""Emulated WAM motor puck (ids 1-4, and 5-7 on a 7-DOF arm; main firmware VERS 175 by default).
 
 State machine:
 
 - powered off (E-stop): silent, ignores everything;
-- STAT 0 (boot/monitor firmware, after power-up): answers GET of VERS/ROLE/SN/ID/ERROR/STAT/ADDR only,
-  wakes on SET STAT = 2 and is silent for :data:`WAKE_SILENCE_S` while it switches firmware;
-- STAT 2 (main firmware): answers GET on its id and groups 0, 1, 4 (P to group 3, DLC 3; everything else
-  to group 6), takes SETs, applies packed torques from group 1 (slot PIDX) only in MODE 2, clamped to MT.
+- STAT 0 (boot/monitor firmware, after power-up): answers GET of its property list only (libbarrett's
+  ``PL_Monitor``: VERS, ROLE, SN, ID, ERROR, STAT, ADDR, VALUE 7, LOCK 8, SAVE 9, LOAD 10; id 8 is LOCK
+  here, not MODE), wakes on SET STAT = 2 and is silent for :data:`WAKE_SILENCE_S` while it switches
+  firmware; any other SET is ignored and counted (``boot_firmware_set``);
+- STAT 2 (main firmware): answers GET on its id and groups (P to group 3, DLC 3, or DLC 6 with a joint
+  encoder; everything else to group 6), takes SETs, applies packed torques from its torque group (GRPB:
+  1 for pucks 1-4, 2 for 5-7; slot PIDX) only in MODE 2, clamped to MT.
 
-Position: ``P = joint_to_counts(q_true)[n-1] + offset`` (32-bit inside the puck, low 22 bits on the wire);
-SET P redefines the offset so that the current position reads the value set.
+Position: ``P = counts() + offset`` (32-bit inside the puck, low 22 bits on the wire); SET P redefines the
+offset so that the current position reads the value set. With a joint encoder (ROLE option 0x4000) the
+reply carries the joint encoder's counts in bytes 3-5, in the same packing.
 """
 
 from __future__ import annotations
@@ -24,10 +28,12 @@ from wamrt.protocol.properties import (
     MONITOR_VERS,
     MOTOR_TABLE,
     MOTOR_VERS,
+    ROLE_JOINT_ENCODER,
     ROLE_MAG_ENCODER,
     ROLE_TATER,
     STAT_READY,
     STAT_RESET,
+    BootProp,
     MotorMode,
     MotorProp,
     PropertyTable,
@@ -35,39 +41,69 @@ from wamrt.protocol.properties import (
 
 WAKE_SILENCE_S = 0.010
 """A waking puck is silent this long (its transceiver drops off the bus while it switches firmware)."""
+BOOT_LOCK = 1
+"""What the emulated boot firmware answers for LOCK (id 8). The real value is undocumented; 1 is chosen
+because a host that took it for MODE would read "idle"/"duty", the dangerous misreading."""
 
-CountsSource = Callable[[], units.Int4]
-"""Raw (unzeroed) encoder counts of all four motors, from the plant's true joint positions."""
+CountSource = Callable[[], int]
+"""This puck's raw (unzeroed) motor encoder counts, from the plant's true joint positions."""
+
+WRIST_GROUPS: frozenset[int] = frozenset((ids.GROUP_ALL_ACTUATORS, ids.GROUP_TORQUE_UPPER, ids.GROUP_WAM))
+"""Groups of wrist pucks 5-7 (GRPA 0, GRPB 2, GRPC 4; btutil's defaults)."""
 
 
 class MotorPuck(BusNode):
-    """One motor puck; ``counts`` gives raw motor counts of all four motors (index ``node - 1`` is ours)."""
+    """One motor puck: ``counts`` are its raw motor counts, ``joint_counts`` its joint encoder's."""
 
-    def __init__(self, node: int, emit: Emit, counts: CountsSource, boot_offset: int = 0) -> None:
-        super().__init__(node, ids.MOTOR_GROUPS, emit)
-        self.index = node - 1
+    def __init__(
+        self,
+        node: int,
+        emit: Emit,
+        counts: CountSource,
+        boot_offset: int = 0,
+        *,
+        vers: int = MOTOR_VERS,
+        pidx: int | None = None,
+        ipnm: int = int(units.DEFAULT_IPNM),
+        mt: int | None = None,
+        joint_counts: CountSource | None = None,
+    ) -> None:
+        wrist = node > len(ids.MOTOR_NODES)
+        super().__init__(node, WRIST_GROUPS if wrist else ids.MOTOR_GROUPS, emit)
         self.counts = counts
+        self.joint_counts = joint_counts
         self.offset = boot_offset
+        self.main_vers = vers
+        """The VERS the main firmware reports (the property ids are those of VERS 175 whatever it says:
+        the same from 65 up for every id the host uses)."""
         self.powered = True
         self.wake_at: float | None = None
         self.torque = 0
         """Applied torque, puck units (after MODE gating and MT clamp)."""
         self.commanded = 0
         """Last commanded torque of our slot, puck units (before gating and clamp)."""
+        role = ROLE_TATER | ROLE_MAG_ENCODER | (ROLE_JOINT_ENCODER if joint_counts is not None else 0)
         self.props = {
-            int(MotorProp.ROLE): ROLE_TATER | ROLE_MAG_ENCODER,
+            int(MotorProp.ROLE): role,
             int(MotorProp.SN): 1000 + node,
             int(MotorProp.ID): node,
-            int(MotorProp.GRPA): 0,
-            int(MotorProp.GRPB): 1,
-            int(MotorProp.GRPC): 4,
-            int(MotorProp.MT): units.DEFAULT_MT[self.index],
+            int(MotorProp.GRPA): ids.GROUP_ALL_ACTUATORS,
+            int(MotorProp.GRPB): ids.GROUP_TORQUE_UPPER if wrist else ids.GROUP_TORQUE_LOWER,
+            int(MotorProp.GRPC): ids.GROUP_WAM,
+            int(MotorProp.MT): mt if mt is not None else units.DEFAULT_MT[min(node, 4) - 1],
             int(MotorProp.CTS): units.DEFAULT_CTS,
-            int(MotorProp.PIDX): node,
+            int(MotorProp.PIDX): pidx if pidx is not None else (node - 4 if wrist else node),
             int(MotorProp.JIDX): node,
-            int(MotorProp.IPNM): int(units.DEFAULT_IPNM),
+            int(MotorProp.IPNM): ipnm,
             int(MotorProp.TSTOP): 0,
         }
+        self.boot_props: dict[int, int] = {
+            int(BootProp.VALUE): 0,
+            int(BootProp.LOCK): BOOT_LOCK,
+            int(BootProp.SAVE): 0,
+            int(BootProp.LOAD): 0,
+        }
+        """Boot-firmware-only properties (ids 7-10), answered while STAT is 0."""
         self.reset()
 
     # --- power and firmware ----------------------------------------------------------------------------
@@ -107,12 +143,17 @@ class MotorPuck(BusNode):
         """MODE property."""
         return self.props[int(MotorProp.MODE)]
 
+    @property
+    def torque_group(self) -> int:
+        """The group whose packed torques this puck takes (GRPB)."""
+        return self.props[int(MotorProp.GRPB)]
+
     def tick(self, now: float) -> None:
         """Finish waking once the silence is over."""
         if self.wake_at is not None and now >= self.wake_at:
             self.wake_at = None
             self.props[int(MotorProp.STAT)] = STAT_READY
-            self.props[int(MotorProp.VERS)] = MOTOR_VERS
+            self.props[int(MotorProp.VERS)] = self.main_vers
 
     def table(self) -> PropertyTable:
         return BOOT_TABLE if self.stat == STAT_RESET else MOTOR_TABLE
@@ -121,12 +162,21 @@ class MotorPuck(BusNode):
 
     def position(self) -> int:
         """Current P (counts, 32-bit inside the puck)."""
-        return self.counts()[self.index] + self.offset
+        return self.counts() + self.offset
 
     def read_property(self, prop: int) -> int:
+        if self.stat == STAT_RESET and prop in self.boot_props:
+            return self.boot_props[prop]
         if prop == MotorProp.P:
             return self.position()
         return self.props.get(prop, 0)
+
+    def position_reply(self) -> bytes:
+        """The payload answering GET P: 3 bytes, or 6 with the joint encoder's counts appended."""
+        data = codec.encode_position(codec.wrap_position(self.position()))
+        if self.joint_counts is not None:
+            data += codec.encode_position(codec.wrap_position(self.joint_counts()))
+        return data
 
     # --- frames ----------------------------------------------------------------------------------------
 
@@ -136,7 +186,7 @@ class MotorPuck(BusNode):
         self.tick(now)
         if self.wake_at is not None:
             return  # switching firmware: off the bus
-        if parsed.group and parsed.to == ids.GROUP_TORQUE_LOWER and len(data) == codec.TORQUE_DLC:
+        if parsed.group and parsed.to == self.torque_group and len(data) == codec.TORQUE_DLC:
             self._handle_torques(data)
             return
         frame = codec.decode_property(data)
@@ -145,9 +195,7 @@ class MotorPuck(BusNode):
             self.note_set_length(data)
             self._handle_set(frame.prop, frame.value, now)
         elif frame.prop == MotorProp.P and self.stat == STAT_READY:
-            self.emit(
-                ids.position_reply_id(self.node), codec.encode_position(codec.wrap_position(self.position()))
-            )
+            self.emit(ids.position_reply_id(self.node), self.position_reply())
         else:
             self.reply_property(frame.prop)
 
@@ -170,17 +218,19 @@ class MotorPuck(BusNode):
 
     def _handle_set(self, prop: int, value: int, now: float) -> None:
         if self.stat == STAT_RESET:
-            if prop == MotorProp.STAT and value == STAT_READY:
-                self.wake_at = now + WAKE_SILENCE_S
-            elif not BOOT_TABLE.known(prop):
+            if not BOOT_TABLE.known(prop):
                 raise UnknownPropertyError(f"boot firmware has no property {prop}")
+            if prop == BootProp.STAT and value == STAT_READY:
+                self.wake_at = now + WAKE_SILENCE_S
+            else:  # a host that took this for the main firmware (SET 8 here is LOCK, not MODE)
+                self.errors.count("boot_firmware_set", f"SET {BootProp(prop).name} = {value} ignored")
             return
         if not MOTOR_TABLE.known(prop):
             raise UnknownPropertyError(f"motor table has no property {prop}")
         if MOTOR_TABLE.width(prop) == 16 and not codec.INT16_MIN <= value <= codec.INT16_MAX:
             raise ValueRangeError(f"32-bit value {value} for 16-bit property {prop}")
         if prop == MotorProp.P:
-            self.offset = value - self.counts()[self.index]
+            self.offset = value - self.counts()
         elif prop == MotorProp.T:
             self._apply_torque(value)
         elif prop == MotorProp.STAT:

@@ -89,7 +89,9 @@ def test_property_ids_and_widths() -> None:
     assert not MOTOR_TABLE.known(49)  # upper half of P
     assert not MOTOR_TABLE.known(69)  # upper half of CTS
     assert SAFETY_TABLE.width(43) == 32 and SAFETY_TABLE.width(8) == 16
-    assert frozenset(range(7)) == BOOT_PROPS
+    # libbarrett's PL_Monitor: VERS 0 .. ADDR 6, VALUE 7, LOCK 8, SAVE 9, LOAD 10 (id 8 is not MODE there)
+    assert frozenset(range(11)) == BOOT_PROPS
+    assert (SafetyProp.SAVE, SafetyProp.LOAD, SafetyProp.DEF) == (30, 31, 32)
 
 
 # --- ids --------------------------------------------------------------------------------------------------

@@ -88,6 +88,7 @@ def _activate(ls: LockStep) -> None:
 def test_six_frames_per_cycle_and_torque_applied() -> None:
     ls = make_lockstep(config=HostConfig(safety_poll_cycles=0))
     ls.host.startup()
+    ls.arm.safety.props[int(SafetyProp.VL2)] = 0  # never a velocity fault: the fake plant speeds up
     ls.arm.press("activate")
     ls.frames()
     n = 50
@@ -214,14 +215,33 @@ def test_velocity_fault_escalates_to_estop() -> None:
     assert "velocity-estop" in ls.arm.safety.faults
 
 
-def test_ifault_skips_velocity_faults() -> None:
+def test_ifault_is_a_window_of_five_samples_that_expires() -> None:
+    """IFAULT masks velocity faults for that many velocity samples (sets of position replies), then
+    expires: libbarrett sets it to its velocity-fault history length, 5, before the first cycle."""
     ls = make_lockstep()
-    _activate(ls)  # start-up zeroing sets IFAULT = 5
-    assert ls.arm.safety.props[int(SafetyProp.IFAULT)] == 5
-    ls.plant.qd[3] = 10.0  # tool ~3.5 m/s: one excursion above VL2
-    ls.run(5)
-    assert ls.arm.safety.mode == SafetyMode.ACTIVE
-    assert ls.arm.safety.props[int(SafetyProp.IFAULT)] == 4
+    ls.host.startup()
+    safety = ls.arm.safety
+    assert safety.ifault == 4  # 5, minus the sample of the start-up's own position read
+    ls.arm.press("activate")
+    ls.plant.damping = (0.0, 0.0)
+    ls.plant.qd[3] = 10.0  # tool ~3.5 m/s, inside the window: masked
+    ls.run(2)
+    assert safety.mode == SafetyMode.ACTIVE and safety.ifault == 2
+    ls.run(2)  # the window closes while the excursion goes on: it faults at the next check
+    assert safety.ifault == 0
+    ls.run(1)
+    assert safety.mode == SafetyMode.IDLE and safety.faults == ["velocity"]
+
+
+def test_ifault_window_has_closed_long_before_activation(lockstep: LockStep) -> None:
+    """The window is counted in samples, idle or not: the loop's first cycles close it."""
+    lockstep.host.startup()
+    lockstep.run(10)
+    assert lockstep.arm.safety.ifault == 0
+    lockstep.arm.press("activate")
+    lockstep.plant.qd[3] = 10.0
+    lockstep.run(2)
+    assert lockstep.arm.safety.mode == SafetyMode.IDLE and lockstep.arm.safety.faults == ["velocity"]
 
 
 def test_heartbeat_fault() -> None:
@@ -274,6 +294,7 @@ def test_replies_lost_after_twenty_silent_cycles() -> None:
 def test_random_drops_survived_and_counted() -> None:
     ls = make_lockstep(drop_probability=0.01, seed=7, config=HostConfig(reply_timeout_s=0.0005))
     ls.host.startup()
+    ls.arm.safety.props[int(SafetyProp.VL2)] = 0  # never a velocity fault: the fake plant speeds up
     ls.arm.press("activate")
     n = 500
     readings = ls.run(n, tau=(0.5, 0.2))
