@@ -24,38 +24,50 @@ def _index(frames: list[tuple[int, bytes]], arb_id: int, data: bytes) -> int:
 
 
 def test_startup_sequence_order(lockstep: LockStep) -> None:
+    """The order of the start-up's steps (frame for frame: test_startup_trace.py)."""
     info = lockstep.host.startup()
     assert info.nodes == (1, 2, 3, 4, 10)
     assert info.woken == (1, 2, 3, 4)
     assert info.zeroed
     assert info.cts == (4096,) * 4 and info.ipnm == (2700.0,) * 4
     assert info.safety_mode == SafetyMode.IDLE
+    assert info.firmware == {1: 175, 2: 175, 3: 175, 4: 175, 10: 61}
     frames = lockstep.frames()
     host = _host_frames(frames)
     get_stat = codec.encode_get(int(MotorProp.STAT))
-    # 1. enumeration: GET STAT to 1..31 in order, first
-    assert host[:31] == [(n, get_stat) for n in range(1, 32)]
-    # only arm pucks answered it
-    stat_repliers = {ids.parse_id(a).from_node for a, _ in frames[:40] if a & ids.GROUP_FLAG}
-    assert stat_repliers == {1, 2, 3, 4, 10}
+    # 1. enumeration: GET STAT to 1..31 in order, first; only arm pucks answered it
+    enum = [a for a, d in host if d == get_stat and a < 32]
+    assert list(dict.fromkeys(enum)) == list(range(1, 32))  # (responders are asked STAT again)
+    i_last_enum = host.index((31, get_stat))
+    repliers = {
+        ids.parse_id(a).from_node for a, _ in frames[: frames.index((31, get_stat))] if a & ids.GROUP_FLAG
+    }
+    assert repliers == {1, 2, 3, 4, 10}
     wake = codec.encode_set(int(MotorProp.STAT), STAT_READY)
+    i_load = [_index(host, 10, codec.encode_set(int(SafetyProp.LOAD), p)) for p in (45, 46, 47, 48)]
     i_mode = _index(host, ids.ID_HOST_TO_SAFETY, codec.encode_get(int(SafetyProp.MODE)))
     i_wake = [_index(host, n, wake) for n in ids.MOTOR_NODES]
     i_cts = [_index(host, n, codec.encode_get(int(MotorProp.CTS))) for n in ids.MOTOR_NODES]
     i_ipnm = [_index(host, n, codec.encode_get(int(MotorProp.IPNM))) for n in ids.MOTOR_NODES]
     i_idle = _index(host, ids.ID_GET_P_GROUP4, codec.encode_set(int(MotorProp.MODE), 0))
-    i_ifault = _index(host, ids.ID_HOST_TO_SAFETY, codec.encode_set(int(SafetyProp.IFAULT), 5))
+    set_ifault = (ids.ID_HOST_TO_SAFETY, codec.encode_set(int(SafetyProp.IFAULT), 5))
+    i_ifault = [i for i, f in enumerate(host) if f == set_ifault]
     home = units.joint_to_counts(HOME)
     i_setp = [_index(host, n, codec.encode_set(int(MotorProp.P), home[n - 1])) for n in ids.MOTOR_NODES]
     i_zero = _index(host, ids.ID_HOST_TO_SAFETY, codec.encode_set(int(SafetyProp.ZERO), 1))
     i_getp = _index(host, ids.ID_GET_P_GROUP4, codec.GET_P_PAYLOAD)
-    assert 31 <= i_mode < i_wake[0]
+    assert i_last_enum < min(i_load) and i_load == sorted(i_load) and max(i_load) < i_mode < i_wake[0]
     assert i_wake == sorted(i_wake) and i_wake[-1] < min(i_cts)
-    assert max(i_cts + i_ipnm) < i_idle < i_ifault < min(i_setp)
-    assert max(i_setp) < i_zero < i_getp
-    # every directed SET (but the wake) is followed by a GET STAT handshake to the same node
-    for i in [i_ifault, *i_setp, i_zero]:
-        assert host[i + 1] == (host[i][0], get_stat)
+    assert max(i_cts + i_ipnm) < i_idle < i_ifault[0] < min(i_setp)
+    assert max(i_setp) < i_zero < i_ifault[1] < i_getp and len(i_ifault) == 2
+    # only the LOADs are followed by a GET STAT handshake (libbarrett's blocking SETs)
+    for i in i_load:
+        assert host[i + 1] == (ids.SAFETY, get_stat)
+    for i in [*i_ifault, *i_setp, i_zero]:
+        assert host[i + 1][1] != get_stat
+    # the safety puck's STAT was read before any other of its properties (in the boot firmware id 8 is LOCK)
+    first_to_safety = [d for a, d in host if a == ids.SAFETY]
+    assert first_to_safety[0] == get_stat and first_to_safety[1:4] == [b"\x01", b"\x00", get_stat]
     # every SET the host sends is DLC 6 (libbarrett's Puck::setProperty), 16-bit properties too
     sets = [(a, d) for a, d in host if d and d[0] & 0x80 and a != ids.ID_TORQUES]
     assert len(sets) >= 10 and all(len(d) == 6 for _, d in sets)

@@ -1,9 +1,21 @@
 """Host side of the WAM puck protocol: libbarrett's start-up sequence and the 6-frame control cycle.
 
-Start-up (:meth:`HostDriver.startup`, `shared/design/wam-can-protocol.md` "Start-up"):
-enumerate (GET STAT to 1..31, 1 ms apart) -> wait for safety MODE idle -> wake pucks in STAT 0 (SET STAT = 2,
-10 ms apart, wait, check STAT = 2, re-read VERS) -> GET CTS, IPNM per puck -> SET MODE = 0 to group 4 ->
-if safety ZERO != 1: SET IFAULT = 5, SET P from the home pose, SET ZERO = 1 -> one position read.
+Start-up (:meth:`HostDriver.startup`), frame for frame libbarrett's (``ProductManager`` constructor,
+``waitForWam``, ``wakeAllPucks``, ``getWam4``; docs/real-wam.md lists what differs and why):
+
+1. enumerate: GET STAT to ids 1..31, 1 ms apart; each responder's ROLE, VERS and STAT are read at once;
+2. refuse what is not a usable 4-DOF WAM, by name: no safety puck, pucks 5-7 answering (a 7-DOF arm), a
+   safety puck in its boot firmware (its STAT is read before its MODE: id 8 is LOCK there), safety firmware
+   older than VERS 61, wrong ROLEs;
+3. reload the safety limits from EEPROM (VL1, VL2, TL1, TL2: SET DEF = id, SET LOAD = id, GET STAT each);
+4. wait for safety MODE idle (polled every 0.25 s; re-enumerate if pucks 1-4 were unpowered); GET ZERO;
+5. wake the motor pucks in STAT 0 (SET STAT = 2, 10 ms apart, wait 1 s, GET STAT = 2, GET VERS, GET STAT);
+   refuse motor firmware older than VERS 65;
+6. per motor puck GET CTS, GET IPNM; SET MODE = 0 to group 4; GET ZERO;
+7. if ZERO != 1: SET IFAULT = 5, SET P on each puck from the home pose, SET ZERO = 1;
+8. SET IFAULT = 5 (zeroed or not, before the first cycle), one position read, GET MODE.
+
+Every SET is DLC 6; only the limit reload's LOAD is followed by a GET STAT handshake, as in libbarrett.
 Then run :meth:`HostDriver.cycle` at the loop rate (500 Hz) and wait for the operator to activate
 (:meth:`HostDriver.wait_until_active` polls safety MODE while cycling).
 
@@ -31,14 +43,17 @@ from wamrt.protocol.bus import FramePort
 from wamrt.protocol.codec import FieldState, PenState
 from wamrt.protocol.errors import ProtocolError, StartupError
 from wamrt.protocol.properties import (
+    BOOT_TABLE,
+    MIN_MOTOR_VERS,
+    MIN_SAFETY_VERS,
     MOTOR_TABLE,
-    MOTOR_VERS,
     ROLE_SAFETY,
     ROLE_TATER,
+    SAFETY_LIMITS,
     SAFETY_TABLE,
-    SAFETY_VERS,
     STAT_READY,
     STAT_RESET,
+    BootProp,
     MotorMode,
     MotorProp,
     SafetyMode,
@@ -191,11 +206,16 @@ class HostConfig:
     property_timeout_s: float = 0.1
     property_retries: int = 3
     enumerate_wait_s: float = 0.001
+    """After each enumeration GET STAT (libbarrett's ``tryGetProperty`` default)."""
     enumerate_settle_s: float = 0.02
+    """After the last one, for late answers (libbarrett has none: a puck answering after 1 ms is missed)."""
     wake_spacing_s: float = 0.010
+    """After each wake-up SET STAT = 2 (libbarrett's ``Puck::TURN_OFF_TIME``)."""
     wake_wait_s: float = 1.0
+    """After the last one (``Puck::WAKE_UP_TIME``)."""
     safety_idle_timeout_s: float = 10.0
-    safety_idle_poll_s: float = 0.05
+    safety_idle_poll_s: float = 0.25
+    """Safety MODE poll while waiting for idle (``SafetyModule::waitForMode``'s default)."""
     safety_poll_cycles: int = 20
     """Read safety MODE (and PEN the cycle after) every this many cycles; 0 = never (only when quiet)."""
     silent_query_cycles: int = 3
@@ -220,6 +240,8 @@ class StartupInfo:
     safety_mode: SafetyMode
     duration_s: float
     counters: dict[str, int] = field(default_factory=dict)
+    firmware: dict[int, int] = field(default_factory=dict)
+    """VERS of every node found (motor pucks: their main firmware's, after the wake-up)."""
 
 
 _POSITION_REPLY_INDEX: dict[int, int] = {rid: i for i, rid in enumerate(ids.POSITION_REPLY_IDS)}
@@ -281,6 +303,15 @@ class HostDriver:
         self._get_pen = codec.encode_get(int(SafetyProp.PEN))
         self._queued: list[bytes] = []
         """Safety-puck requests :meth:`read` scheduled, sent by :meth:`spin_poll` (or the next read)."""
+        self._stat: dict[int, int] = {}
+        """Last STAT each node reported (0: boot firmware, whose property list is another)."""
+        self._enumerating = False
+        self.found: dict[int, int] = {}
+        """Nodes that answered the last enumeration -> their STAT then."""
+        self.roles: dict[int, int] = {}
+        """ROLE of every node found."""
+        self.versions: dict[int, int] = {}
+        """VERS of every node found (re-read after a wake-up)."""
 
     @property
     def stats(self) -> dict[str, int]:
@@ -340,24 +371,37 @@ class HostDriver:
         if frm == ids.HOST:
             self._error("from_host", f"{arb_id:#x}")
             return
-        if frm not in ids.ARM_NODES:
+        is_reply = parsed.group and parsed.to == ids.GROUP_PROPERTY
+        if frm not in ids.ARM_NODES and not (is_reply and (self._enumerating or frm in self.found)):
+            # Another node's traffic: one that never answered the enumeration, or not a property reply
+            # (a 7-DOF arm's wrist positions, for example). Replies to the enumeration's GET STAT and the
+            # reads that follow it are taken from every node, as libbarrett enumerates every responder.
             self._error("unknown_node", f"{arb_id:#x}")
             return
-        try:
+        if not is_reply:
             # (Position replies of the motor pucks were dispatched above, by id.)
-            if parsed.group and parsed.to == ids.GROUP_PROPERTY:
-                prop, value = codec.decode_reply(data)
-                table = SAFETY_TABLE if frm == ids.SAFETY else MOTOR_TABLE
-                if not table.known(prop):
-                    self._error("unknown_property", f"{arb_id:#x} prop {prop}")
-                    return
-                self._replies[(frm, prop)] = value
-                if frm == ids.SAFETY:
-                    self._on_safety(prop, value)
-            else:
-                self._error("unexpected_id", f"{arb_id:#x}")
+            self._error("unexpected_id", f"{arb_id:#x}")
+            return
+        try:
+            prop, value = codec.decode_reply(data)
         except ProtocolError as exc:
             self._error(exc.kind, f"{arb_id:#x} {data.hex()}: {exc}")
+            return
+        boot = self._stat.get(frm) == STAT_RESET
+        table = BOOT_TABLE if boot else SAFETY_TABLE if frm == ids.SAFETY else MOTOR_TABLE
+        if not table.known(prop):
+            self._error("unknown_property", f"{arb_id:#x} prop {prop} ({table.name})")
+            return
+        if boot and prop >= BootProp.VALUE:
+            # VALUE, LOCK, SAVE, LOAD: the host never asks for them; a puck in its boot firmware answering
+            # id 8 answers LOCK, not MODE. Never taken for the main firmware's property of that id.
+            self._error("boot_firmware_reply", f"{arb_id:#x} {BootProp(prop).name} = {value}")
+            return
+        if prop == MotorProp.STAT:
+            self._stat[frm] = value
+        self._replies[(frm, prop)] = value
+        if frm == ids.SAFETY:
+            self._on_safety(prop, value)
 
     def _on_position(self, i: int, counts: int) -> None:
         bit = 1 << i
@@ -458,29 +502,115 @@ class HostDriver:
     # --- start-up --------------------------------------------------------------------------------------
 
     def enumerate(self) -> dict[int, int]:
-        """GET STAT to ids 1..31, ``enumerate_wait_s`` apart; {node: STAT} of the responders."""
+        """libbarrett's ``ProductManager::enumerate``: GET STAT to ids 1..31, ``enumerate_wait_s`` apart;
+        each responder's ROLE, VERS and STAT are read before the next id is asked. {node: STAT}.
+
+        A STAT answer that comes later than the wait (a slow bus) is still taken, at the next id or after
+        ``enumerate_settle_s``; libbarrett would miss that puck."""
+        self._drain()
         for key in [k for k in self._replies if k[1] == MotorProp.STAT]:
             del self._replies[key]
-        for node in range(ids.MIN_NODE, ids.MAX_NODE + 1):
-            self._send(node, codec.encode_get(int(MotorProp.STAT)))
-            self.sleep(self.cfg.enumerate_wait_s)
+        self.found = {}
+        self._enumerating = True
+        try:
+            for node in range(ids.MIN_NODE, ids.MAX_NODE + 1):
+                self._send(node, codec.encode_get(int(MotorProp.STAT)))
+                self.sleep(self.cfg.enumerate_wait_s)
+                self._drain()
+                self._describe_responders()
+            self.sleep(self.cfg.enumerate_settle_s)
             self._drain()
-        self.sleep(self.cfg.enumerate_settle_s)
-        self._drain()
-        return {n: v for (n, p), v in self._replies.items() if p == MotorProp.STAT}
+            self._describe_responders()
+        finally:
+            self._enumerating = False
+        return dict(self.found)
+
+    def _describe_responders(self) -> None:
+        """ROLE, VERS, STAT of every node whose enumeration STAT answer has arrived (libbarrett's ``Puck``
+        constructor: ``updateRole``, ``updateStatus``)."""
+        new = sorted(n for (n, p) in self._replies if p == MotorProp.STAT and n not in self.found)
+        for n in new:
+            self.found[n] = self._replies.pop((n, int(MotorProp.STAT)))
+            self.roles[n] = self.get_property(n, int(MotorProp.ROLE))
+            self.versions[n] = self.get_property(n, int(MotorProp.VERS))
+            self.found[n] = self.get_property(n, int(MotorProp.STAT))
+
+    def _check_bus(self, found: dict[int, int]) -> None:
+        """Refuse, by name, what is not a 4-DOF WAM this host can drive (nothing has been SET yet)."""
+        if ids.SAFETY not in found:
+            raise StartupError(f"no safety puck (id 10) on the bus (found {sorted(found)})")
+        wrist = [n for n in (5, 6, 7) if n in found]
+        if wrist:
+            kind = "a 7-DOF WAM" if wrist == [5, 6, 7] else f"pucks {wrist} besides 1-4: not a 4-DOF WAM"
+            raise StartupError(
+                f"{kind} answers (found {sorted(found)}); this host drives a 4-DOF WAM only (pucks 1-4), "
+                "refusing to start"
+            )
+        if found[ids.SAFETY] != STAT_READY:
+            raise StartupError(
+                f"the safety puck is in its boot firmware (STAT {found[ids.SAFETY]}): it has no MODE there "
+                "(id 8 is LOCK); power-cycle the WAM"
+            )
+        role = self.roles[ids.SAFETY] & 0x1F
+        if role != ROLE_SAFETY:
+            raise StartupError(f"node 10 has ROLE {role}, not the safety puck's ({ROLE_SAFETY})")
+        vers = self.versions[ids.SAFETY]
+        if vers < MIN_SAFETY_VERS:
+            raise StartupError(
+                f"safety puck firmware VERS {vers} is older than {MIN_SAFETY_VERS}: it numbers its "
+                "properties differently (ZERO 55, PEN 85, VL2 91, IFAULT 100), which this host does not speak"
+            )
+        for n in ids.MOTOR_NODES:
+            if n in found and self.roles[n] & 0x1F != ROLE_TATER:
+                raise StartupError(f"node {n} has ROLE {self.roles[n] & 0x1F}, not a WAM motor puck's (0)")
+        others = sorted(n for n in found if n not in ids.ARM_NODES)
+        if others:
+            log.info("host: nodes %s also on the bus (not part of a 4-DOF WAM; left alone)", others)
+
+    def _reset_safety_limits(self) -> None:
+        """libbarrett's ``SafetyModule::setDefaultSafetyLimits``: VL1, VL2, TL1, TL2 from EEPROM, so that
+        limits an earlier program left (VL2 = 0: never fault) do not carry over."""
+        for prop in SAFETY_LIMITS:
+            self.set_property(ids.SAFETY, int(SafetyProp.DEF), int(prop), handshake=False)
+            self.set_property(ids.SAFETY, int(SafetyProp.LOAD), int(prop))
 
     def _read_safety_mode(self) -> SafetyMode:
         value = self.get_property(ids.SAFETY, int(SafetyProp.MODE))
-        return SafetyMode(value)
+        try:
+            return SafetyMode(value)
+        except ValueError:
+            raise StartupError(f"safety puck reports MODE {value}, not 0, 1 or 2") from None
+
+    def _wake(self, pucks: list[int]) -> None:
+        """libbarrett's ``Puck::wake``: SET STAT = 2 to each, ``wake_spacing_s`` apart, ``wake_wait_s``, then
+        per puck GET STAT (must be 2), GET VERS, GET STAT."""
+        for n in pucks:
+            self.set_property(n, int(MotorProp.STAT), STAT_READY, handshake=False)
+            self.sleep(self.cfg.wake_spacing_s)
+        if pucks:
+            self.sleep(self.cfg.wake_wait_s)
+        for n in pucks:
+            try:
+                stat = self.get_property(n, int(MotorProp.STAT))
+            except StartupError:
+                raise StartupError(
+                    f"puck {n} did not wake: no answer after {self.cfg.wake_wait_s} s"
+                ) from None
+            if stat != STAT_READY:
+                raise StartupError(f"puck {n} did not wake: STAT {stat}")
+            self.versions[n] = self.get_property(n, int(MotorProp.VERS))
+            self.found[n] = self.get_property(n, int(MotorProp.STAT))
 
     def startup(self) -> StartupInfo:
-        """libbarrett's start-up sequence; raises :class:`StartupError` if the arm is not a usable WAM."""
+        """libbarrett's start-up sequence (module docstring); raises :class:`StartupError`, naming the
+        reason, if the arm is not a usable 4-DOF WAM."""
         t0 = self.clock()
         self._owed = 0  # a new session: no earlier request is awaited any more
         self._tentative = 0
+        self.pen = None
         found = self.enumerate()
-        if ids.SAFETY not in found:
-            raise StartupError(f"no safety puck on the bus (found {sorted(found)})")
+        self._check_bus(found)
+        self._reset_safety_limits()
         deadline = t0 + self.cfg.safety_idle_timeout_s
         mode = self._read_safety_mode()
         while mode != SafetyMode.IDLE:
@@ -490,55 +620,46 @@ class HostDriver:
             mode = self._read_safety_mode()
         if not all(n in found for n in ids.MOTOR_NODES):  # pucks were unpowered (E-stop): look again
             found = self.enumerate()
+            self._check_bus(found)
         missing = [n for n in ids.MOTOR_NODES if n not in found]
-        if missing or any(n in found for n in (5, 6, 7)):
-            raise StartupError(f"not a 4-DOF WAM: found {sorted(found)}")
-        for n in (*ids.MOTOR_NODES, ids.SAFETY):
-            role = self.get_property(n, int(MotorProp.ROLE)) & 0x1F
-            if role != (ROLE_SAFETY if n == ids.SAFETY else ROLE_TATER):
-                raise StartupError(f"node {n} has ROLE {role}")
-        if self.get_property(ids.SAFETY, int(SafetyProp.VERS)) < SAFETY_VERS:
-            raise StartupError("safety firmware older than VERS 61")
-        # Wake
+        if missing:
+            raise StartupError(f"not a 4-DOF WAM: pucks {missing} do not answer (found {sorted(found)})")
+        self.get_property(ids.SAFETY, int(SafetyProp.ZERO))  # libbarrett reads it here to prompt
         woken = tuple(n for n in ids.MOTOR_NODES if found[n] == STAT_RESET)
-        for n in woken:
-            self._send(n, codec.encode_set(int(MotorProp.STAT), STAT_READY))
-            self.sleep(self.cfg.wake_spacing_s)
-        if woken:
-            self.sleep(self.cfg.wake_wait_s)
+        self._wake(list(woken))
         for n in ids.MOTOR_NODES:
-            if self.get_property(n, int(MotorProp.STAT)) != STAT_READY:
-                raise StartupError(f"puck {n} did not wake")
-            if self.get_property(n, int(MotorProp.VERS)) < MOTOR_VERS:
-                raise StartupError(f"puck {n} firmware older than VERS {MOTOR_VERS}")
-        # Units
-        self.cts = (
-            self.get_property(1, int(MotorProp.CTS)),
-            self.get_property(2, int(MotorProp.CTS)),
-            self.get_property(3, int(MotorProp.CTS)),
-            self.get_property(4, int(MotorProp.CTS)),
-        )
-        self.ipnm = (
-            float(self.get_property(1, int(MotorProp.IPNM))),
-            float(self.get_property(2, int(MotorProp.IPNM))),
-            float(self.get_property(3, int(MotorProp.IPNM))),
-            float(self.get_property(4, int(MotorProp.IPNM))),
-        )
-        if min(self.cts) <= 0 or min(self.ipnm) <= 0:
-            raise StartupError(f"bad CTS {self.cts} or IPNM {self.ipnm}")
+            if self.versions[n] < MIN_MOTOR_VERS:
+                raise StartupError(
+                    f"puck {n} firmware VERS {self.versions[n]} is older than {MIN_MOTOR_VERS}: its property "
+                    "ids differ from the ones this host uses (CTS, PIDX, IPNM)"
+                )
+        # Units, per puck (libbarrett's MotorPuck::setPuck)
+        cts = [0, 0, 0, 0]
+        ipnm = [0.0, 0.0, 0.0, 0.0]
+        for n in ids.MOTOR_NODES:
+            cts[n - 1] = self.get_property(n, int(MotorProp.CTS))
+            ipnm[n - 1] = float(self.get_property(n, int(MotorProp.IPNM)))
+        if min(cts) <= 0 or min(ipnm) <= 0:
+            raise StartupError(f"bad CTS {tuple(cts)} or IPNM {tuple(ipnm)}")
+        self.cts = (cts[0], cts[1], cts[2], cts[3])
+        self.ipnm = (ipnm[0], ipnm[1], ipnm[2], ipnm[3])
         self.set_property(ids.GROUP_WAM, int(MotorProp.MODE), int(MotorMode.IDLE), group=True)
-        # Zero
+        # Zero (libbarrett's LowLevelWam::definePosition; no zero-compensation: wam4 has no "zeroangle")
         zeroed = False
         if self.get_property(ids.SAFETY, int(SafetyProp.ZERO)) != 1:
-            self.set_property(ids.SAFETY, int(SafetyProp.IFAULT), self.cfg.ifault)
+            log.warning(
+                "host: the WAM is not zeroed (safety ZERO != 1): defining the present pose as home %s rad; "
+                "the arm must rest there",
+                self.cfg.home,
+            )
+            self.set_property(ids.SAFETY, int(SafetyProp.IFAULT), self.cfg.ifault, handshake=False)
             home_counts = units.joint_to_counts(self.cfg.home, self.cts)
             for n in ids.MOTOR_NODES:
-                self.set_property(n, int(MotorProp.P), home_counts[n - 1])
-            self.set_property(ids.SAFETY, int(SafetyProp.ZERO), 1)
+                self.set_property(n, int(MotorProp.P), home_counts[n - 1], handshake=False)
+            self.set_property(ids.SAFETY, int(SafetyProp.ZERO), 1, handshake=False)
             zeroed = True
-        self.safety_mode = self._read_safety_mode()
-        self.estop = self.safety_mode == SafetyMode.ESTOP
-        self.pen = codec.decode_pen(self.get_property(ids.SAFETY, int(SafetyProp.PEN)))
+        # "Prevent velocity faults on startup due to WAM motion while no program was running": always.
+        self.set_property(ids.SAFETY, int(SafetyProp.IFAULT), self.cfg.ifault, handshake=False)
         # A puck that reported STAT ready must also answer GET P: one that rebooted into its boot firmware
         # since (power lost and back) answers neither, and the arm would fault at once. Failing here lets
         # the caller retry the whole start-up, which wakes it again.
@@ -546,6 +667,8 @@ class HostDriver:
         if fresh != 0xF:
             silent = [n for n in ids.MOTOR_NODES if not fresh >> (n - 1) & 1]
             raise StartupError(f"pucks {silent} do not answer GET P after start-up")
+        self.safety_mode = self._read_safety_mode()
+        self.estop = self.safety_mode == SafetyMode.ESTOP
         self._silent = 0  # a new session: the silent-cycle count (and its REPLIES_LOST event) starts over
         return StartupInfo(
             nodes=tuple(sorted(found)),
@@ -556,7 +679,14 @@ class HostDriver:
             safety_mode=self.safety_mode,
             duration_s=self.clock() - t0,
             counters=dict(self.errors),
+            firmware={n: self.versions[n] for n in sorted(found)},
         )
+
+    def request_estop(self) -> None:
+        """SET MODE = 0 (E-stop) on the safety puck, as libbarrett's ``SafetyModule::setMode`` does: the
+        motor pucks lose power. Only the operator can leave E-stop (the module ignores a host's E-stop ->
+        idle)."""
+        self.set_property(ids.SAFETY, int(SafetyProp.MODE), int(SafetyMode.ESTOP), handshake=False)
 
     def _read_positions(self) -> int:
         """One GET P with the collection deadline (retried); bitmask of pucks that replied."""
