@@ -9,8 +9,9 @@ STAMP := $(VENV)/.installed
 SYSSTAMP := $(VENV)/.sysdeps
 PYTEST_ARGS ?=
 # Debian packages the tests use: Chromium for browser tests, rt-tests for cyclictest, systemd for
-# systemd-analyze, QEMU + a Debian kernel + busybox for the real-SocketCAN VM tests.
-SYSTEM_PACKAGES := chromium rt-tests systemd qemu-system-x86 linux-image-amd64 busybox-static kmod
+# systemd-analyze, QEMU + a Debian kernel + busybox for the real-SocketCAN VM tests, can-utils (candump,
+# canplayer, log2long) to read and replay bus traces.
+SYSTEM_PACKAGES := chromium rt-tests systemd qemu-system-x86 linux-image-amd64 busybox-static kmod can-utils
 
 .PHONY: run test venv native sysdeps lint typecheck pytest experiment clean
 

@@ -14,10 +14,11 @@ import threading
 from dataclasses import dataclass
 
 from sim_backend.drivers import world_config
-from sim_backend.pucks.emulated_arm import EmulatedArm
+from sim_backend.pucks.emulated_arm import ArmVariant, EmulatedArm
 from sim_backend.world import ArmWorld, Truth
 from wamrt.config import Scenario
-from wamrt.protocol.bus import FramePort, open_bus
+from wamrt.protocol.bus import FramePort, open_bus, resolve_interface
+from wamrt.protocol.bus_log import BusLog, channel_name
 from wamrt.protocol.host_driver import HOME
 from wamrt.protocol.properties import SafetyMode
 
@@ -37,6 +38,9 @@ class EmulatorOptions:
     tick_s: float = 0.001
     """How often physics and the safety puck's timers advance, s."""
     drop_probability: float = 0.0
+    bus_log: str | None = None
+    """Write every frame sent and received to this file (python-can's loggers; ``.log``: candump's
+    format)."""
 
 
 class EmulatorNode:
@@ -49,9 +53,26 @@ class EmulatorNode:
         # A WAM is powered up resting at its home pose, where the host zeroes it (start-up step 5); the
         # scenario's start pose is where the daemon's reference then takes it.
         self.world.reset(HOME_PLANAR)
-        self._bus = open_bus(opts.interface, opts.channel, opts.port, opts.multicast_scope)
+        self.bus_log = (
+            BusLog(opts.bus_log, channel_name(resolve_interface(opts.interface), opts.channel))
+            if opts.bus_log
+            else None
+        )
+        try:
+            self._bus = open_bus(opts.interface, opts.channel, opts.port, opts.multicast_scope)
+        except BaseException:
+            if self.bus_log is not None:
+                self.bus_log.close()
+            raise
         self.port = FramePort(self._bus)
-        self.arm = EmulatedArm(self.port, self.world, drop_probability=opts.drop_probability)
+        self.port.bus_log = self.bus_log
+        em = scenario.emulator
+        self.arm = EmulatedArm(
+            self.port,
+            self.world,
+            drop_probability=opts.drop_probability,
+            variant=ArmVariant(dof=em.dof, joint_encoders=em.joint_encoders),
+        )
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._debt = 0.0
@@ -101,6 +122,8 @@ class EmulatorNode:
             self._thread.join(timeout=2.0)
         self.port.close()
         self.world.close()
+        if self.bus_log is not None:
+            self.bus_log.close()
 
     def press(self, button: str) -> None:
         """Pendant: ``activate``, ``idle``, ``estop`` or ``release``."""
@@ -143,6 +166,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenario", default=None)
     ap.add_argument("--cpu", type=int, default=-1, help="pin to this CPU (-1: no affinity)")
     ap.add_argument("--priority", type=int, default=0, help="SCHED_FIFO priority (0: none)")
+    ap.add_argument("--bus-log", default=None, help="write every frame to this file (.log: candump format)")
     args = ap.parse_args(argv)
     if args.priority > 0 or args.cpu >= 0:
         from wamrt.rt.realtime import apply_realtime
@@ -151,7 +175,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"warning: {w}", file=sys.stderr)
     node = EmulatorNode(
         load_scenario(args.scenario),
-        EmulatorOptions(args.interface, args.channel, args.port, drop_probability=args.drop),
+        EmulatorOptions(
+            args.interface, args.channel, args.port, drop_probability=args.drop, bus_log=args.bus_log
+        ),
     )
     threading.Thread(target=serve_stdin_commands, args=(node.arm, node._stop), daemon=True).start()
     print("READY", flush=True)

@@ -159,6 +159,15 @@ class EmulatorSettings:
     """Widened J2 stop for the paper's start pose (the real stop is -2.0 rad)."""
     start_q: tuple[float, float] | None = None
     """Initial joint angles; default: inverse kinematics of the trajectory's start point."""
+    dof: int = 4
+    """Pucks the emulated WAM answers with: 4, or 7 (wrist pucks 5-7 answer too, as on a 7-DOF WAM, which
+    the daemon refuses; the plant stays the planar 4-DOF arm)."""
+    joint_encoders: bool = False
+    """Motor pucks with joint encoders (ROLE option 0x4000): 6-byte position replies."""
+
+    def __post_init__(self) -> None:
+        if self.dof not in (4, 7):
+            raise ConfigError(f"emulator.dof: must be 4 or 7, got {self.dof!r}")
 
 
 @dataclass(frozen=True, slots=True)

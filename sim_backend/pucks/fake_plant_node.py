@@ -1,6 +1,7 @@
 """The emulated arm with a fake plant as a standalone real-time process (no physics engine).
 
-    python -m sim_backend.pucks.fake_plant_node --interface udp_multicast --port 43200
+    python -m sim_backend.pucks.fake_plant_node --interface udp_multicast --port 43200 [--dof 7]
+        [--joint-encoders] [--motor-vers N] [--safety-vers N] [--safety-boot-firmware] [--bus-log FILE]
 
 Prints ``READY`` on stdout once the bus is open. Commands on stdin, one per line:
 ``press activate|idle|estop|release``, ``drop <p>``, ``stats`` (prints one JSON line), ``quit``.
@@ -14,9 +15,11 @@ import json
 import sys
 import threading
 
-from sim_backend.pucks.emulated_arm import EmulatedArm
+from sim_backend.pucks.emulated_arm import ArmVariant, EmulatedArm
 from sim_backend.pucks.fake_plant import FakePlant
-from wamrt.protocol.bus import FramePort, open_bus
+from wamrt.protocol.bus import FramePort, open_bus, resolve_interface
+from wamrt.protocol.bus_log import BusLog, channel_name
+from wamrt.protocol.properties import MOTOR_VERS, SAFETY_VERS
 
 
 def serve_stdin_commands(arm: EmulatedArm, stop: threading.Event) -> None:
@@ -39,6 +42,8 @@ def serve_stdin_commands(arm: EmulatedArm, stop: threading.Event) -> None:
                         "dropped": arm.dropped,
                         "before_power_up": arm.before_power_up,
                         "errors": arm.error_counts(),
+                        "refused_mode_sets": arm.safety.refused_mode_sets,
+                        "ifault": arm.safety.ifault,
                         "safety_mode": int(arm.safety.mode),
                         "faults": list(arm.safety.faults),
                         "emulator_time_s": arm.plant.time(),
@@ -62,10 +67,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--period", type=float, default=0.001, help="plant/safety tick period, s")
     ap.add_argument("--drop", type=float, default=0.0, help="probability of dropping a received frame")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--dof", type=int, default=4, choices=(4, 7), help="7: wrist pucks 5-7 answer too")
+    ap.add_argument("--joint-encoders", action="store_true", help="6-byte position replies (ROLE 0x4000)")
+    ap.add_argument("--motor-vers", type=int, default=MOTOR_VERS, help="motor firmware VERS reported")
+    ap.add_argument("--safety-vers", type=int, default=SAFETY_VERS, help="safety firmware VERS reported")
+    ap.add_argument("--safety-boot-firmware", action="store_true", help="the safety puck in STAT 0")
+    ap.add_argument("--bus-log", default=None, help="write every frame to this file (.log: candump format)")
     args = ap.parse_args(argv)
+    try:
+        variant = ArmVariant(
+            args.dof, args.joint_encoders, args.motor_vers, args.safety_vers, args.safety_boot_firmware
+        )
+        bus_log = (
+            BusLog(args.bus_log, channel_name(resolve_interface(args.interface), args.channel))
+            if args.bus_log
+            else None
+        )
+    except ValueError as e:
+        ap.error(str(e))
     bus = open_bus(args.interface, args.channel, args.port)
     plant = FakePlant()
-    arm = EmulatedArm(FramePort(bus), plant, drop_probability=args.drop, seed=args.seed)
+    port = FramePort(bus)
+    port.bus_log = bus_log
+    arm = EmulatedArm(port, plant, drop_probability=args.drop, seed=args.seed, variant=variant)
     stop = threading.Event()
     threading.Thread(target=serve_stdin_commands, args=(arm, stop), daemon=True).start()
     print("READY", flush=True)
@@ -73,6 +97,8 @@ def main(argv: list[str] | None = None) -> int:
         arm.run_forever(stop, on_step=plant.step, period_s=args.period)
     finally:
         bus.shutdown()
+        if bus_log is not None:
+            bus_log.close()
     return 0
 
 

@@ -69,11 +69,19 @@ def test_the_shipped_scenario_equals_the_defaults():
         ({"bogus": {}}, "bogus"),
         ({"emulator": {"stiffness": float("inf")}}, "finite"),
         ({"emulator": {"surface": 1}}, "true or false"),
+        ({"emulator": {"dof": 6}}, "emulator.dof: must be 4 or 7"),
+        ({"emulator": {"joint_encoders": "yes"}}, "emulator.joint_encoders"),
     ],
 )
 def test_bad_scenarios_name_the_key(table, match):
     with pytest.raises(ConfigError, match=match):
         scenario_from_table(table)
+
+
+def test_emulator_variants_from_a_scenario():
+    sc = scenario_from_table({"emulator": {"dof": 7, "joint_encoders": True}})
+    assert (sc.emulator.dof, sc.emulator.joint_encoders) == (7, True)
+    assert sc.to_table()["emulator"]["dof"] == 7
 
 
 def test_missing_and_invalid_files(tmp_path):

@@ -32,6 +32,7 @@ from collections import deque
 
 import can
 
+from wamrt.protocol.bus_log import BusLog
 from wamrt.protocol.udp_wire import pack_frame, unpack_frame
 
 DEFAULT_VIRTUAL_CHANNEL = "wamrt"
@@ -229,6 +230,9 @@ class FramePort:
     microsecond timeout). On a host-confined socket our own echoes never reach user space (see
     :func:`loopback_sender`; ``kernel_echo_filter``), which saves a receive per frame sent. The time spent
     blocked is accumulated in :attr:`wait_s` (all interfaces), so a caller can tell waiting from working.
+
+    ``bus_log``: every frame sent and received is also handed to a :class:`~wamrt.protocol.bus_log.BusLog`
+    (a deque append; its own thread writes the file). None (the default) costs one comparison per frame.
     """
 
     ECHO_WINDOW = 64
@@ -264,6 +268,8 @@ class FramePort:
         self._warm_dest: tuple[str, int] | None = None
         self.kernel_echo_filter = False
         """True when our own echoes are dropped by the kernel (``echoes`` then stays 0)."""
+        self.bus_log: BusLog | None = None
+        """Where every frame sent and received is traced (``--bus-log``); None: no trace."""
         if (fast is None or fast) and is_udp:
             self._setup_fast()
 
@@ -323,6 +329,9 @@ class FramePort:
         self.sent += 1
         if self._echo is not None:
             self._echo.append(raw)
+        bl = self.bus_log
+        if bl is not None:
+            bl.sent(arb_id, data)
         return True
 
     def _wait_readable(self, timeout: float) -> bool:
@@ -371,7 +380,11 @@ class FramePort:
             if frame is None:
                 continue
             self.received += 1
-            return frame[0], frame[1], time.time()
+            t = time.time()
+            bl = self.bus_log
+            if bl is not None:
+                bl.received(frame[0], frame[1], t)
+            return frame[0], frame[1], t
 
     # --- public API ---------------------------------------------------------------------------------------
 
@@ -389,6 +402,9 @@ class FramePort:
         self.sent += 1
         if self._echo is not None:
             self._echo.append((arb_id, data))
+        bl = self.bus_log
+        if bl is not None:
+            bl.sent(arb_id, data)
         return True
 
     @property
@@ -445,6 +461,9 @@ class FramePort:
                     self.echoes += 1
                 else:
                     self.received += 1
+                    bl = self.bus_log
+                    if bl is not None:
+                        bl.received(msg.arbitration_id, data, msg.timestamp)
                     return msg.arbitration_id, data, msg.timestamp
             msg = self.bus.recv(0.0)
         return None

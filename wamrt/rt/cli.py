@@ -22,16 +22,17 @@ def _api_hooks(kind: str) -> Any:
 
 def cmd_daemon(args: argparse.Namespace) -> int:
     from wamrt.rt.realtime import keep_off_cpu, raise_helper_priority
-    from wamrt.rt.service import make_daemon
+    from wamrt.rt.service import make_daemon, open_bus_log
     from wamrt.rt.watchdog import LoopWatchdog
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s wamrt daemon %(levelname)s %(message)s")
     cfg = load_config(args.config)
+    bus_log = open_bus_log(cfg, args.bus_log) if args.bus_log else None
     # Before any other thread exists: Zenoh's runtime and the publisher process inherit this affinity.
     for warning in (keep_off_cpu(cfg.loop.cpu)[1], raise_helper_priority()):
         if warning:
             logging.warning("%s", warning)
-    daemon = make_daemon(cfg)
+    daemon = make_daemon(cfg, bus_log=bus_log)
     stop = stop_on_signals()
     api = _api_hooks("daemon")
     server = api.serve(daemon, cfg) if api is not None else None
@@ -51,6 +52,9 @@ def cmd_daemon(args: argparse.Namespace) -> int:
         daemon.stop()
         if server is not None:
             server.close()
+        if bus_log is not None:
+            bus_log.close()
+            logging.info("bus log %s: %d frames, %d dropped", bus_log.path, bus_log.written, bus_log.dropped)
     return 0
 
 
@@ -69,6 +73,7 @@ def cmd_emulator(args: argparse.Namespace) -> int:
             cfg.bus.channel or None,
             cfg.bus.port or None,
             multicast_scope=cfg.bus.multicast_scope,
+            bus_log=args.bus_log,
         ),
     )
     stop = stop_on_signals()
@@ -86,11 +91,22 @@ def cmd_emulator(args: argparse.Namespace) -> int:
     return 0
 
 
+_BUS_LOG_HELP = (
+    "write every frame sent and received to FILE with python-can's loggers (.log: candump's format, "
+    "read by canplayer and log2asc; .asc, .blf, .csv, .trc also work); see docs/real-wam.md"
+)
+
+
 def register(sub: Any) -> None:
     c = sub.add_parser("daemon", help="the control daemon (fixed-rate loop over the CAN puck protocol)")
     c.add_argument("--config", help="configuration file (TOML)")
+    c.add_argument("--bus-log", metavar="FILE", help=_BUS_LOG_HELP)
     c.set_defaults(func=cmd_daemon)
     c = sub.add_parser("emulator", help="the PyBullet arm answering on the bus as a WAM")
     c.add_argument("--config", help="configuration file (TOML)")
-    c.add_argument("--scenario", help="scenario file (TOML): surface, friction, parameter set, start pose")
+    c.add_argument(
+        "--scenario",
+        help="scenario file (TOML): surface, friction, parameter set, start pose, dof, joint encoders",
+    )
+    c.add_argument("--bus-log", metavar="FILE", help=_BUS_LOG_HELP)
     c.set_defaults(func=cmd_emulator)

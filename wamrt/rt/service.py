@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from wamrt.config import ConfigError, ProcessConfig
 from wamrt.model.model import PlanarWamModel
-from wamrt.protocol.bus import FramePort, open_bus
+from wamrt.protocol.bus import FramePort, open_bus, resolve_interface
+from wamrt.protocol.bus_log import BusLog, channel_name
 from wamrt.protocol.host_driver import HostConfig, HostDriver
 from wamrt.rt.daemon import ControlDaemon
 from wamrt.rt.pipeline import TorqueCompensator
@@ -44,13 +45,23 @@ def host_config(cfg: ProcessConfig) -> HostConfig:
     )
 
 
-def make_daemon(cfg: ProcessConfig, bus_port: int | None = None) -> ControlDaemon:
-    """A daemon on the configured bus (``bus_port``: udp_multicast port override, for tests)."""
+def open_bus_log(cfg: ProcessConfig, path: str) -> BusLog:
+    """A bus log for the configured bus (``--bus-log``); its lines name the SocketCAN interface (``can0``)
+    or the python-can interface (``udp_multicast``, ``virtual``)."""
+    return BusLog(path, channel_name(resolve_interface(cfg.bus.interface), cfg.bus.channel or None))
+
+
+def make_daemon(
+    cfg: ProcessConfig, bus_port: int | None = None, bus_log: BusLog | None = None
+) -> ControlDaemon:
+    """A daemon on the configured bus (``bus_port``: udp_multicast port override, for tests; ``bus_log``:
+    where the link's frames are traced, see :func:`open_bus_log`)."""
     channel = cfg.bus.channel or None
     bus_port = bus_port or cfg.bus.port or None
 
     def link() -> HostDriver:
         port = FramePort(open_bus(cfg.bus.interface, channel, bus_port, cfg.bus.multicast_scope))
+        port.bus_log = bus_log
         if cfg.loop.cpu >= 0:
             # A loop pinned to its own CPU busy-polls for the position replies instead of sleeping: no
             # wake-up latency per reply (unpinned, it would steal the CPU the emulator may need).

@@ -1,0 +1,38 @@
+"""``wamrt emulator``'s arm is built from the configuration's ``[emulator]`` variant keys and traces its
+frames with ``--bus-log``."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from wamrt.config import Scenario, config_from_table
+from wamrt.protocol import codec
+from wamrt.protocol.bus import FramePort, open_bus
+from wamrt.protocol.bus_log import read_frames
+
+pytest.importorskip("pybullet")
+
+
+def test_the_emulator_node_builds_the_configured_variant_and_traces_its_frames(tmp_path: Path) -> None:
+    from sim_backend.node import EmulatorNode, EmulatorOptions
+
+    cfg = config_from_table({"emulator": {"dof": 7, "joint_encoders": True}})
+    scenario = replace(Scenario(), emulator=cfg.emulator)  # as `wamrt emulator` does without --scenario
+    log_path = tmp_path / "emu.log"
+    opts = EmulatorOptions("virtual", "wamrt-emu-options", bus_log=str(log_path))
+    node = EmulatorNode(scenario, opts)
+    host = FramePort(open_bus("virtual", "wamrt-emu-options"))
+    try:
+        assert node.arm.variant.dof == 7 and [p.node for p in node.arm.wrist] == [5, 6, 7]
+        assert all(m.joint_counts is not None for m in node.arm.motors)
+        host.send(7, codec.encode_get(5))
+        node.arm.process_pending()
+        assert host.recv(1.0) is not None  # puck 7 answers
+    finally:
+        host.close()
+        node.stop()
+    frames = [(m.arbitration_id, bytes(m.data), m.is_rx, m.channel) for m in read_frames(log_path)]
+    assert frames == [(0x007, b"\x05", True, "virtual"), (0x4E6, bytes.fromhex("85000000"), False, "virtual")]
