@@ -278,6 +278,10 @@ class BusSettings:
     multicast_scope: str = "host"
     """``udp_multicast``: host (loopback only) | network (the default route's interface, for an emulator
     on another machine); every process on one bus needs the same scope."""
+    enumerate_wait_ms: float = 1.0
+    """Start-up: how long the enumeration waits after each id's GET STAT before asking the next, ms
+    (libbarrett's 1 ms; a puck answers in well under that). Only an emulator on a loaded machine or in a
+    slow VM needs more; a later answer is still taken, out of libbarrett's frame order."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -426,6 +430,10 @@ def config_from_table(table: dict[str, Any]) -> ProcessConfig:
     cfg.impedance.params()
     if not 50.0 <= cfg.loop.rate_hz <= 1000.0:
         raise ConfigError(f"loop.rate_hz: must be within 50..1000 Hz, got {cfg.loop.rate_hz}")
+    if not 0.0 < cfg.bus.enumerate_wait_ms <= 1000.0:
+        raise ConfigError(
+            f"bus.enumerate_wait_ms: must be within (0, 1000] ms, got {cfg.bus.enumerate_wait_ms}"
+        )
     if cfg.loop.safety_poll_ms < 0.0:
         raise ConfigError(f"loop.safety_poll_ms: must be >= 0, got {cfg.loop.safety_poll_ms}")
     if not 0.0 < cfg.telemetry.rate_hz <= cfg.loop.rate_hz:

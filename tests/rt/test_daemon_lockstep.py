@@ -13,6 +13,7 @@ import pytest
 from wamrt.config import DaemonSettings, ImpedanceLimits, LoopSettings, ProcessConfig
 from wamrt.control.factory import CONTROLLER_NAMES
 from wamrt.model import TRUE_PARAMS, PlanarWamModel, inverse_kinematics
+from wamrt.protocol.properties import SafetyProp
 from wamrt.rt.daemon import RequestRejectedError
 from wamrt.rt.lockstep import LockstepDaemon
 from wamrt.trajectory import PaperTrajectory
@@ -218,6 +219,10 @@ def test_lost_replies_hold_then_fault_and_recover_after_reset():
 def test_energy_tank_never_goes_negative_under_random_operator_changes():
     ld = make(rate=250.0, tank=True)
     try:
+        # Random stiffness changes whip the tool past the safety board's 1 m/s now and then; this test is
+        # about the tank: the emulated board never velocity-faults here (VL2 = 0, as setVelocityLimit(0)).
+        # (It once passed only because the emulator's IFAULT never expired.)
+        ld.plant.arm.safety.props[int(SafetyProp.VL2)] = 0
         run_into_contact(ld)
         rng = random.Random(3)
         tank = ld.daemon.ramp.tank
@@ -348,6 +353,19 @@ def test_the_safety_puck_is_polled_every_50_ms_at_any_rate_or_never():
     assert host_config(config_from_table({"loop": {"safety_poll_ms": 0.0}})).safety_poll_cycles == 0
     with pytest.raises(ConfigError, match=r"loop\.safety_poll_ms: must be >= 0"):
         config_from_table({"loop": {"safety_poll_ms": -5.0}})
+
+
+def test_the_enumeration_wait_is_libbarretts_unless_configured():
+    from wamrt.config import ConfigError, config_from_table
+    from wamrt.rt.service import host_config
+
+    assert host_config(config_from_table({})).enumerate_wait_s == pytest.approx(0.001)
+    assert host_config(
+        config_from_table({"bus": {"enumerate_wait_ms": 5}})
+    ).enumerate_wait_s == pytest.approx(0.005)
+    for bad in (0.0, -1.0, 2000.0):
+        with pytest.raises(ConfigError, match=r"bus\.enumerate_wait_ms: must be within"):
+            config_from_table({"bus": {"enumerate_wait_ms": bad}})
 
 
 def test_each_cycle_records_its_compute_time_and_the_parts_of_it():

@@ -42,6 +42,7 @@ def host_config(cfg: ProcessConfig) -> HostConfig:
         silent_limit=lc.hold_cycles,
         safety_poll_cycles=poll,
         warm_up=lc.warm_up,
+        enumerate_wait_s=cfg.bus.enumerate_wait_ms * 1e-3,
     )
 
 
