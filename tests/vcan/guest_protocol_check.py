@@ -10,6 +10,11 @@ Two checks, each reported (never asserted here: the host-side tests judge the fi
   a second process) and :class:`wamrt.protocol.host_driver.HostDriver` in this process, both on vcan0:
   start-up, activation through the emulator's pendant, a window with exactly 6 frames per cycle checked
   on both sides, then ``--duration`` s of sinusoidal torque cycles at ``--rate`` Hz (absolute deadlines).
+  The start-up is traced twice: by the host's bus log (:class:`wamrt.protocol.bus_log.BusLog`) and, when
+  can-utils is installed, by ``candump -L vcan0`` (an independent sniffer, the way a libbarrett start-up
+  is recorded); the host-side test compares both with libbarrett's sequence;
+- ``replay`` (can-utils only): ``canplayer`` replays the start of the host's bus log onto vcan0 while
+  ``candump`` records it: the frames must come back as written (canplayer reads the log python-can wrote).
 
 Prints progress lines, then exactly one line ``WAMRT-RESULT <json>``; exit code 0 if both checks ran to
 the end (whatever their figures), 1 if one raised.
@@ -23,8 +28,11 @@ import math
 import os
 import platform
 import select
+import shutil
+import signal
 import subprocess
 import sys
+import tempfile
 import time
 import traceback
 from pathlib import Path
@@ -37,11 +45,48 @@ if str(PROJECT) not in sys.path:
     sys.path.insert(0, str(PROJECT))
 
 from wamrt.protocol.bus import FramePort, open_bus  # noqa: E402
+from wamrt.protocol.bus_log import BusLog, read_frames  # noqa: E402
 from wamrt.protocol.host_driver import HostConfig, HostDriver, LinkState  # noqa: E402
 from wamrt.protocol.properties import SafetyMode  # noqa: E402
 
 RESULT_PREFIX = "WAMRT-RESULT "
 CHANNEL = "vcan0"
+ENUMERATE_WAIT_S = 0.05
+"""The host's wait per enumeration id in the guest (libbarrett's 1 ms is too short for the emulator, a
+Python process ~20x slower here than on the host; a later answer would change the frame order)."""
+REPLAY_FRAMES = 120
+
+
+def _frames(path: Path) -> list[list[Any]]:
+    """A log's frames as [id, hex, time, rx] (JSON-friendly)."""
+    return [
+        [m.arbitration_id, bytes(m.data).hex().upper(), float(m.timestamp), bool(m.is_rx)]
+        for m in read_frames(path)
+    ]
+
+
+class Candump:
+    """``candump -L vcan0`` into a file, if can-utils is installed (else :attr:`path` is None)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path: Path | None = None
+        self.proc: subprocess.Popen[bytes] | None = None
+        exe = shutil.which("candump")
+        if exe is None:
+            return
+        self.path = path
+        self._out = path.open("wb")
+        self.proc = subprocess.Popen([exe, "-L", CHANNEL], stdout=self._out, stderr=subprocess.DEVNULL)
+        time.sleep(0.5)  # its socket is bound before the first frame
+
+    def stop(self) -> list[list[Any]] | None:
+        if self.proc is None or self.path is None:
+            return None
+        time.sleep(0.2)
+        self.proc.send_signal(signal.SIGINT)
+        self.proc.wait(10)
+        self._out.close()
+        return _frames(self.path)
 
 
 def _percentiles_us(values: list[float]) -> dict[str, float]:
@@ -215,12 +260,29 @@ def protocol_check(
     _log(f"emulator ready after {out['emulator_start_s']:.2f} s")
     port = FramePort(open_bus("socketcan", CHANNEL))
     out["bus_class"] = type(port.bus).__name__
+    scratch = Path(tempfile.mkdtemp(prefix="wamrt-vcan-"))
+    log = BusLog(scratch / "host.log", CHANNEL)
+    port.bus_log = log
+    out["host_log"] = str(scratch / "host.log")
     try:
-        cfg = HostConfig(reply_timeout_s=min(0.9 * period, 0.02), property_timeout_s=0.5)
+        cfg = HostConfig(
+            reply_timeout_s=min(0.9 * period, 0.02), property_timeout_s=0.5, enumerate_wait_s=ENUMERATE_WAIT_S
+        )
         host = HostDriver(port, cfg)
+        candump = Candump(scratch / "candump.log")
         t0 = time.monotonic()
         info = host.startup()
         out["startup_s"] = time.monotonic() - t0
+        log.flush()
+        sniffed = candump.stop()
+        traced = _frames(scratch / "host.log")
+        out["trace"] = {
+            "enumerate_wait_s": ENUMERATE_WAIT_S,
+            "bus_log": traced,
+            "candump": sniffed,
+        }
+        sniffed_n = "absent" if sniffed is None else len(sniffed)
+        _log(f"start-up traced: {len(traced)} frames in the bus log, candump {sniffed_n}")
         out["startup"] = {
             "nodes": list(info.nodes),
             "woken": list(info.woken),
@@ -269,6 +331,7 @@ def protocol_check(
         # Torque cycles at rate_hz with absolute deadlines, safety polls every 20 cycles (the heartbeat
         # check is live: no pauses from here on).
         m0 = {k: host.stats[k] for k in ("missing_replies", "late_replies", "duplicate_replies")}
+        emu_t0 = emu.stats()["emulator_time_s"]
         n = max(1, round(duration_s * rate_hz))
         rtts: list[float] = []
         links = {s.value: 0 for s in LinkState}
@@ -315,6 +378,7 @@ def protocol_check(
             "rtt": _percentiles_us(rtts),
             "q2_range": max(q2) - min(q2),
             "q2_advance": q2[-1] - q2[0],
+            "emulator_s": emu_end["emulator_time_s"] - emu_t0,
             "events": events,
             **{k: host.stats[k] - v for k, v in m0.items()},
         }
@@ -326,8 +390,32 @@ def protocol_check(
         _log(f"{n} cycles in {elapsed:.2f} s, rtt {out['cycles']['rtt']}")
     finally:
         port.close()
+        log.close()
+        out["bus_log_dropped"] = log.dropped
         out["emulator_exit"] = emu.close()
     return out
+
+
+def replay_check(host_log: str) -> dict[str, Any]:
+    """``canplayer`` replays the first :data:`REPLAY_FRAMES` frames of the host's bus log onto vcan0 (the
+    emulator has exited) while ``candump`` records: what comes back must be what the log holds."""
+    exe = shutil.which("canplayer")
+    if exe is None:
+        return {"skipped": "can-utils not installed"}
+    scratch = Path(tempfile.mkdtemp(prefix="wamrt-replay-"))
+    head = scratch / "head.log"  # canplayer (2020.11) has no frame count: replay a file of the first frames
+    with open(host_log) as f:
+        head.write_text("".join(f.readline() for _ in range(REPLAY_FRAMES)))
+    candump = Candump(scratch / "replayed.log")
+    r = subprocess.run([exe, "-I", str(head), "-g", "1"], capture_output=True, text=True, timeout=60)
+    got = candump.stop() or []
+    want = _frames(head)
+    return {
+        "canplayer_rc": r.returncode,
+        "canplayer_stderr": r.stderr[-500:],
+        "replayed": [f[:2] for f in got],
+        "logged": [f[:2] for f in want],
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -359,6 +447,14 @@ def main(argv: list[str] | None = None) -> int:
                 lambda: protocol_check(args.rate, args.duration, args.emulator_period, args.time_scale),
             )
         )
+
+    def replay() -> dict[str, Any]:
+        proto = result.get("protocol", {})
+        if "host_log" not in proto:
+            return {"skipped": "no protocol check"}
+        return replay_check(proto["host_log"])
+
+    checks.append(("replay", replay))
     for name, fn in checks:
         t0 = time.monotonic()
         try:

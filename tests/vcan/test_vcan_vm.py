@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +21,9 @@ import pytest
 from vm import VmResult, default_cache_dir, resolve_module_order, run_in_vm, vm_available
 
 PROJECT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(PROJECT / "tests" / "protocol"))  # libbarrett's sequence, shared with those tests
+from libbarrett_startup import differences, host_frames, startup_part, timing_shortfalls  # noqa: E402
+
 GUEST_SCRIPT = Path(__file__).resolve().with_name("guest_protocol_check.py")
 RESULT_PREFIX = "WAMRT-RESULT "
 RATE_HZ = 50.0
@@ -158,6 +162,44 @@ def test_protocol_startup_and_torque_cycles_over_vcan(guest: dict[str, Any], rec
     assert f["host_received_total"] == f["emu_out_total"] + f["last_cycle_replies"]
     assert f["host_sent_total"] == f["emu_in_total"] + 2
     assert p["emulator_exit"] == 0
+
+
+def _trace(frames: list[list[Any]]) -> list[tuple[int, str, float]]:
+    return startup_part(host_frames([(int(a), bytes.fromhex(d), float(t)) for a, d, t, _ in frames]))
+
+
+@pytest.mark.vcan
+@needs_vm
+def test_startup_over_real_socketcan_is_libbarretts(guest: dict[str, Any]) -> None:
+    """The host's start-up on vcan0, as its bus log and as ``candump -L`` (an independent sniffer) saw it,
+    is libbarrett's frame for frame, and leaves the pucks at least libbarrett's waits."""
+    p = _part(guest, "protocol")
+    trace = p["trace"]
+    logged = _trace([f for f in trace["bus_log"] if not f[3]])  # what the host sent
+    assert differences(logged) == []
+    assert timing_shortfalls(logged, slack_s=1e-4) == []
+    assert p["bus_log_dropped"] == 0
+    if trace["candump"] is None:
+        pytest.skip("can-utils not installed: no independent sniffer in the guest (make sysdeps)")
+    sniffed = _trace(trace["candump"])
+    assert differences(sniffed) == []
+    assert timing_shortfalls(sniffed, slack_s=1e-4) == []  # kernel timestamps
+    # every frame on the bus during the start-up, the pucks' answers too, is in the host's log, in order
+    on_bus = [(a, d) for a, d, _, _ in trace["candump"]]
+    in_log = [(a, d) for a, d, _, _ in trace["bus_log"]]
+    assert in_log[: len(on_bus)] == on_bus
+
+
+@pytest.mark.vcan
+@needs_vm
+def test_canplayer_replays_the_bus_log(guest: dict[str, Any]) -> None:
+    """can-utils' ``canplayer`` reads the log python-can wrote: replayed onto vcan0, ``candump`` sees the
+    logged frames again."""
+    r = _part(guest, "replay")
+    if "skipped" in r:
+        pytest.skip(r["skipped"])
+    assert r["canplayer_rc"] == 0, r["canplayer_stderr"]
+    assert len(r["logged"]) > 100 and r["replayed"] == r["logged"]
 
 
 @pytest.mark.vcan
