@@ -115,6 +115,7 @@ def test_host_lines_list_the_host_frames_with_their_gaps() -> None:
         ["2.000", "2.000", "002", "[1]", "05"],
     ]
     assert len(host_lines(iter(msgs), all_frames=True)) == 3
+    assert host_lines(iter(msgs), times=False) == ["001 [1] 05", "002 [1] 05"]
 
 
 def test_bus_log_command_prints_a_trace(tmp_path: Path) -> None:
@@ -125,6 +126,10 @@ def test_bus_log_command_prints_a_trace(tmp_path: Path) -> None:
     cmd = [sys.executable, "-m", "wamrt.protocol.bus_log", str(path)]
     out = subprocess.run(cmd, capture_output=True, text=True, cwd=PROJECT, check=True).stdout
     assert out.split() == ["0.000", "0.000", "00A", "[1]", "08"]
+    bare = subprocess.run(
+        [*cmd, "--no-times"], capture_output=True, text=True, cwd=PROJECT, check=True
+    ).stdout
+    assert bare == "00A [1] 08\n"
     bad = subprocess.run([*cmd[:-1], str(tmp_path / "none.log")], capture_output=True, text=True, cwd=PROJECT)
     assert bad.returncode == 2 and "none.log" in bad.stderr
 

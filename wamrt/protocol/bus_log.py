@@ -11,11 +11,11 @@ The port's thread (the control loop) only appends a tuple to a bounded deque; a 
 object formats and writes every ``flush_s``. When the writer falls behind by :data:`QUEUE_FRAMES` frames
 the oldest are dropped and counted (:attr:`BusLog.dropped`, logged at close), never blocking the loop.
 
-    python -m wamrt.protocol.bus_log FILE.log [--all]
+    python -m wamrt.protocol.bus_log FILE.log [--all] [--no-times]
 
 prints the frames the host (node 0) sent, one per line with the time since the first and the gap to the
-one before: two traces (this daemon's, and libbarrett's recorded with ``candump -L can0``) can then be
-compared with ``diff``.
+one before (``--no-times``: id, DLC and data only): two traces (this daemon's, and libbarrett's recorded
+with ``candump -L can0``) can then be compared with ``diff``.
 """
 
 from __future__ import annotations
@@ -173,9 +173,9 @@ def read_frames(path: str | Path) -> Iterator[can.Message]:
         yield from reader
 
 
-def host_lines(messages: Iterator[can.Message], all_frames: bool = False) -> list[str]:
+def host_lines(messages: Iterator[can.Message], all_frames: bool = False, times: bool = True) -> list[str]:
     """One line per frame the host (node 0) sent (``all_frames``: every frame): time since the first
-    (ms), gap to the one before (ms), id, DLC, data."""
+    (ms), gap to the one before (ms) (unless not ``times``), id, DLC, data."""
     out = []
     t0: float | None = None
     last = 0.0
@@ -189,7 +189,7 @@ def host_lines(messages: Iterator[can.Message], all_frames: bool = False) -> lis
             t0 = last = t
         data = bytes(m.data)
         frame = f"{m.arbitration_id:03X} [{len(data)}] {data.hex(' ').upper()}"
-        out.append(f"{(t - t0) * 1e3:10.3f} {(t - last) * 1e3:9.3f}  {frame}")
+        out.append(f"{(t - t0) * 1e3:10.3f} {(t - last) * 1e3:9.3f}  {frame}" if times else frame)
         last = t
     return out
 
@@ -203,9 +203,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("file", help="a log python-can reads: .log (candump -L), .asc, .blf, .csv, .trc")
     ap.add_argument("--all", action="store_true", help="every frame, not only the host's")
+    ap.add_argument("--no-times", action="store_true", help="id, DLC and data only (for a diff)")
     args = ap.parse_args(argv)
     try:
-        lines = host_lines(read_frames(args.file), args.all)
+        lines = host_lines(read_frames(args.file), args.all, not args.no_times)
     except (OSError, ValueError) as e:
         print(f"bus_log: {args.file}: {e}", file=sys.stderr)
         return 2

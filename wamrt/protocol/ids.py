@@ -1,6 +1,6 @@
 """CAN identifiers of the WAM puck protocol (11-bit standard ids).
 
-Layout (`shared/design/wam-can-protocol.md`, "Identifiers"): ``ID = G<<10 | FROM<<5 | TO`` where G is the
+Layout (docs/real-wam.md, "The protocol in brief"): ``ID = G<<10 | FROM<<5 | TO`` where G is the
 group flag, FROM the sender node (host = 0) and TO a node id, or a group number when G = 1.
 """
 

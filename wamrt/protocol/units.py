@@ -5,8 +5,8 @@ Frames and units:
 - motor angles m = j2mp q (rad at the motor shaft), motor torques tau_m = j2mt tau_j (N m at the motor);
 - encoder counts = floor(m * CTS / 2 pi) per motor; puck torque units = IPNM * tau_m.
 
-The transmission (``j2mp``) is the one of `shared/design/wam-can-protocol.md`; motors 2 and 3 drive joints 2
-and 3 through a differential.
+The transmission (``j2mp``) is libbarrett's ``config/wam4.conf`` (docs/real-wam.md, "The protocol in brief");
+motors 2 and 3 drive joints 2 and 3 through a differential.
 """
 
 from __future__ import annotations
