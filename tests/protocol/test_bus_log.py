@@ -3,7 +3,9 @@ hand-off to a writer thread."""
 
 from __future__ import annotations
 
+import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -60,6 +62,30 @@ def test_the_oldest_frames_are_dropped_and_counted_when_the_writer_falls_behind(
     log.close()
     assert log.dropped == 6 and log.written == 4
     assert [m.arbitration_id for m in read_frames(tmp_path / "t.log")] == [6, 7, 8, 9]
+
+
+def test_frames_are_written_by_a_writer_process_that_outlives_a_ctrl_c(tmp_path: Path) -> None:
+    """Formatting happens off the port's interpreter; SIGINT (Ctrl-C reaches the process group) does not
+    stop the writer before it has written what it was given."""
+    log = BusLog(tmp_path / "t.log")
+    assert log._proc.pid != os.getpid()
+    log.sent(0x001, b"\x05")
+    log._proc.send_signal(signal.SIGINT)
+    time.sleep(0.2)
+    log.sent(0x002, b"\x05")
+    log.close()
+    assert [m.arbitration_id for m in read_frames(tmp_path / "t.log")] == [1, 2] and log.dropped == 0
+
+
+def test_a_dead_writer_loses_frames_counted_and_never_raises(tmp_path: Path) -> None:
+    log = BusLog(tmp_path / "t.log", flush_s=0.01)
+    log._proc.kill()
+    log._proc.wait(5)
+    for i in range(3):
+        log.sent(i, b"\x05")
+    time.sleep(0.1)
+    log.close()
+    assert log.dropped == 3 and log.lost == 3
 
 
 def test_a_port_traces_what_it_sends_and_receives(tmp_path: Path) -> None:

@@ -4,12 +4,18 @@ python-can's own loggers (``wamrt daemon --bus-log FILE``, ``wamrt emulator --bu
 A ``.log`` file is candump's log format (``can.CanutilsLogWriter``: ``(time) channel ID#DATA R|T`` per
 line, ``T`` for a frame this process sent, ``R`` for one it received), which ``canplayer``, ``log2asc``
 and python-can's ``can.LogReader`` read; any other suffix python-can knows (``.asc``, ``.blf``, ``.csv``,
-``.trc``...) picks that format. Times are the host's wall clock, s (received frames: the
-frame's own timestamp, the kernel's on SocketCAN).
+``.trc``...) picks that format. Times are the host's wall clock, s (received frames: the frame's own
+timestamp, the kernel's on SocketCAN).
 
-The port's thread (the control loop) only appends a tuple to a bounded deque; a writer thread of this
-object formats and writes every ``flush_s``. When the writer falls behind by :data:`QUEUE_FRAMES` frames
-the oldest are dropped and counted (:attr:`BusLog.dropped`, logged at close), never blocking the loop.
+Three stages, so that the control loop does almost nothing and shares its interpreter lock with almost
+nothing: the port's thread appends a tuple to a bounded deque (:meth:`BusLog.sent`, ~0.4 us); a thread of
+this object packs what is queued every ``flush_s`` into 20-byte records and writes them to a pipe (~0.5 us
+per frame under the lock, the write itself releases it); a child process (``python -m
+wamrt.protocol.bus_log --write FILE``) formats them with python-can (~3.4 us per frame, on its own
+interpreter). When the child falls behind, the pipe fills, the thread waits on it and the deque drops its
+oldest frames once :data:`QUEUE_FRAMES` are queued: counted (:attr:`BusLog.dropped`) and logged at close,
+never blocking the loop. The child ignores SIGINT and SIGTERM (a Ctrl-C or ``systemctl stop`` reaches the
+whole process group) and ends when the pipe closes, after writing everything it was given.
 
     python -m wamrt.protocol.bus_log FILE.log [--all] [--no-times]
 
@@ -22,12 +28,18 @@ from __future__ import annotations
 
 import argparse
 import collections
+import contextlib
 import logging
+import os
+import signal
+import struct
+import subprocess
 import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import IO
 
 import can
 
@@ -35,11 +47,11 @@ log = logging.getLogger(__name__)
 
 QUEUE_FRAMES = 1 << 16
 """Frames the hand-off holds (about 10 s of a 1 kHz loop's 6 frames per cycle)."""
-CHUNK_FRAMES = 8
-"""The writer yields the GIL after this many frames, so that the loop thread, waking for a reply, waits at
-most one chunk (~30 us) behind a burst of writing, not a whole switch interval. Measured here: python-can
-writes a frame in ~3.4 us of the writer's CPU, ~5.5 us with these yields; the loop thread's own cost is
-:meth:`BusLog.sent` / :meth:`BusLog.received`, ~0.4 us per frame."""
+RECORD = struct.Struct("<dHBB8s")
+"""One frame on the pipe to the writer process: time (s), id, direction (1: received), DLC, data."""
+SYNC = 0xFF
+"""A record with this DLC asks the writer process to flush its file and answer ``SYNC <n>``."""
+_START_TIMEOUT_S = 30.0
 
 
 def channel_name(interface: str, channel: str | None) -> str:
@@ -51,7 +63,7 @@ def channel_name(interface: str, channel: str | None) -> str:
 
 
 class BusLog:
-    """Frames handed off by a port's thread, written to ``path`` by a thread of its own."""
+    """Frames handed off by a port's thread, written to ``path`` by a writer process (module docstring)."""
 
     def __init__(
         self,
@@ -64,26 +76,42 @@ class BusLog:
     ) -> None:
         """``channel``: the interface name written on every line; ``clock``: stamps every frame, sent and
         received, instead of the wall clock and the frames' own timestamps (emulator time in lock-step
-        runs)."""
+        runs). Raises ValueError, naming the reason, if the file cannot be written."""
         self.path = Path(path)
         if not self.path.parent.is_dir():
             raise ValueError(f"bus log {self.path}: no such directory {self.path.parent}")
-        try:
-            self._writer = can.Logger(str(self.path))
-        except ValueError as e:  # python-can: unknown suffix
-            raise ValueError(f"bus log {self.path}: {e}") from None
-        except OSError as e:
-            raise ValueError(f"bus log {self.path}: {e.strerror or e}") from None
+        cmd = [
+            sys.executable,
+            "-m",
+            "wamrt.protocol.bus_log",
+            "--write",
+            str(self.path),
+            "--channel",
+            channel,
+        ]
+        self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=False)
+        assert self._proc.stdin is not None and self._proc.stdout is not None
+        self._pipe: IO[bytes] = self._proc.stdin
+        self._answers: IO[bytes] = self._proc.stdout
+        first = self._answer()
+        if first != "READY":
+            self._proc.stdin.close()
+            self._proc.wait(_START_TIMEOUT_S)
+            raise ValueError(
+                f"bus log {self.path}: {first.removeprefix('ERROR ') or 'the writer did not start'}"
+            )
         self.channel = channel
         self._clock = clock
         self._dq: collections.deque[tuple[float, int, bytes, bool]] = collections.deque(maxlen=maxlen)
         self.handed = 0
         """Frames handed off (the port's thread is the only writer)."""
         self.written = 0
-        """Frames written (the writer thread is the only writer)."""
+        """Frames passed to the writer process (exact, written to the file, once closed)."""
+        self.lost = 0
+        """Frames lost because the writer process had died."""
         self._flush_s = flush_s
         self._write_lock = threading.Lock()
-        """Held while writing (the writer thread, :meth:`flush`, :meth:`close`), never by the port's."""
+        """Held while passing frames on (the thread, :meth:`flush`, :meth:`close`), never by the port's."""
         self._stop = threading.Event()
         self._closed = False
         self._thread = threading.Thread(target=self._run, name="bus-log", daemon=True)
@@ -107,49 +135,49 @@ class BusLog:
 
     @property
     def dropped(self) -> int:
-        """Frames dropped because the writer fell behind (exact once closed)."""
+        """Frames not in the file: dropped because the writer fell behind, or lost with a dead writer
+        (exact once closed)."""
         return max(0, self.handed - self.written - len(self._dq))
 
-    def _write_pending(self) -> None:
-        with self._write_lock:
-            self._write_locked()
+    def _answer(self) -> str:
+        return self._answers.readline().decode(errors="replace").strip()
 
-    def _write_locked(self) -> None:
-        dq = self._dq
-        on_message = self._writer.on_message_received
-        channel = self.channel
-        n = 0
-        while True:
+    def _pass_on(self, sync: bool = False) -> None:
+        with self._write_lock:
+            dq = self._dq
+            pack = RECORD.pack
+            out = []
+            while True:
+                try:
+                    t, arb_id, data, rx = dq.popleft()
+                except IndexError:
+                    break
+                out.append(pack(t, arb_id, rx, len(data), data))
+            if sync:
+                out.append(pack(0.0, 0, 0, SYNC, b""))
+            if not out or self._pipe.closed:
+                self.lost += len(out) - sync
+                return
             try:
-                t, arb_id, data, rx = dq.popleft()
-            except IndexError:
-                break
-            n += 1
-            if n % CHUNK_FRAMES == 0:
-                time.sleep(0)  # releases the GIL: a waiting loop thread takes it now
-            on_message(
-                can.Message(
-                    timestamp=t,
-                    arbitration_id=arb_id,
-                    data=data,
-                    is_extended_id=False,
-                    is_rx=rx,
-                    channel=channel,
-                )
-            )
-            self.written += 1
-        f = getattr(self._writer, "file", None)
-        if f is not None:
-            f.flush()
+                self._pipe.write(b"".join(out))
+                self._pipe.flush()
+            except (BrokenPipeError, OSError, ValueError):
+                self.lost += len(out) - sync
+                if self.lost == len(out) - sync:
+                    log.warning("bus log %s: the writer process has gone; frames are lost", self.path)
+                return
+            self.written += len(out) - sync
+            if sync:
+                self._answer()
 
     def _run(self) -> None:
         while not self._stop.wait(self._flush_s):
-            self._write_pending()
+            self._pass_on()
 
     def flush(self) -> None:
-        """Write what is queued now (from any thread but the port's; the writer does it every ``flush_s``)."""
+        """Pass on what is queued now and wait until it is in the file (from any thread but the port's)."""
         if not self._closed:
-            self._write_pending()
+            self._pass_on(sync=True)
 
     def close(self) -> None:
         """Write everything still queued and close the file; logs the frames dropped, if any."""
@@ -158,10 +186,67 @@ class BusLog:
         self._closed = True
         self._stop.set()
         self._thread.join()
-        self._write_pending()
-        self._writer.stop()
+        self._pass_on()
+        with contextlib.suppress(OSError):
+            self._pipe.close()
+        done = self._answer()  # "DONE <n>": what the writer wrote
+        self._proc.wait(_START_TIMEOUT_S)
+        if done.startswith("DONE "):
+            self.written = int(done.split()[1])
         if self.dropped:
             log.warning("bus log %s: %d frames dropped (the writer fell behind)", self.path, self.dropped)
+
+
+def _write_main(path: str, channel: str) -> int:
+    """The writer process: records from stdin to ``path`` with python-can's logger for its suffix."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop (it closes the pipe)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    out = sys.stdout
+    try:
+        writer = can.Logger(path)
+    except ValueError as e:  # python-can: unknown suffix
+        print(f"ERROR {e}", file=out, flush=True)
+        return 2
+    except OSError as e:
+        print(f"ERROR {e.strerror or e}", file=out, flush=True)
+        return 2
+    print("READY", file=out, flush=True)
+    stdin = sys.stdin.fileno()
+    size = RECORD.size
+    n = 0
+    rest = b""
+    file = getattr(writer, "file", None)
+    try:
+        while True:
+            chunk = os.read(stdin, size * 512)
+            if not chunk:
+                break
+            buf = rest + chunk
+            whole = len(buf) - len(buf) % size
+            for t, arb_id, rx, dlc, data in RECORD.iter_unpack(buf[:whole]):
+                if dlc == SYNC:
+                    if file is not None:
+                        file.flush()
+                    print(f"SYNC {n}", file=out, flush=True)
+                    continue
+                writer.on_message_received(
+                    can.Message(
+                        timestamp=t,
+                        arbitration_id=arb_id,
+                        data=data[:dlc],
+                        is_extended_id=False,
+                        is_rx=bool(rx),
+                        channel=channel,
+                    )
+                )
+                n += 1
+            rest = buf[whole:]
+            if file is not None:
+                file.flush()
+    finally:
+        writer.stop()
+        print(f"DONE {n}", file=out, flush=True)
+    return 0
 
 
 # --- reading a trace ---------------------------------------------------------------------------------------
@@ -204,7 +289,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("file", help="a log python-can reads: .log (candump -L), .asc, .blf, .csv, .trc")
     ap.add_argument("--all", action="store_true", help="every frame, not only the host's")
     ap.add_argument("--no-times", action="store_true", help="id, DLC and data only (for a diff)")
+    ap.add_argument("--write", action="store_true", help=argparse.SUPPRESS)  # BusLog's writer process
+    ap.add_argument("--channel", default="can0", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.write:
+        return _write_main(args.file, args.channel)
     try:
         lines = host_lines(read_frames(args.file), args.all, not args.no_times)
     except (OSError, ValueError) as e:

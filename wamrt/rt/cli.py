@@ -27,11 +27,11 @@ def cmd_daemon(args: argparse.Namespace) -> int:
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s wamrt daemon %(levelname)s %(message)s")
     cfg = load_config(args.config)
-    bus_log = open_bus_log(cfg, args.bus_log) if args.bus_log else None
     # Before any other thread exists: Zenoh's runtime and the publisher process inherit this affinity.
     for warning in (keep_off_cpu(cfg.loop.cpu)[1], raise_helper_priority()):
         if warning:
             logging.warning("%s", warning)
+    bus_log = open_bus_log(cfg, args.bus_log) if args.bus_log else None  # (its writer process too)
     daemon = make_daemon(cfg, bus_log=bus_log)
     stop = stop_on_signals()
     api = _api_hooks("daemon")
