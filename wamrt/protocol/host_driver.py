@@ -546,11 +546,13 @@ class HostDriver:
                 f"{kind} answers (found {sorted(found)}); this host drives a 4-DOF WAM only (pucks 1-4), "
                 "refusing to start"
             )
-        if found[ids.SAFETY] != STAT_READY:
+        if found[ids.SAFETY] == STAT_RESET:
             raise StartupError(
-                f"the safety puck is in its boot firmware (STAT {found[ids.SAFETY]}): it has no MODE there "
-                "(id 8 is LOCK); power-cycle the WAM"
+                "the safety puck is in its boot firmware (STAT 0): it has no MODE there (id 8 is LOCK); "
+                "power-cycle the WAM"
             )
+        if found[ids.SAFETY] != STAT_READY:
+            raise StartupError(f"the safety puck reports STAT {found[ids.SAFETY]}, not ready (2)")
         role = self.roles[ids.SAFETY] & 0x1F
         if role != ROLE_SAFETY:
             raise StartupError(f"node 10 has ROLE {role}, not the safety puck's ({ROLE_SAFETY})")
