@@ -24,38 +24,53 @@ def _index(frames: list[tuple[int, bytes]], arb_id: int, data: bytes) -> int:
 
 
 def test_startup_sequence_order(lockstep: LockStep) -> None:
+    """The order of the start-up's steps (frame for frame: test_startup_trace.py)."""
     info = lockstep.host.startup()
     assert info.nodes == (1, 2, 3, 4, 10)
     assert info.woken == (1, 2, 3, 4)
     assert info.zeroed
     assert info.cts == (4096,) * 4 and info.ipnm == (2700.0,) * 4
     assert info.safety_mode == SafetyMode.IDLE
+    assert info.firmware == {1: 175, 2: 175, 3: 175, 4: 175, 10: 61}
     frames = lockstep.frames()
     host = _host_frames(frames)
     get_stat = codec.encode_get(int(MotorProp.STAT))
-    # 1. enumeration: GET STAT to 1..31 in order, first
-    assert host[:31] == [(n, get_stat) for n in range(1, 32)]
-    # only arm pucks answered it
-    stat_repliers = {ids.parse_id(a).from_node for a, _ in frames[:40] if a & ids.GROUP_FLAG}
-    assert stat_repliers == {1, 2, 3, 4, 10}
-    wake = codec.encode_set(int(MotorProp.STAT), STAT_READY, wide=False)
+    # 1. enumeration: GET STAT to 1..31 in order, first; only arm pucks answered it
+    enum = [a for a, d in host if d == get_stat and a < 32]
+    assert list(dict.fromkeys(enum)) == list(range(1, 32))  # (responders are asked STAT again)
+    i_last_enum = host.index((31, get_stat))
+    repliers = {
+        ids.parse_id(a).from_node for a, _ in frames[: frames.index((31, get_stat))] if a & ids.GROUP_FLAG
+    }
+    assert repliers == {1, 2, 3, 4, 10}
+    wake = codec.encode_set(int(MotorProp.STAT), STAT_READY)
+    i_load = [_index(host, 10, codec.encode_set(int(SafetyProp.LOAD), p)) for p in (45, 46, 47, 48)]
     i_mode = _index(host, ids.ID_HOST_TO_SAFETY, codec.encode_get(int(SafetyProp.MODE)))
     i_wake = [_index(host, n, wake) for n in ids.MOTOR_NODES]
     i_cts = [_index(host, n, codec.encode_get(int(MotorProp.CTS))) for n in ids.MOTOR_NODES]
     i_ipnm = [_index(host, n, codec.encode_get(int(MotorProp.IPNM))) for n in ids.MOTOR_NODES]
-    i_idle = _index(host, ids.ID_GET_P_GROUP4, codec.encode_set(int(MotorProp.MODE), 0, wide=False))
-    i_ifault = _index(host, ids.ID_HOST_TO_SAFETY, codec.encode_set(int(SafetyProp.IFAULT), 5, wide=False))
+    i_idle = _index(host, ids.ID_GET_P_GROUP4, codec.encode_set(int(MotorProp.MODE), 0))
+    set_ifault = (ids.ID_HOST_TO_SAFETY, codec.encode_set(int(SafetyProp.IFAULT), 5))
+    i_ifault = [i for i, f in enumerate(host) if f == set_ifault]
     home = units.joint_to_counts(HOME)
     i_setp = [_index(host, n, codec.encode_set(int(MotorProp.P), home[n - 1])) for n in ids.MOTOR_NODES]
-    i_zero = _index(host, ids.ID_HOST_TO_SAFETY, codec.encode_set(int(SafetyProp.ZERO), 1, wide=False))
+    i_zero = _index(host, ids.ID_HOST_TO_SAFETY, codec.encode_set(int(SafetyProp.ZERO), 1))
     i_getp = _index(host, ids.ID_GET_P_GROUP4, codec.GET_P_PAYLOAD)
-    assert 31 <= i_mode < i_wake[0]
+    assert i_last_enum < min(i_load) and i_load == sorted(i_load) and max(i_load) < i_mode < i_wake[0]
     assert i_wake == sorted(i_wake) and i_wake[-1] < min(i_cts)
-    assert max(i_cts + i_ipnm) < i_idle < i_ifault < min(i_setp)
-    assert max(i_setp) < i_zero < i_getp
-    # every directed SET (but the wake) is followed by a GET STAT handshake to the same node
-    for i in [i_ifault, *i_setp, i_zero]:
-        assert host[i + 1] == (host[i][0], get_stat)
+    assert max(i_cts + i_ipnm) < i_idle < i_ifault[0] < min(i_setp)
+    assert max(i_setp) < i_zero < i_ifault[1] < i_getp and len(i_ifault) == 2
+    # only the LOADs are followed by a GET STAT handshake (libbarrett's blocking SETs)
+    for i in i_load:
+        assert host[i + 1] == (ids.SAFETY, get_stat)
+    for i in [*i_ifault, *i_setp, i_zero]:
+        assert host[i + 1][1] != get_stat
+    # the safety puck's STAT was read before any other of its properties (in the boot firmware id 8 is LOCK)
+    first_to_safety = [d for a, d in host if a == ids.SAFETY]
+    assert first_to_safety[0] == get_stat and first_to_safety[1:4] == [b"\x01", b"\x00", get_stat]
+    # every SET the host sends is DLC 6 (libbarrett's Puck::setProperty), 16-bit properties too
+    sets = [(a, d) for a, d in host if d and d[0] & 0x80 and a != ids.ID_TORQUES]
+    assert len(sets) >= 10 and all(len(d) == 6 for _, d in sets)
     # P replies are DLC 6 (32-bit), CTS too; IPNM DLC 4
     assert all(len(d) == 6 for a, d in frames if a in ids.PROPERTY_REPLY_IDS and d[0] == 0x80 | 68)
     assert all(len(d) == 4 for a, d in frames if a in ids.PROPERTY_REPLY_IDS and d[0] == 0x80 | 86)
@@ -85,6 +100,7 @@ def _activate(ls: LockStep) -> None:
 def test_six_frames_per_cycle_and_torque_applied() -> None:
     ls = make_lockstep(config=HostConfig(safety_poll_cycles=0))
     ls.host.startup()
+    ls.arm.safety.props[int(SafetyProp.VL2)] = 0  # never a velocity fault: the fake plant speeds up
     ls.arm.press("activate")
     ls.frames()
     n = 50
@@ -211,14 +227,33 @@ def test_velocity_fault_escalates_to_estop() -> None:
     assert "velocity-estop" in ls.arm.safety.faults
 
 
-def test_ifault_skips_velocity_faults() -> None:
+def test_ifault_is_a_window_of_five_samples_that_expires() -> None:
+    """IFAULT masks velocity faults for that many velocity samples (sets of position replies), then
+    expires: libbarrett sets it to its velocity-fault history length, 5, before the first cycle."""
     ls = make_lockstep()
-    _activate(ls)  # start-up zeroing sets IFAULT = 5
-    assert ls.arm.safety.props[int(SafetyProp.IFAULT)] == 5
-    ls.plant.qd[3] = 10.0  # tool ~3.5 m/s: one excursion above VL2
-    ls.run(5)
-    assert ls.arm.safety.mode == SafetyMode.ACTIVE
-    assert ls.arm.safety.props[int(SafetyProp.IFAULT)] == 4
+    ls.host.startup()
+    safety = ls.arm.safety
+    assert safety.ifault == 4  # 5, minus the sample of the start-up's own position read
+    ls.arm.press("activate")
+    ls.plant.damping = (0.0, 0.0)
+    ls.plant.qd[3] = 10.0  # tool ~3.5 m/s, inside the window: masked
+    ls.run(2)
+    assert safety.mode == SafetyMode.ACTIVE and safety.ifault == 2
+    ls.run(2)  # the window closes while the excursion goes on: it faults at the next check
+    assert safety.ifault == 0
+    ls.run(1)
+    assert safety.mode == SafetyMode.IDLE and safety.faults == ["velocity"]
+
+
+def test_ifault_window_has_closed_long_before_activation(lockstep: LockStep) -> None:
+    """The window is counted in samples, idle or not: the loop's first cycles close it."""
+    lockstep.host.startup()
+    lockstep.run(10)
+    assert lockstep.arm.safety.ifault == 0
+    lockstep.arm.press("activate")
+    lockstep.plant.qd[3] = 10.0
+    lockstep.run(2)
+    assert lockstep.arm.safety.mode == SafetyMode.IDLE and lockstep.arm.safety.faults == ["velocity"]
 
 
 def test_heartbeat_fault() -> None:
@@ -271,6 +306,7 @@ def test_replies_lost_after_twenty_silent_cycles() -> None:
 def test_random_drops_survived_and_counted() -> None:
     ls = make_lockstep(drop_probability=0.01, seed=7, config=HostConfig(reply_timeout_s=0.0005))
     ls.host.startup()
+    ls.arm.safety.props[int(SafetyProp.VL2)] = 0  # never a velocity fault: the fake plant speeds up
     ls.arm.press("activate")
     n = 500
     readings = ls.run(n, tau=(0.5, 0.2))
