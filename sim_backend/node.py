@@ -8,9 +8,11 @@ Ground truth is offered through ``truth()`` only (published as ``wam/<arm>/sim/t
 
 from __future__ import annotations
 
+import collections
 import gc
 import logging
 import threading
+import time
 from dataclasses import dataclass
 
 from sim_backend.drivers import world_config
@@ -24,6 +26,8 @@ from wamrt.protocol.properties import SafetyMode
 
 log = logging.getLogger(__name__)
 
+CYCLE_RECORDS = 4096
+"""Ground-truth records kept for ``sim/cycles`` (8 s at 500 Hz)."""
 HOME_PLANAR = (HOME[1], HOME[3])
 """libbarrett's home pose (rad) of the planar joints (WAM J2, J4)."""
 
@@ -73,10 +77,25 @@ class EmulatorNode:
             drop_probability=opts.drop_probability,
             variant=ArmVariant(dof=em.dof, joint_encoders=em.joint_encoders),
         )
+        self.cycles: collections.deque[tuple[float, Truth]] = collections.deque(maxlen=CYCLE_RECORDS)
+        """(CLOCK_MONOTONIC s, ground truth) at every GET P the pucks answered, newest last (``sim/cycles``:
+        the daemon's state carries the same clock's time of the cycle that sent it)."""
+        self.arm.on_position_request = self._record_cycle
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._debt = 0.0
         self._braked = False
+
+    def _record_cycle(self) -> None:
+        self.cycles.append((time.monotonic(), self.world.truth()))
+
+    def take_cycles(self) -> list[tuple[float, Truth]]:
+        """The cycle records since the last call (oldest first; the oldest are lost past CYCLE_RECORDS)."""
+        out: list[tuple[float, Truth]] = []
+        with self.arm.lock:
+            while self.cycles:
+                out.append(self.cycles.popleft())
+        return out
 
     def _advance(self, dt: float) -> None:
         """Step physics by the wall-clock time elapsed, in whole physics steps (called under the arm lock).

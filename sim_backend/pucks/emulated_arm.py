@@ -34,6 +34,9 @@ from wamrt.protocol.bus import FramePort
 from wamrt.protocol.errors import ProtocolError
 from wamrt.protocol.properties import MOTOR_VERS, SAFETY_VERS, MotorMode, MotorProp, SafetyMode
 
+_GET_P = bytes((int(MotorProp.P),))
+"""The per-cycle position request's payload (GET P)."""
+
 DEFAULT_BOOT_OFFSETS: units.Int4 = (1234, -5678, 910, -1112)
 """Arbitrary power-up encoder offsets (counts): the host must zero the arm to read joint angles."""
 WRIST_BOOT_COUNTS = (2345, -3456, 4567)
@@ -82,6 +85,9 @@ class EmulatedArm:
     ) -> None:
         self.port = port
         self.plant = plant
+        self.on_position_request: Callable[[], None] | None = None
+        """Called (under ``lock``) after the pucks answered a GET P to the arm's group: the instant the
+        positions were read (the emulator records ground truth there, ``sim/cycles``)."""
         self.drop_probability = drop_probability
         self._rng = random.Random(seed)
         self.dropped = 0
@@ -202,6 +208,9 @@ class EmulatedArm:
                 if puck.accepts(parsed):
                     puck.handle_safely(parsed, data, now)
             self._apply_torques()
+            hook = self.on_position_request
+            if hook is not None and parsed.group and parsed.to == ids.GROUP_WAM and data == _GET_P:
+                hook()
 
     def tick(self) -> None:
         """Time-driven behaviour: wake timers, safety velocity/heartbeat checks, torque output."""

@@ -53,8 +53,9 @@ def _format(r: Any, p99: float | None, dropped: int) -> bytes:
     tank, perr, compute, overruns = r.tail
     obs = payloads.observer_json(r.gains)
     return payloads.state_bytes_flat(
-        r.t, r.seq, r.controller, r.mode, r.fault, r.numbers, obs, tank, p99, compute, overruns, perr, dropped
-    )
+        r.t, r.seq, r.controller, r.mode, r.fault, r.phase, r.numbers, obs, tank, p99, compute, overruns,
+        perr, dropped, r.t_cycle, r.held, r.held_cycles, r.late_cycles, r.t_irregular,
+    )  # fmt: skip
 
 
 def test_ring_round_trip_is_byte_for_byte_the_reference() -> None:

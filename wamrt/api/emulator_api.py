@@ -1,6 +1,9 @@
 """The emulator's Zenoh API (``serve(node, cfg)``, called by ``wamrt emulator``).
 
 - ``wam/<arm>/sim/truth``: ground truth at ``[telemetry] rate_hz`` (t, q, qd, x, f_contact, tau_applied);
+- ``wam/<arm>/sim/cycles``: ground truth at every GET P the pucks answered, in batches every
+  ``CYCLES_EVERY_S`` (columns; ``t_mono`` is the CLOCK_MONOTONIC time, the clock of the daemon's
+  ``state.t_cycle``: a state sample and the truth of its cycle pair exactly);
 - ``wam/<arm>/sim/rpc/pendant``: ``{"button": "activate"|"idle"|"estop"|"release", "token": T}``;
 - ``wam/<arm>/sim/alive``: a liveliness token while the emulator runs.
 """
@@ -22,6 +25,9 @@ from wamrt.config import ProcessConfig
 
 log = logging.getLogger(__name__)
 
+CYCLES_EVERY_S = 0.05
+"""How often the ``sim/cycles`` batch goes out, s."""
+
 
 class EmulatorApi:
     def __init__(self, node: Any, cfg: ProcessConfig, session: Any = None) -> None:
@@ -39,6 +45,13 @@ class EmulatorApi:
             encoding=zenoh.Encoding.APPLICATION_JSON,
             congestion_control=zenoh.CongestionControl.DROP,
         )
+        self._cycles_pub = self.session.declare_publisher(
+            keys.sim_cycles,
+            encoding=zenoh.Encoding.APPLICATION_JSON,
+            congestion_control=zenoh.CongestionControl.BLOCK,
+        )
+        self._cycles_every = max(1, round(CYCLES_EVERY_S / self.period))
+        self.cycles_published = 0
         self._alive = self.session.liveliness().declare_token(keys.sim_alive)
         self.rpc = RpcServer(self.session, {keys.pendant: self._pendant})
         self._stop = threading.Event()
@@ -57,6 +70,12 @@ class EmulatorApi:
             try:
                 self._pub.put(payloads.dumps(payloads.truth_message(self.node.truth())))
                 self.published += 1
+                if self.published % self._cycles_every == 0:
+                    take = getattr(self.node, "take_cycles", None)
+                    batch = take() if take is not None else []
+                    if batch:
+                        self._cycles_pub.put(payloads.dumps(payloads.cycles_message(batch)))
+                        self.cycles_published += 1
             except Exception:
                 if self._stop.is_set():
                     return
@@ -74,7 +93,7 @@ class EmulatorApi:
         self._stop.set()
         self._thread.join(timeout=2.0)
         self.rpc.close()
-        for ent in (self._alive, self._pub):
+        for ent in (self._alive, self._pub, self._cycles_pub):
             with contextlib.suppress(Exception):
                 ent.undeclare()
         if self._own_session:

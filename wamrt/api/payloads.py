@@ -74,6 +74,8 @@ def state_message(
         "controller": snap.controller,
         "mode": snap.mode,
         "fault": snap.fault,
+        "t_cycle": snap.t_cycle,
+        "phase": snap.phase,
         "q": vec(snap.q),
         "qd_hat": vec(snap.qd_hat),
         "tau": vec(snap.tau),
@@ -83,10 +85,18 @@ def state_message(
         "f_hat": vec(snap.f_hat),
         "i_e": vec(snap.i_e),
         "s": vec(snap.s),
+        "xd_d": vec(snap.xd_d),
+        "xdd_d": vec(snap.xdd_d),
+        "held": [bool(snap.held[0]), bool(snap.held[1])],
         "observer": {k: vec(v) for k, v in gains.items()},
         "impedance": {"effective": imp_table(snap.imp_effective), "target": imp_table(snap.imp_target)},
         "tank": num(snap.tank_j),
-        "loop": dict(loop),
+        "loop": {
+            **loop,
+            "held_cycles": snap.held_cycles,
+            "late_cycles": snap.late_cycles,
+            "t_irregular": num(snap.t_irregular),
+        },
     }
 
 
@@ -99,6 +109,22 @@ def truth_message(tr: Any) -> dict[str, Any]:
         "x": vec(tr.x),
         "f_contact": vec(tr.f_contact),
         "tau_applied": vec(tr.tau_applied),
+    }
+
+
+def cycles_message(batch: Iterable[tuple[float, Any]]) -> dict[str, Any]:
+    """``wam/<arm>/sim/cycles`` from (CLOCK_MONOTONIC s, emulator ``Truth``) records: one list per field,
+    record i in position i (2-vectors as [x, z] or [q1, q2] pairs)."""
+    rows = list(batch)
+    return {
+        "t_mono": [r[0] for r in rows],
+        "t": [r[1].t for r in rows],
+        "q": [vec(r[1].q) for r in rows],
+        "qd": [vec(r[1].qd) for r in rows],
+        "x": [vec(r[1].x) for r in rows],
+        "xd": [vec(r[1].xd) for r in rows],
+        "f_contact": [vec(r[1].f_contact) for r in rows],
+        "penetration": [num(r[1].penetration) for r in rows],
     }
 
 
@@ -252,19 +278,22 @@ def _imp_fmt(prefix: str) -> str:
     return f'"{prefix}":{{"M_d":{m},"B_d":{m},"K_d":{m}}}'
 
 
+STATE_VECTORS = ("q", "qd_hat", "tau", "x", "x_d", "xd_hat", "f_hat", "i_e", "s", "xd_d", "xdd_d")
+"""The state's 2-vectors, in the order of the flat numbers."""
 _STATE_FMT = (
-    '{"t":%s,"seq":%s,"controller":%s,"mode":%s,"fault":%s,'
-    + ",".join(f'"{k}":[%s,%s]' for k in ("q", "qd_hat", "tau", "x", "x_d", "xd_hat", "f_hat", "i_e", "s"))
-    + ',"observer":%s,"impedance":{'
+    '{"t":%s,"seq":%s,"controller":%s,"mode":%s,"fault":%s,"t_cycle":%s,"phase":%s,'
+    + ",".join(f'"{k}":[%s,%s]' for k in STATE_VECTORS)
+    + ',"held":[%s,%s],"observer":%s,"impedance":{'
     + _imp_fmt("effective")
     + ","
     + _imp_fmt("target")
     + '},"tank":%s,"loop":{"period_error_us_p99":%s,"compute_us":%s,"overruns":%s,'
-    '"period_error_us":%s,"telemetry_dropped":%s}}'
+    '"period_error_us":%s,"telemetry_dropped":%s,"held_cycles":%s,"late_cycles":%s,"t_irregular":%s}}'
 )
-STATE_NUMBERS = 18 + 24
-"""The flat numbers of a state: the nine 2-vectors q .. s, then impedance effective M_d, B_d, K_d and
+STATE_NUMBERS = 2 * len(STATE_VECTORS) + 24
+"""The flat numbers of a state: the 2-vectors ``STATE_VECTORS``, then impedance effective M_d, B_d, K_d and
 target M_d, B_d, K_d (row-major 2x2 each)."""
+_NV = 2 * len(STATE_VECTORS)
 
 
 def observer_json(gains: Mapping[str, Iterable[float]]) -> str:
@@ -278,6 +307,7 @@ def state_bytes_flat(
     controller: str,
     mode: str,
     fault: str,
+    phase: str,
     numbers: Iterable[float],
     observer: str,
     tank: float,
@@ -286,6 +316,11 @@ def state_bytes_flat(
     overruns: int,
     period_error_us: float,
     dropped: int,
+    t_cycle: float,
+    held: tuple[Any, Any],
+    held_cycles: int,
+    late_cycles: int,
+    t_irregular: float,
 ) -> bytes:
     """``state`` from flat values (``numbers``: see ``STATE_NUMBERS``; ``observer``: ``observer_json``)."""
     nums = tuple(map(_jnum, numbers))
@@ -297,15 +332,22 @@ def state_bytes_flat(
             _enc_str(controller),
             _enc_str(mode),
             _enc_str(fault),
-            *nums[:18],
+            _jraw(t_cycle),
+            _enc_str(phase),
+            *nums[:_NV],
+            "true" if held[0] else "false",
+            "true" if held[1] else "false",
             observer,
-            *nums[18:],
+            *nums[_NV:],
             _jnum(tank),
             _jraw(p99),
             _jnum(compute_us),
             _jraw(overruns),
             _jnum(period_error_us),
             _jraw(dropped),
+            _jraw(held_cycles),
+            _jraw(late_cycles),
+            _jnum(t_irregular),
         )
     ).encode()
 
@@ -315,7 +357,7 @@ def snapshot_numbers(snap: Any) -> tuple[float, ...]:
     e, g = snap.imp_effective, snap.imp_target
     return (
         *snap.q, *snap.qd_hat, *snap.tau, *snap.x, *snap.x_d, *snap.xd_hat, *snap.f_hat, *snap.i_e, *snap.s,
-        *e.M_d, *e.B_d, *e.K_d, *g.M_d, *g.B_d, *g.K_d,
+        *snap.xd_d, *snap.xdd_d, *e.M_d, *e.B_d, *e.K_d, *g.M_d, *g.B_d, *g.K_d,
     )  # fmt: skip
 
 
@@ -323,6 +365,7 @@ def state_bytes(snap: Any, observer: str, p99: float | None, dropped: int) -> by
     """``dumps(state_message(snap, gains, loop))`` with the daemon API's ``loop`` object (p99, this
     snapshot's compute_us, overruns, period_error_us, ``dropped``); ``observer``: ``observer_json(gains)``."""
     return state_bytes_flat(
-        snap.t, snap.seq, snap.controller, snap.mode, snap.fault, snapshot_numbers(snap), observer,
-        snap.tank_j, p99, snap.compute_us, snap.overruns, snap.period_error_us, dropped,
+        snap.t, snap.seq, snap.controller, snap.mode, snap.fault, snap.phase, snapshot_numbers(snap),
+        observer, snap.tank_j, p99, snap.compute_us, snap.overruns, snap.period_error_us, dropped,
+        snap.t_cycle, snap.held, snap.held_cycles, snap.late_cycles, snap.t_irregular,
     )  # fmt: skip

@@ -99,8 +99,9 @@ def main(argv: list[str] | None = None) -> int:
                 tank, perr, compute, overruns = r.tail
                 put(
                     fmt(
-                        r.t, r.seq, r.controller, r.mode, r.fault, r.numbers, obs,
+                        r.t, r.seq, r.controller, r.mode, r.fault, r.phase, r.numbers, obs,
                         tank, p99, compute, overruns, perr, dropped,
+                        r.t_cycle, r.held, r.held_cycles, r.late_cycles, r.t_irregular,
                     )
                 )  # fmt: skip
                 published += 1

@@ -59,6 +59,10 @@ class ArmKeys:
         return f"wam/{self.arm}/sim/truth"
 
     @property
+    def sim_cycles(self) -> str:
+        return f"wam/{self.arm}/sim/cycles"
+
+    @property
     def sim_alive(self) -> str:
         return f"wam/{self.arm}/sim/alive"
 

@@ -37,10 +37,13 @@ TEXT_SLOTS = 16
 TEXT_SIZE = 4096
 TEXT_HEAD = struct.Struct("<qq")
 MAX_GAINS = 32
-# seq_begin | t, 18 vector numbers, 24 impedance numbers, tank, period error, compute | overruns,
-# text version, gain count | gains | seq_end
-RECORD = struct.Struct(f"<q d18d24dddd qqq {MAX_GAINS}d q")
-BODY = struct.Struct(f"<d18d24dddd qqq {MAX_GAINS}d q")
+N_VEC = 22
+"""The state's vector numbers (``payloads.STATE_VECTORS``, two each)."""
+# seq_begin | t, 22 vector numbers, 24 impedance numbers, tank, period error, compute, t_cycle, t_irregular
+# | overruns, held cycles, late cycles, held joints (bit 0: q1, bit 1: q2), text version, gain count
+# | gains | seq_end
+RECORD = struct.Struct(f"<q d{N_VEC}d24dddddd qqqqqq {MAX_GAINS}d q")
+BODY = struct.Struct(f"<d{N_VEC}d24dddddd qqqqqq {MAX_GAINS}d q")
 SEQ = struct.Struct("<q")
 _OFF_LAST, _OFF_FIRST, _OFF_STOP, _OFF_P99, _OFF_PUB, _OFF_DROP = 24, 32, 40, 48, 56, 64
 
@@ -91,7 +94,7 @@ class RingWriter:
         """Write one ``Snapshot`` (the loop thread; a few us, never blocks)."""
         if snap.gains:
             self._set_gains(snap.gains)
-        key = (snap.controller, snap.mode, snap.fault, len(self._layout))
+        key = (snap.controller, snap.mode, snap.fault, snap.phase, len(self._layout))
         if key != self._text_key:
             self._write_text(key)
         seq = snap.seq
@@ -100,13 +103,15 @@ class RingWriter:
         g = self._gains
         e, tg = snap.imp_effective, snap.imp_target
         SEQ.pack_into(buf, off, seq)
+        held = snap.held
         BODY.pack_into(
             buf, off + 8, snap.t,
             *snap.q, *snap.qd_hat, *snap.tau, *snap.x, *snap.x_d, *snap.xd_hat, *snap.f_hat, *snap.i_e,
-            *snap.s,
+            *snap.s, *snap.xd_d, *snap.xdd_d,
             *e.M_d, *e.B_d, *e.K_d, *tg.M_d, *tg.B_d, *tg.K_d,
-            snap.tank_j, snap.period_error_us, snap.compute_us,
-            snap.overruns, self._text_version, len(g), *g, *_ZEROS[len(g):], seq,
+            snap.tank_j, snap.period_error_us, snap.compute_us, snap.t_cycle, snap.t_irregular,
+            snap.overruns, snap.held_cycles, snap.late_cycles, (1 if held[0] else 0) | (2 if held[1] else 0),
+            self._text_version, len(g), *g, *_ZEROS[len(g):], seq,
         )  # fmt: skip
         if self._first:
             self._first = False
@@ -146,10 +151,11 @@ class RingWriter:
         self._text_key = key
         self._text_version += 1
         v = self._text_version
-        raw = json.dumps([key[0], key[1], key[2], self._layout]).encode()
+        raw = json.dumps([key[0], key[1], key[2], key[3], self._layout]).encode()
         if len(raw) > TEXT_SIZE - TEXT_HEAD.size:  # a very long fault reason: shorten it
             fault = key[2][: max(0, len(key[2]) - (len(raw) - TEXT_SIZE) - 64)]
-            raw = json.dumps([key[0], key[1], fault, self._layout]).encode()[: TEXT_SIZE - TEXT_HEAD.size]
+            raw = json.dumps([key[0], key[1], fault, key[3], self._layout]).encode()
+            raw = raw[: TEXT_SIZE - TEXT_HEAD.size]
         off = self._text_off + (v % TEXT_SLOTS) * TEXT_SIZE
         SEQ.pack_into(self._buf, off, -1)
         self._buf[off + TEXT_HEAD.size : off + TEXT_HEAD.size + len(raw)] = raw
@@ -158,21 +164,37 @@ class RingWriter:
 
 
 _ZEROS = (0.0,) * MAX_GAINS
+Text = tuple[str, str, str, str, list[list[Any]]]
+"""A record's text: controller, mode, fault, phase and the observer gains' layout."""
+
+
+_NUM_END = 1 + N_VEC + 24
+_INT0 = _NUM_END + 5
 
 
 class Record:
     """One decoded record (what the publisher formats)."""
 
-    __slots__ = ("controller", "fault", "gains", "mode", "numbers", "seq", "t", "tail")
+    __slots__ = (
+        "controller", "fault", "gains", "held", "held_cycles", "late_cycles", "mode", "numbers", "phase",
+        "seq", "t", "t_cycle", "t_irregular", "tail",
+    )  # fmt: skip
 
-    def __init__(self, seq: int, body: tuple[Any, ...], text: tuple[str, str, str, list[list[Any]]]) -> None:
+    def __init__(self, seq: int, body: tuple[Any, ...], text: Text) -> None:
         self.seq = seq
         self.t = body[0]
-        self.numbers = body[1:43]
-        self.tail = body[43:47]  # tank, period error, compute, overruns
-        self.controller, self.mode, self.fault, layout = text
-        n = body[48]
-        vals = body[49 : 49 + n]
+        self.numbers = body[1:_NUM_END]
+        # tank, period error, compute, overruns
+        self.tail = (*body[_NUM_END : _NUM_END + 3], body[_INT0])
+        self.t_cycle = body[_NUM_END + 3]
+        self.t_irregular = body[_NUM_END + 4]
+        self.held_cycles = body[_INT0 + 1]
+        self.late_cycles = body[_INT0 + 2]
+        bits = body[_INT0 + 3]
+        self.held = (bool(bits & 1), bool(bits & 2))
+        self.controller, self.mode, self.fault, self.phase, layout = text
+        n = body[_INT0 + 5]
+        vals = body[_INT0 + 6 : _INT0 + 6 + n]
         gains: dict[str, list[float]] = {}
         i = 0
         for name, k in layout:
@@ -202,7 +224,7 @@ class RingReader:
         self._rec_off = HEADER_SIZE + TEXT_SLOTS * TEXT_SIZE
         self.next: int | None = None
         self.dropped = 0
-        self._texts: dict[int, tuple[str, str, str, list[list[Any]]]] = {}
+        self._texts: dict[int, Text] = {}
 
     @property
     def last_seq(self) -> int:
@@ -248,7 +270,7 @@ class RingReader:
             if begin != seq or end != seq:
                 self.dropped += 1
                 continue
-            text = self._text(body[47])
+            text = self._text(body[_INT0 + 4])
             if text is None:
                 self.dropped += 1
                 continue
@@ -256,7 +278,7 @@ class RingReader:
         self.next = last + 1
         return out
 
-    def _text(self, version: int) -> tuple[str, str, str, list[list[Any]]] | None:
+    def _text(self, version: int) -> Text | None:
         t = self._texts.get(version)
         if t is not None:
             return t
@@ -267,8 +289,8 @@ class RingReader:
         raw = bytes(self._buf[off + TEXT_HEAD.size : off + TEXT_HEAD.size + n])
         if SEQ.unpack_from(self._buf, off)[0] != version:
             return None
-        c, m, f, layout = json.loads(raw)
-        t = (c, m, f, layout)
+        c, m, f, ph, layout = json.loads(raw)
+        t = (c, m, f, ph, layout)
         if len(self._texts) > 64:
             self._texts.clear()
         self._texts[version] = t

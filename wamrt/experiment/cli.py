@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
 
 from wamrt.cli_args import number_in, positive, positive_int
-from wamrt.config import load_scenario
+from wamrt.config import Scenario, load_scenario
 from wamrt.experiment import OBSERVER_KINDS
 
 DURATION = number_in(0.0, 3600.0, "s", lo_open=True)
@@ -119,6 +120,26 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_fidelity(args: argparse.Namespace) -> int:
+    import sys
+
+    from wamrt.config import load_config, load_scenario
+    from wamrt.experiment.fidelity import format_report, run_fidelity
+
+    cfg = load_config(args.config)
+    scenario = load_scenario(args.scenario) if args.scenario else Scenario(emulator=cfg.emulator)
+    if args.rate is not None:
+        cfg = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, rate_hz=args.rate))
+    res = run_fidelity(
+        cfg, scenario, args.duration, progress=lambda s: print(f"wamrt fidelity: {s}", file=sys.stderr)
+    )
+    if args.json:
+        print(json.dumps(res, indent=2, allow_nan=True))
+    else:
+        print(format_report(res))
+    return 0
+
+
 def register(sub: Any) -> None:
     c = sub.add_parser(
         "experiment",
@@ -152,6 +173,23 @@ def register(sub: Any) -> None:
         help="with --compare: repeat it N times from start poses 1e-9 rad apart; report each check's spread",
     )
     c.set_defaults(func=cmd_experiment)
+
+    c = sub.add_parser(
+        "fidelity",
+        help="the live stack (emulator + daemon, real time) against the lock-step run of the same scenario",
+        description="Runs the emulator and the daemon as processes in real time for --duration s after the "
+        "pendant's activate, records wam/<arm>/state and the emulator's per-cycle ground truth "
+        "(wam/<arm>/sim/cycles), then the same daemon lock-step against the same emulated arm for the same "
+        "duration, and prints the same figures for both with the live / lock-step ratio.",
+    )
+    c.add_argument("--config", help="configuration file (TOML) of the daemon (both runs)")
+    c.add_argument("--scenario", help="scenario file (TOML): its [emulator] table (surface, friction...)")
+    c.add_argument(
+        "--duration", type=DURATION, default=40.0, help="seconds of each run (default 40: 2 paper runs)"
+    )
+    c.add_argument("--rate", type=RATE, default=None, help="control rate, Hz (default: the configuration's)")
+    c.add_argument("--json", action="store_true", help="print JSON")
+    c.set_defaults(func=cmd_fidelity)
 
     c = sub.add_parser("identify", help="excitation run on the emulator and least-squares identification")
     c.add_argument("--out", help="output JSON (default: the shipped identified set)")

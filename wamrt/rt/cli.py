@@ -85,9 +85,10 @@ def cmd_emulator(args: argparse.Namespace) -> int:
         while not stop.wait(1.0):
             pass
     finally:
-        node.stop()
+        # The API first: its publishers read the node, which must still be up while they stop.
         if server is not None:
             server.close()
+        node.stop()
     return 0
 
 

@@ -56,6 +56,7 @@ from wamrt.trajectory import CartesianRef
 log = logging.getLogger(__name__)
 
 MODES = ("disconnected", "idle", "active", "fault")
+_NOT_HELD = (False, False)
 LATE_FRACTION = 0.25
 """A cycle whose wake-up comes later than this fraction of a period after its release counts as late."""
 
@@ -98,6 +99,23 @@ class Snapshot(NamedTuple):
     compute_us: float
     overruns: int
     fault: str
+    t_cycle: float = 0.0
+    """The cycle's time, s: the loop's wake-up (CLOCK_MONOTONIC, as the emulator's ``sim/cycles`` stamps
+    the GET P it answered) or, lock-step, cycle x period. Pairs a sample with ground truth exactly."""
+    phase: str = "hold"
+    """The reference's segment (``wamrt.rt.reference.PHASES``) or hold."""
+    xd_d: Vec2 = (0.0, 0.0)
+    """Reference velocity, m/s."""
+    xdd_d: Vec2 = (0.0, 0.0)
+    """Reference acceleration, m/s^2."""
+    held: tuple[bool, bool] = (False, False)
+    """Per joint: the observer found it held by friction (its external torque is ambiguous by +-stiction)."""
+    held_cycles: int = 0
+    """Cycles with an incomplete position reply so far (the last command held, the observer not fed)."""
+    late_cycles: int = 0
+    """Cycles released late so far (skipped releases or a wake-up later than a quarter period)."""
+    t_irregular: float = -math.inf
+    """``t_cycle`` of the last held or late cycle, s (-inf: none)."""
 
 
 @dataclass
@@ -624,6 +642,7 @@ class ControlDaemon:
         x = forward_kinematics(self.model, q)
         xd_hat = la.matvec(jacobian(self.model, q), est_qd)
         tank = self.ramp.tank.energy_j if self.ramp.tank is not None else float("nan")
+        ref = self._last_ref
         self.telemetry.put(
             Snapshot(
                 t=self._clock(),
@@ -634,7 +653,7 @@ class ControlDaemon:
                 qd_hat=est_qd,
                 tau=p.tau,
                 x=x,
-                x_d=self._last_ref.x,
+                x_d=ref.x,
                 xd_hat=xd_hat,
                 f_hat=est_f,
                 i_e=self._i_e,
@@ -647,6 +666,14 @@ class ControlDaemon:
                 compute_us=self._last_compute,
                 overruns=self.overruns,
                 fault=self.fault,
+                t_cycle=self._t_cycle,
+                phase=self.phase if self.mode == "active" else "hold",
+                xd_d=ref.xd,
+                xdd_d=ref.xdd,
+                held=getattr(obs, "held", _NOT_HELD),
+                held_cycles=self.held_cycles,
+                late_cycles=self.late_cycles,
+                t_irregular=self._t_irregular,
             )
         )
 
@@ -676,6 +703,9 @@ class ControlDaemon:
                 0.0,
                 self.overruns,
                 self.fault,
+                held_cycles=self.held_cycles,
+                late_cycles=self.late_cycles,
+                t_irregular=self._t_irregular,
             )
         )
 

@@ -1,0 +1,315 @@
+"""``wamrt fidelity``: the live system against the lock-step run of the same scenario, figure by figure.
+
+1. Live: the emulator and the daemon as processes (as ``make run`` starts them, without the dashboard) on a
+   private udp_multicast port and Zenoh endpoint; the arm is activated through the emulator's pendant and
+   ``wam/<arm>/state`` and ``wam/<arm>/sim/cycles`` are recorded for ``duration`` s of real time.
+2. Lock-step: the same daemon code (``LockstepDaemon``) against the same emulated arm over a virtual bus,
+   from the same power-on pose, for the same duration of emulator time.
+
+Both runs become the same table (``fidelity_metrics.FidelityTrace``): each state sample paired with the
+ground truth of its own cycle, exactly. The daemon stamps a sample with its cycle's time (``t_cycle``:
+CLOCK_MONOTONIC of the loop's wake-up, just before the cycle's GET P) and the emulator stamps its truth at
+every GET P it answers with the same clock (``sim/cycles``): the pair is the first truth record at or after
+``t_cycle``, within half a period (one GET P per period, so there is only one). Lock-step, both are the
+cycle count times the period.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import math
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wamrt.config import ProcessConfig, Scenario
+from wamrt.experiment.fidelity_metrics import RATIO_KEYS, FidelityTrace, Impedance, fidelity_metrics
+
+HOME = (-2.0, 3.13)
+"""The emulated WAM's power-on pose (libbarrett's home), where the daemon activates it in both runs."""
+
+
+def _imp(m: dict[str, Any]) -> Impedance:
+    e = m["impedance"]["effective"]
+
+    def flat(k: str) -> tuple[float, ...]:
+        return tuple(float(v) for row in e[k] for v in row)
+
+    return flat("M_d"), flat("B_d"), flat("K_d")
+
+
+def build_trace(
+    states: list[dict[str, Any]], truth_t: np.ndarray, truth: dict[str, np.ndarray], period: float
+) -> FidelityTrace:
+    """Pair each active state sample with the truth record of its cycle (see the module docstring).
+
+    ``truth_t``: the records' times (s, the clock of ``t_cycle``), increasing; ``truth``: q, qd, x, xd,
+    f_contact as (n, 2) arrays. The tool acceleration is the central difference of the true tool velocity
+    over the records (every cycle's)."""
+    trace = FidelityTrace()
+    active = [m for m in states if m.get("mode") == "active" and m.get("t_cycle") is not None]
+    if not active or truth_t.size < 3:
+        trace.counters.update({"cycles": 0.0, "unpaired": float(len(active))})
+        return trace
+    xdd = np.gradient(truth["xd"], truth_t, axis=0)
+    t0 = float(active[0]["t_cycle"])
+    unpaired = 0
+    for m in active:
+        tc = float(m["t_cycle"])
+        i = int(np.searchsorted(truth_t, tc - 1e-9))
+        if i >= truth_t.size or truth_t[i] - tc > 0.5 * period:
+            unpaired += 1
+            continue
+        irr = m["loop"].get("t_irregular")
+        row = {
+            "t": tc - t0,
+            "since_irregular": tc - float(irr) if irr is not None else math.inf,
+        }
+        for name, key in (("q", "q"), ("qd", "qd"), ("x", "x"), ("xd", "xd"), ("f", "f_contact")):
+            row[f"{name}_1"], row[f"{name}_2"] = truth[key][i]
+        row["xdd_1"], row["xdd_2"] = xdd[i]
+        for name, key in (
+            ("qd_hat", "qd_hat"),
+            ("f_hat", "f_hat"),
+            ("ref_x", "x_d"),
+            ("ref_xd", "xd_d"),
+            ("ref_xdd", "xdd_d"),
+            ("i_e_hat", "i_e"),
+        ):
+            v = m[key]
+            row[f"{name}_1"] = math.nan if v[0] is None else float(v[0])
+            row[f"{name}_2"] = math.nan if v[1] is None else float(v[1])
+        trace.add(row, _imp(m))
+    first, last = active[0]["loop"], active[-1]["loop"]
+    trace.counters.update(
+        {
+            "cycles": float(len(active)),
+            "unpaired": float(unpaired),
+            "held_cycles": float(last["held_cycles"] - first["held_cycles"]),
+            "late_cycles": float(last["late_cycles"] - first["late_cycles"]),
+            "overruns": float(last["overruns"] - first["overruns"]),
+        }
+    )
+    return trace
+
+
+def _truth_arrays(records: list[tuple[float, Any]]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    records.sort(key=lambda r: r[0])
+    t = np.array([r[0] for r in records], dtype=float)
+    out = {k: np.array([getattr(r[1], k) for r in records], dtype=float) for k in ("q", "qd", "x", "xd")}
+    out["f_contact"] = np.array([r[1].f_contact for r in records], dtype=float)
+    return t, out
+
+
+# -- lock-step --------------------------------------------------------------------------------------------
+
+
+def lockstep_trace(cfg: ProcessConfig, scenario: Scenario, duration_s: float) -> FidelityTrace:
+    """The daemon lock-step against the emulated arm from its power-on pose, ``duration_s`` s."""
+    from wamrt.api import payloads
+    from wamrt.rt.lockstep import LockstepDaemon
+
+    ls = LockstepDaemon(cfg, scenario)
+    try:
+        d = ls.daemon
+        ls.bring_up(HOME)
+        states: list[dict[str, Any]] = []
+        truth: list[tuple[float, Any]] = []
+        period = 1.0 / cfg.loop.rate_hz
+        loop_base = {"period_error_us_p99": None, "compute_us": None, "period_error_us": None}
+        for _ in range(round(duration_s * cfg.loop.rate_hz)):
+            d.step()
+            truth.append((d.cycle * d.dt, ls.plant.truth()))
+            for snap in d.telemetry.get_all(0.0):
+                loop = {**loop_base, "overruns": snap.overruns, "telemetry_dropped": 0}
+                states.append(json.loads(payloads.dumps(payloads.state_message(snap, {}, loop))))
+            ls.plant.clock.sleep(period)
+        t, arrays = _truth_arrays(truth)
+        return build_trace(states, t, arrays, period)
+    finally:
+        ls.close()
+
+
+# -- live -------------------------------------------------------------------------------------------------
+
+
+class _Recorder:
+    """``state`` samples and ``sim/cycles`` records from a Zenoh session, kept in memory."""
+
+    def __init__(self, session: Any, arm: str) -> None:
+        self.states: list[dict[str, Any]] = []
+        self.truth: list[tuple[float, Any]] = []
+        self.recording = False
+        self._lock = threading.Lock()
+        self._subs = [
+            session.declare_subscriber(f"wam/{arm}/state", self._on_state),
+            session.declare_subscriber(f"wam/{arm}/sim/cycles", self._on_cycles),
+        ]
+
+    def _on_state(self, sample: Any) -> None:
+        if self.recording:
+            m = json.loads(sample.payload.to_bytes())
+            with self._lock:
+                self.states.append(m)
+
+    def _on_cycles(self, sample: Any) -> None:
+        if not self.recording:
+            return
+        c = json.loads(sample.payload.to_bytes())
+        rows = [
+            (t, _TruthRow(q, qd, x, xd, f))
+            for t, q, qd, x, xd, f in zip(
+                c["t_mono"], c["q"], c["qd"], c["x"], c["xd"], c["f_contact"], strict=True
+            )
+        ]
+        with self._lock:
+            self.truth.extend(rows)
+
+    def close(self) -> None:
+        for s in self._subs:
+            with contextlib.suppress(Exception):
+                s.undeclare()
+
+
+@dataclasses.dataclass(frozen=True)
+class _TruthRow:
+    q: tuple[float, float]
+    qd: tuple[float, float]
+    x: tuple[float, float]
+    xd: tuple[float, float]
+    f_contact: tuple[float, float]
+
+
+def live_trace(
+    cfg: ProcessConfig, duration_s: float, progress: Callable[[str], None] = lambda s: None
+) -> FidelityTrace:
+    """The live stack for ``duration_s`` s of real time after activation (see the module docstring)."""
+    from dashboard.demo import DemoStack, free_port
+
+    with tempfile.TemporaryDirectory(prefix="wamrt-fidelity-") as tmp:
+        cfg = dataclasses.replace(
+            cfg, auth=dataclasses.replace(cfg.auth, token_file=str(Path(tmp) / "token"))
+        )
+        stack = DemoStack(
+            cfg,
+            bus="udp_multicast",
+            port=free_port(),
+            zenoh_port=free_port(),
+            workdir=Path(tmp),
+            dashboard=False,
+        )
+        stack.start()
+        rec: _Recorder | None = None
+        try:
+            rec = _Recorder(stack.session, stack.cfg_client.zenoh.arm)
+            progress("live: waiting for the daemon, then the pendant's activate")
+            mode = stack.activate(90.0)
+            if mode != "active":
+                raise RuntimeError(f"the arm did not become active: {mode}\n{stack.log_tail('daemon')}")
+            rec.recording = True
+            progress(f"live: recording {duration_s:.0f} s")
+            t_end = time.monotonic() + duration_s
+            while time.monotonic() < t_end:
+                dead = stack.dead()
+                if dead is not None:
+                    raise RuntimeError(f"the {dead} exited:\n{stack.log_tail(dead)}")
+                time.sleep(0.2)
+            time.sleep(0.2)  # the last cycles' truth batch
+            rec.recording = False
+        finally:
+            if rec is not None:
+                rec.close()
+            stack.stop()
+            stack.cleanup()
+        # Samples from activation on: the recording may begin a few cycles before the arm is active.
+        states = sorted(rec.states, key=lambda m: m["seq"])
+        t, arrays = _truth_arrays(list(rec.truth))
+        return build_trace(states, t, arrays, 1.0 / cfg.loop.rate_hz)
+
+
+# -- both -------------------------------------------------------------------------------------------------
+
+
+def run_fidelity(
+    cfg: ProcessConfig,
+    scenario: Scenario,
+    duration_s: float = 40.0,
+    progress: Callable[[str], None] = lambda s: None,
+) -> dict[str, Any]:
+    """Both runs and their figures: {"live": {...}, "lockstep": {...}, "ratio": {...}}."""
+    from wamrt.rt.service import nominal_model
+
+    cfg = dataclasses.replace(cfg, emulator=scenario.emulator)
+    model = nominal_model("true")  # figures use the true kinematics (the reference's joint rates)
+    live = fidelity_metrics(live_trace(cfg, duration_s, progress), model)
+    progress("lock-step: the same daemon, the same scenario")
+    lock = fidelity_metrics(lockstep_trace(cfg, scenario, duration_s), model)
+    ratio: dict[str, Any] = {}
+    for k in RATIO_KEYS:
+        a, b = live.get(k), lock.get(k)
+        if isinstance(a, list) and isinstance(b, list):
+            ratio[k] = [x / y if y else math.nan for x, y in zip(a, b, strict=True)]
+        elif isinstance(a, float) and isinstance(b, float):
+            ratio[k] = a / b if b else math.nan
+    return {
+        "duration_s": duration_s,
+        "rate_hz": cfg.loop.rate_hz,
+        "scenario": scenario.name,
+        "live": live,
+        "lockstep": lock,
+        "ratio": ratio,
+    }
+
+
+ROWS = (
+    ("force_error_contact_rms", "force estimate error in contact, RMS (N)"),
+    ("impedance_error_truth_contact_rms", "I_e from ground truth in contact, RMS (N)"),
+    ("impedance_error_est_contact_rms", "I_e from the estimates in contact, RMS (N)"),
+    ("velocity_error_rms", "velocity estimate error, RMS (rad/s)"),
+    ("free_force_rms", "estimated force in free space, RMS (N)"),
+    ("free_force_max", "estimated force in free space, max (N)"),
+    ("free_speed_excess_max", "free space: joint speed over the reference's, max (rad/s)"),
+    ("contact_force_peak", "peak contact force (N)"),
+    ("contact_s", "time in contact (s)"),
+    ("force_error_after_irregular_rms", "force error, 50 ms after a held/late cycle (N)"),
+    ("force_error_regular_rms", "force error, the other contact cycles (N)"),
+    ("samples_after_irregular", "contact samples after a held/late cycle"),
+    ("cycles", "state samples while active"),
+    ("unpaired", "samples without their cycle's truth"),
+    ("held_cycles", "held cycles (incomplete replies)"),
+    ("late_cycles", "late cycles"),
+    ("overruns", "missed releases"),
+)
+
+
+def format_report(res: dict[str, Any]) -> str:
+    """The side-by-side table ``wamrt fidelity`` prints."""
+
+    def fmt(v: Any) -> str:
+        if isinstance(v, list):
+            return " / ".join(fmt(x) for x in v)
+        if isinstance(v, float):
+            if math.isnan(v):
+                return "-"
+            return f"{v:.3g}" if abs(v) < 1000 else f"{v:.0f}"
+        return str(v)
+
+    lines = [
+        f"wamrt fidelity: {res['duration_s']:.0f} s at {res['rate_hz']:.0f} Hz, "
+        f"scenario {res['scenario']!r}; pairs are x / z or q1 / q2",
+        f"{'figure':58s} {'live':>17s} {'lock-step':>17s} {'live/lock-step':>15s}",
+    ]
+    for key, label in ROWS:
+        live, lock = res["live"].get(key), res["lockstep"].get(key)
+        ratio = res["ratio"].get(key)
+        lines.append(
+            f"{label:58s} {fmt(live):>17s} {fmt(lock):>17s} {fmt(ratio) if ratio is not None else '':>15s}"
+        )
+    return "\n".join(lines)
