@@ -18,6 +18,7 @@ dashboard is read-only (controls disabled, nothing sent).
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import logging
 import math
@@ -46,6 +47,15 @@ CTRL_HOLD_S = 2.5
 """After an operator picks a controller, the selector is not synced back from ``state`` for this long (s):
 viser sets the value on its event loop but runs the callback later on a worker thread, and a sync in
 between would put the old controller back and make the callback request it."""
+TRUST_WINDOW_S = 1.0
+"""The estimate marker counts held and late cycles over this long, s."""
+PHASE_LABELS = {
+    "approach": "approach (joint-space move)",
+    "paper": "the paper's motion",
+    "stop": "stop",
+    "return": "return (joint-space move)",
+    "hold": "hold",
+}
 
 
 def urdf_path() -> Path:
@@ -148,6 +158,8 @@ class Dashboard:
         self._ctrl_message = ""
         self._arm_message = ""
         self._pending_ctrl_until = 0.0
+        self._trust_hist: collections.deque[tuple[float, int, int]] = collections.deque()
+        """(monotonic s, held cycles, late cycles) of recent states, for the estimate marker."""
         self._bounds = dict(DEFAULT_BOUNDS)
         self.plot_updates = 0
         self._build_scene()
@@ -200,6 +212,7 @@ class Dashboard:
     def _build_gui(self) -> None:
         gui = self.server.gui
         self.banner = gui.add_html(self._banner_html(None))
+        self.estimate = gui.add_html(self._estimate_html(None))
         with gui.add_folder("Arm", expand_by_default=True):
             self.btn_activate = gui.add_button("Activate", color="green", hint="pendant: activate the arm")
             self.btn_idle = gui.add_button("Idle", color="gray", hint="pendant: idle (zero torque)")
@@ -397,9 +410,50 @@ class Dashboard:
             f'font-weight:600;font-family:sans-serif">{text}{ro}</div>'
         )
 
+    def _estimate_html(self, st: dict[str, Any] | None) -> str:
+        """What the operator needs to trust the force estimate: the reference's phase, joints held by
+        friction (their share of the estimate is uncertain by their stiction) and held or late cycles in the
+        last ``TRUST_WINDOW_S`` (the loop ran without a complete reading, or late)."""
+        if st is None or st.get("mode") != "active":
+            return '<div id="wamrt-estimate" data-degraded="" style="display:none"></div>'
+        now = time.monotonic()
+        raw = st.get("loop")
+        loop: dict[str, Any] = raw if isinstance(raw, dict) else {}
+        counts = (int(loop.get("held_cycles") or 0), int(loop.get("late_cycles") or 0))
+        hist = self._trust_hist
+        hist.append((now, *counts))
+        while len(hist) > 2 and now - hist[1][0] >= TRUST_WINDOW_S:
+            hist.popleft()
+        held_recent = counts[0] - hist[0][1]
+        late_recent = counts[1] - hist[0][2]
+        warnings = []
+        held = st.get("held")
+        if isinstance(held, list):
+            joints = [name for name, h in zip(("q1", "q2"), held, strict=False) if h]
+            if joints:
+                warnings.append(
+                    f"{' and '.join(joints)} held by friction: the force estimate along "
+                    f"{'them' if len(joints) > 1 else 'it'} is uncertain by the joint's stiction"
+                )
+        if held_recent > 0:
+            warnings.append(f"{held_recent} held cycles (incomplete position replies) in the last second")
+        if late_recent > 0:
+            warnings.append(f"{late_recent} late cycles in the last second")
+        phase = str(st.get("phase", ""))
+        label = PHASE_LABELS.get(phase, phase)
+        colour = "#e67700" if warnings else "#2b8a3e"
+        head = "ESTIMATE DEGRADED" if warnings else "ESTIMATE OK"
+        body = " &middot; ".join([f"phase: {label}", *warnings])
+        return (
+            f'<div id="wamrt-estimate" data-degraded="{1 if warnings else 0}" '
+            f'style="border:2px solid {colour};color:{colour};padding:6px 10px;border-radius:6px;'
+            f'font-family:sans-serif;font-size:0.9em"><b>{head}</b> &middot; {body}</div>'
+        )
+
     def _update_status(self) -> None:
         st = self.store.latest_state
         self.banner.content = self._banner_html(st)
+        self.estimate.content = self._estimate_html(st)
         if st is None:
             return
         ctrl = st.get("controller")

@@ -4,6 +4,7 @@ only through its own keys. wam1 publishes every cycle, which shows the ramp cycl
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import time
@@ -97,22 +98,27 @@ def test_set_impedance_target_in_state_within_two_cycles_and_effective_ramps(cli
     assert first_new["seq"] <= seq_reply + 2, (seq_reply, first_new["seq"])
     assert first_new["seq"] >= seq_reply - 25, (seq_reply, first_new["seq"])
     assert all(_k(m, "target") == k0 for m in msgs if m["seq"] < first_new["seq"])
-    # Effective value: a first-order ramp from k0 toward k1 (time constant ramp_time_s = 0.2 s, dt 2 ms),
-    # advanced once per active cycle with replies (cycles without replies hold it): never ahead of the
-    # ideal curve, monotone, and on the target after 6 time constants.
+    # Effective value: a first-order ramp from k0 toward k1 in time (time constant ramp_time_s = 0.2 s),
+    # advanced by the time the loop actually took between complete readings (``t_cycle``: held cycles and
+    # skipped releases included): never ahead of the ideal curve, monotone, and on the target after 6 time
+    # constants.
     after = [m for m in msgs if m["seq"] >= first_new["seq"] and m["mode"] == "active"]
     assert len(after) > 300
-    tau, dt = 0.2, 1.0 / 500.0
-    n0 = first_new["seq"]
+    tau = 0.2
+    # The ramp starts from the last complete reading before the request (a held cycle, whose count
+    # ``loop.held_cycles`` went up, does not advance it).
+    before = [m for m in msgs if m["seq"] < first_new["seq"]]
+    fresh = [b for a, b in itertools.pairwise(before) if b["loop"]["held_cycles"] == a["loop"]["held_cycles"]]
+    t_ref = fresh[-1]["t_cycle"]
     prev = None
     for m in after:
-        n = m["seq"] - n0 + 1  # cycles since the request was applied
-        ideal = k1 + (k0 - k1) * math.exp(-n * dt / tau)
+        elapsed = m["t_cycle"] - t_ref
+        ideal = k1 + (k0 - k1) * math.exp(-elapsed / tau)
         eff = _k(m, "effective")
-        assert (eff - ideal) * (k0 - k1) >= -1e-6 * abs(k1 - k0), (n, eff, ideal)  # not ahead of the ramp
+        assert (eff - ideal) * (k0 - k1) >= -1e-6 * abs(k1 - k0), (elapsed, eff, ideal)  # not ahead
         assert min(k0, k1) - 1e-9 <= eff <= max(k0, k1) + 1e-9
         if prev is not None:
             assert (eff - prev) * (k1 - k0) >= -1e-9  # monotone toward the target
         prev = eff
     assert abs(_k(after[0], "effective") - k0) < 0.05 * abs(k1 - k0)  # ramped, not jumped
-    assert abs(_k(after[-1], "effective") - k1) < 0.02 * abs(k1 - k0), after[-1]["seq"] - n0
+    assert abs(_k(after[-1], "effective") - k1) < 0.02 * abs(k1 - k0), after[-1]["seq"] - first_new["seq"]

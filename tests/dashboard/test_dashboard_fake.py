@@ -128,3 +128,30 @@ def test_link_reports_a_missing_daemon() -> None:
         assert not r.ok and r.error
     finally:
         link.close()
+
+
+def test_the_estimate_marker_shows_held_joints_and_irregular_cycles(fake: FakeSystem) -> None:
+    """Active, no flags: ESTIMATE OK with the phase; a joint held by friction, or held / late cycles within
+    the last second, turn it to ESTIMATE DEGRADED naming the cause; hidden unless active."""
+    from dashboard.app import Dashboard
+
+    d = Dashboard(_cfg(fake), port=free_port(), token="secret-token")
+    try:
+
+        def state(**kw: Any) -> dict[str, Any]:
+            loop = {"held_cycles": kw.pop("held_cycles", 3), "late_cycles": kw.pop("late_cycles", 7)}
+            return {"mode": "active", "phase": "return", "held": [False, False], "loop": loop, **kw}
+
+        assert 'data-degraded=""' in d._estimate_html({"mode": "idle"})
+        ok = d._estimate_html(state())
+        assert 'data-degraded="0"' in ok and "ESTIMATE OK" in ok and "joint-space move" in ok
+        held = d._estimate_html(state(held=[False, True]))
+        assert 'data-degraded="1"' in held and "q2 held by friction" in held and "q1" not in held
+        more = d._estimate_html(state(held_cycles=5))
+        assert 'data-degraded="1"' in more and "2 held cycles" in more
+        late = d._estimate_html(state(held_cycles=5, late_cycles=9))
+        assert "2 late cycles" in late
+        d._trust_hist.clear()  # a second later nothing new: OK again
+        assert 'data-degraded="0"' in d._estimate_html(state(held_cycles=5, late_cycles=9))
+    finally:
+        d.stop()
