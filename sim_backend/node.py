@@ -84,7 +84,6 @@ class EmulatorNode:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._debt = 0.0
-        self._braked = False
 
     def _record_cycle(self) -> None:
         self.cycles.append((time.monotonic(), self.world.truth()))
@@ -112,15 +111,7 @@ class EmulatorNode:
             self._debt -= n * h
         if n == 0:
             return
-        if self.arm.safety.mode != SafetyMode.ACTIVE:
-            if not self._braked:
-                self.world.reset(self.world.q)  # braked: at rest where it is
-                self._braked = True
-            self.world.hold_for(n * h)
-            return
-        self._braked = False
-        for _ in range(n):
-            self.world._substep()
+        self.world.advance(n, braked=self.arm.safety.mode != SafetyMode.ACTIVE)
 
     def start(self) -> None:
         # What exists now (PyBullet, the model, the bus) lives as long as the emulator: out of the

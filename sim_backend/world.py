@@ -195,6 +195,7 @@ class ArmWorld:
         self._tau_applied: Vec2 = (0.0, 0.0)
         self._t = 0.0
         self._steps = 0
+        self._braked = False
         self._q: Vec2 = (0.0, 0.0)
         self._qd: Vec2 = (0.0, 0.0)
         self.reset((0.0, 0.0))
@@ -248,6 +249,19 @@ class ArmWorld:
         arm resting at its home pose, as a real WAM rests on its stops before it is zeroed."""
         self._steps += max(1, round(duration / self.dt))
         self._t = self._steps * self.dt
+
+    def advance(self, steps: int, braked: bool) -> None:
+        """``steps`` physics steps; ``braked`` (the motor pucks in MODE 0, not active): the arm is held at
+        rest where it is and only the clock advances, as the emulated motors brake."""
+        if braked:
+            if not self._braked:
+                self.reset(self._q)
+                self._braked = True
+            self.hold_for(steps * self.dt)
+            return
+        self._braked = False
+        for _ in range(steps):
+            self._substep()
 
     def _substep(self) -> None:
         c = self._c

@@ -2,8 +2,8 @@
 
 - ``wam/<arm>/sim/truth``: ground truth at ``[telemetry] rate_hz`` (t, q, qd, x, f_contact, tau_applied);
 - ``wam/<arm>/sim/cycles``: ground truth at every GET P the pucks answered, in batches every
-  ``CYCLES_EVERY_S`` (columns; ``t_mono`` is the CLOCK_MONOTONIC time, the clock of the daemon's
-  ``state.t_cycle``: a state sample and the truth of its cycle pair exactly);
+  ``CYCLES_EVERY_S`` (binary rows, ``payloads.cycles_payload``; ``t_mono`` is the CLOCK_MONOTONIC time,
+  the clock of the daemon's ``state.t_cycle``: a state sample and the truth of its cycle pair exactly);
 - ``wam/<arm>/sim/rpc/pendant``: ``{"button": "activate"|"idle"|"estop"|"release", "token": T}``;
 - ``wam/<arm>/sim/alive``: a liveliness token while the emulator runs.
 """
@@ -47,7 +47,7 @@ class EmulatorApi:
         )
         self._cycles_pub = self.session.declare_publisher(
             keys.sim_cycles,
-            encoding=zenoh.Encoding.APPLICATION_JSON,
+            encoding=zenoh.Encoding.APPLICATION_OCTET_STREAM,
             congestion_control=zenoh.CongestionControl.BLOCK,
         )
         self._cycles_every = max(1, round(CYCLES_EVERY_S / self.period))
@@ -74,7 +74,7 @@ class EmulatorApi:
                     take = getattr(self.node, "take_cycles", None)
                     batch = take() if take is not None else []
                     if batch:
-                        self._cycles_pub.put(payloads.dumps(payloads.cycles_message(batch)))
+                        self._cycles_pub.put(payloads.cycles_payload(batch))
                         self.cycles_published += 1
             except Exception:
                 if self._stop.is_set():

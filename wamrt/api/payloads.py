@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 from collections.abc import Iterable, Mapping
 from typing import Any
 
@@ -112,20 +113,36 @@ def truth_message(tr: Any) -> dict[str, Any]:
     }
 
 
-def cycles_message(batch: Iterable[tuple[float, Any]]) -> dict[str, Any]:
-    """``wam/<arm>/sim/cycles`` from (CLOCK_MONOTONIC s, emulator ``Truth``) records: one list per field,
-    record i in position i (2-vectors as [x, z] or [q1, q2] pairs)."""
-    rows = list(batch)
-    return {
-        "t_mono": [r[0] for r in rows],
-        "t": [r[1].t for r in rows],
-        "q": [vec(r[1].q) for r in rows],
-        "qd": [vec(r[1].qd) for r in rows],
-        "x": [vec(r[1].x) for r in rows],
-        "xd": [vec(r[1].xd) for r in rows],
-        "f_contact": [vec(r[1].f_contact) for r in rows],
-        "penetration": [num(r[1].penetration) for r in rows],
-    }
+CYCLE_COLUMNS = (
+    "t_mono", "t", "q_1", "q_2", "qd_1", "qd_2", "x_1", "x_2", "xd_1", "xd_2", "f_1", "f_2", "penetration",
+)  # fmt: skip
+"""Columns of a ``sim/cycles`` record: CLOCK_MONOTONIC time (s) of the GET P, emulator time (s), joint
+angles (rad) and rates (rad/s), tool point (m) and velocity (m/s), contact force on the tool (N, world x-z),
+penetration (m)."""
+CYCLES_MAGIC = b"WCY1"
+_CYCLE = struct.Struct("<" + "d" * len(CYCLE_COLUMNS))
+
+
+def cycles_payload(batch: Iterable[tuple[float, Any]]) -> bytes:
+    """``wam/<arm>/sim/cycles`` from (CLOCK_MONOTONIC s, emulator ``Truth``) records: ``CYCLES_MAGIC`` then
+    one little-endian float64 row of ``CYCLE_COLUMNS`` per record. Binary, because the emulator packs it
+    between the frames it answers in real time: a JSON batch held its interpreter lock for ~0.45 ms."""
+    pack = _CYCLE.pack
+    parts = [CYCLES_MAGIC]
+    for t_mono, tr in batch:
+        q, qd, x, xd, f = tr.q, tr.qd, tr.x, tr.xd, tr.f_contact
+        parts.append(
+            pack(t_mono, tr.t, q[0], q[1], qd[0], qd[1], x[0], x[1], xd[0], xd[1], f[0], f[1], tr.penetration)
+        )
+    return b"".join(parts)
+
+
+def parse_cycles(payload: bytes) -> list[tuple[float, ...]]:
+    """The rows of a ``cycles_payload`` (each a tuple in ``CYCLE_COLUMNS`` order). Raises ValueError on a
+    payload of another kind or a truncated one."""
+    if payload[:4] != CYCLES_MAGIC or (len(payload) - 4) % _CYCLE.size:
+        raise ValueError(f"not a sim/cycles payload ({len(payload)} bytes)")
+    return [row for row in _CYCLE.iter_unpack(payload[4:])]
 
 
 # -- requests --------------------------------------------------------------------------------------------

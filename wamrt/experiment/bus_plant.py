@@ -59,8 +59,9 @@ class BusPlant:
             if n:
                 self.world.hold_for(n * self.world.dt)
             return
-        for _ in range(n):
-            self.world._substep()
+        if n:
+            # As the emulator process: the motors brake while the safety puck is not active.
+            self.world.advance(n, braked=self.arm.safety.mode != SafetyMode.ACTIVE)
 
     def _bring_up(self) -> None:
         home = self.host.cfg.home

@@ -131,7 +131,12 @@ def cmd_fidelity(args: argparse.Namespace) -> int:
     if args.rate is not None:
         cfg = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, rate_hz=args.rate))
     res = run_fidelity(
-        cfg, scenario, args.duration, progress=lambda s: print(f"wamrt fidelity: {s}", file=sys.stderr)
+        cfg,
+        scenario,
+        args.duration,
+        progress=lambda s: print(f"wamrt fidelity: {s}", file=sys.stderr),
+        out_dir=Path(args.out) if args.out else None,
+        ensemble=args.ensemble,
     )
     if args.json:
         print(json.dumps(res, indent=2, allow_nan=True))
@@ -189,6 +194,13 @@ def register(sub: Any) -> None:
     )
     c.add_argument("--rate", type=RATE, default=None, help="control rate, Hz (default: the configuration's)")
     c.add_argument("--json", action="store_true", help="print JSON")
+    c.add_argument("--out", help="directory for both runs' paired cycles and events (npz, json)")
+    c.add_argument(
+        "--ensemble",
+        type=positive_int,
+        default=1,
+        help="repeat the lock-step run N times from start poses 1e-9 rad apart: medians and ranges",
+    )
     c.set_defaults(func=cmd_fidelity)
 
     c = sub.add_parser("identify", help="excitation run on the emulator and least-squares identification")

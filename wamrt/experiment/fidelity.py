@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from wamrt.api.payloads import parse_cycles
 from wamrt.config import ProcessConfig, Scenario
 from wamrt.experiment.fidelity_metrics import RATIO_KEYS, FidelityTrace, Impedance, fidelity_metrics
 
@@ -55,11 +56,24 @@ def build_trace(
     over the records (every cycle's)."""
     trace = FidelityTrace()
     active = [m for m in states if m.get("mode") == "active" and m.get("t_cycle") is not None]
-    if not active or truth_t.size < 3:
-        trace.counters.update({"cycles": 0.0, "unpaired": float(len(active))})
+    if not active:
+        trace.counters.update({"cycles": 0.0, "unpaired": 0.0})
+        return trace
+    first, last = active[0]["loop"], active[-1]["loop"]
+    t0 = float(active[0]["t_cycle"])
+    trace.events = _mode_changes(states, t0)
+    trace.counters.update(
+        {
+            "cycles": float(len(active)),
+            "unpaired": float(len(active)),
+            "held_cycles": float(last["held_cycles"] - first["held_cycles"]),
+            "late_cycles": float(last["late_cycles"] - first["late_cycles"]),
+            "overruns": float(last["overruns"] - first["overruns"]),
+        }
+    )
+    if truth_t.size < 3:
         return trace
     xdd = np.gradient(truth["xd"], truth_t, axis=0)
-    t0 = float(active[0]["t_cycle"])
     unpaired = 0
     for m in active:
         tc = float(m["t_cycle"])
@@ -87,17 +101,22 @@ def build_trace(
             row[f"{name}_1"] = math.nan if v[0] is None else float(v[0])
             row[f"{name}_2"] = math.nan if v[1] is None else float(v[1])
         trace.add(row, _imp(m))
-    first, last = active[0]["loop"], active[-1]["loop"]
-    trace.counters.update(
-        {
-            "cycles": float(len(active)),
-            "unpaired": float(unpaired),
-            "held_cycles": float(last["held_cycles"] - first["held_cycles"]),
-            "late_cycles": float(last["late_cycles"] - first["late_cycles"]),
-            "overruns": float(last["overruns"] - first["overruns"]),
-        }
-    )
+    trace.counters["unpaired"] = float(unpaired)
     return trace
+
+
+def _mode_changes(states: list[dict[str, Any]], t0: float) -> list[dict[str, Any]]:
+    """Every change of mode, fault or phase (t: s since activation): what a run went through."""
+    out: list[dict[str, Any]] = []
+    last: tuple[Any, ...] | None = None
+    for m in states:
+        key = (m.get("mode"), m.get("fault"), m.get("phase"))
+        if key != last:
+            tc = m.get("t_cycle")
+            t = float(tc) - t0 if tc is not None else math.nan
+            out.append({"t": round(t, 3), "mode": key[0], "fault": key[1], "phase": key[2]})
+            last = key
+    return out
 
 
 def _truth_arrays(records: list[tuple[float, Any]]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -111,15 +130,18 @@ def _truth_arrays(records: list[tuple[float, Any]]) -> tuple[np.ndarray, dict[st
 # -- lock-step --------------------------------------------------------------------------------------------
 
 
-def lockstep_trace(cfg: ProcessConfig, scenario: Scenario, duration_s: float) -> FidelityTrace:
-    """The daemon lock-step against the emulated arm from its power-on pose, ``duration_s`` s."""
+def lockstep_trace(
+    cfg: ProcessConfig, scenario: Scenario, duration_s: float, start_offset: float = 0.0
+) -> FidelityTrace:
+    """The daemon lock-step against the emulated arm from its power-on pose (moved by ``start_offset`` rad
+    on both joints: members of an ensemble), ``duration_s`` s."""
     from wamrt.api import payloads
     from wamrt.rt.lockstep import LockstepDaemon
 
     ls = LockstepDaemon(cfg, scenario)
     try:
         d = ls.daemon
-        ls.bring_up(HOME)
+        ls.bring_up((HOME[0] + start_offset, HOME[1] + start_offset))
         states: list[dict[str, Any]] = []
         truth: list[tuple[float, Any]] = []
         period = 1.0 / cfg.loop.rate_hz
@@ -162,12 +184,9 @@ class _Recorder:
     def _on_cycles(self, sample: Any) -> None:
         if not self.recording:
             return
-        c = json.loads(sample.payload.to_bytes())
         rows = [
-            (t, _TruthRow(q, qd, x, xd, f))
-            for t, q, qd, x, xd, f in zip(
-                c["t_mono"], c["q"], c["qd"], c["x"], c["xd"], c["f_contact"], strict=True
-            )
+            (r[0], _TruthRow((r[2], r[3]), (r[4], r[5]), (r[6], r[7]), (r[8], r[9]), (r[10], r[11])))
+            for r in parse_cycles(sample.payload.to_bytes())
         ]
         with self._lock:
             self.truth.extend(rows)
@@ -237,20 +256,49 @@ def live_trace(
 # -- both -------------------------------------------------------------------------------------------------
 
 
+def save_trace(path: Path, trace: FidelityTrace) -> None:
+    """A run's paired cycles (``.npz``: one array per column, the effective impedance as (n, 3, 4)) and its
+    events (a ``.json`` beside it)."""
+    data = {k: np.asarray(v) for k, v in trace.cols.items()}
+    data["impedance"] = np.asarray(trace.impedance, dtype=float)
+    np.savez_compressed(path, **data)  # type: ignore[arg-type]
+    path.with_suffix(".events.json").write_text(json.dumps(trace.events, indent=1) + "\n")
+
+
 def run_fidelity(
     cfg: ProcessConfig,
     scenario: Scenario,
     duration_s: float = 40.0,
     progress: Callable[[str], None] = lambda s: None,
+    out_dir: Path | None = None,
+    ensemble: int = 1,
 ) -> dict[str, Any]:
-    """Both runs and their figures: {"live": {...}, "lockstep": {...}, "ratio": {...}}."""
+    """Both runs and their figures: {"live": {...}, "lockstep": {...}, "ratio": {...}}; with ``out_dir``,
+    also each run's paired cycles and events there (live.npz, lockstep.npz, *.events.json).
+
+    ``ensemble`` > 1: the lock-step run is repeated from start poses k x 1e-9 rad apart (k = 0 .. n-1): the
+    contact runs are chaotic (a joint reversing in stiction sticks or slips on a difference that small), so
+    one run's contact figures are one sample. The lock-step figures are then the members' medians, and
+    ``lockstep_range`` holds each figure's [min, max]: the live run's figures are as comparable to that
+    spread as to the median."""
     from wamrt.rt.service import nominal_model
 
     cfg = dataclasses.replace(cfg, emulator=scenario.emulator)
     model = nominal_model("true")  # figures use the true kinematics (the reference's joint rates)
-    live = fidelity_metrics(live_trace(cfg, duration_s, progress), model)
+    live_tr = live_trace(cfg, duration_s, progress)
     progress("lock-step: the same daemon, the same scenario")
-    lock = fidelity_metrics(lockstep_trace(cfg, scenario, duration_s), model)
+    members = []
+    for member in range(ensemble):
+        if ensemble > 1:
+            progress(f"lock-step member {member + 1}/{ensemble}")
+        tr = lockstep_trace(cfg, scenario, duration_s, start_offset=member * 1e-9)
+        if member == 0 and out_dir is not None:
+            out_dir.mkdir(parents=True, exist_ok=True)
+            save_trace(out_dir / "live.npz", live_tr)
+            save_trace(out_dir / "lockstep.npz", tr)
+        members.append(fidelity_metrics(tr, model))
+    live = fidelity_metrics(live_tr, model)
+    lock, spread = _median_of(members)
     ratio: dict[str, Any] = {}
     for k in RATIO_KEYS:
         a, b = live.get(k), lock.get(k)
@@ -262,10 +310,33 @@ def run_fidelity(
         "duration_s": duration_s,
         "rate_hz": cfg.loop.rate_hz,
         "scenario": scenario.name,
+        "lockstep_members": ensemble,
         "live": live,
         "lockstep": lock,
+        "lockstep_range": spread,
         "ratio": ratio,
     }
+
+
+def _median_of(members: list[dict[str, Any]]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Per figure: the members' median (one member: itself) and [min, max] (lists per element)."""
+    if len(members) == 1:
+        return members[0], {}
+    med: dict[str, Any] = {}
+    rng: dict[str, Any] = {}
+    for k, v in members[0].items():
+        vals = [m[k] for m in members]
+        if isinstance(v, list) and v and all(isinstance(x, float | int) for x in v):
+            arr = np.array(vals, dtype=float)
+            med[k] = [float(x) for x in np.median(arr, axis=0)]
+            rng[k] = [[float(a), float(b)] for a, b in zip(arr.min(axis=0), arr.max(axis=0), strict=True)]
+        elif isinstance(v, float | int) and not isinstance(v, bool):
+            arr = np.array(vals, dtype=float)
+            med[k] = float(np.median(arr))
+            rng[k] = [float(arr.min()), float(arr.max())]
+        else:
+            med[k] = v
+    return med, rng
 
 
 ROWS = (
@@ -286,6 +357,7 @@ ROWS = (
     ("held_cycles", "held cycles (incomplete replies)"),
     ("late_cycles", "late cycles"),
     ("overruns", "missed releases"),
+    ("faults", "faults (s since activation: reason)"),
 )
 
 
@@ -301,9 +373,11 @@ def format_report(res: dict[str, Any]) -> str:
             return f"{v:.3g}" if abs(v) < 1000 else f"{v:.0f}"
         return str(v)
 
+    n = res.get("lockstep_members", 1)
     lines = [
         f"wamrt fidelity: {res['duration_s']:.0f} s at {res['rate_hz']:.0f} Hz, "
-        f"scenario {res['scenario']!r}; pairs are x / z or q1 / q2",
+        f"scenario {res['scenario']!r}; pairs are x / z or q1 / q2"
+        + (f"; lock-step: median of {n} runs from start poses 1e-9 rad apart, range below" if n > 1 else ""),
         f"{'figure':58s} {'live':>17s} {'lock-step':>17s} {'live/lock-step':>15s}",
     ]
     for key, label in ROWS:
@@ -312,4 +386,7 @@ def format_report(res: dict[str, Any]) -> str:
         lines.append(
             f"{label:58s} {fmt(live):>17s} {fmt(lock):>17s} {fmt(ratio) if ratio is not None else '':>15s}"
         )
+        spread = res.get("lockstep_range", {}).get(key)
+        if spread is not None and key in RATIO_KEYS:
+            lines.append(f"{'':58s} {'':>17s} {'(' + fmt(spread) + ')':>17s}")
     return "\n".join(lines)

@@ -55,6 +55,8 @@ class FidelityTrace:
     """Effective (M_d, B_d, K_d) of each cycle, row-major 2x2."""
     counters: dict[str, float] = field(default_factory=dict)
     """cycles, held_cycles, late_cycles, overruns; unpaired (state samples without truth)."""
+    events: list[dict[str, Any]] = field(default_factory=list)
+    """Changes of mode, fault and phase over the run (t: s since activation)."""
 
     def add(
         self, row: dict[str, float], imp: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]
@@ -109,6 +111,8 @@ def fidelity_metrics(trace: FidelityTrace, model: PlanarWamModel) -> dict[str, A
     a = {k: np.asarray(v, dtype=float) for k, v in trace.cols.items()}
     n = a["t"].size
     out: dict[str, Any] = {"samples": int(n), **trace.counters}
+    faults = [e for e in trace.events if e.get("mode") == "fault"]
+    out["faults"] = [f"{e['t']:.2f} s: {e['fault']}" for e in faults]
     if n == 0:
         return out
     t = a["t"]

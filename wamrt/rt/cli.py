@@ -62,6 +62,11 @@ def cmd_emulator(args: argparse.Namespace) -> int:
     from sim_backend.node import EmulatorNode, EmulatorOptions
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s wamrt emulator %(levelname)s %(message)s")
+    from wamrt.rt.realtime import set_gil_switch_interval
+
+    # The thread answering the bus gets the interpreter back within 0.1 ms of a frame, not CPython's 5 ms,
+    # while the API's publishers run Python code (held cycles on the daemon's side otherwise).
+    set_gil_switch_interval(1e-4)
     cfg = load_config(args.config)
     scenario = load_scenario(args.scenario)
     if args.scenario is None:

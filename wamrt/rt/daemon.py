@@ -8,7 +8,8 @@ Threads:
   to the loop through latest-value slots and wait for the loop to apply it at a cycle boundary;
 - telemetry leaves through a bounded drop-oldest queue (``telemetry``) read by another thread.
 
-Modes: ``disconnected`` (start-up not done or failed; retried), ``idle`` (safety puck idle: zero torque),
+Modes: ``disconnected`` (start-up not done or failed; retried), ``idle`` (safety puck idle: the pucks ignore
+torques; the daemon sends the holding torque, gravity of the nominal model, so that activation starts there),
 ``active`` (safety puck active: the controller runs), ``fault`` (zero torque, pucks set to MODE idle; needs
 an explicit ``reset_fault``). Faults: replies lost for more than ``loop.hold_cycles`` cycles (the last
 command is held meanwhile), safety-puck faults and E-stop, joint velocity and workspace limits, a
@@ -527,12 +528,15 @@ class ControlDaemon:
             self._seed_observer = True
             self._set_mode("idle")
             self.ramp.snap()
-            return (0.0, 0.0)
+            # The pucks ignore torques while idle; the one they hold when the operator activates the arm is
+            # the last sent: the torque that holds it up (as libbarrett keeps gravity compensation running),
+            # so the arm does not drop until the daemon learns of the activation (the next safety poll).
+            return gravity_torque(self.model, q)
         if self._seed_observer or self.mode != "active":
             # Activation: the observer starts at rest at the measured pose (where the brake held the arm),
-            # and the controller acts at once, without the switch's blend: a blend from zero torque would
-            # let the released arm drop, and one from the holding torque would delay the friction
-            # compensation that breaks it free (every tracking controller starts at about that torque).
+            # and the controller acts at once, without the switch's blend: the pucks were holding the last
+            # torque sent while idle (gravity), and a blend from it would delay the friction compensation
+            # that breaks the arm free (every tracking controller starts at about that torque).
             self._seed_observer = False
             self.pipeline.reset(q)
             self.pipeline.start_from(gravity_torque(self.model, q))
