@@ -1,12 +1,13 @@
 """The dashboard in headless Chromium against the real system (emulator, daemon, dashboard processes):
 the page loads, the controller selector and the K_d inputs reach the daemon's ``state``, a rejected entry
 shows the daemon's reason and changes nothing, the plots grow, CSV export, E-stop / reset / activate, and a
-screenshot for the README (``docs/screenshots/dashboard.png``)."""
+screenshot (for the README, ``docs/screenshots/dashboard.png``, with WAMRT_README_SCREENSHOT=1)."""
 
 from __future__ import annotations
 
 import csv
 import io
+import os
 import re
 import time
 from pathlib import Path
@@ -16,7 +17,8 @@ import pytest
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(240)]
 
-SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "screenshots" / "dashboard.png"
+README_SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "screenshots" / "dashboard.png"
+"""Written only with ``WAMRT_README_SCREENSHOT=1`` (a test run leaves the tree as it found it)."""
 
 
 def _kd(st: dict[str, Any], which: str) -> float:
@@ -138,7 +140,7 @@ def test_csv_export_of_the_plotted_window(stack: Any, page: Any) -> None:
     assert 3.0 < t[-1] - t[0] <= 5.05
 
 
-def test_estop_reset_activate_and_screenshot(stack: Any, page: Any) -> None:
+def test_estop_reset_activate_and_screenshot(stack: Any, page: Any, tmp_path: Path) -> None:
     _ensure_active(stack)
     _banner_mode(page, "active")
     page.get_by_role("button", name="E-stop").click()
@@ -152,9 +154,15 @@ def test_estop_reset_activate_and_screenshot(stack: Any, page: Any) -> None:
     page.get_by_role("button", name="Activate").click()
     _banner_mode(page, "active")
     assert stack.watch.wait_for(lambda s: s.get("mode") == "active", 20.0) is not None
+    # the estimate marker under the banner: the phase of the loop's reference, OK or DEGRADED
+    marker = page.locator("#wamrt-estimate")
+    marker.wait_for(timeout=30_000)
+    assert marker.get_attribute("data-degraded") in ("0", "1")
+    assert "phase:" in marker.inner_text()
     time.sleep(6.0)  # let the arm move and the plots fill a window
     for close in page.locator("button.mantine-Notification-closeButton").all():
         close.click()
-    SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
-    page.screenshot(path=str(SCREENSHOT))
-    assert SCREENSHOT.stat().st_size > 20_000
+    shot = README_SCREENSHOT if os.environ.get("WAMRT_README_SCREENSHOT") else tmp_path / "dashboard.png"
+    shot.parent.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(shot))
+    assert shot.stat().st_size > 20_000

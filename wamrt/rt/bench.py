@@ -212,7 +212,7 @@ def run_loop_bench(
     ``soak``: also sample the daemon's resident memory (``rss_mb``) every 10 s (start, end, growth, max);
     ``progress(text)`` gets a line per sample.
 
-    Output keys (``shared/design/interfaces.md``): ``rate_hz``, ``cycles``, ``period_error_us`` {p50, p99,
+    Output keys: ``rate_hz``, ``cycles``, ``period_error_us`` {p50, p99,
     p999, max}, ``compute_us`` {p50, p99, max}, ``overruns``, ``missed_cycles``, ``cyclictest_us`` {p50,
     p99, max} or null; extras: ``compute_parts_us`` (p50 and p99 of the compute's parts: ``read``, the
     driver's GET P and replies; ``decide``, observer, compensator and controller; ``send``, the torque

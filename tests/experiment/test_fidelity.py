@@ -1,0 +1,106 @@
+"""``wamrt fidelity``: exact pairing of state samples with the truth of their own cycle, the figures, and a
+short real run of both sides (emulator and daemon processes on udp_multicast and Zenoh, then lock-step)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from wamrt.experiment.fidelity import build_trace, format_report, run_fidelity
+from wamrt.experiment.fidelity_metrics import fidelity_metrics
+from wamrt.model import PlanarWamModel
+from wamrt.model.params import TRUE_PARAMS
+
+MODEL = PlanarWamModel.from_params(TRUE_PARAMS)
+PERIOD = 0.002
+IMP = {"M_d": [[2, 0], [0, 2]], "B_d": [[40, 0], [0, 40]], "K_d": [[200, 0], [0, 200]]}
+
+
+def _state(k: int, t_cycle: float, f_hat: tuple[float, float], held: int = 0) -> dict[str, object]:
+    return {
+        "seq": k,
+        "mode": "active",
+        "fault": "",
+        "phase": "paper",
+        "t_cycle": t_cycle,
+        "qd_hat": [0.0, 0.0],
+        "f_hat": list(f_hat),
+        "x_d": [0.1, 0.5],
+        "xd_d": [0.0, 0.0],
+        "xdd_d": [0.0, 0.0],
+        "i_e": [0.0, 0.0],
+        "impedance": {"effective": IMP, "target": IMP},
+        "loop": {"held_cycles": held, "late_cycles": 0, "overruns": 0, "t_irregular": None},
+    }
+
+
+def _truth(n: int, t0: float, jitter: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """n records, one per period, each received ``jitter`` after its cycle's wake-up; record k carries
+    f = (k, -k) so that a pairing can be checked by value."""
+    t = t0 + PERIOD * np.arange(n) + jitter
+    f = np.stack([np.arange(n, dtype=float), -np.arange(n, dtype=float)], axis=1)
+    q = np.tile([-0.55, 2.0], (n, 1))
+    zeros = np.zeros((n, 2))
+    x = np.tile([0.1, 0.5], (n, 1))
+    return t, {"q": q, "qd": zeros, "x": x, "xd": zeros, "f_contact": f}
+
+
+def test_each_sample_meets_the_truth_of_its_own_cycle() -> None:
+    t0 = 1000.0
+    t, truth = _truth(200, t0, jitter=80e-6)
+    # samples every 5th cycle; the 3rd one's truth record is missing (lost batch)
+    states = [_state(i, t0 + PERIOD * k, (float(k), -float(k))) for i, k in enumerate(range(0, 200, 5))]
+    keep = np.ones(200, dtype=bool)
+    keep[10] = False
+    tr = build_trace(states, t[keep], {k: v[keep] for k, v in truth.items()}, PERIOD)
+    assert tr.counters["unpaired"] == 1
+    # every paired sample got exactly its own cycle's record: the estimate equals the truth
+    assert tr.cols["f_1"] == tr.cols["f_hat_1"] and tr.cols["f_2"] == tr.cols["f_hat_2"]
+    assert tr.cols["t"][0] == 0.0 and tr.cols["t"][1] == pytest.approx(5 * PERIOD)
+
+
+def test_pairing_is_by_cycle_not_by_nearest_time() -> None:
+    """A record received more than half a period after the cycle's wake-up belongs to another cycle: the
+    sample is left unpaired rather than matched to the nearest record in time."""
+    t0 = 50.0
+    t, truth = _truth(20, t0, jitter=0.6 * PERIOD)
+    states = [_state(0, t0 + PERIOD * 4, (4.0, -4.0))]
+    tr = build_trace(states, t, truth, PERIOD)
+    assert tr.counters["unpaired"] == 1 and len(tr) == 0
+
+
+def test_figures_of_a_known_trace() -> None:
+    t0 = 10.0
+    n = 2000
+    t, truth = _truth(n, t0, jitter=10e-6)
+    truth["f_contact"] = np.where(np.arange(n)[:, None] >= 1000, np.array([[-4.0, 0.5]]), 0.0)
+    states = []
+    for k in range(n):
+        f = truth["f_contact"][k]
+        states.append(_state(k, t0 + PERIOD * k, (f[0] + 0.3, f[1] - 0.1) if k >= 1000 else (0.2, 0.0)))
+    m = fidelity_metrics(build_trace(states, t, truth, PERIOD), MODEL)
+    assert m["force_error_contact_rms"] == pytest.approx([0.3, 0.1], abs=1e-9)
+    assert m["free_force_rms"] == pytest.approx([0.2, 0.0], abs=1e-9)
+    assert m["contact_force_peak"] == pytest.approx(math.hypot(4.0, 0.5))
+    # true x = reference x, at rest: I_e from truth is -F
+    assert m["impedance_error_truth_contact_rms"] == pytest.approx([4.0, 0.5], abs=1e-6)
+
+
+@pytest.mark.slow
+def test_a_short_run_of_both_sides_pairs_every_sample() -> None:
+    from wamrt.config import ProcessConfig, Scenario
+
+    cfg = ProcessConfig()
+    res = run_fidelity(cfg, Scenario(emulator=cfg.emulator), duration_s=5.0)
+    live, lock = res["live"], res["lockstep"]
+    assert live["cycles"] > 300 and lock["cycles"] == pytest.approx(500, abs=2)
+    assert live["unpaired"] <= 0.05 * live["cycles"]
+    assert lock["unpaired"] == 0 and lock["held_cycles"] == 0
+    assert live["faults"] == [] and lock["faults"] == []
+    for fig in ("velocity_error_rms", "free_force_rms"):
+        assert all(math.isfinite(v) for v in live[fig] + lock[fig]), fig
+    # the first 5 s are the approach (a joint-space move) and the paper's free start: no phantom force
+    assert max(lock["free_force_rms"]) < 0.5
+    assert "live/lock-step" in format_report(res)
