@@ -190,6 +190,32 @@ def test_estop_faults_within_25_cycles_and_requests_mid_fault_are_rejected():
         ld.close()
 
 
+def test_after_an_estop_release_and_reset_the_arm_comes_back_idle_and_activates():
+    """The safety board keeps the E-stop's PEN field ("other") in fault until the next activation: the new
+    session after the reset takes that as its baseline, not as a new fault (the dashboard's Reset fault
+    then shows idle, and Activate works)."""
+    ld = make()
+    try:
+        ld.step(100)
+        ld.plant.arm.press("estop")
+        ld.step(40)
+        assert ld.daemon.mode == "fault"
+        ld.plant.arm.press("release")
+        ld.step(5)
+        ld.daemon.reset_fault()
+        for _ in range(3000):  # the start-up again (the pucks lost power), then idle cycles
+            ld.step()
+            if ld.daemon.mode == "idle":
+                break
+        ld.step(100)  # two safety polls (MODE, PEN) at least
+        assert ld.daemon.mode == "idle", ld.daemon.fault
+        ld.plant.arm.press("activate")
+        ld.step(50)
+        assert ld.daemon.mode == "active", ld.daemon.fault
+    finally:
+        ld.close()
+
+
 def test_lost_replies_hold_then_fault_and_recover_after_reset():
     ld = make()
     try:

@@ -458,10 +458,15 @@ class HostDriver:
                 self._error(exc.kind, str(exc))
                 return
             old = self.pen
-            for name, state in zip(PenState._fields, pen, strict=True):
-                if state == FieldState.FAULT and (old is None or getattr(old, name) != FieldState.FAULT):
-                    self._events.append(DriverEvent(EventKind.SAFETY_FAULT, self._cycle, name))
             self.pen = pen
+            if old is None:
+                # The session's first PEN (start-up does not read it, as libbarrett's does not) is the
+                # baseline: a field still in fault from before (the E-stop's "other", which the safety board
+                # keeps until the next activation) is not a new fault of this session.
+                return
+            for name, state in zip(PenState._fields, pen, strict=True):
+                if state == FieldState.FAULT and getattr(old, name) != FieldState.FAULT:
+                    self._events.append(DriverEvent(EventKind.SAFETY_FAULT, self._cycle, name))
 
     # --- properties ------------------------------------------------------------------------------------
 

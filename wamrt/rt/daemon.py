@@ -406,12 +406,22 @@ class ControlDaemon:
         late_us = LATE_FRACTION * self.dt * 1e6
         while not self._stop.is_set():
             if self.mode == "disconnected":
-                self._try_startup()
+                self.try_startup()
                 clock.restart()
                 if self.mode == "disconnected":
                     self._stop.wait(0.05)
                     self._publish_idle_snapshot()
                     continue
+                # Everything allocated so far (modules, models, the bus) lives for the whole run: out of the
+                # collector's reach, so that a full collection in the loop only walks what the loop
+                # allocates.
+                gc.collect()
+                gc.freeze()
+                # No automatic collections while the loop runs: a full collection stalls every thread for
+                # tens of milliseconds (seen as a lost heartbeat ~100 s into a run). What the loop allocates
+                # is acyclic tuples freed by reference counting; resident memory is watched by
+                # `wamrt bench --soak`.
+                gc.disable()
             rel = clock.wait(self.link)
             self._last_period_err = (rel.wake_ns - rel.release_ns) / 1000.0
             self._last_release_ns = rel.release_ns
@@ -422,7 +432,9 @@ class ControlDaemon:
                 self._t_irregular = self._t_wake
             self.step()
 
-    def _try_startup(self) -> None:
+    def try_startup(self) -> None:
+        """Start the bus session (the host driver's start-up) if the retry time has come; the mode becomes
+        idle on success. ``run`` calls it while disconnected; a lock-step caller calls it itself."""
         now = self._clock()
         if now < self._startup_retry_at:
             return
@@ -440,14 +452,6 @@ class ControlDaemon:
         self._hold = 0
         self._set_mode("idle")
         self._event("bus", {"startup": "ok"})
-        # Everything allocated so far (modules, models, the bus) lives for the whole run: move it out of
-        # the collector's reach so that a full collection in the loop only walks what the loop allocates.
-        gc.collect()
-        gc.freeze()
-        # No automatic collections while the loop runs: a full collection stalls every thread for tens of
-        # milliseconds (seen as a lost heartbeat ~100 s into a run). What the loop allocates is acyclic
-        # tuples freed by reference counting; resident memory is watched by `wamrt bench --soak`.
-        gc.disable()
 
     def step(self) -> None:
         """One cycle: read, decide, compute, send, record (also usable lock-step, without ``run``)."""

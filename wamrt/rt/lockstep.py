@@ -32,7 +32,11 @@ class LockstepDaemon:
         self.daemon._seed_observer = False  # seeded here, at the true pose
 
     def step(self, n: int = 1) -> None:
+        """n daemon cycles, each followed by one control period of emulator time; while disconnected (a
+        reset of a lost link) the start-up runs first, as the daemon's own loop does."""
         for _ in range(n):
+            if self.daemon.mode == "disconnected":
+                self.daemon.try_startup()
             self.daemon.step()
             self.plant.clock.sleep(self.plant.period)
 
