@@ -48,7 +48,13 @@ CTRL_HOLD_S = 2.5
 viser sets the value on its event loop but runs the callback later on a worker thread, and a sync in
 between would put the old controller back and make the callback request it."""
 TRUST_WINDOW_S = 1.0
-"""The estimate marker counts held and late cycles over this long, s."""
+"""The estimate marker looks for held and late cycles over this long, s."""
+TRUST_HOLD_S = 2.0
+"""A cause of the estimate marker stays shown this long after it was last seen, s."""
+_ESTIMATE_HIDDEN = (
+    '<div id="wamrt-estimate" data-degraded="" style="box-sizing:border-box;height:3.4em"></div>'
+)
+"""The marker while the arm is not active: empty, the same height (what is below it does not move)."""
 PHASE_LABELS = {
     "approach": "approach (joint-space move)",
     "paper": "the paper's motion",
@@ -160,6 +166,8 @@ class Dashboard:
         self._pending_ctrl_until = 0.0
         self._trust_hist: collections.deque[tuple[float, int, int]] = collections.deque()
         """(monotonic s, held cycles, late cycles) of recent states, for the estimate marker."""
+        self._trust_seen: dict[str, float] = {}
+        """When each cause of the estimate marker was last seen (monotonic s)."""
         self._bounds = dict(DEFAULT_BOUNDS)
         self.plot_updates = 0
         self._build_scene()
@@ -413,9 +421,12 @@ class Dashboard:
     def _estimate_html(self, st: dict[str, Any] | None) -> str:
         """What the operator needs to trust the force estimate: the reference's phase, joints held by
         friction (their share of the estimate is uncertain by their stiction) and held or late cycles in the
-        last ``TRUST_WINDOW_S`` (the loop ran without a complete reading, or late)."""
+        last ``TRUST_WINDOW_S`` (the loop ran without a complete reading, or late). A cause stays shown for
+        ``TRUST_HOLD_S`` after it was last seen: the marker changes a few times a second at most (each change
+        re-renders the panel, plots included)."""
         if st is None or st.get("mode") != "active":
-            return '<div id="wamrt-estimate" data-degraded="" style="display:none"></div>'
+            self._trust_seen.clear()
+            return _ESTIMATE_HIDDEN
         now = time.monotonic()
         raw = st.get("loop")
         loop: dict[str, Any] = raw if isinstance(raw, dict) else {}
@@ -424,21 +435,28 @@ class Dashboard:
         hist.append((now, *counts))
         while len(hist) > 2 and now - hist[1][0] >= TRUST_WINDOW_S:
             hist.popleft()
-        held_recent = counts[0] - hist[0][1]
-        late_recent = counts[1] - hist[0][2]
-        warnings = []
+        seen = self._trust_seen
         held = st.get("held")
         if isinstance(held, list):
-            joints = [name for name, h in zip(("q1", "q2"), held, strict=False) if h]
-            if joints:
-                warnings.append(
-                    f"{' and '.join(joints)} held by friction: the force estimate along "
-                    f"{'them' if len(joints) > 1 else 'it'} is uncertain by the joint's stiction"
-                )
-        if held_recent > 0:
-            warnings.append(f"{held_recent} held cycles (incomplete position replies) in the last second")
-        if late_recent > 0:
-            warnings.append(f"{late_recent} late cycles in the last second")
+            for name, h in zip(("q1", "q2"), held, strict=False):
+                if h:
+                    seen[name] = now
+        if counts[0] > hist[0][1]:
+            seen["held"] = now
+        if counts[1] > hist[0][2]:
+            seen["late"] = now
+        recent = {k for k, t in seen.items() if now - t < TRUST_HOLD_S}
+        warnings = []
+        joints = [j for j in ("q1", "q2") if j in recent]
+        if joints:
+            warnings.append(
+                f"{' and '.join(joints)} held by friction: the force estimate along "
+                f"{'them' if len(joints) > 1 else 'it'} is uncertain by the joint's stiction"
+            )
+        if "held" in recent:
+            warnings.append("held cycles (incomplete position replies)")
+        if "late" in recent:
+            warnings.append("late cycles")
         phase = str(st.get("phase", ""))
         label = PHASE_LABELS.get(phase, phase)
         colour = "#e67700" if warnings else "#2b8a3e"
@@ -446,14 +464,17 @@ class Dashboard:
         body = " &middot; ".join([f"phase: {label}", *warnings])
         return (
             f'<div id="wamrt-estimate" data-degraded="{1 if warnings else 0}" '
-            f'style="border:2px solid {colour};color:{colour};padding:6px 10px;border-radius:6px;'
-            f'font-family:sans-serif;font-size:0.9em"><b>{head}</b> &middot; {body}</div>'
+            f'style="border:2px solid {colour};color:{colour};padding:4px 10px;border-radius:6px;'
+            "font-family:sans-serif;font-size:0.85em;line-height:1.3em;box-sizing:border-box;height:3.4em;"
+            f'overflow:hidden"><b>{head}</b> &middot; {body}</div>'
         )
 
     def _update_status(self) -> None:
         st = self.store.latest_state
         self.banner.content = self._banner_html(st)
-        self.estimate.content = self._estimate_html(st)
+        marker = self._estimate_html(st)
+        if marker != self.estimate.content:
+            self.estimate.content = marker
         if st is None:
             return
         ctrl = st.get("controller")

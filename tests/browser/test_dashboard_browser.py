@@ -111,6 +111,12 @@ def test_invalid_kd_shows_the_reason_and_changes_nothing(stack: Any, page: Any) 
     _set_number(page, "K_d x", str(kd_before))
 
 
+def _export_rows(page: Any) -> list[list[str]]:
+    with page.expect_download(timeout=30_000) as dl:
+        page.get_by_role("button", name="Export CSV").click()
+    return list(csv.reader(io.StringIO(Path(dl.value.path()).read_text())))
+
+
 def test_plots_grow(stack: Any, page: Any) -> None:
     _ensure_active(stack)
     plot = page.locator(".uplot").first
@@ -119,14 +125,17 @@ def test_plots_grow(stack: Any, page: Any) -> None:
     time.sleep(1.5)
     b = plot.screenshot()
     assert a != b, "the first plot did not change in 1.5 s"
-    # x axis advances: pause freezes it, unpausing resumes
+    # pause freezes the plotted window (what Export CSV saves is what is plotted), unpausing resumes. The
+    # window's data, not the pixels: other panel elements (the estimate marker) re-render the panel.
     page.get_by_label("Pause", exact=True).check()
     time.sleep(0.5)
-    c = plot.screenshot()
+    c = _export_rows(page)
     time.sleep(1.0)
-    d = plot.screenshot()
-    assert c == d, "paused plot still changing"
+    d = _export_rows(page)
+    assert len(c) > 100 and c == d, "paused window still changing"
     page.get_by_label("Pause", exact=True).uncheck()
+    time.sleep(1.0)
+    assert _export_rows(page)[-1] != d[-1], "the window did not resume"
 
 
 def test_csv_export_of_the_plotted_window(stack: Any, page: Any) -> None:

@@ -132,7 +132,7 @@ def test_link_reports_a_missing_daemon() -> None:
 
 def test_the_estimate_marker_shows_held_joints_and_irregular_cycles(fake: FakeSystem) -> None:
     """Active, no flags: ESTIMATE OK with the phase; a joint held by friction, or held / late cycles within
-    the last second, turn it to ESTIMATE DEGRADED naming the cause; hidden unless active."""
+    the last second, turn it to ESTIMATE DEGRADED naming the cause (for two seconds); empty unless active."""
     from dashboard.app import Dashboard
 
     d = Dashboard(_cfg(fake), port=free_port(), token="secret-token")
@@ -148,10 +148,12 @@ def test_the_estimate_marker_shows_held_joints_and_irregular_cycles(fake: FakeSy
         held = d._estimate_html(state(held=[False, True]))
         assert 'data-degraded="1"' in held and "q2 held by friction" in held and "q1" not in held
         more = d._estimate_html(state(held_cycles=5))
-        assert 'data-degraded="1"' in more and "2 held cycles" in more
+        assert 'data-degraded="1"' in more and "held cycles" in more
         late = d._estimate_html(state(held_cycles=5, late_cycles=9))
-        assert "2 late cycles" in late
-        d._trust_hist.clear()  # a second later nothing new: OK again
+        assert "late cycles" in late
+        # two seconds later, nothing new: OK again
+        d._trust_hist.clear()
+        d._trust_seen = {k: v - 2.5 for k, v in d._trust_seen.items()}
         assert 'data-degraded="0"' in d._estimate_html(state(held_cycles=5, late_cycles=9))
     finally:
         d.stop()
