@@ -184,6 +184,16 @@ class DemoStack:
 
     def _spawn(self, name: str, args: list[str], config: Path) -> None:
         preexec = _emulator_priority if name == "emulator" and self.rt_emulator else _die_with_parent
+        loop_cpu = self.cfg_daemon.loop.cpu
+        if name != "daemon" and loop_cpu >= 0:
+            others = os.sched_getaffinity(0) - {loop_cpu}
+            if others:
+                inner = preexec
+
+                def preexec() -> None:  # the daemon's loop busy-waits on its CPU: keep off it
+                    inner()
+                    os.sched_setaffinity(0, others)
+
         log = self.log_path(name).open("wb")
         self._logs[name] = log
         env = dict(os.environ, PYTHONUNBUFFERED="1")

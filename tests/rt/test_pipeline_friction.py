@@ -93,3 +93,24 @@ def test_a_steady_rate_gets_the_nominal_friction() -> None:
     got = _frictions(rates, FRICTION_SLEW_S)[-1]
     want = compute_all_terms(MODEL, Q, (0.3, -0.2)).F
     assert got == pytest.approx(want, abs=1e-12)
+
+
+def test_a_held_joint_is_compensated_along_its_reference() -> None:
+    """The observer holds both joints at rest (rate exactly 0) while the reference starts to move: the dry
+    friction is compensated in the reference's joint direction (after the slew), not left at zero."""
+    from wamrt.model import linalg2 as la
+    from wamrt.model.kinematics import jacobian
+
+    pipe = ControlPipeline(
+        MODEL, _Observer([(0.0, 0.0)] * 6), _FrictionOut(), None, blend_s=0.0, friction_slew_s=FRICTION_SLEW_S
+    )
+    imp = ImpedanceParams((2.0, 0.0, 0.0, 2.0), (40.0, 0.0, 0.0, 40.0), (200.0, 0.0, 0.0, 200.0))
+    qd_ref = (0.02, -0.03)
+    ref = CartesianRef((0.0, 0.5), la.matvec(jacobian(MODEL, Q), qd_ref), (0.0, 0.0))
+    out = []
+    for _ in range(6):
+        est, terms = pipe.estimate(Q, DT)
+        out.append(pipe.control(0.0, DT, Q, est, terms, ref, imp))
+    assert out[-1][0] == pytest.approx(MODEL.params.fs1, rel=1e-6)
+    assert out[-1][1] == pytest.approx(-MODEL.params.fs2, rel=1e-6)
+    assert _max_step(out) <= max(MODEL.params.fs1, MODEL.params.fs2) * 2.0 * DT / FRICTION_SLEW_S + 1e-9

@@ -24,6 +24,8 @@ from wamrt.trajectory import CartesianRef
 
 FRICTION_SLEW_S = 0.004
 """Default ``ControlPipeline.friction_slew_s``, s."""
+REF_RATE_MIN = 1e-3
+"""A reference joint rate below this (rad/s) gives a held joint no friction direction."""
 
 
 class TorqueCompensator(Protocol):
@@ -123,8 +125,20 @@ class ControlPipeline:
         if self.friction_slew_s > 0.0:
             step = 2.0 * dt / self.friction_slew_s
             qd = est.qd_hat
+            # A joint the observer holds at rest (rate exactly zero) is compensated in the direction its
+            # reference starts to move: at a start from rest sgn(qd_hat) is 0 until the joint has broken
+            # free on the impedance error alone, which is a stick and then a jolt.
+            w0, w1 = qd
+            if w0 == 0.0 or w1 == 0.0:
+                jd = abs(la.det(terms.J))
+                ji = damped_inverse(terms.J, 0.0 if jd > 1e-3 else 0.05)
+                wr = la.matvec(ji, ref.xd)
+                if w0 == 0.0 and abs(wr[0]) > REF_RATE_MIN:
+                    w0 = wr[0]
+                if w1 == 0.0 and abs(wr[1]) > REF_RATE_MIN:
+                    w1 = wr[1]
             sg = self._fsign
-            sg = (slewed_sign(sg[0], qd[0], step), slewed_sign(sg[1], qd[1], step))
+            sg = (slewed_sign(sg[0], w0, step), slewed_sign(sg[1], w1, step))
             self._fsign = sg
             friction = friction_with_sign(self.model, qd, sg)
         inp = ControlInput(t, dt, q, est.qd_hat, est.f_ext_hat, ref, terms, imp, dtau, friction)
