@@ -37,6 +37,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from wamrt.stats import percentile
+
 if TYPE_CHECKING:
     from playwright.sync_api import ViewportSize
 
@@ -74,18 +76,11 @@ def chromium_executable() -> str:
     return CHROMIUM if Path(CHROMIUM).exists() else shutil.which("chromium") or "chromium"
 
 
-def _pct(values: list[float], q: float) -> float:
-    if not values:
-        return float("nan")
-    v = sorted(values)
-    return v[min(len(v) - 1, int(q * (len(v) - 1) + 0.5))]
-
-
 def _summary(values: list[float]) -> dict[str, float]:
     return {
         "n": float(len(values)),
-        "p50": _pct(values, 0.5),
-        "p95": _pct(values, 0.95),
+        "p50": percentile(values, 0.5),
+        "p95": percentile(values, 0.95),
         "max": max(values) if values else float("nan"),
         "mean": statistics.fmean(values) if values else float("nan"),
     }
@@ -149,7 +144,7 @@ def _loop_figures(samples: list[dict[str, Any]]) -> dict[str, float]:
     ov = [int(s["loop"].get("overruns", 0)) for s in samples if isinstance(s.get("loop"), dict)]
     return {
         "samples": float(len(samples)),
-        "period_error_us_p99_median": _pct(pe, 0.5),
+        "period_error_us_p99_median": percentile(pe, 0.5),
         "period_error_us_p99_max": max(pe) if pe else float("nan"),
         "overruns": float(ov[-1] - ov[0]) if len(ov) > 1 else 0.0,
     }
@@ -179,7 +174,7 @@ def interleaved_loop(
         overruns[state] += ov[-1] - ov[0] if len(ov) > 1 else 0
     out: dict[str, Any] = {"segments": segments, "segment_s": segment_s}
     for state in ("without", "with"):
-        out[f"period_error_us_p99_median_{state}"] = _pct(p99[state], 0.5)
+        out[f"period_error_us_p99_median_{state}"] = percentile(p99[state], 0.5)
         out[f"period_error_us_p99_max_{state}"] = max(p99[state]) if p99[state] else float("nan")
         out[f"overruns_{state}"] = overruns[state]
     base, with_ = out["period_error_us_p99_median_without"], out["period_error_us_p99_median_with"]

@@ -3,7 +3,6 @@ the encoder reading included), with the tool pressed into the surface so that co
 
 from __future__ import annotations
 
-import statistics
 import time
 from typing import Any
 
@@ -11,6 +10,7 @@ from sim_backend.drivers import LockstepDriver
 from sim_backend.world import ArmWorld, WorldConfig
 from wamrt.model import gravity_torque, inverse_kinematics, jacobian
 from wamrt.model import linalg2 as la
+from wamrt.stats import percentile_sorted
 
 
 def lockstep_cost(period_s: float = 0.002, cycles: int = 5000, physics_hz: float = 1000.0) -> dict[str, Any]:
@@ -35,7 +35,7 @@ def lockstep_cost(period_s: float = 0.002, cycles: int = 5000, physics_hz: float
         "substeps": d._n,
         "cycles": cycles,
         "cycles_in_contact": contact,
-        "us_p50": statistics.median(samples),
-        "us_p99": samples[int(0.99 * (len(samples) - 1))],
+        "us_p50": percentile_sorted(samples, 0.5),
+        "us_p99": percentile_sorted(samples, 0.99),
         "us_max": samples[-1],
     }

@@ -174,8 +174,7 @@ def test_smc_activation_is_bumpless():
 def test_position_controller_tracks_on_exact_model():
     c = PositionController()
     out = _simulate(c, SMOOTH, SMOOTH, 0.6, q_offset=(0.02, -0.03))
-    e = c.telemetry()["position_error"]
-    assert isinstance(e, list)
+    e = c.position_error
     assert max(abs(e[0]), abs(e[1])) < 1e-4
     assert len(out) == 300
 

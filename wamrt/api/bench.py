@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from wamrt.rt.handoff import DropOldestQueue
+from wamrt.stats import percentile_sorted
 
 
 class StateCounter:
@@ -90,8 +91,8 @@ class StateCounter:
                 "duplicates_or_reordered": self.duplicates_or_reordered,
                 "accounted": self.n - self.duplicates_or_reordered + self.missing == seq_span + 1,
                 "latency_ms": {
-                    "p50": lat[len(lat) // 2] if lat else None,
-                    "p99": lat[int(0.99 * (len(lat) - 1))] if lat else None,
+                    "p50": percentile_sorted(lat, 0.5) if lat else None,
+                    "p99": percentile_sorted(lat, 0.99) if lat else None,
                     "max": lat[-1] if lat else None,
                 },
             }

@@ -42,6 +42,7 @@ from wamrt.api.payloads import IMPEDANCE_FIELDS, RpcError
 from wamrt.api.rpc import RpcServer
 from wamrt.api.session import arm_keys, open_session
 from wamrt.config import ProcessConfig
+from wamrt.stats import percentile
 
 log = logging.getLogger(__name__)
 
@@ -81,8 +82,7 @@ class LoopStats:
         now = time.monotonic()
         if now >= self._next and self._window:
             self._next = now + P99_EVERY_S
-            v = sorted(self._window)
-            self.p99 = v[int(0.99 * (len(v) - 1))]
+            self.p99 = percentile(self._window, 0.99)
 
 
 def publisher_kind(cfg: ProcessConfig, publisher: str | None = None) -> str:

@@ -35,6 +35,3 @@ class GravityController:
 
     def deactivate(self) -> None:
         """Stateless."""
-
-    def telemetry(self) -> dict[str, float | list[float]]:
-        return {}

@@ -75,6 +75,3 @@ class IdImpedanceController:
 
     def deactivate(self) -> None:
         """Stateless."""
-
-    def telemetry(self) -> dict[str, float | list[float]]:
-        return {"a": list(self._a), "j_inv_damping": self._damping}

@@ -29,6 +29,3 @@ class IdleController:
 
     def deactivate(self) -> None:
         """Stateless."""
-
-    def telemetry(self) -> dict[str, float | list[float]]:
-        return {}

@@ -70,5 +70,7 @@ class PositionController:
     def deactivate(self) -> None:
         """Stateless."""
 
-    def telemetry(self) -> dict[str, float | list[float]]:
-        return {"position_error": list(self._e), "j_inv_damping": self._damping}
+    @property
+    def position_error(self) -> Vec2:
+        """Joint position error q_d - q of the last update, rad."""
+        return self._e

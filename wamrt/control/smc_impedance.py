@@ -165,6 +165,3 @@ class SmcImpedanceController:
     def switching(self) -> Vec2:
         """K_g sw(s) of the last update, m/s^2."""
         return self._sw
-
-    def telemetry(self) -> dict[str, float | list[float]]:
-        return {"s": list(self._s), "sw": list(self._sw), "j_inv_damping": self._damping}

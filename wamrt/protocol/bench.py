@@ -22,6 +22,7 @@ from typing import IO, Any
 
 from wamrt.protocol.bus import FramePort, open_bus
 from wamrt.protocol.host_driver import HostConfig, HostDriver
+from wamrt.stats import percentile_sorted
 
 
 class FakeArmProcess:
@@ -88,13 +89,6 @@ class FakeArmProcess:
         self.close()
 
 
-def _percentile(sorted_values: list[float], p: float) -> float:
-    if not sorted_values:
-        return math.nan
-    k = min(len(sorted_values) - 1, max(0, math.ceil(p / 100.0 * len(sorted_values)) - 1))
-    return sorted_values[k]
-
-
 def run_bus_bench(
     duration_s: float, rate_hz: float = 500.0, interface: str = "udp_multicast"
 ) -> dict[str, Any]:
@@ -149,8 +143,8 @@ def run_bus_bench(
         "cycles": n_cycles,
         "frames_per_s": frames / elapsed,
         "frames_per_cycle": frames / n_cycles,
-        "rtt_p50_us": _percentile(ok, 50) * 1e6,
-        "rtt_p99_us": _percentile(ok, 99) * 1e6,
+        "rtt_p50_us": percentile_sorted(ok, 0.5) * 1e6,
+        "rtt_p99_us": percentile_sorted(ok, 0.99) * 1e6,
         "rtt_max_us": (ok[-1] if ok else math.nan) * 1e6,
         "incomplete_cycles": n_cycles - len(ok),
         "missing_replies": missing,

@@ -27,21 +27,13 @@ from typing import Any
 
 from wamrt.config import LoopSettings, ProcessConfig, TelemetrySettings, load_config
 from wamrt.protocol.bench import FakeArmProcess
+from wamrt.stats import percentiles
+
+_QUANTILES = {"p50": 0.5, "p99": 0.99, "p999": 0.999, "max": 1.0}
 
 
 def _pcts(values: list[float], keys: tuple[str, ...] = ("p50", "p99", "p999", "max")) -> dict[str, float]:
-    if not values:
-        return dict.fromkeys(keys, float("nan"))
-    v = sorted(values)
-    n = len(v)
-    out = {}
-    for k in keys:
-        if k == "max":
-            out[k] = v[-1]
-        else:
-            q = {"p50": 0.5, "p99": 0.99, "p999": 0.999}[k]
-            out[k] = v[min(n - 1, int(q * (n - 1) + 0.5))]
-    return out
+    return percentiles(values, {k: _QUANTILES[k] for k in keys})
 
 
 class CyclictestRun:

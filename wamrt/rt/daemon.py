@@ -729,19 +729,6 @@ class ControlDaemon:
         self.release_ns = array("q", [0] * n)
         self._ring_i = 0
 
-    def timing_percentiles(self) -> dict[str, float]:
-        """p50/p99 of the period error and the compute time over the recorded ring (us)."""
-        n = min(self._ring_i, self._ring_n)
-        if n == 0:
-            return {"period_error_us_p99": 0.0, "compute_us_p50": 0.0, "compute_us_p99": 0.0}
-        pe = sorted(self.period_err_us[:n])
-        ct = sorted(self.compute_us[:n])
-        return {
-            "period_error_us_p99": pe[int(0.99 * (n - 1))],
-            "compute_us_p50": ct[n // 2],
-            "compute_us_p99": ct[int(0.99 * (n - 1))],
-        }
-
     def status(self) -> dict[str, Any]:
         """What ``rpc/get`` answers."""
         return {

@@ -1,7 +1,5 @@
 """Thread hand-offs between the real-time loop and everything else.
 
-- ``LatestValue``: operator commands into the loop. Writers replace the value; the loop reads it once per
-  cycle without blocking (a single reference assignment is atomic in CPython).
 - ``DropOldestQueue``: telemetry out of the loop; bounded, the loop never blocks, the oldest item is
   dropped (and counted) when the consumer falls behind.
 """
@@ -13,26 +11,6 @@ import threading
 from typing import Generic, TypeVar
 
 T = TypeVar("T")
-
-
-class LatestValue(Generic[T]):
-    def __init__(self) -> None:
-        self._item: tuple[int, T] | None = None
-        self._seq = 0
-        self._lock = threading.Lock()  # writers only; the reader never takes it
-
-    def put(self, value: T) -> int:
-        with self._lock:
-            self._seq += 1
-            self._item = (self._seq, value)
-            return self._seq
-
-    def take(self) -> tuple[int, T] | None:
-        """The newest (seq, value) and clear it, or None. Called by the single reader."""
-        item = self._item
-        if item is not None:
-            self._item = None
-        return item
 
 
 class DropOldestQueue(Generic[T]):

@@ -10,7 +10,7 @@ the new controller's own start-up transient appears as a step.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Protocol
+from typing import Protocol
 
 from wamrt.control.base import ControlInput, Controller
 from wamrt.control.impedance import ImpedanceParams
@@ -30,14 +30,6 @@ REF_RATE_MIN = 1e-3
 
 class TorqueCompensator(Protocol):
     def predict(self, q: Vec2, qd: Vec2, qdd: Vec2) -> Vec2: ...
-
-
-class CycleResult(NamedTuple):
-    tau: Vec2
-    """Torque command, N m (before safety clamping)."""
-    est: ObserverOutput
-    terms: DynamicsTerms
-    dtau: Vec2
 
 
 class ControlPipeline:
