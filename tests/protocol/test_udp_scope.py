@@ -11,13 +11,8 @@ import can
 import pytest
 
 from wamrt.config import ConfigError, config_from_table
-from wamrt.protocol.bus import (
-    DEFAULT_UDP_GROUP,
-    UDP_DATAGRAM_MAX,
-    FramePort,
-    is_host_confined,
-    open_bus,
-)
+from wamrt.protocol.bus import DEFAULT_UDP_GROUP, UDP_DATAGRAM_MAX, FramePort, open_bus
+from wamrt.protocol.udp_bus import WamrtUdpBus, is_host_confined
 
 
 def _port() -> int:
@@ -99,7 +94,7 @@ def test_datagrams_are_read_whole_up_to_the_read_size_and_longer_ones_are_counte
     named = can.Message(arbitration_id=0x22, data=b"\x01", is_extended_id=False, channel="c" * 400)
     assert len(pack_message(fd)) < UDP_DATAGRAM_MAX < len(pack_message(named))
     try:
-        tx.bus.send(fd)  # python-can's own send: its socket, not the port's filtered sender
+        tx.bus.send(fd)  # the bus's own send (python-can's API), not the port's packed fast path
         assert _recv(rx, 0.2) is None
         assert rx.malformed == 0 and rx.received == 0
         tx.bus.send(named)
@@ -152,8 +147,12 @@ def test_kernel_echo_filter_drops_only_our_own_frames(udp_port: int) -> None:
             p.close()
 
 
-def test_without_the_fast_path_echoes_are_compared_in_user_space(udp_port: int) -> None:
-    a = FramePort(open_bus("udp_multicast", port=udp_port), fast=False)
+def test_without_the_kernel_filter_echoes_are_compared_in_user_space(udp_port: int) -> None:
+    """Where the kernel does not take the socket filter, our own frames come back and the port drops them
+    by comparison (python-can's API, no fast path)."""
+    bus = can.Bus(interface="wamrt_udp", port=udp_port, kernel_echo_filter=False)
+    assert isinstance(bus, WamrtUdpBus) and not bus.own_echoes_filtered
+    a = FramePort(bus, fast=False)
     b = FramePort(open_bus("udp_multicast", port=udp_port))
     try:
         assert not a.kernel_echo_filter
@@ -202,3 +201,37 @@ def test_warm_up_is_a_no_op_off_the_udp_fast_path() -> None:
     finally:
         v.close()
         w.close()
+
+
+def test_wamrt_udp_is_a_python_can_interface_and_speaks_udp_multicasts_format(udp_port: int) -> None:
+    """``can.Bus(interface="wamrt_udp")`` resolves through the package's ``can.interface`` entry point, and
+    frames cross between it and python-can's own ``udp_multicast`` both ways (network scope, where
+    python-can sends: the default route's interface)."""
+    if _non_loopback_ipv4() is None:
+        pytest.skip("no non-loopback interface to send on")
+    ours = can.Bus(interface="wamrt_udp", port=udp_port, scope="network")
+    theirs = can.Bus(interface="udp_multicast", channel=DEFAULT_UDP_GROUP, port=udp_port, hop_limit=1)
+    try:
+        assert isinstance(ours, WamrtUdpBus) and not is_host_confined(ours.tx_socket)
+        ours.send(can.Message(arbitration_id=0x31, data=b"\x01\x02", is_extended_id=False))
+        got = theirs.recv(0.5)
+        assert got is not None and (got.arbitration_id, bytes(got.data)) == (0x31, b"\x01\x02")
+        theirs.send(can.Message(arbitration_id=0x32, data=b"\x03", is_extended_id=False))
+        got = ours.recv(0.5)
+        while got is not None and got.arbitration_id == 0x31:  # where the kernel filter is unavailable
+            got = ours.recv(0.5)
+        assert got is not None and (got.arbitration_id, bytes(got.data)) == (0x32, b"\x03")
+    finally:
+        ours.shutdown()
+        theirs.shutdown()
+
+
+def test_wamrt_udp_refuses_what_it_cannot_do(udp_port: int) -> None:
+    with pytest.raises(ValueError, match="IPv4 multicast group"):
+        can.Bus(interface="wamrt_udp", channel="10.0.0.1", port=udp_port)
+    with pytest.raises(ValueError, match="multicast_scope"):
+        can.Bus(interface="wamrt_udp", port=udp_port, scope="site")
+    with pytest.raises(can.CanInterfaceNotImplementedError):
+        can.Bus(interface="wamrt_udp", port=udp_port, receive_own_messages=True)
+    with pytest.raises(ValueError, match="IPv4 group"):
+        open_bus("udp_multicast", channel="ff02::1:2", port=udp_port)

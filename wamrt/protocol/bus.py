@@ -3,21 +3,20 @@
 Interfaces:
 
 - ``socketcan``: channel ``vcan0`` (or ``can0``); kernel filters, kernel timestamps.
-- ``udp_multicast``: between processes on this host (IPv4 group ``239.74.163.2`` by default, hop limit 1);
-  no delivery guarantee, never burst on it. ``multicast_scope="host"`` (the default) confines the socket to
-  the loopback interface: frames are sent on ``lo`` and only the group's traffic arriving on ``lo`` is
-  joined (python-can alone sends on the default route's interface and joins on all of them, so frames
-  would leave the machine and every datagram cost a trip through the NIC driver: ~20 us per send here
-  against ~2 us on ``lo``), and its socket is bound to the group address, so no unicast datagram reaches
-  it; ``"network"`` keeps python-can's behaviour, for emulator and host on two machines.
+- ``udp_multicast``: between processes on this host, through wamrt's python-can interface ``wamrt_udp``
+  (:mod:`wamrt.protocol.udp_bus`: python-can's ``udp_multicast`` wire format, so either interoperates on one
+  group and port; IPv4 group ``239.74.163.2`` by default, hop limit 1; no delivery guarantee, never burst
+  on it). ``multicast_scope="host"`` (the default) keeps it on loopback and bound to the group (no unicast
+  reaches it); ``"network"`` uses the default route's interface, for emulator and host on two machines.
+  An IPv6 group in ``network`` scope opens python-can's own ``udp_multicast`` (no fast path).
 - ``virtual``: inside one process, reliable and ordered; a finite ``rx_queue_size`` so a reader that stops
   reading cannot grow memory, and callers send with :data:`SEND_TIMEOUT_S` so a full queue never blocks.
 - ``auto``: ``socketcan`` on ``vcan0`` if ``/sys/class/net/vcan0`` exists, else ``udp_multicast``.
 
-``receive_own_messages`` is always False (udp_multicast rejects True). Note that udp_multicast nevertheless
-delivers a socket's own datagrams back to it (multicast loopback): :class:`FramePort` filters those echoes,
-on a host-confined socket in the kernel (it sends from a socket of its own and drops that socket's source
-port with a BPF filter), elsewhere by comparing with the frames it sent.
+``receive_own_messages`` is always False. Multicast loopback nevertheless delivers a socket's own datagrams
+back to the host's members: ``wamrt_udp`` drops its own in the kernel where socket filters are available;
+elsewhere (and on python-can's ``udp_multicast``) :class:`FramePort` filters those echoes by comparing
+with the frames it sent.
 """
 
 from __future__ import annotations
@@ -26,13 +25,13 @@ import contextlib
 import os
 import select
 import socket
-import struct
 import time
 from collections import deque
 
 import can
 
 from wamrt.protocol.bus_log import BusLog
+from wamrt.protocol.udp_bus import DATAGRAM_MAX, WamrtUdpBus
 from wamrt.protocol.udp_wire import pack_frame, unpack_frame
 
 DEFAULT_VIRTUAL_CHANNEL = "wamrt"
@@ -43,19 +42,12 @@ VIRTUAL_RX_QUEUE = 4096
 """Frames a virtual bus buffers before sends to it fail (~0.7 s of 6-frame cycles at 1 kHz)."""
 SEND_TIMEOUT_S = 0.005
 """Timeout every send in wamrt passes to python-can (virtual blocks forever with None)."""
-UDP_RCVBUF = 1 << 20
-"""Receive buffer asked for on udp_multicast sockets (bytes): a stalled reader must not lose frames."""
-UDP_DATAGRAM_MAX = 448
-"""Bytes the udp fast path reads per datagram: a classic frame in python-can's format is 162, a 64-byte
-CAN FD frame about 240, and a buffer this small is one of CPython's small-object allocations (about 0.1 us
-per receive less than 4096). A longer datagram arrives truncated and is counted as malformed."""
+UDP_INTERFACE = "wamrt_udp"
+"""The python-can interface ``udp_multicast`` opens (registered by this package's ``can.interface`` entry
+point)."""
+UDP_DATAGRAM_MAX = DATAGRAM_MAX
+"""Bytes the udp fast path reads per datagram (a longer one arrives truncated and is counted malformed)."""
 MULTICAST_SCOPES = ("host", "network")
-_LOOPBACK = socket.inet_aton("127.0.0.1")
-SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
-SO_ATTACH_FILTER = getattr(socket, "SO_ATTACH_FILTER", 26)
-IP_MULTICAST_ALL = getattr(socket, "IP_MULTICAST_ALL", 49)
-"""Linux: 0 = deliver only the groups this socket joined, on the interfaces it joined them (the default 1
-delivers every group any socket on the machine joined, on any interface)."""
 
 
 def resolve_interface(interface: str) -> str:
@@ -63,95 +55,6 @@ def resolve_interface(interface: str) -> str:
     if interface == "auto":
         return "socketcan" if os.path.exists("/sys/class/net/vcan0") else "udp_multicast"
     return interface
-
-
-def confine_to_host(bus: can.BusABC) -> None:
-    """Give a udp_multicast bus a socket that lives on loopback only (IPv4 groups).
-
-    python-can binds its socket to the port on all addresses and joins the group on the default route's
-    interface. The replacement is bound to the group address itself (so no unicast datagram, from anywhere,
-    is delivered to it), joins the group on ``lo`` only and sends there; python-can's wire format and its
-    own send/recv on the socket are unchanged.
-    """
-    mc = bus._multicast  # type: ignore[attr-defined]
-    old: socket.socket = mc._socket
-    if old.family != socket.AF_INET:
-        raise ValueError(f"multicast_scope 'host' needs an IPv4 group, not {mc.group!r}")
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
-        if mc.timestamp_nanosecond:  # python-can's recv() reads the kernel timestamp from ancillary data
-            sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
-        sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, struct.pack("@I", mc.hop_limit))
-        sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
-        sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, _LOOPBACK)
-        sock.setsockopt(socket.IPPROTO_IP, IP_MULTICAST_ALL, 0)
-        sock.bind((mc.group, mc.port))
-        sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, socket.inet_aton(mc.group) + _LOOPBACK)
-    except OSError:
-        sock.close()
-        raise
-    old.close()
-    mc._socket = sock
-
-
-def is_host_confined(sock: socket.socket) -> bool:
-    """True if a multicast socket sends on loopback (see :func:`confine_to_host`)."""
-    try:
-        return sock.getsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, 4) == _LOOPBACK
-    except OSError:
-        return False
-
-
-def attach_bpf(sock: socket.socket, program: list[tuple[int, int, int, int]]) -> None:
-    """Attach a classic BPF socket filter (``(code, jt, jf, k)`` instructions); OSError if refused."""
-    import ctypes
-
-    insns = ctypes.create_string_buffer(b"".join([struct.pack("HBBI", *i) for i in program]))
-    _attach_program(sock, insns, len(program))
-
-
-def _attach_program(sock: socket.socket, insns: object, n: int) -> None:
-    # ``insns`` is a parameter so that the caller's reference keeps the buffer alive through the call:
-    # compiled code (wamrt.native) releases a local after its last use, and the kernel reads the
-    # instructions through the raw address in ``sock_fprog``.
-    import ctypes
-
-    fprog = struct.pack("@HP", n, ctypes.addressof(insns))  # type: ignore[arg-type]  # struct sock_fprog
-    sock.setsockopt(socket.SOL_SOCKET, SO_ATTACH_FILTER, fprog)
-
-
-def drop_source_port(port: int) -> list[tuple[int, int, int, int]]:
-    """A socket filter for UDP sockets (offset 0 is the UDP header) dropping datagrams from ``port``."""
-    return [
-        (0x28, 0, 0, 0),  # ldh [0]: the source port
-        (0x15, 0, 1, port),  # jeq #port: next (drop), else skip one (accept)
-        (0x06, 0, 0, 0),  # ret #0: drop
-        (0x06, 0, 0, 0xFFFFFFFF),  # ret #-1: accept whole
-    ]
-
-
-DROP_ALL = [(0x06, 0, 0, 0)]
-
-
-def loopback_sender(receiver: socket.socket) -> socket.socket:
-    """A socket that sends to a host-confined group from its own ephemeral port, so that ``receiver`` can
-    drop its own multicast loopback in the kernel (:func:`drop_source_port`); it never queues anything."""
-    snd = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        ttl = receiver.getsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL)
-        snd.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, struct.pack("@I", ttl))
-        snd.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
-        snd.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, _LOOPBACK)
-        snd.bind(("127.0.0.1", 0))
-        attach_bpf(snd, DROP_ALL)
-        snd.setblocking(False)
-        attach_bpf(receiver, drop_source_port(snd.getsockname()[1]))
-    except OSError:
-        snd.close()
-        raise
-    return snd
 
 
 def open_bus(
@@ -175,20 +78,24 @@ def open_bus(
             interface="socketcan", channel=channel or DEFAULT_SOCKETCAN_CHANNEL, receive_own_messages=False
         )
     if interface == "udp_multicast":
-        bus = can.Bus(
-            interface="udp_multicast",
-            channel=channel or DEFAULT_UDP_GROUP,
+        group = channel or DEFAULT_UDP_GROUP
+        if ":" in group:  # IPv6: python-can's own interface, its public API only
+            if multicast_scope == "host":
+                raise ValueError(f"multicast_scope 'host' needs an IPv4 group, not {group!r}")
+            return can.Bus(
+                interface="udp_multicast",
+                channel=group,
+                port=port or DEFAULT_UDP_PORT,
+                hop_limit=1,
+                receive_own_messages=False,
+            )
+        return can.Bus(
+            interface=UDP_INTERFACE,
+            channel=group,
             port=port or DEFAULT_UDP_PORT,
             hop_limit=1,
-            receive_own_messages=False,
+            scope=multicast_scope,
         )
-        if multicast_scope == "host":
-            try:
-                confine_to_host(bus)
-            except (OSError, ValueError):
-                bus.shutdown()
-                raise
-        return bus
     if interface == "virtual":
         return can.Bus(
             interface="virtual",
@@ -222,13 +129,12 @@ class FramePort:
     not die on one lost frame. ``filter_echo`` (default: True on udp_multicast) drops received frames equal
     to ones this port sent recently (the multicast loopback of our own frames), counted in ``echoes``.
 
-    On ``udp_multicast`` (``fast``, the default there) the port uses python-can's own socket and wire format
-    (a msgpack map per frame, exactly what ``UdpMulticastBus`` sends and accepts) but skips the
-    ``can.Message`` round trip and the map (:mod:`wamrt.protocol.udp_wire`): constant frames are packed
-    once, our own echoes are recognised by their raw bytes before any decoding, frames are drained with
-    non-blocking reads, and only a wait for a frame that is not there yet blocks (``select`` with a
-    microsecond timeout). On a host-confined socket our own echoes never reach user space (see
-    :func:`loopback_sender`; ``kernel_echo_filter``), which saves a receive per frame sent. The time spent
+    On ``wamrt_udp`` (``fast``, the default there) the port reads and writes the bus's public sockets in
+    python-can's wire format (a msgpack map per frame) but skips the ``can.Message`` round trip and the map
+    (:mod:`wamrt.protocol.udp_wire`): constant frames are packed once, our own echoes (where the kernel does
+    not drop them: ``kernel_echo_filter``) are recognised by their raw bytes before any decoding, frames are
+    drained with non-blocking reads, and only a wait for a frame that is not there yet blocks (``select``
+    with a microsecond timeout). The time spent
     blocked is accumulated in :attr:`wait_s` (all interfaces), so a caller can tell waiting from working.
 
     ``bus_log``: every frame sent and received is also handed to a :class:`~wamrt.protocol.bus_log.BusLog`
@@ -249,9 +155,10 @@ class FramePort:
     ) -> None:
         self.bus = bus
         self.send_timeout = send_timeout
-        is_udp = type(bus).__name__ == "UdpMulticastBus"
-        if filter_echo is None:
-            filter_echo = is_udp
+        udp = bus if isinstance(bus, WamrtUdpBus) else None
+        kernel_filtered = udp is not None and udp.own_echoes_filtered
+        if filter_echo is None:  # multicast loopback echoes our frames unless the kernel drops them
+            filter_echo = (udp is not None and not kernel_filtered) or type(bus).__name__ == "UdpMulticastBus"
         self._echo: deque[object] | None = deque(maxlen=self.ECHO_WINDOW) if filter_echo else None
         self.send_errors = 0
         self.sent = 0
@@ -266,40 +173,22 @@ class FramePort:
         self._sock: socket.socket | None = None
         self._send_sock: socket.socket | None = None
         self._warm_dest: tuple[str, int] | None = None
-        self.kernel_echo_filter = False
+        self.kernel_echo_filter = kernel_filtered
         """True when our own echoes are dropped by the kernel (``echoes`` then stays 0)."""
         self.bus_log: BusLog | None = None
         """Where every frame sent and received is traced (``--bus-log``); None: no trace."""
-        if (fast is None or fast) and is_udp:
-            self._setup_fast()
+        if (fast is None or fast) and udp is not None:
+            self._setup_fast(udp)
 
     # --- udp_multicast fast path ------------------------------------------------------------------------
 
-    def _setup_fast(self) -> None:
-        try:
-            mc = self.bus._multicast  # type: ignore[attr-defined]
-            sock: socket.socket = mc._socket
-            dest = mc._send_destination
-        except AttributeError:
-            return  # another python-can layout: stay on the public API
-        sock.setblocking(False)
-        mc._last_send_timeout = 0.0  # python-can's own send() must not undo the non-blocking mode
-        try:
-            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RCVBUF)
-            if sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF) < UDP_RCVBUF:
-                sock.setsockopt(socket.SOL_SOCKET, 33, UDP_RCVBUF)  # SO_RCVBUFFORCE (needs CAP_NET_ADMIN)
-        except OSError:
-            pass
+    def _setup_fast(self, bus: WamrtUdpBus) -> None:
+        sock = bus.rx_socket
         self._sock = sock
-        self._send_sock = sock
-        if self._echo is not None and is_host_confined(sock):
-            try:
-                self._send_sock = loopback_sender(sock)
-                self._echo = None
-                self.kernel_echo_filter = True
-                self._warm_dest = self._send_sock.getsockname()
-            except OSError:  # no socket filters here: send from ``sock``, compare with the frames sent
-                pass
+        self._send_sock = bus.tx_socket
+        if bus.own_echoes_filtered:
+            self._warm_dest = bus.tx_socket.getsockname()
+        dest = bus.destination
         self._dest = dest
         self._packed: dict[tuple[int, bytes], bytes] = {}
         self._select = select.select
@@ -470,6 +359,4 @@ class FramePort:
 
     def close(self) -> None:
         """Shut the bus down."""
-        if self._send_sock is not None and self._send_sock is not self._sock:
-            self._send_sock.close()
         self.bus.shutdown()
