@@ -1,5 +1,5 @@
 """The emulator process: the PyBullet arm behind the five emulated pucks, answering on a CAN bus in real
-time (``wamrt emulator``).
+time (``wamrt emulator``, ``python -m sim_backend``: :mod:`sim_backend.cli`).
 
 Physics advances by whole steps to follow the wall clock; the pucks answer frames as they arrive. The
 pendant is driven by ``press()`` (and, when Zenoh is available, by the ``sim/rpc/pendant`` queryable).
@@ -124,7 +124,13 @@ class EmulatorNode:
         self._thread.start()
 
     def run(self) -> None:
+        """Serve the bus in this thread until :attr:`stopping` is set."""
         self.arm.run_forever(self._stop, self._advance, self.options.tick_s)
+
+    @property
+    def stopping(self) -> threading.Event:
+        """Set to end :meth:`run` (``stop`` sets it too)."""
+        return self._stop
 
     def stop(self) -> None:
         self._stop.set()
@@ -154,49 +160,3 @@ class EmulatorNode:
                 "before_power_up": self.arm.before_power_up,
                 "errors": self.arm.error_counts(),
             }
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m sim_backend.node``: the PyBullet emulator on a bus with stdin commands (tests, benches).
-
-    Same stdin protocol as ``sim_backend.pucks.fake_plant_node``: prints READY, then takes
-    ``press <button>``, ``drop <p>``, ``stats``, ``quit``.
-    """
-    import argparse
-    import sys
-
-    from sim_backend.pucks.fake_plant_node import serve_stdin_commands
-    from wamrt.config import load_scenario
-
-    ap = argparse.ArgumentParser(description=main.__doc__)
-    ap.add_argument("--interface", default="udp_multicast")
-    ap.add_argument("--channel", default=None)
-    ap.add_argument("--port", type=int, default=None)
-    ap.add_argument("--drop", type=float, default=0.0)
-    ap.add_argument("--scenario", default=None)
-    ap.add_argument("--cpu", type=int, default=-1, help="pin to this CPU (-1: no affinity)")
-    ap.add_argument("--priority", type=int, default=0, help="SCHED_FIFO priority (0: none)")
-    ap.add_argument("--bus-log", default=None, help="write every frame to this file (.log: candump format)")
-    args = ap.parse_args(argv)
-    if args.priority > 0 or args.cpu >= 0:
-        from wamrt.rt.realtime import apply_realtime
-
-        for w in apply_realtime(args.priority, args.cpu):
-            print(f"warning: {w}", file=sys.stderr)
-    node = EmulatorNode(
-        load_scenario(args.scenario),
-        EmulatorOptions(
-            args.interface, args.channel, args.port, drop_probability=args.drop, bus_log=args.bus_log
-        ),
-    )
-    threading.Thread(target=serve_stdin_commands, args=(node.arm, node._stop), daemon=True).start()
-    print("READY", flush=True)
-    try:
-        node.run()
-    finally:
-        node.stop()
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -158,7 +158,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _register_optional(sub: Any) -> None:
     """Commands whose modules register themselves (experiment, identify, train, daemon, ...)."""
-    for module in ("wamrt.experiment.cli", "wamrt.rt.cli", "wamrt.api.cli", "dashboard.cli"):
+    for module in (
+        "wamrt.experiment.cli",
+        "wamrt.rt.cli",
+        "sim_backend.cli",
+        "wamrt.api.cli",
+        "dashboard.cli",
+    ):
         try:
             mod = __import__(module, fromlist=["register"])
         except ModuleNotFoundError as e:

@@ -82,3 +82,19 @@ def test_bad_experiment_and_train_counts_are_rejected():
 def test_a_bad_failover_repeat_count_is_rejected_before_starting_anything():
     r = run("bench", "--target", "failover", "--repeats", "0")
     assert r.returncode == 2 and "--repeats" in r.stderr and "must be >= 1" in r.stderr
+
+
+def test_the_emulator_has_one_entry_point_with_the_same_options():
+    """``wamrt emulator`` and ``python -m sim_backend`` are one parser (sim_backend.cli); a bad option or
+    configuration exits 2 with a reason before any bus is opened."""
+    ours = run("emulator", "--help")
+    theirs = subprocess.run(
+        [sys.executable, "-m", "sim_backend", "--help"], capture_output=True, text=True, timeout=120
+    )
+    assert ours.returncode == 0 and theirs.returncode == 0
+    for option in ("--config", "--scenario", "--bus-log", "--interface", "--port", "--drop", "--stdin"):
+        assert option in ours.stdout and option in theirs.stdout
+    bad = subprocess.run(
+        [sys.executable, "-m", "sim_backend", "--drop", "1.5"], capture_output=True, text=True, timeout=120
+    )
+    assert bad.returncode == 2 and "--drop" in bad.stderr

@@ -122,9 +122,9 @@ def test_the_benchs_emulator_locks_its_memory() -> None:
     """The emulator given real-time settings (as ``wamrt bench`` starts it) is locked in memory like the
     daemon: unlocked, a machine's proactive reclaim (this VM's DAMON ``pageout`` scheme) can page out its
     code, and touching it again stalls the emulated pucks for tens of milliseconds."""
-    from wamrt.protocol.bench import FakeArmProcess
+    from wamrt.protocol.bench import PYBULLET_EMULATOR, FakeArmProcess
 
-    with FakeArmProcess("udp_multicast", module="sim_backend.node", extra_args=("--cpu", "1")) as emu:
+    with FakeArmProcess("udp_multicast", module=PYBULLET_EMULATOR, extra_args=("--cpu", "1")) as emu:
         text = Path(f"/proc/{emu.proc.pid}/status").read_text()
     status = dict(line.split(":", 1) for line in text.splitlines() if ":" in line)
     locked_kb = int(status["VmLck"].split()[0])

@@ -17,7 +17,7 @@ from dataclasses import replace
 import pytest
 
 from wamrt.config import TelemetrySettings, load_config
-from wamrt.protocol.bench import FakeArmProcess
+from wamrt.protocol.bench import PYBULLET_EMULATOR, FakeArmProcess
 from wamrt.rt.daemon import ControlDaemon
 from wamrt.rt.service import make_daemon
 
@@ -62,7 +62,7 @@ def test_emulator_killed_then_restarted_without_restarting_the_daemon() -> None:
         telemetry=TelemetrySettings(rate_hz=50.0),
         bus=replace(cfg.bus, interface="udp_multicast"),
     )
-    emu = FakeArmProcess("udp_multicast", module="sim_backend.node")
+    emu = FakeArmProcess("udp_multicast", module=PYBULLET_EMULATOR)
     daemon = make_daemon(cfg, bus_port=emu.port)
     emu2: FakeArmProcess | None = None
     try:
@@ -98,7 +98,7 @@ def test_emulator_killed_then_restarted_without_restarting_the_daemon() -> None:
         assert daemon._loop_thread is not None and daemon._loop_thread.is_alive()
 
         # A new emulator on the same bus; reset the fault: start-up runs again, then activate.
-        emu2 = FakeArmProcess("udp_multicast", port=emu.port, module="sim_backend.node")
+        emu2 = FakeArmProcess("udp_multicast", port=emu.port, module=PYBULLET_EMULATOR)
         result = daemon.reset_fault()
         assert result["mode"] == "disconnected"  # the link was lost: re-initialise
         up = _wait(lambda: daemon.mode == "idle", 20.0)

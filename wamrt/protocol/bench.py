@@ -24,11 +24,15 @@ from wamrt.protocol.bus import FramePort, open_bus
 from wamrt.protocol.host_driver import HostConfig, HostDriver
 from wamrt.stats import percentile_sorted
 
+PYBULLET_EMULATOR = "sim_backend"
+"""``FakeArmProcess(module=PYBULLET_EMULATOR)``: the PyBullet emulator (``wamrt emulator``'s own command)."""
+
 
 class FakeArmProcess:
     """An emulated arm as a child process, driven through its stdin (``press``, ``drop``, ``stats``,
     ``quit``): by default ``python -m sim_backend.pucks.fake_plant_node``; ``module`` selects another node
-    with the same stdin protocol (``sim_backend.node``: the PyBullet emulator)."""
+    with the same stdin protocol (:data:`PYBULLET_EMULATOR`: ``python -m sim_backend --stdin``, the
+    PyBullet emulator)."""
 
     def __init__(
         self,
@@ -42,6 +46,8 @@ class FakeArmProcess:
         self.port = port or random.randint(44000, 60000)
         cmd = [sys.executable, "-m", module, "--interface", interface]
         cmd += ["--port", str(self.port), "--drop", str(drop), *extra_args]
+        if module == PYBULLET_EMULATOR:
+            cmd.append("--stdin")
         self.proc = subprocess.Popen(
             cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=dict(os.environ)
         )

@@ -43,6 +43,12 @@ from typing import IO
 
 import can
 
+BUS_LOG_HELP = (
+    "write every frame sent and received to FILE with python-can's loggers (.log: candump's format, "
+    "read by canplayer and log2asc; .asc, .blf, .csv, .trc also work); see docs/real-wam.md"
+)
+"""The ``--bus-log`` option's help, for the daemon and the emulator."""
+
 log = logging.getLogger(__name__)
 
 QUEUE_FRAMES = 1 << 16

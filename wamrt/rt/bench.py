@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from wamrt.config import LoopSettings, ProcessConfig, TelemetrySettings, load_config
-from wamrt.protocol.bench import FakeArmProcess
+from wamrt.protocol.bench import PYBULLET_EMULATOR, FakeArmProcess
 from wamrt.stats import percentiles
 
 _QUANTILES = {"p50": 0.5, "p99": 0.99, "p999": 0.999, "max": 1.0}
@@ -183,7 +183,7 @@ def bench_emulator(cpu: int, port: int | None = None) -> FakeArmProcess:
     """The emulator process of the benches on udp_multicast: pinned to ``cpu`` at SCHED_FIFO 70 (when
     permitted), on ``port`` (None: a fresh one)."""
     rt = ("--cpu", str(cpu), "--priority", "70")
-    return FakeArmProcess("udp_multicast", port=port, module="sim_backend.node", extra_args=rt)
+    return FakeArmProcess("udp_multicast", port=port, module=PYBULLET_EMULATOR, extra_args=rt)
 
 
 def run_loop_bench(

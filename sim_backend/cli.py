@@ -1,0 +1,141 @@
+"""The emulator's one entry point: ``wamrt emulator`` and ``python -m sim_backend`` are this parser.
+
+    wamrt emulator [--config F] [--scenario F] [--bus-log F.log]
+                   [--interface I] [--channel C] [--port N] [--multicast-scope host|network]
+                   [--drop P] [--cpu N] [--priority N] [--stdin]
+
+The bus comes from the configuration's ``[bus]`` table; ``--interface``, ``--channel``, ``--port`` and
+``--multicast-scope`` override it. Without ``--stdin`` the emulator serves its Zenoh API (ground truth,
+the pendant) and runs until SIGINT / SIGTERM. With ``--stdin`` (tests and benches) it serves no API,
+prints ``READY`` once the bus is open and takes commands on stdin, one per line: ``press
+activate|idle|estop|release``, ``drop <p>``, ``stats`` (one JSON line), ``quit``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import logging
+import sys
+import threading
+from dataclasses import replace
+from typing import Any
+
+
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    """The emulator's options (module docstring)."""
+    from wamrt.cli_args import number_in
+    from wamrt.cli_args import port as port_number
+    from wamrt.protocol.bus_log import BUS_LOG_HELP
+
+    ap.add_argument("--config", help="configuration file (TOML)")
+    ap.add_argument(
+        "--scenario",
+        help="scenario file (TOML): surface, friction, parameter set, start pose, dof, joint encoders",
+    )
+    ap.add_argument("--bus-log", metavar="FILE", help=BUS_LOG_HELP)
+    ap.add_argument("--interface", choices=("auto", "socketcan", "udp_multicast", "virtual"))
+    ap.add_argument("--channel", help="socketcan interface, multicast group or virtual channel")
+    ap.add_argument("--port", type=port_number, help="udp_multicast port")
+    ap.add_argument("--multicast-scope", choices=("host", "network"))
+    ap.add_argument(
+        "--drop", type=number_in(0.0, 1.0), default=0.0, help="probability of dropping a received frame"
+    )
+    ap.add_argument("--cpu", type=int, default=-1, help="pin to this CPU (-1: no affinity)")
+    ap.add_argument("--priority", type=int, default=0, help="SCHED_FIFO priority (0: none)")
+    ap.add_argument("--stdin", action="store_true", help="commands on stdin, no Zenoh API (tests, benches)")
+
+
+def _api(kind: str) -> Any:
+    """The Zenoh API module, or None while it is not installed."""
+    import importlib
+
+    with contextlib.suppress(ModuleNotFoundError):
+        return importlib.import_module(f"wamrt.api.{kind}_api")
+    return None
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the emulator with parsed options until stopped."""
+    from sim_backend.node import EmulatorNode, EmulatorOptions
+    from wamrt.cli_args import stop_on_signals
+    from wamrt.config import load_config, load_scenario
+    from wamrt.rt.realtime import apply_realtime, set_gil_switch_interval
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s wamrt emulator %(levelname)s %(message)s")
+    if args.priority > 0 or args.cpu >= 0:
+        for w in apply_realtime(args.priority, args.cpu):
+            logging.warning("%s", w)
+    # The thread answering the bus gets the interpreter back within 0.1 ms of a frame, not CPython's 5 ms,
+    # while the API's publishers run Python code (held cycles on the daemon's side otherwise).
+    set_gil_switch_interval(1e-4)
+    cfg = load_config(args.config)
+    bus = cfg.bus
+    overrides = {
+        "interface": args.interface,
+        "channel": args.channel,
+        "port": args.port,
+        "multicast_scope": args.multicast_scope,
+    }
+    bus = replace(bus, **{k: v for k, v in overrides.items() if v is not None})
+    scenario = load_scenario(args.scenario)
+    if args.scenario is None:
+        scenario = type(scenario)(emulator=cfg.emulator)
+    options = EmulatorOptions(
+        bus.interface,
+        bus.channel or None,
+        bus.port or None,
+        multicast_scope=bus.multicast_scope,
+        drop_probability=args.drop,
+        bus_log=args.bus_log,
+    )
+    node = EmulatorNode(scenario, options)
+    if args.stdin:
+        from sim_backend.pucks.fake_plant_node import serve_stdin_commands
+
+        threading.Thread(target=serve_stdin_commands, args=(node.arm, node.stopping), daemon=True).start()
+        print("READY", flush=True)
+        try:
+            node.run()
+        finally:
+            node.stop()
+        return 0
+    stop = stop_on_signals()
+    api = _api("emulator")
+    server = api.serve(node, cfg) if api is not None else None
+    node.start()
+    logging.info("emulated WAM on bus %s", bus.interface)
+    try:
+        while not stop.wait(1.0):
+            pass
+    finally:
+        # The API first: its publishers read the node, which must still be up while they stop.
+        if server is not None:
+            server.close()
+        node.stop()
+    return 0
+
+
+def register(sub: Any) -> None:
+    """``wamrt emulator``."""
+    c = sub.add_parser("emulator", help="the PyBullet arm answering on the bus as a WAM")
+    add_arguments(c)
+    c.set_defaults(func=run)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m sim_backend``: the same command as ``wamrt emulator``."""
+    from wamrt.config import ConfigError
+
+    ap = argparse.ArgumentParser(
+        prog="python -m sim_backend",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_arguments(ap)
+    args = ap.parse_args(argv)
+    try:
+        return run(args)
+    except (ConfigError, OSError, ValueError) as e:
+        print(f"python -m sim_backend: {e}", file=sys.stderr)
+        return 2
