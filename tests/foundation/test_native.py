@@ -161,7 +161,7 @@ def test_config_sees_the_declared_field_types_of_compiled_settings_classes() -> 
     the source, so TOML lists still become the declared tuples (and are checked) either way."""
     from typing import Literal
 
-    from wamrt.config import ConfigError, build_dataclass, field_types
+    from wamrt.settings import ConfigError, build_dataclass, field_types
     from wamrt.control.smc_impedance import SmcImpedanceSettings
     from wamrt.estimation.hosm_observer import HosmSettings
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from wamrt.config import ConfigError, build_dataclass
 from wamrt.control.base import Controller
 from wamrt.control.gravity import GravityController, GravitySettings
 from wamrt.control.id_impedance import IdImpedanceController, IdImpedanceSettings
@@ -18,6 +17,7 @@ from wamrt.control.joint_move import JointMoveController, JointMoveSettings
 from wamrt.control.position import PositionController, PositionSettings
 from wamrt.control.smc_impedance import SmcImpedanceController, SmcImpedanceSettings
 from wamrt.model.model import PlanarWamModel
+from wamrt.settings import ConfigError, build_dataclass
 
 CONTROLLER_NAMES = ("smc", "id", "position", "gravity", "idle")
 """Names ``make_controller`` accepts (the operator's choices)."""

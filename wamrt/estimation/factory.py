@@ -21,12 +21,12 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from wamrt.config import ConfigError, build_dataclass
 from wamrt.estimation.base import Observer
 from wamrt.estimation.finite_difference import FdSettings, FiniteDifferenceObserver
 from wamrt.estimation.hosm_observer import HosmObserver, HosmSettings
 from wamrt.estimation.momentum_observer import GmoSettings, MomentumObserver
 from wamrt.model.model import PlanarWamModel
+from wamrt.settings import ConfigError, build_dataclass
 
 ObserverKind = Literal["hosm", "gmo", "fd"]
 KINDS: tuple[ObserverKind, ...] = ("hosm", "gmo", "fd")
