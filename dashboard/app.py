@@ -87,14 +87,9 @@ def _fmt_pair(p: tuple[float, float] | None) -> str:
 
 
 def disable_share(server: Any) -> None:
-    """Hide viser's Share button and remove the handler that would open a public tunnel."""
+    """Hide viser's Share button and refuse what its handler would do: viser's share-URL message calls the
+    server's public ``request_share_url`` at the time it arrives, and on this server that opens no tunnel."""
     server.gui.configure_theme(show_share_button=False, dark_mode=False, control_width="large")
-    from viser import _messages
-
-    ws = server._websock_server
-    for cls in (_messages.ShareUrlRequest, _messages.ShareUrlDisconnect):
-        with contextlib.suppress(AssertionError, KeyError, AttributeError):
-            ws.unregister_handler(cls)
 
     def refuse(*args: Any, **kwargs: Any) -> None:
         log.warning("share URL requested: the share feature is disabled")

@@ -1,14 +1,13 @@
-"""``wamrt dashboard``, ``wamrt demo`` and ``wamrt dashboard-bench`` (registered by ``wamrt.cli``)."""
+"""``wamrt dashboard`` and ``wamrt demo`` (registered by ``wamrt.cli``)."""
 
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import sys
 from typing import Any
 
-from wamrt.cli_args import number_in, port, positive, stop_on_signals
+from wamrt.cli_args import number_in, port, stop_on_signals
 
 RATE = number_in(50.0, 1000.0, "Hz")
 
@@ -50,32 +49,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     )
 
 
-def cmd_bench(args: argparse.Namespace) -> int:
-    result: dict[str, Any]
-    if args.target == "loop":
-        from dashboard.loop_bench import browser_loop_bench, format_loop_result
-
-        result = browser_loop_bench(
-            rate_hz=args.rate or 1000.0,
-            duration_s=args.duration or 60.0,
-            segment_s=args.segment,
-            browser_cpus=args.browser_cpus,
-        )
-        text = format_loop_result(result)
-    else:
-        from dashboard.bench import format_result, run_dashboard_bench
-
-        result = run_dashboard_bench(
-            trials=args.trials,
-            cpu_window_s=args.duration or 10.0,
-            loop_s=args.loop_duration,
-            rate_hz=args.rate or 500.0,
-        )
-        text = format_result(result)
-    print(json.dumps(result, indent=2) if args.json else text)
-    return 0 if result.get("pass", False) else 1
-
-
 def register(sub: Any) -> None:
     c = sub.add_parser("dashboard", help="the viser operator dashboard (talks to the daemon over Zenoh)")
     c.add_argument("--config", help="configuration file (TOML)")
@@ -101,43 +74,6 @@ def register(sub: Any) -> None:
         "--no-recover", action="store_true", help="leave a fault standing (default: reset and re-activate)"
     )
     c.set_defaults(func=cmd_demo)
-
-    c = sub.add_parser(
-        "dashboard-bench",
-        help="dashboard figures: GUI-to-state latency, dashboard CPU, loop timing with/without a browser",
-    )
-    c.add_argument(
-        "--target",
-        choices=("page", "loop"),
-        default="page",
-        help="page: the demo system with a browser (latency, CPU, loop in the demo); loop: wamrt bench's "
-        "loop with the dashboard open / blank in a browser, interleaved (default page)",
-    )
-    c.add_argument("--trials", type=int, default=40, help="GUI changes timed (default 40)")
-    c.add_argument(
-        "--duration",
-        type=positive,
-        default=None,
-        help="page: CPU window, s (default 10); loop: run, s (default 60)",
-    )
-    c.add_argument(
-        "--segment", type=positive, default=5.0, help="loop: page open / blank segment, s (default 5)"
-    )
-    c.add_argument(
-        "--loop-duration",
-        type=positive,
-        default=10.0,
-        help="page: loop timing window with and without a browser, s (default 10)",
-    )
-    c.add_argument(
-        "--browser-cpus",
-        choices=("all", "others"),
-        default="all",
-        help="loop: Chromium on every CPU, or kept off the loop's (an isolated loop CPU); default all",
-    )
-    c.add_argument("--rate", type=RATE, default=None, help="control rate, Hz (default page 500, loop 1000)")
-    c.add_argument("--json", action="store_true", help="print JSON")
-    c.set_defaults(func=cmd_bench)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -61,7 +61,8 @@ class LockstepDriver:
             raise ValueError(f"control period {period} s is shorter than the physics step {world.dt} s")
         self.world = world
         self.period = period
-        self._n = max(1, round(period / world.dt))
+        self.substeps = max(1, round(period / world.dt))
+        """Physics steps per control period."""
 
     def measure(self) -> Measurement:
         w = self.world
@@ -71,8 +72,8 @@ class LockstepDriver:
         """Hold tau (N m) for one control period, then measure."""
         w = self.world
         w.set_torque(tau)
-        for _ in range(self._n):
-            w._substep()
+        for _ in range(self.substeps):
+            w.substep()
         return Measurement(w.time(), quantise(w.q))
 
     def truth(self) -> Truth:
@@ -116,7 +117,7 @@ class RealtimeDriver:
         next_t = time.monotonic()
         while not self._stop.is_set():
             with self._lock:
-                self.world._substep()
+                self.world.substep()
             next_t += dt
             delay = next_t - time.monotonic()
             if delay > 0:

@@ -263,6 +263,10 @@ class ArmWorld:
         for _ in range(steps):
             self._substep()
 
+    def substep(self) -> None:
+        """One physics step of ``dt`` s with the torque held (no brake)."""
+        self._substep()
+
     def _substep(self) -> None:
         c = self._c
         cfg = self.config

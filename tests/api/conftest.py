@@ -12,8 +12,8 @@ import jsonschema
 import pytest
 
 from wamrt.api.client import Client
-from wamrt.api.harness import LocalSystem
 from wamrt.api.schemas import load_schema
+from wamrt.bench.system import LocalSystem
 
 
 class Collector:

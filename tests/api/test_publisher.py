@@ -190,8 +190,8 @@ def test_daemon_api_publishes_the_reference_bytes(publisher: str, sub_mode: str,
     """``sub_mode = "client"``: a Zenoh client of the daemon (the dashboard) gets the publisher process's
     states through the daemon's session too."""
     from wamrt.api.daemon_api import DaemonApi
-    from wamrt.api.harness import free_tcp_port
     from wamrt.api.session import open_session
+    from wamrt.bench.system import free_tcp_port
     from wamrt.config import AuthSettings, ProcessConfig, ZenohSettings
 
     port = free_tcp_port()

@@ -11,10 +11,10 @@ import time
 from pathlib import Path
 
 from tests.api.conftest import Collector, validator
-from wamrt.api.bench import StateCounter
 from wamrt.api.client import Client, query
-from wamrt.api.harness import LocalSystem, ensure_active
 from wamrt.api.record import read_mcap
+from wamrt.bench.system import LocalSystem, ensure_active
+from wamrt.bench.telemetry import StateCounter
 from wamrt.protocol.bus import DEFAULT_UDP_GROUP
 
 

@@ -12,7 +12,7 @@ from typing import Any
 
 from tests.api.conftest import Collector
 from wamrt.api.client import Client, query
-from wamrt.api.harness import LocalSystem, ensure_active
+from wamrt.bench.system import LocalSystem, ensure_active
 
 
 def test_one_network_two_arms_each_commanded_by_its_own_keys(

@@ -15,7 +15,7 @@ from typing import Any
 
 import pytest
 
-from dashboard.bench import (  # one launch recipe for tests and the benchmarks
+from wamrt.bench.dashboard import (  # one launch recipe for tests and the benchmarks
     CHROMIUM,
     CHROMIUM_ARGS,
     VIEWPORT,

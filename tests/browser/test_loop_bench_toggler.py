@@ -44,7 +44,7 @@ def test_toggler_alternates_and_counts_one_segment_per_state_after_load() -> Non
     reason = _skip_reason()
     if reason:
         pytest.skip(reason)
-    from dashboard.loop_bench import BrowserToggler
+    from wamrt.bench.dashboard_loop import BrowserToggler
 
     srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _Handler)
     threading.Thread(target=srv.serve_forever, daemon=True).start()

@@ -7,7 +7,6 @@ import time
 import numpy as np
 import pytest
 
-from wamrt.compensator.cli_support import compensation_summary, plant_model
 from wamrt.compensator.identification import (
     ExcitationSettings,
     base_model,
@@ -20,6 +19,7 @@ from wamrt.compensator.identification import (
     regressor,
 )
 from wamrt.compensator.network import NetworkWeights, NeuralCompensator, torch_predict, train_network
+from wamrt.experiment.identify import compensation_summary, plant_model
 from wamrt.model import DATASHEET_PARAMS, TRUE_PARAMS, PlanarWamModel
 
 

@@ -1,7 +1,7 @@
 """The dashboard benchmark's loop-timing budget: 10 % of the browser-less figure, or within cyclictest's
 resolution (1 us) when both figures are below it."""
 
-from dashboard.bench import loop_unaffected
+from wamrt.bench.dashboard import loop_unaffected
 
 
 def test_ratio_budget() -> None:

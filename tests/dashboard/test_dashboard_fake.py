@@ -68,7 +68,13 @@ def test_dashboard_receives_telemetry_and_sends_requests(fake: FakeSystem) -> No
         # the share tunnel cannot be requested
         from viser import _messages
 
-        assert _messages.ShareUrlRequest not in d.server._websock_server._incoming_handlers
+        # a client's share request reaches viser's handler, which opens nothing on this server
+        handlers = d.server._websock_server._incoming_handlers.get(_messages.ShareUrlRequest, [])
+        assert handlers
+        for handler in handlers:
+            handler(0, _messages.ShareUrlRequest())
+        time.sleep(0.3)  # viser runs the request on a worker thread
+        assert d.server._share_tunnel is None
         assert d.server.request_share_url() is None
     finally:
         d.stop()

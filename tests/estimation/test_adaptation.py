@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from wamrt.bench.estimation import TRAJ_PERIOD, adaptation_run
 from wamrt.estimation.adaptation import (
     AdaptationSettings,
     BoundedAdaptation,
@@ -15,7 +16,6 @@ from wamrt.estimation.adaptation import (
     PaperAdaptation,
     make_adapter,
 )
-from wamrt.estimation.bench import TRAJ_PERIOD, adaptation_run
 from wamrt.estimation.differentiators import LEVANT_RATIOS, levant_gains
 
 errors = st.lists(st.tuples(st.floats(-1.0, 1.0), st.floats(-10.0, 10.0)), min_size=1, max_size=200)
@@ -99,7 +99,7 @@ def test_make_adapter_and_constant() -> None:
 
 
 def test_bounded_gains_do_not_drift_under_quantisation() -> None:
-    """Short version of the 600 s benchmark (``python -m wamrt.estimation.bench``): 2 trajectory periods,
+    """Short version of the 600 s benchmark (``python -m wamrt.bench.estimation``): 2 trajectory periods,
     drift measured over the last one; every gain inside its bounds."""
     r = adaptation_run("bounded", T=2 * TRAJ_PERIOD, window=TRAJ_PERIOD)
     assert r["in_bounds"]

@@ -6,8 +6,8 @@ import math
 
 import pytest
 
+from wamrt.bench.estimation import RAMP_Q0, RAMP_QD, ModelPlant, force_recovery_run
 from wamrt.estimation.base import Observer, ObserverOutput
-from wamrt.estimation.bench import RAMP_Q0, RAMP_QD, ModelPlant, force_recovery_run
 from wamrt.estimation.finite_difference import FdSettings, FiniteDifferenceObserver, TustinLowPass
 from wamrt.estimation.momentum_observer import GmoSettings, MomentumObserver
 from wamrt.model import TRUE_PARAMS, PlanarWamModel

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from wamrt.estimation.bench import implicit_vs_explicit, velocity_error_slope
+from wamrt.bench.estimation import implicit_vs_explicit, velocity_error_slope
 from wamrt.estimation.differentiators import (
     LevantDifferentiator,
     levant_gains,

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from wamrt.estimation.bench import force_recovery_run
+from wamrt.bench.estimation import force_recovery_run
 from wamrt.estimation.differentiators import (
     LEVANT_RATIOS,
     FilteringDifferentiator,

@@ -6,9 +6,9 @@ import math
 
 import pytest
 
+from wamrt.bench.estimation import convergence_time, force_recovery_run
 from wamrt.estimation.adaptation import AdaptationSettings
 from wamrt.estimation.base import Observer
-from wamrt.estimation.bench import convergence_time, force_recovery_run
 from wamrt.estimation.hosm_observer import HosmObserver, HosmSettings
 from wamrt.model import TRUE_PARAMS, PlanarWamModel
 

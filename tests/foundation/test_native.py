@@ -161,9 +161,9 @@ def test_config_sees_the_declared_field_types_of_compiled_settings_classes() -> 
     the source, so TOML lists still become the declared tuples (and are checked) either way."""
     from typing import Literal
 
-    from wamrt.settings import ConfigError, build_dataclass, field_types
     from wamrt.control.smc_impedance import SmcImpedanceSettings
     from wamrt.estimation.hosm_observer import HosmSettings
+    from wamrt.settings import ConfigError, build_dataclass, field_types
 
     assert field_types(SmcImpedanceSettings)["K_g"] == tuple[float, float]
     assert field_types(SmcImpedanceSettings)["switching"] == Literal["sign", "boundary", "implicit"]

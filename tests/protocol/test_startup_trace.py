@@ -22,9 +22,9 @@ from libbarrett_startup import (
 )
 from lockstep_support import LockStep
 
+from wamrt.bench.bus import FakeArmProcess
 from wamrt.config import load_config
 from wamrt.protocol import ids
-from wamrt.protocol.bench import FakeArmProcess
 from wamrt.protocol.bus_log import BusLog, read_frames
 from wamrt.rt.service import make_daemon, open_bus_log
 

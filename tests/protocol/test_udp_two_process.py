@@ -7,7 +7,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from wamrt.protocol.bench import FakeArmProcess
+from wamrt.bench.bus import FakeArmProcess
 from wamrt.protocol.bus import FramePort, open_bus
 from wamrt.protocol.codec import FieldState
 from wamrt.protocol.host_driver import EventKind, HostConfig, HostDriver, JointReading, LinkState

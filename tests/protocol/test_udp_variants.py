@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from wamrt.bench.bus import FakeArmProcess
 from wamrt.protocol import codec, ids
-from wamrt.protocol.bench import FakeArmProcess
 from wamrt.protocol.bus import FramePort, open_bus
 from wamrt.protocol.bus_log import BusLog, read_frames
 from wamrt.protocol.errors import StartupError

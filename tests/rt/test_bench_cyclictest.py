@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from wamrt.rt.bench import (
+from wamrt.bench.loop import (
     clusters,
     missed_release_events,
     misses_near,
@@ -122,7 +122,7 @@ def test_the_benchs_emulator_locks_its_memory() -> None:
     """The emulator given real-time settings (as ``wamrt bench`` starts it) is locked in memory like the
     daemon: unlocked, a machine's proactive reclaim (this VM's DAMON ``pageout`` scheme) can page out its
     code, and touching it again stalls the emulated pucks for tens of milliseconds."""
-    from wamrt.protocol.bench import PYBULLET_EMULATOR, FakeArmProcess
+    from wamrt.bench.bus import PYBULLET_EMULATOR, FakeArmProcess
 
     with FakeArmProcess("udp_multicast", module=PYBULLET_EMULATOR, extra_args=("--cpu", "1")) as emu:
         text = Path(f"/proc/{emu.proc.pid}/status").read_text()

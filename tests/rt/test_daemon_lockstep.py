@@ -12,10 +12,10 @@ import pytest
 
 from wamrt.config import DaemonSettings, ImpedanceLimits, LoopSettings, ProcessConfig
 from wamrt.control.factory import CONTROLLER_NAMES
+from wamrt.experiment.lockstep import LockstepDaemon
 from wamrt.model import TRUE_PARAMS, PlanarWamModel, inverse_kinematics
 from wamrt.protocol.properties import SafetyProp
 from wamrt.rt.daemon import RequestRejectedError
-from wamrt.rt.lockstep import LockstepDaemon
 from wamrt.trajectory import PaperTrajectory
 
 MODEL = PlanarWamModel.from_params(TRUE_PARAMS)

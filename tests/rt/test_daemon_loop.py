@@ -9,9 +9,9 @@ import math
 import pytest
 
 from wamrt.config import ProcessConfig
+from wamrt.experiment.lockstep import LockstepDaemon
 from wamrt.model import linalg2 as la
 from wamrt.model.kinematics import jacobian
-from wamrt.rt.lockstep import LockstepDaemon
 from wamrt.rt.reference import STOP_S
 
 HOME = (-2.0, 3.13)

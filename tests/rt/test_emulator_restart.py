@@ -16,8 +16,8 @@ from dataclasses import replace
 
 import pytest
 
+from wamrt.bench.bus import PYBULLET_EMULATOR, FakeArmProcess
 from wamrt.config import TelemetrySettings, load_config
-from wamrt.protocol.bench import PYBULLET_EMULATOR, FakeArmProcess
 from wamrt.rt.daemon import ControlDaemon
 from wamrt.rt.service import make_daemon
 
@@ -125,7 +125,7 @@ def test_emulator_killed_then_restarted_without_restarting_the_daemon() -> None:
 
 
 def test_the_failover_bench_times_a_kill_and_the_recovery() -> None:
-    from wamrt.rt.bench import run_failover_bench
+    from wamrt.bench.loop import run_failover_bench
 
     r = run_failover_bench(rate_hz=500.0, repeats=1)
     assert r["hold_cycles"] == load_config(None).loop.hold_cycles and r["hold_ms"] == 40.0

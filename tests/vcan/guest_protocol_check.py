@@ -193,7 +193,7 @@ def emulator_node(period_s: float, time_scale: float) -> int:
 class EmulatorProcess:
     """:func:`emulator_node` as a child process, driven via stdin.
 
-    Like :class:`wamrt.protocol.bench.FakeArmProcess`, plus a plant period and time dilation (the guest
+    Like :class:`wamrt.bench.bus.FakeArmProcess`, plus a plant period and time dilation (the guest
     is slow) and timeouts on every read (a stuck child must not hang the VM until its wall-clock limit).
     """
 

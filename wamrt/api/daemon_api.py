@@ -151,6 +151,11 @@ class DaemonApi:
         self._thread = threading.Thread(target=target, name="wamrt-telemetry", daemon=True)
         self._thread.start()
 
+    @property
+    def thread_ident(self) -> int | None:
+        """The thread that alone reads the daemon's telemetry and event queues."""
+        return self._thread.ident
+
     # -- telemetry through the publisher process ---------------------------------------------------------
 
     def _start_process(self) -> None:

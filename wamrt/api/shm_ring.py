@@ -213,7 +213,8 @@ class RingReader:
             with contextlib.suppress(Exception):
                 from multiprocessing import resource_tracker
 
-                resource_tracker.unregister(self.shm._name, "shared_memory")  # type: ignore[attr-defined]
+                # the tracker registered the segment under its POSIX name, with the leading slash
+                resource_tracker.unregister("/" + self.shm.name, "shared_memory")
         buf: Any = self.shm.buf
         magic, slots, size = HEADER.unpack_from(buf, 0)[:3]
         if magic != MAGIC or size != RECORD.size:

@@ -37,6 +37,7 @@ from wamrt.estimation.differentiators import (
     LEVANT_RATIOS,
     SCHEMES,
     Scheme,
+    State3,
     filtering_gains,
     step_explicit,
     step_filtering_implicit,
@@ -65,7 +66,7 @@ class HosmSettings:
     k2: tuple[float, float] = (0.0, 0.0)
     """The paper's linear gain on e in Eq. (6)."""
     discretisation: Scheme = "implicit"
-    """Default chosen by measurement (``python -m wamrt.estimation.bench``, 500 Hz, true model, F = (8, -6)
+    """Default chosen by measurement (``python -m wamrt.bench.estimation``, 500 Hz, true model, F = (8, -6)
     N): implicit settles to 3 % in 0.11 s with 0.002 N RMS error; explicit and homogeneous chatter
     (about 0.25 N RMS, never inside 3 %). With quantised encoders: 0.17 N (implicit) vs 0.26 N RMS."""
     filtering: int = 0
@@ -366,6 +367,11 @@ class HosmObserver:
     def output(self) -> ObserverOutput:
         """The latest output."""
         return self._out
+
+    @property
+    def injection_gains(self) -> list[State3]:
+        """The injection gains (g0, g1, g2) per joint, as the last update used them."""
+        return self._g
 
     def gains(self) -> dict[str, list[float]]:
         """Current gains per joint: L_hat (rad/s^3) and the injection gains g0, g1, g2."""

@@ -99,7 +99,7 @@ def _short(v: Any) -> str:
 
 def cmd_identify(args: argparse.Namespace) -> int:
     from wamrt.compensator.artifacts import DEFAULT_IDENTIFIED_PATH
-    from wamrt.compensator.cli_support import identify
+    from wamrt.experiment.identify import identify
 
     identify(out_path=args.out or DEFAULT_IDENTIFIED_PATH, duration=args.duration, seed=args.seed)
     return 0
@@ -107,7 +107,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 def cmd_train(args: argparse.Namespace) -> int:
     from wamrt.compensator.artifacts import DEFAULT_IDENTIFIED_PATH, DEFAULT_NETWORK_PATH
-    from wamrt.compensator.cli_support import TRAIN_EPOCHS, TRAIN_LR, train
+    from wamrt.experiment.identify import TRAIN_EPOCHS, TRAIN_LR, train
 
     train(
         out_path=args.out or DEFAULT_NETWORK_PATH,
@@ -213,7 +213,7 @@ def register(sub: Any) -> None:
     c.add_argument("--out", help="output JSON weights (default: the shipped network)")
     c.add_argument("--identified", help="identified set to train against (default: the shipped one)")
     c.add_argument("--duration", type=DURATION, default=60.0)
-    c.add_argument("--epochs", type=positive_int, help="default 4000 (cli_support.TRAIN_EPOCHS)")
-    c.add_argument("--lr", type=positive, help="Adam learning rate, default 0.05 (cli_support.TRAIN_LR)")
+    c.add_argument("--epochs", type=positive_int, help="default 4000 (identify.TRAIN_EPOCHS)")
+    c.add_argument("--lr", type=positive, help="Adam learning rate, default 0.05 (identify.TRAIN_LR)")
     c.add_argument("--seed", type=int, default=0)
     c.set_defaults(func=cmd_train)

@@ -136,7 +136,7 @@ def lockstep_trace(
     """The daemon lock-step against the emulated arm from its power-on pose (moved by ``start_offset`` rad
     on both joints: members of an ensemble), ``duration_s`` s."""
     from wamrt.api import payloads
-    from wamrt.rt.lockstep import LockstepDaemon
+    from wamrt.experiment.lockstep import LockstepDaemon
 
     ls = LockstepDaemon(cfg, scenario)
     try:

@@ -717,6 +717,32 @@ class ControlDaemon:
             )
         )
 
+    @property
+    def timing_recorded(self) -> int:
+        """Cycles recorded in the timing rings since they were sized; the rings hold the last
+        :attr:`timing_capacity`, cycle ``i`` at index ``i & (timing_capacity - 1)``."""
+        return self._ring_i
+
+    @property
+    def timing_capacity(self) -> int:
+        """Records each timing ring holds (a power of two)."""
+        return self._ring_n
+
+    @property
+    def telemetry_decimation(self) -> int:
+        """A state sample every this many cycles."""
+        return self._decim
+
+    def set_telemetry_decimation(self, every: int) -> None:
+        """Publish a state sample every ``every`` cycles (>= 1; benches switch telemetry on and off)."""
+        self._decim = max(1, int(every))
+
+    def seed_observer(self, q: Vec2) -> None:
+        """Restart the observer at rest at ``q`` (rad) now, instead of at the next complete reading (a
+        lock-step harness that places the arm knows its pose)."""
+        self.pipeline.reset(q)
+        self._seed_observer = False
+
     def resize_rings(self, cycles: int) -> None:
         """Record at least ``cycles`` cycles of timing (power of two; before ``start``, e.g. for a bench)."""
         n = 1 << max(14, int(cycles).bit_length())

@@ -25,8 +25,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from wamrt.bench.bus import PYBULLET_EMULATOR, FakeArmProcess
 from wamrt.config import LoopSettings, ProcessConfig, TelemetrySettings, load_config
-from wamrt.protocol.bench import PYBULLET_EMULATOR, FakeArmProcess
 from wamrt.stats import percentiles
 
 _QUANTILES = {"p50": 0.5, "p99": 0.99, "p999": 0.999, "max": 1.0}
@@ -269,7 +269,7 @@ def run_loop_bench(
         link = daemon.link
         stats0 = dict(getattr(link, "stats", {}))
         overruns0, cycles0, held0 = daemon.overruns, daemon.cycle, daemon.held_cycles
-        ring0 = daemon._ring_i
+        ring0 = daemon.timing_recorded
         t_end = time.monotonic() + duration_s
         if soak:
             rss.append(rss_mb())
@@ -283,7 +283,7 @@ def run_loop_bench(
                     progress(f"t={el:.0f} s rss {rss[-1]:.1f} MB mode {daemon.mode} {daemon.fault}")
         else:
             time.sleep(duration_s)
-        ring1 = daemon._ring_i
+        ring1 = daemon.timing_recorded
         cycles = daemon.cycle - cycles0
         overruns = daemon.overruns - overruns0
         held = daemon.held_cycles - held0

@@ -1,6 +1,6 @@
 """Bus benchmark: the host driver against the emulated pucks in another process.
 
-    python -m wamrt.protocol.bench --duration 60 --rate 500
+    python -m wamrt.bench.bus --duration 60 --rate 500
 
 :func:`run_bus_bench` spawns ``python -m sim_backend.pucks.fake_plant_node`` on a private udp_multicast port,
 runs start-up, activates the arm through the emulator's pendant, then cycles at ``rate_hz`` with absolute

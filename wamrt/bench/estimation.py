@@ -1,4 +1,4 @@
-"""Measured figures of the estimation layer as plain dicts; ``python -m wamrt.estimation.bench`` prints JSON.
+"""Measured figures of the estimation layer as plain dicts; ``python -m wamrt.bench.estimation`` prints JSON.
 
 - ``implicit_vs_explicit``: chattering at 1 kHz with gains L-overestimated 100x on y = sin t;
 - ``homogeneous_order``: log-log slope of the velocity error against the step (no noise);
@@ -266,7 +266,7 @@ def adaptation_run(
         tau = inverse_dynamics(m, q, qd, qdd)
         tn = t + h
         obs.update(quantise((-0.5 + a1 * sin(w1 * tn), 1.9 + a2 * sin(w2 * tn))), tau, h)
-        g = obs._g
+        g = obs.injection_gains
         flat = (g[0][0], g[0][1], g[0][2], g[1][0], g[1][1], g[1][2])
         for j in (0, 1):
             b = bounds[j]
@@ -291,7 +291,7 @@ def adaptation_run(
                 if v > hi[i]:
                     hi[i] = v
     elapsed = time.perf_counter() - t0
-    g = obs._g
+    g = obs.injection_gains
     end = [g[0][0], g[0][1], g[0][2], g[1][0], g[1][1], g[1][2]]
     drift = max(abs(e - s) / abs(s) for e, s in zip(end, start, strict=True))
     spread = max((b - a) / abs(s) for a, b, s in zip(lo, hi, start, strict=True))

@@ -29,7 +29,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import IO, Any
 
-from dashboard.bench import (
+from wamrt.bench.dashboard import (
     CHROMIUM_ARGS,
     LOOP_RATIO_BUDGET,
     LOOP_RESOLUTION_US,
@@ -102,7 +102,7 @@ class BrowserToggler:
 
     def start(self) -> None:
         self._proc = subprocess.Popen(
-            [sys.executable, "-m", "dashboard.loop_bench", self.url, str(self.segment_s)],
+            [sys.executable, "-m", "wamrt.bench.dashboard_loop", self.url, str(self.segment_s)],
             stdout=subprocess.PIPE,
             stdin=subprocess.PIPE,
             text=True,
@@ -140,9 +140,9 @@ def browser_loop_bench(
 ) -> dict[str, Any]:
     """Period error of the loop with the dashboard open in a browser vs a blank page, interleaved."""
     from dashboard.demo import _write_config, free_port, wait_http
-    from wamrt.api.bench import _attach_publisher, _bench_config, _pooled, _subscriber_report
+    from wamrt.bench.loop import _pcts, run_loop_bench
+    from wamrt.bench.telemetry import _attach_publisher, _bench_config, _pooled, _subscriber_report
     from wamrt.config import TelemetrySettings
-    from wamrt.rt.bench import _pcts, run_loop_bench
 
     cfg, zport = _bench_config()
     cfg = replace(cfg, telemetry=TelemetrySettings(rate_hz=100.0))
@@ -181,7 +181,7 @@ def browser_loop_bench(
         every = set(range(os.cpu_count() or 1))
         loop_cpu = daemon.cfg.loop.cpu
         cpus = every - {loop_cpu} if browser_cpus == "others" and len(every) > 1 else every
-        toggler = BrowserToggler(lambda: int(daemon._ring_i), url, segment_s, cpus)
+        toggler = BrowserToggler(lambda: int(daemon.timing_recorded), url, segment_s, cpus)
         holder["toggler"] = toggler
         holder["daemon"] = daemon
         toggler.start()
@@ -202,7 +202,7 @@ def browser_loop_bench(
         log.close()
     sub_report = _subscriber_report(holder, duration_s)
     d, toggler = holder["daemon"], holder["toggler"]
-    mask = d._ring_n - 1
+    mask = d.timing_capacity - 1
     result: dict[str, Any] = {
         "rate_hz": rate_hz,
         "duration_s": duration_s,

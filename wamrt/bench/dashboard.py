@@ -1,4 +1,4 @@
-"""``wamrt dashboard-bench`` (also ``python -m dashboard.bench``): the dashboard's figures on the real
+"""``wamrt dashboard-bench`` (also ``python -m wamrt.bench.dashboard``): the dashboard's figures on the real
 three-process system (``DemoStack``) with a headless Debian Chromium on the page.
 
 - latency: from a GUI action in the browser (the click on "Apply impedance" after typing a new K_d, or the
@@ -17,7 +17,7 @@ three-process system (``DemoStack``) with a headless Debian Chromium on the page
   connected and plotting; then with the page alternately closed and open on the dashboard, 5 s each
   (``interleaved_loop``). These are rolling 2 s p99s of an unpinned 500 Hz loop, which host stalls of this
   VM swing between ~0.1 and ~100 us from one window to the next. The budgeted comparison is
-  ``--target loop`` (:mod:`dashboard.loop_bench`): ``wamrt bench``'s pinned 1 kHz loop, per-cycle period
+  ``--target loop`` (:mod:`wamrt.bench.dashboard_loop`): ``wamrt bench``'s pinned 1 kHz loop, per-cycle period
   errors pooled per state. Budget there: p99 with <= 1.1 x without, or within 1 us (cyclictest's
   resolution; see ``LOOP_RESOLUTION_US``).
 """
@@ -373,7 +373,7 @@ def run_dashboard_bench(
             tmp.rmdir()
     lat = result["latency"]["all_ms"]["p95"]
     # The loop figures here are the demo's (500 Hz, unpinned, rolling 2 s p99s): shown, not budgeted. The
-    # budgeted comparison is ``--target loop`` (dashboard.loop_bench), wamrt bench's per-cycle figures.
+    # budgeted comparison is ``--target loop`` (wamrt.bench.dashboard_loop), wamrt bench's per-cycle figures.
     result["pass"] = bool(
         lat <= LATENCY_BUDGET_MS
         and result["dashboard_cpu_with_browser"] < CPU_BUDGET

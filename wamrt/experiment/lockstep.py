@@ -28,8 +28,7 @@ class LockstepDaemon:
         """Start-up, zeroing and the pendant's activate; the arm then rests at q0 (rad)."""
         self.plant.place(q0)
         self.daemon.mode = "idle"
-        self.daemon.pipeline.reset(q0)
-        self.daemon._seed_observer = False  # seeded here, at the true pose
+        self.daemon.seed_observer(q0)
 
     def step(self, n: int = 1) -> None:
         """n daemon cycles, each followed by one control period of emulator time; while disconnected (a

@@ -32,7 +32,7 @@ def lockstep_cost(period_s: float = 0.002, cycles: int = 5000, physics_hz: float
     return {
         "period_s": period_s,
         "physics_hz": physics_hz,
-        "substeps": d._n,
+        "substeps": d.substeps,
         "cycles": cycles,
         "cycles_in_contact": contact,
         "us_p50": percentile_sorted(samples, 0.5),

@@ -34,7 +34,6 @@ from wamrt.compensator.identification import (
     ExcitationSettings,
     StribeckFit,
     base_model,
-    excitation_run,
     least_squares,
     physical_params,
     predict_torque,
@@ -42,6 +41,7 @@ from wamrt.compensator.identification import (
     stribeck_least_squares,
 )
 from wamrt.compensator.network import N_HIDDEN, NeuralCompensator, train_network
+from wamrt.experiment.excitation import excitation_run
 from wamrt.model.model import PlanarWamModel
 from wamrt.model.params import DATASHEET_PARAMS, TRUE_PARAMS
 

@@ -106,7 +106,7 @@ def rate_bench(
     duration_s: float = 30.0, telemetry_hz: float = 100.0, loop_rate_hz: float = 500.0
 ) -> dict[str, Any]:
     from wamrt.api.client import Client
-    from wamrt.api.harness import LocalSystem, ensure_active
+    from wamrt.bench.system import LocalSystem, ensure_active
 
     with tempfile.TemporaryDirectory(prefix="wamrt-tbench-") as d:
         sys_ = LocalSystem(Path(d), loop_rate_hz=loop_rate_hz, telemetry_hz=telemetry_hz).start()
@@ -149,7 +149,7 @@ def _bench_config() -> tuple[Any, int]:
     """The default configuration with the daemon's Zenoh session on a free loopback port (arm ``bench``)."""
     from dataclasses import replace
 
-    from wamrt.api.harness import free_tcp_port
+    from wamrt.bench.system import free_tcp_port
     from wamrt.config import ZenohSettings, load_config
 
     port = free_tcp_port()
@@ -168,12 +168,12 @@ def _attach_publisher(
     daemon.events = _OwnedQueue(256)
     api = DaemonApi(daemon, cfg, publisher=kind)
     if isinstance(daemon.telemetry, _OwnedQueue):  # "thread"; "process" put its ring there
-        daemon.telemetry.owner = api._thread.ident
-    daemon.events.owner = api._thread.ident
+        daemon.telemetry.owner = api.thread_ident
+    daemon.events.owner = api.thread_ident
     holder["api"] = api
     sub_args = ["--endpoint", f"tcp/127.0.0.1:{port}", "--key", "wam/bench/state"]
     holder["sub"] = subprocess.Popen(
-        [sys.executable, "-m", "wamrt.api.bench", *sub_args, "--duration", str(duration_s)],
+        [sys.executable, "-m", "wamrt.bench.telemetry", *sub_args, "--duration", str(duration_s)],
         stdout=subprocess.PIPE,
         text=True,
     )
@@ -201,7 +201,7 @@ def loop_impact_bench(
     and process (interleaved, so that both see the same machine load), reported as ``..._on_thread``,
     ``..._on_process`` (``..._on``: the default publisher)."""
     from wamrt.api.daemon_api import DEFAULT_PUBLISHER
-    from wamrt.rt.bench import run_loop_bench
+    from wamrt.bench.loop import run_loop_bench
 
     runs: list[dict[str, Any]] = []
     kinds = ["thread", "process"] if publisher == "both" else [publisher]
@@ -286,7 +286,7 @@ def interleaved_impact_bench(
 ) -> dict[str, Any]:
     """Period error with state published at the loop rate vs not published, alternating every
     ``segment_s`` within one run (the process publisher and a subscriber process stay attached)."""
-    from wamrt.rt.bench import _pcts, run_loop_bench
+    from wamrt.bench.loop import _pcts, run_loop_bench
 
     cfg, port = _bench_config()
     holder: dict[str, Any] = {}
@@ -295,17 +295,17 @@ def interleaved_impact_bench(
 
     def toggle(daemon: Any) -> None:
         on = False
-        i0 = daemon._ring_i
+        i0 = daemon.timing_recorded
         while not stop.wait(segment_s):
-            i1 = daemon._ring_i
+            i1 = daemon.timing_recorded
             spans["on" if on else "off"].append((i0, i1))
             on = not on
-            daemon._decim = 1 if on else OFF_DECIMATION
+            daemon.set_telemetry_decimation(1 if on else OFF_DECIMATION)
             i0 = i1
-        daemon._decim = OFF_DECIMATION
+        daemon.set_telemetry_decimation(OFF_DECIMATION)
 
     def attach(daemon: Any) -> None:
-        daemon._decim = OFF_DECIMATION
+        daemon.set_telemetry_decimation(OFF_DECIMATION)
         _attach_publisher(daemon, cfg, port, duration_s, "process", holder)
         holder["daemon"] = daemon
         t = threading.Thread(target=toggle, args=(daemon,), daemon=True)
@@ -322,7 +322,7 @@ def interleaved_impact_bench(
             holder["api"].close()
     sub_report = _subscriber_report(holder, duration_s)
     d = holder["daemon"]
-    mask = d._ring_n - 1
+    mask = d.timing_capacity - 1
     result: dict[str, Any] = {"rate_hz": rate_hz, "duration_s": duration_s, "segment_s": segment_s}
     for state in ("off", "on"):
         pe = _pooled(d.period_err_us, mask, spans[state])
@@ -341,7 +341,8 @@ def interleaved_impact_bench(
 
 
 def _subscriber_main(argv: list[str] | None = None) -> int:
-    """``python -m wamrt.api.bench --endpoint E --key K --duration S``: count state messages, print JSON."""
+    """``python -m wamrt.bench.telemetry --endpoint E --key K --duration S``: count state messages, print
+    JSON."""
     import zenoh
 
     ap = argparse.ArgumentParser()
