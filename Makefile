@@ -1,6 +1,7 @@
 # wamrt: the two commands of the README's quick start.
 #   make run   - set up .venv and start the whole system
 #   make test  - set up .venv (+ test extras, + system packages when root) and run every check and test
+#   make check - the fast lane: lint, types and unit tests (no processes, browser, VM or long runs)
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV ?= .venv
@@ -13,7 +14,7 @@ PYTEST_ARGS ?=
 # canplayer, log2long) to read and replay bus traces.
 SYSTEM_PACKAGES := chromium rt-tests systemd qemu-system-x86 linux-image-amd64 busybox-static kmod can-utils
 
-.PHONY: run test venv native sysdeps lint typecheck pytest experiment clean
+.PHONY: run test check venv native sysdeps lint typecheck pytest unit experiment clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -52,6 +53,13 @@ pytest: $(STAMP) $(SYSSTAMP) native
 	WAMRT_REQUIRE_NATIVE=1 $(PY) -m pytest -q $(PYTEST_ARGS)
 
 test: lint typecheck pytest
+
+# The inner loop (under 90 s): lint, types and the unit tests, without the tests that start processes,
+# real-time loops, a browser or the VM, and without the few long computations (tests/conftest.py).
+check: lint typecheck unit
+
+unit: $(STAMP)
+	$(PY) -m pytest -q -m "not process and not browser and not vcan and not slow" $(PYTEST_ARGS)
 
 run: $(STAMP) native
 	$(VENV)/bin/wamrt demo

@@ -47,6 +47,7 @@ def test_base_model_and_physical_params_round_trip():
     assert np.max(np.abs(model_torque(PlanarWamModel.from_params(p), q, qd, qdd) - ref)) < 1e-9
 
 
+@pytest.mark.slow
 def test_network_export_evaluates_like_torch(tmp_path):
     rng = np.random.default_rng(3)
     x = rng.normal(size=(300, 6)) * [1, 1, 0.5, 0.5, 3, 3] + [-1, 2, 0, 0, 0, 0]
@@ -68,6 +69,7 @@ def test_network_export_evaluates_like_torch(tmp_path):
     assert (time.perf_counter() - t0) / n < 15e-6
 
 
+@pytest.mark.slow
 def test_training_learns_a_stribeck_residual_and_ignores_masked_samples():
     # The residual the identified model leaves: a Stribeck excess (F_s - F_c) exp(-(qd/v_s)^2) sign(qd),
     # v_s = 0.05 rad/s, on top of noise; masked (stiction) samples carry large unpredictable torques.

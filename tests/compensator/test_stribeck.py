@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from wamrt.compensator.identification import (
     ExcitationData,
@@ -74,6 +75,7 @@ def test_extended_regressor_reproduces_the_stribeck_model():
     assert abs(p.fs1 - 1.0) < 1e-12 and abs(p.vs2 - 0.08) < 1e-12
 
 
+@pytest.mark.slow
 def test_identification_recovers_a_known_stribeck_curve():
     _, q, qd, qdd = _trajectory()
     m = PlanarWamModel.from_params(KNOWN)
@@ -88,6 +90,7 @@ def test_identification_recovers_a_known_stribeck_curve():
     assert math.isfinite(cond)
 
 
+@pytest.mark.slow
 def test_identification_reports_no_stribeck_term_for_coulomb_friction():
     _, q, qd, qdd = _trajectory(10000)
     m = PlanarWamModel.from_params(TRUE_PARAMS)
@@ -98,6 +101,7 @@ def test_identification_reports_no_stribeck_term_for_coulomb_friction():
     assert np.max(np.abs(theta - base_parameters(m))) < 1e-6
 
 
+@pytest.mark.slow
 def test_parallel_filtering_recovers_the_curve_from_smoothed_torque():
     """The torque is low-pass filtered (as the excitation's is); the dry-friction columns evaluated at the
     unfiltered rate and filtered alike recover the curve, and ``predict_torque`` reproduces the filtered

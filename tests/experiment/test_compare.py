@@ -43,6 +43,7 @@ def test_ensemble_summary_reports_median_range_and_passes():
     assert s["checks"]["vs_gmo"]["limit"] is None  # each member's own baseline
 
 
+@pytest.mark.slow
 def test_compare_with_an_ensemble_writes_the_spread_and_the_results_page(tmp_path):
     out = tmp_path / "cmp"
     done = []

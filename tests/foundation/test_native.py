@@ -131,6 +131,7 @@ def test_the_compiled_hot_path_computes_what_the_sources_compute() -> None:
     assert abs(a[-1][5]) > 1.0
 
 
+@pytest.mark.slow
 def test_the_loop_modules_unit_tests_pass_interpreted() -> None:
     """The sources run as they are, too (no C compiler, WAMRT_PURE, or an edit since the build)."""
     r = subprocess.run(

@@ -242,6 +242,7 @@ def test_lost_replies_hold_then_fault_and_recover_after_reset():
         ld.close()
 
 
+@pytest.mark.slow
 def test_energy_tank_never_goes_negative_under_random_operator_changes():
     ld = make(rate=250.0, tank=True)
     try:

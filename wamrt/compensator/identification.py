@@ -31,7 +31,7 @@ by a stiff joint PD plus the datasheet model's inverse dynamics at the reference
 quantised encoder readings. Offline q_d and q_dd: zero-phase Gaussian smoothing + central differences
 (default; the measured torque gets the same smoother), or Levant's robust differentiator run forward and
 backward in time (``derivatives = "levant"``). The control loop's compensator input comes from the online
-observer instead; this offline smoother is for identification and training data only. """
+observer instead; this offline smoother is for identification and training data only."""
 
 from __future__ import annotations
 
