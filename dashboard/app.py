@@ -32,10 +32,12 @@ import numpy as np
 from dashboard.link import DashboardLink, RpcResult
 from dashboard.store import TelemetryStore, column
 from wamrt.config import ProcessConfig
+from wamrt.control.factory import CONTROLLER_NAMES
 
 log = logging.getLogger(__name__)
 
-CONTROLLERS = ("smc", "id", "position", "gravity", "idle")
+CONTROLLERS = CONTROLLER_NAMES
+"""The controller selector's choices: the control package's registry."""
 IMPEDANCE_NAMES = ("M_d", "B_d", "K_d")
 IMPEDANCE_UNITS = {"M_d": "kg", "B_d": "N s/m", "K_d": "N/m"}
 DEFAULT_BOUNDS = {"M_d": (0.1, 50.0), "B_d": (0.0, 2000.0), "K_d": (0.0, 5000.0)}

@@ -7,6 +7,8 @@ sub-table's keys are the fields of that controller's settings dataclass. Unknown
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from wamrt.control.base import Controller
@@ -19,11 +21,35 @@ from wamrt.control.smc_impedance import SmcImpedanceController, SmcImpedanceSett
 from wamrt.model.model import PlanarWamModel
 from wamrt.settings import ConfigError, build_dataclass
 
-CONTROLLER_NAMES = ("smc", "id", "position", "gravity", "idle")
+
+@dataclass(frozen=True, slots=True)
+class ControllerEntry:
+    """One operator-selectable controller: how to build it, its settings type, what it is."""
+
+    build: Callable[[Any], Controller]
+    """The controller class (called with its settings)."""
+    settings: type[Any]
+    """Its ``[controller.<name>]`` settings dataclass."""
+    tracking: bool
+    """It follows the reference: the daemon moves the arm between runs of the task in joint space
+    (``make_mover``) while it is selected; the others leave the arm to the operator."""
+    summary: str
+
+
+CONTROLLERS: dict[str, ControllerEntry] = {
+    "smc": ControllerEntry(
+        SmcImpedanceController, SmcImpedanceSettings, True, "sliding-mode impedance control (the paper's)"
+    ),
+    "id": ControllerEntry(IdImpedanceController, IdImpedanceSettings, True, "inverse-dynamics impedance"),
+    "position": ControllerEntry(PositionController, PositionSettings, True, "joint-space position control"),
+    "gravity": ControllerEntry(GravityController, GravitySettings, False, "gravity compensation only"),
+    "idle": ControllerEntry(IdleController, IdleSettings, False, "zero torque"),
+}
+"""The registry: the names the daemon, the CLI, the dashboard and the RPC schemas offer, in this order."""
+CONTROLLER_NAMES = tuple(CONTROLLERS)
 """Names ``make_controller`` accepts (the operator's choices)."""
-TRACKING_NAMES = ("smc", "id", "position")
-"""Controllers that follow the reference: the daemon moves the arm between runs of the task in joint space
-(``make_mover``) while one of them is selected; gravity and idle leave the arm to the operator."""
+TRACKING_NAMES = tuple(name for name, entry in CONTROLLERS.items() if entry.tracking)
+"""Controllers that follow the reference (:attr:`ControllerEntry.tracking`)."""
 MOVER_NAME = "move"
 """The ``[controller]`` sub-table of the joint-space move (``JointMoveSettings``); not an operator's
 choice."""
@@ -69,15 +95,8 @@ def make_controller(
     sub = table.get(name, {})
     section = f"controller.{name}"
     try:
-        if name == "smc":
-            return SmcImpedanceController(build_dataclass(SmcImpedanceSettings, sub, section))
-        if name == "id":
-            return IdImpedanceController(build_dataclass(IdImpedanceSettings, sub, section))
-        if name == "position":
-            return PositionController(build_dataclass(PositionSettings, sub, section))
-        if name == "gravity":
-            return GravityController(build_dataclass(GravitySettings, sub, section))
-        return IdleController(build_dataclass(IdleSettings, sub, section))
+        entry = CONTROLLERS[name]
+        return entry.build(build_dataclass(entry.settings, sub, section))
     except ValueError as e:
         if isinstance(e, ConfigError):
             raise

@@ -10,6 +10,7 @@ from typing import Any
 
 from wamrt.cli_args import number_in, positive, positive_int
 from wamrt.config import Scenario, load_scenario
+from wamrt.control.factory import CONTROLLER_NAMES
 from wamrt.experiment import OBSERVER_KINDS
 
 DURATION = number_in(0.0, 3600.0, "s", lo_open=True)
@@ -150,7 +151,7 @@ def register(sub: Any) -> None:
         "experiment",
         help="headless, deterministic lock-step run of the paper scenario (metrics, trace, plots)",
     )
-    c.add_argument("--controller", choices=("smc", "id", "position", "gravity", "idle"), default="smc")
+    c.add_argument("--controller", choices=CONTROLLER_NAMES, default="smc")
     c.add_argument(
         "--observer",
         choices=OBSERVER_KINDS,
