@@ -166,7 +166,7 @@ class FakeDaemon:
         self.telemetry: Any = DropOldestQueue(256)
         self.events: Any = DropOldestQueue(256)
         self.period_err_us = array("d", [1.5] * 1024)
-        self._ring_i = 2048
+        self.timing_recorded = 2048
         self.seq = 0
         self.cycle = 0
 
@@ -202,7 +202,7 @@ def test_daemon_api_publishes_the_reference_bytes(publisher: str, sub_mode: str,
     cfg = replace(cfg, telemetry=replace(cfg.telemetry, rate_hz=100.0))
     d = FakeDaemon()
     api = DaemonApi(d, cfg, publisher=publisher)
-    d._ring_i += 1024  # a second of cycles, 1.5 us period error each: loop.period_error_us_p99 = 1.5
+    d.timing_recorded += 1024  # a second of cycles, 1.5 us period error each: loop.period_error_us_p99 = 1.5
     got: list[bytes] = []
     lock = threading.Lock()
     sub_session = open_session(replace(cfg, zenoh=replace(cfg.zenoh, mode=sub_mode)), "client")

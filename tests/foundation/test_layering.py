@@ -85,6 +85,7 @@ def test_the_check_sees_an_uphill_import() -> None:
 
 
 PRIVATE = re.compile(r"(?<![\w.])(\w+(?:\.\w+)*)\.(_[a-z]\w*)")
+PRIVATE_BY_NAME = re.compile(r"\b(?:getattr|setattr|hasattr)\(\s*[^,]+,\s*[\"'](_[a-z]\w*)")
 
 
 def test_no_module_touches_another_objects_private_attributes() -> None:
@@ -99,4 +100,5 @@ def test_no_module_touches_another_objects_private_attributes() -> None:
                 if attr in NAMEDTUPLE_API or (attr.startswith("__") and attr.endswith("__")):
                     continue
                 hits.append(f"{path.relative_to(ROOT)}:{n}: {owner}.{attr}")
+            hits += [f"{path.relative_to(ROOT)}:{n}: {m.group(0)}" for m in PRIVATE_BY_NAME.finditer(code)]
     assert not hits, "\n".join(hits)

@@ -399,7 +399,7 @@ def test_each_cycle_records_its_compute_time_and_the_parts_of_it():
     ld = make()
     ld.step(200)
     d = ld.daemon
-    n = d._ring_i
+    n = d.timing_recorded
     assert n == 200
     for i in range(n):
         read, decide, total = d.read_us[i], d.decide_us[i], d.compute_us[i]

@@ -73,7 +73,7 @@ def test_emulator_killed_then_restarted_without_restarting_the_daemon() -> None:
         assert daemon.mode == "active", daemon.fault
         _drain_events(daemon)
         # The release times the bench reads: whole periods apart (more than one where releases were skipped).
-        i1 = daemon._ring_i
+        i1 = daemon.timing_recorded
         rel = [daemon.release_ns[i & (daemon._ring_n - 1)] for i in range(i1 - 200, i1)]
         assert all(b > a and (b - a) % 2_000_000 == 0 for a, b in itertools.pairwise(rel)), rel
 

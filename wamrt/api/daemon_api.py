@@ -1,8 +1,8 @@
 """The daemon's Zenoh API (``serve(daemon, cfg)``, called by ``wamrt daemon``).
 
 - ``wam/<arm>/state``: one JSON message per telemetry snapshot (``[telemetry] rate_hz``); ``seq`` gaps
-  mean dropped snapshots. Two publishers (``publisher=``, else ``WAMRT_TELEMETRY_PUBLISHER``, else
-  ``DEFAULT_PUBLISHER``):
+  mean dropped snapshots. Two publishers (``publisher=``, else ``[telemetry] publisher``,
+  else ``DEFAULT_PUBLISHER``):
 
   - ``"process"``: the daemon's ``telemetry`` queue is replaced by a shared-memory ring
     (``wamrt.api.shm_ring.RingWriter``: the loop packs each snapshot into a fixed-size record, a few us)
@@ -27,7 +27,6 @@ import collections
 import contextlib
 import json
 import logging
-import os
 import subprocess
 import sys
 import threading
@@ -64,14 +63,14 @@ class LoopStats:
         self._window: collections.deque[float] = collections.deque(
             maxlen=max(16, int(P99_WINDOW_S * float(getattr(daemon, "rate_hz", 500.0))))
         )
-        self._last_i = int(getattr(daemon, "_ring_i", 0))
+        self._last_i = int(getattr(daemon, "timing_recorded", 0))
         self._next = 0.0
         self.p99: float | None = None
 
     def update(self) -> None:
         d = self.d
         ring = getattr(d, "period_err_us", None)
-        i1 = getattr(d, "_ring_i", None)
+        i1 = getattr(d, "timing_recorded", None)
         if ring is None or i1 is None:
             return
         n = len(ring)
@@ -86,14 +85,8 @@ class LoopStats:
 
 
 def publisher_kind(cfg: ProcessConfig, publisher: str | None = None) -> str:
-    """``publisher``, else the ``WAMRT_TELEMETRY_PUBLISHER`` environment variable (benchmarks), else
-    ``[telemetry] publisher``, else ``DEFAULT_PUBLISHER``."""
-    kind = (
-        publisher
-        or os.environ.get("WAMRT_TELEMETRY_PUBLISHER")
-        or getattr(cfg.telemetry, "publisher", None)
-        or DEFAULT_PUBLISHER
-    )
+    """``publisher`` (a bench's choice), else ``[telemetry] publisher``, else ``DEFAULT_PUBLISHER``."""
+    kind = publisher or getattr(cfg.telemetry, "publisher", None) or DEFAULT_PUBLISHER
     if kind not in PUBLISHERS:
         raise ValueError(f"telemetry publisher: expected one of {', '.join(PUBLISHERS)}, got {kind!r}")
     return kind

@@ -162,7 +162,7 @@ def register(sub: Any) -> None:
         "--publisher",
         choices=("process", "thread", "both"),
         default=None,
-        help="loop target: state publisher (default: the daemon's, WAMRT_TELEMETRY_PUBLISHER or process); "
+        help="loop target: state publisher (default: the configuration's [telemetry] publisher); "
         "both: off, thread and process in each repeat",
     )
     c.set_defaults(func=cmd_telemetry_bench)
