@@ -15,7 +15,10 @@ from typing import Any
 
 import numpy as np
 
-# Plotted columns, in CSV order. ``t`` is the daemon's clock (s).
+from wamrt.rt.state import LAYOUT
+
+# Plotted columns, in CSV order: flat names of the state's numbers (``wamrt.rt.state.LAYOUT.flatten``),
+# the emulator's true force and the observer gains. ``t`` is the daemon's clock (s).
 COLUMNS: tuple[str, ...] = (
     "t",
     "f_hat_x",
@@ -112,25 +115,17 @@ class TelemetryStore:
     def add_state(self, state: Mapping[str, Any], wall: float = 0.0) -> None:
         """Append one ``state`` sample (with the latest truth force)."""
         st = dict(state)
-        row = np.full(len(COLUMNS), np.nan)
-        row[0] = _num(st.get("t"))
-        row[1], row[2] = _pair(st.get("f_hat"))
+        flat = LAYOUT.flatten(st)  # every number of the message by its flat name (the declaration's)
+        row = np.array([flat.get(name, math.nan) for name in COLUMNS])
         truth = self.latest_truth
         if truth is not None:
             row[3], row[4] = _pair(truth.get("f_contact"))
-        row[5], row[6] = _pair(st.get("i_e"))
-        row[7], row[8] = _pair(st.get("q"))
-        row[9], row[10] = _pair(st.get("tau"))
         obs = st.get("observer")
         if isinstance(obs, Mapping) and obs:
             (g1, g2), labels = observer_gain_pair(obs.get("gains", obs))
             self._last_gains = (g1, g2)
             self.gain_labels = labels
         row[11], row[12] = self._last_gains  # gains are published every few samples: hold them
-        loop = st.get("loop")
-        if isinstance(loop, Mapping):
-            row[13] = _num(loop.get("period_error_us_p99"))
-            row[14] = _num(loop.get("compute_us", loop.get("compute_us_p99")))
         with self._lock:
             if not math.isnan(row[0]) and self._n > 0:
                 last_t = self._buf[(self._n - 1) % self.capacity, 0]

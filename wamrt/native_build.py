@@ -64,6 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     print(f"native: compiling {len(native.MODULES)} modules with mypyc ({reason or 'forced'})...", flush=True)
     t0 = time.monotonic()
+    started = time.time()
     clean()
     try:
         build()
@@ -71,9 +72,18 @@ def main(argv: list[str] | None = None) -> int:
         clean()
         print(f"native: build failed ({e}); the hot path runs interpreted", file=sys.stderr)
         return 0
+    # The build read the sources when it started: date the modules then, so that a source edited during the
+    # build (the staleness check compares modification times) makes them stale, not current.
+    for m in native.MODULES:
+        ext = native.extension_path(m)
+        if ext.exists():
+            os.utime(ext, (started, started))
+    shared = native.extension_path(native.GROUP + "__mypyc")
+    if shared.exists():
+        os.utime(shared, (started, started))
     left = native.stale_reason()
     if left is not None:
-        print(f"native: build incomplete ({left}); the hot path runs interpreted", file=sys.stderr)
+        print(f"native: build incomplete or outdated ({left}); the hot path runs interpreted", file=sys.stderr)
         return 0
     print(f"native: built in {time.monotonic() - t0:.0f} s")
     return 0

@@ -19,7 +19,7 @@ from wamrt.api.schemas import schema_for_key, schema_names
 from wamrt.api.session import session_config
 from wamrt.config import ProcessConfig, ZenohSettings
 from wamrt.control.impedance import ImpedanceParams
-from wamrt.rt.daemon import Snapshot
+from wamrt.rt.state import Snapshot
 
 TOK = "a" * 64
 
@@ -44,15 +44,16 @@ def _snapshot(**kw: object) -> Snapshot:
         t=1.0, seq=7, mode="active", controller="smc", q=(0.1, 0.2), qd_hat=(0.0, 0.0), tau=(1.0, -1.0),
         x=(0.3, 0.4), x_d=(0.3, 0.4), xd_hat=(0.0, 0.0), f_hat=(0.0, float("nan")), i_e=(0.0, 0.0),
         s=(0.0, 0.0), gains={"L": [1.0, 2.0]}, imp_effective=p, imp_target=p, tank_j=float("nan"),
-        period_error_us=3.0, compute_us=40.0, overruns=0, fault="",
+        period_error_us=3.0, compute_us=40.0, overruns=0, fault="", t_cycle=1.0, phase="paper",
+        xd_d=(0.0, 0.1), xdd_d=(0.0, 0.0), held=(False, True), held_cycles=0, late_cycles=0,
+        t_irregular=-math.inf,
     )  # fmt: skip
     base.update(kw)
     return Snapshot(**base)  # type: ignore[arg-type]
 
 
 def test_state_message_matches_the_schema_and_is_strict_json() -> None:
-    loop = {"period_error_us_p99": 5.0, "compute_us": 40.0, "overruns": 0}
-    msg = payloads.state_message(_snapshot(), {"L": [1.0, 2.0]}, loop)
+    msg = payloads.state_message(_snapshot(), {"L": [1.0, 2.0]}, 5.0, 0)
     raw = payloads.dumps(msg)
     decoded = json.loads(raw, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
     validator("state").validate(decoded)
@@ -203,12 +204,5 @@ def test_fast_state_bytes_equal_the_reference_formatting() -> None:
         )  # fmt: skip
         gains = {"L": [f(), f()], "gé": [f()]}
         p99 = rnd.choice([None, f()])
-        loop = {
-            "period_error_us_p99": p99,
-            "compute_us": payloads.num(snap.compute_us),
-            "overruns": snap.overruns,
-            "period_error_us": payloads.num(snap.period_error_us),
-            "telemetry_dropped": i,
-        }
-        ref = payloads.dumps(payloads.state_message(snap, gains, loop))
+        ref = payloads.dumps(payloads.state_message(snap, gains, p99, i))
         assert payloads.state_bytes(snap, payloads.observer_json(gains), p99, i) == ref

@@ -20,8 +20,8 @@ import pytest
 from wamrt.api import payloads
 from wamrt.api.shm_ring import RECORD, SEQ, RingReader, RingWriter
 from wamrt.control.impedance import ImpedanceParams
-from wamrt.rt.daemon import Snapshot
 from wamrt.rt.handoff import DropOldestQueue
+from wamrt.rt.state import Snapshot
 
 GAINS = {"L": [1.0, 2.0], "g0": [3.0, math.inf], "cutoff": [5.0]}
 
@@ -32,30 +32,20 @@ def _snap(seq: int, v: float = 0.5, **kw: Any) -> Snapshot:
         t=100.0 + seq * 1e-3, seq=seq, mode="active", controller="smc", q=(v, -v), qd_hat=(0.0, 1.0),
         tau=(1.0, -1.0), x=(0.3, 0.4), x_d=(0.3, v), xd_hat=(0.0, 0.0), f_hat=(0.0, math.nan), i_e=(v, v),
         s=(0.0, 0.0), gains={}, imp_effective=p, imp_target=ImpedanceParams(), tank_j=math.nan,
-        period_error_us=3.0, compute_us=40.0 + v, overruns=seq // 7, fault="",
+        period_error_us=3.0, compute_us=40.0 + v, overruns=seq // 7, fault="", t_cycle=seq * 2e-3,
+        phase="paper", xd_d=(v, 0.0), xdd_d=(0.0, -v), held=(seq % 2 == 0, False), held_cycles=seq // 3,
+        late_cycles=seq // 5, t_irregular=-math.inf,
     )  # fmt: skip
     base.update(kw)
     return Snapshot(**base)
 
 
 def _reference(s: Snapshot, gains: dict[str, Any], p99: float | None, dropped: int) -> bytes:
-    loop = {
-        "period_error_us_p99": p99,
-        "compute_us": payloads.num(s.compute_us),
-        "overruns": s.overruns,
-        "period_error_us": payloads.num(s.period_error_us),
-        "telemetry_dropped": dropped,
-    }
-    return payloads.dumps(payloads.state_message(s, gains, loop))
+    return payloads.dumps(payloads.state_message(s, gains, p99, dropped))
 
 
 def _format(r: Any, p99: float | None, dropped: int) -> bytes:
-    tank, perr, compute, overruns = r.tail
-    obs = payloads.observer_json(r.gains)
-    return payloads.state_bytes_flat(
-        r.t, r.seq, r.controller, r.mode, r.fault, r.phase, r.numbers, obs, tank, p99, compute, overruns,
-        perr, dropped, r.t_cycle, r.held, r.held_cycles, r.late_cycles, r.t_irregular,
-    )  # fmt: skip
+    return payloads.state_bytes(r, payloads.observer_json(r.gains), p99, dropped)
 
 
 def test_ring_round_trip_is_byte_for_byte_the_reference() -> None:
@@ -124,7 +114,7 @@ while time.monotonic() < t_end:
     for rec in r.read_new():
         seen += 1
         v = rec.seq / 3.0
-        if rec.seq <= last or rec.numbers[0] != v or rec.numbers[-1] != v or rec.tail[2] != 40.0 + v:
+        if rec.seq <= last or rec.q[0] != v or rec.imp_target.K_d[3] != v or rec.compute_us != 40.0 + v:
             bad += 1
         last = rec.seq
     if r.stopped and r.last_seq < r.next:

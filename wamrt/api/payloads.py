@@ -14,6 +14,8 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 from wamrt.api.auth import check_token
+from wamrt.rt.state import LAYOUT
+from wamrt.rt.state import observer_json as observer_json
 
 MAX_REQUEST_BYTES = 64 * 1024
 PENDANT_BUTTONS = ("activate", "idle", "estop", "release")
@@ -65,40 +67,16 @@ def _finite(obj: Any) -> Any:
 
 
 def state_message(
-    snap: Any, gains: Mapping[str, Iterable[float]], loop: Mapping[str, float | int | None]
+    snap: Any,
+    gains: Mapping[str, Iterable[float]],
+    period_error_us_p99: float | None = None,
+    telemetry_dropped: int = 0,
 ) -> dict[str, Any]:
-    """``wam/<arm>/state`` from a daemon ``Snapshot``; ``gains``: the latest observer gains (the loop sends
-    them only every tenth snapshot); ``loop``: period_error_us_p99 and friends (see state.json)."""
-    return {
-        "t": snap.t,
-        "seq": snap.seq,
-        "controller": snap.controller,
-        "mode": snap.mode,
-        "fault": snap.fault,
-        "t_cycle": snap.t_cycle,
-        "phase": snap.phase,
-        "q": vec(snap.q),
-        "qd_hat": vec(snap.qd_hat),
-        "tau": vec(snap.tau),
-        "x": vec(snap.x),
-        "x_d": vec(snap.x_d),
-        "xd_hat": vec(snap.xd_hat),
-        "f_hat": vec(snap.f_hat),
-        "i_e": vec(snap.i_e),
-        "s": vec(snap.s),
-        "xd_d": vec(snap.xd_d),
-        "xdd_d": vec(snap.xdd_d),
-        "held": [bool(snap.held[0]), bool(snap.held[1])],
-        "observer": {k: vec(v) for k, v in gains.items()},
-        "impedance": {"effective": imp_table(snap.imp_effective), "target": imp_table(snap.imp_target)},
-        "tank": num(snap.tank_j),
-        "loop": {
-            **loop,
-            "held_cycles": snap.held_cycles,
-            "late_cycles": snap.late_cycles,
-            "t_irregular": num(snap.t_irregular),
-        },
-    }
+    """``wam/<arm>/state`` as a dict (``wamrt.rt.state.LAYOUT.message``) from a daemon ``Snapshot``;
+    ``gains``: the latest observer gains (the loop sends them only every tenth sample)."""
+    return LAYOUT.message(
+        snap, gains, period_error_us_p99=period_error_us_p99, telemetry_dropped=telemetry_dropped
+    )
 
 
 def truth_message(tr: Any) -> dict[str, Any]:
@@ -264,125 +242,7 @@ def error(reason: str) -> bytes:
     return dumps({"ok": False, "error": reason})
 
 
-# -- fast state formatting -------------------------------------------------------------------------------
-# ``state_bytes`` gives exactly ``dumps(state_message(snap, gains, loop))`` (same key order, float repr,
-# non-finite numbers as null, ASCII-escaped strings) for the ``loop`` object the daemon API sends, in one
-# %-format of pre-formatted numbers: about 10x cheaper than building the dict and walking it (``_finite``).
-
-_enc_str = json.encoder.encode_basestring_ascii
-_float_repr = float.__repr__
-
-
-def _jnum(v: Any) -> str:
-    """A JSON number as ``num`` + ``dumps`` would write it (``float(v)``; NaN/inf -> null)."""
-    f = float(v)
-    return _float_repr(f) if f - f == 0.0 else "null"
-
-
-def _jraw(v: Any) -> str:
-    """A value as ``dumps`` would write it, without ``num``'s float conversion (``t``, p99, ints)."""
-    if v is None:
-        return "null"
-    if type(v) is float:
-        return _float_repr(v) if v - v == 0.0 else "null"
-    if type(v) is int:
-        return int.__repr__(v)
-    return json.dumps(_finite(v), separators=(",", ":"), allow_nan=False, default=str)
-
-
-def _imp_fmt(prefix: str) -> str:
-    m = "[[%s,%s],[%s,%s]]"
-    return f'"{prefix}":{{"M_d":{m},"B_d":{m},"K_d":{m}}}'
-
-
-STATE_VECTORS = ("q", "qd_hat", "tau", "x", "x_d", "xd_hat", "f_hat", "i_e", "s", "xd_d", "xdd_d")
-"""The state's 2-vectors, in the order of the flat numbers."""
-_STATE_FMT = (
-    '{"t":%s,"seq":%s,"controller":%s,"mode":%s,"fault":%s,"t_cycle":%s,"phase":%s,'
-    + ",".join(f'"{k}":[%s,%s]' for k in STATE_VECTORS)
-    + ',"held":[%s,%s],"observer":%s,"impedance":{'
-    + _imp_fmt("effective")
-    + ","
-    + _imp_fmt("target")
-    + '},"tank":%s,"loop":{"period_error_us_p99":%s,"compute_us":%s,"overruns":%s,'
-    '"period_error_us":%s,"telemetry_dropped":%s,"held_cycles":%s,"late_cycles":%s,"t_irregular":%s}}'
-)
-STATE_NUMBERS = 2 * len(STATE_VECTORS) + 24
-"""The flat numbers of a state: the 2-vectors ``STATE_VECTORS``, then impedance effective M_d, B_d, K_d and
-target M_d, B_d, K_d (row-major 2x2 each)."""
-_NV = 2 * len(STATE_VECTORS)
-
-
-def observer_json(gains: Mapping[str, Iterable[float]]) -> str:
-    """The state's ``observer`` object (format once per change of the gains)."""
-    return "{" + ",".join(f"{_enc_str(str(k))}:[{','.join(map(_jnum, v))}]" for k, v in gains.items()) + "}"
-
-
-def state_bytes_flat(
-    t: Any,
-    seq: int,
-    controller: str,
-    mode: str,
-    fault: str,
-    phase: str,
-    numbers: Iterable[float],
-    observer: str,
-    tank: float,
-    p99: float | None,
-    compute_us: float,
-    overruns: int,
-    period_error_us: float,
-    dropped: int,
-    t_cycle: float,
-    held: tuple[Any, Any],
-    held_cycles: int,
-    late_cycles: int,
-    t_irregular: float,
-) -> bytes:
-    """``state`` from flat values (``numbers``: see ``STATE_NUMBERS``; ``observer``: ``observer_json``)."""
-    nums = tuple(map(_jnum, numbers))
-    return (
-        _STATE_FMT
-        % (
-            _jraw(t),
-            _jraw(seq),
-            _enc_str(controller),
-            _enc_str(mode),
-            _enc_str(fault),
-            _jraw(t_cycle),
-            _enc_str(phase),
-            *nums[:_NV],
-            "true" if held[0] else "false",
-            "true" if held[1] else "false",
-            observer,
-            *nums[_NV:],
-            _jnum(tank),
-            _jraw(p99),
-            _jnum(compute_us),
-            _jraw(overruns),
-            _jnum(period_error_us),
-            _jraw(dropped),
-            _jraw(held_cycles),
-            _jraw(late_cycles),
-            _jnum(t_irregular),
-        )
-    ).encode()
-
-
-def snapshot_numbers(snap: Any) -> tuple[float, ...]:
-    """The ``STATE_NUMBERS`` flat numbers of a daemon ``Snapshot``."""
-    e, g = snap.imp_effective, snap.imp_target
-    return (
-        *snap.q, *snap.qd_hat, *snap.tau, *snap.x, *snap.x_d, *snap.xd_hat, *snap.f_hat, *snap.i_e, *snap.s,
-        *snap.xd_d, *snap.xdd_d, *e.M_d, *e.B_d, *e.K_d, *g.M_d, *g.B_d, *g.K_d,
-    )  # fmt: skip
-
-
 def state_bytes(snap: Any, observer: str, p99: float | None, dropped: int) -> bytes:
-    """``dumps(state_message(snap, gains, loop))`` with the daemon API's ``loop`` object (p99, this
-    snapshot's compute_us, overruns, period_error_us, ``dropped``); ``observer``: ``observer_json(gains)``."""
-    return state_bytes_flat(
-        snap.t, snap.seq, snap.controller, snap.mode, snap.fault, snap.phase, snapshot_numbers(snap),
-        observer, snap.tank_j, p99, snap.compute_us, snap.overruns, snap.period_error_us, dropped,
-        snap.t_cycle, snap.held, snap.held_cycles, snap.late_cycles, snap.t_irregular,
-    )  # fmt: skip
+    """``dumps(state_message(snap, gains, p99, dropped))`` in one %-format (``wamrt.rt.state``);
+    ``observer``: ``observer_json(gains)``."""
+    return LAYOUT.encode(snap, observer, p99, dropped)

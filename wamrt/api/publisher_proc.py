@@ -4,7 +4,7 @@
 "avoid_cpu": C}`` on stdin: attaches to the daemon's shared-memory telemetry ring (``wamrt.api.shm_ring``),
 opens a Zenoh *client* session to the daemon's ``listen`` endpoints (the daemon routes it like any other
 client: every subscriber of the daemon sees ``wam/<arm>/state`` as before), and publishes one JSON state
-per record (``payloads.state_bytes_flat``: the same bytes as the in-process publisher). Ends when the
+per record (``payloads.state_bytes``: the same bytes as the in-process publisher). Ends when the
 daemon sets the ring's stop flag, when the daemon process ends (PR_SET_PDEATHSIG, parent check) or on
 SIGTERM. Prints ``ready`` on stdout once the publisher is declared.
 """
@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     print("ready", flush=True)
     published = 0
     observer_of: dict[tuple[Any, ...], str] = {}
-    fmt = payloads.state_bytes_flat
+    fmt = payloads.state_bytes
     put = pub.put
     n_checks = 0
     try:
@@ -96,14 +96,7 @@ def main(argv: list[str] | None = None) -> int:
                     if len(observer_of) > 256:
                         observer_of.clear()
                     obs = observer_of[gk] = payloads.observer_json(r.gains)
-                tank, perr, compute, overruns = r.tail
-                put(
-                    fmt(
-                        r.t, r.seq, r.controller, r.mode, r.fault, r.phase, r.numbers, obs,
-                        tank, p99, compute, overruns, perr, dropped,
-                        r.t_cycle, r.held, r.held_cycles, r.late_cycles, r.t_irregular,
-                    )
-                )  # fmt: skip
+                put(fmt(r, obs, p99, dropped))
                 published += 1
             ring.report(published)
     finally:

@@ -8,15 +8,17 @@ Layout (``multiprocessing.shared_memory``, little endian):
   after the record), ``first_seq``, ``stop`` (set by the daemon side), the loop's period-error ``p99``
   (written by the daemon API's side thread a few times a second; NaN: none yet), ``published`` and
   ``dropped`` (written by the reader);
-- ``TEXT_SLOTS`` text slots: ``[version, len, json]``; the JSON ``[controller, mode, fault, observer
-  layout]`` of a record; rewritten (in the next slot) only when one of them changes;
+- ``TEXT_SLOTS`` text slots: ``[version, len, json]``; the JSON ``[string fields..., observer layout]`` of
+  a record (the state's string fields in declaration order: controller, mode, fault, phase); rewritten (in
+  the next slot) only when one of them changes;
 - ``slots`` record slots, record ``seq`` in slot ``seq % slots``.
 
-A record is ``[seq_begin, body..., seq_end]``. The single writer writes ``seq_begin``, then the body and
-``seq_end`` (one ``pack_into``, front to back), then the header's ``last_seq``. The reader reads
-``seq_end``, then the body, then ``seq_begin``: both equal to the seq it expects, the body is that record's
-(otherwise it was overwritten meanwhile: counted as dropped, like a text slot that no longer holds the
-record's text version).
+A record is ``[seq_begin, body..., seq_end]``; the body's layout is derived from the state's declaration
+(``wamrt.rt.state.LAYOUT``: its numbers, then its integers, the text version, the gains). The single writer
+writes ``seq_begin``, then the body and ``seq_end`` (one ``pack_into``, front to back), then the header's
+``last_seq``. The reader reads ``seq_end``, then the body, then ``seq_begin``: both equal to the seq it
+expects, the body is that record's (otherwise it was overwritten meanwhile: counted as dropped, like a text
+slot that no longer holds the record's text version).
 """
 
 from __future__ import annotations
@@ -30,20 +32,19 @@ from collections.abc import Mapping
 from multiprocessing import shared_memory
 from typing import Any
 
+from wamrt.rt.state import LAYOUT, MAX_GAINS
+
 MAGIC = 0x57414D5254534D31  # "WAMRTSM1"
 HEADER = struct.Struct("<QqqqqqdqqQ")  # magic, slots, rec size, last_seq, first_seq, stop, p99, pub, drop, -
 HEADER_SIZE = 128
 TEXT_SLOTS = 16
 TEXT_SIZE = 4096
 TEXT_HEAD = struct.Struct("<qq")
-MAX_GAINS = 32
-N_VEC = 22
-"""The state's vector numbers (``payloads.STATE_VECTORS``, two each)."""
-# seq_begin | t, 22 vector numbers, 24 impedance numbers, tank, period error, compute, t_cycle, t_irregular
-# | overruns, held cycles, late cycles, held joints (bit 0: q1, bit 1: q2), text version, gain count
-# | gains | seq_end
-RECORD = struct.Struct(f"<q d{N_VEC}d24dddddd qqqqqq {MAX_GAINS}d q")
-BODY = struct.Struct(f"<d{N_VEC}d24dddddd qqqqqq {MAX_GAINS}d q")
+RECORD = LAYOUT.record_struct
+"""seq_begin, then ``BODY``."""
+BODY = LAYOUT.body
+_PACK = LAYOUT.pack_into
+_TEXT_KEY = LAYOUT.text_key
 SEQ = struct.Struct("<q")
 _OFF_LAST, _OFF_FIRST, _OFF_STOP, _OFF_P99, _OFF_PUB, _OFF_DROP = 24, 32, 40, 48, 56, 64
 
@@ -94,25 +95,14 @@ class RingWriter:
         """Write one ``Snapshot`` (the loop thread; a few us, never blocks)."""
         if snap.gains:
             self._set_gains(snap.gains)
-        key = (snap.controller, snap.mode, snap.fault, snap.phase, len(self._layout))
+        key = _TEXT_KEY(snap, len(self._layout))
         if key != self._text_key:
             self._write_text(key)
         seq = snap.seq
         off = self._rec_off + (seq % self.slots) * RECORD.size
         buf = self._buf
-        g = self._gains
-        e, tg = snap.imp_effective, snap.imp_target
         SEQ.pack_into(buf, off, seq)
-        held = snap.held
-        BODY.pack_into(
-            buf, off + 8, snap.t,
-            *snap.q, *snap.qd_hat, *snap.tau, *snap.x, *snap.x_d, *snap.xd_hat, *snap.f_hat, *snap.i_e,
-            *snap.s, *snap.xd_d, *snap.xdd_d,
-            *e.M_d, *e.B_d, *e.K_d, *tg.M_d, *tg.B_d, *tg.K_d,
-            snap.tank_j, snap.period_error_us, snap.compute_us, snap.t_cycle, snap.t_irregular,
-            snap.overruns, snap.held_cycles, snap.late_cycles, (1 if held[0] else 0) | (2 if held[1] else 0),
-            self._text_version, len(g), *g, *_ZEROS[len(g):], seq,
-        )  # fmt: skip
+        _PACK(buf, off + 8, snap, self._text_version, self._gains)
         if self._first:
             self._first = False
             SEQ.pack_into(buf, _OFF_FIRST, seq)
@@ -151,11 +141,12 @@ class RingWriter:
         self._text_key = key
         self._text_version += 1
         v = self._text_version
-        raw = json.dumps([key[0], key[1], key[2], key[3], self._layout]).encode()
+        strings = list(key[:-1])
+        raw = json.dumps([*strings, self._layout]).encode()
         if len(raw) > TEXT_SIZE - TEXT_HEAD.size:  # a very long fault reason: shorten it
-            fault = key[2][: max(0, len(key[2]) - (len(raw) - TEXT_SIZE) - 64)]
-            raw = json.dumps([key[0], key[1], fault, key[3], self._layout]).encode()
-            raw = raw[: TEXT_SIZE - TEXT_HEAD.size]
+            i = LAYOUT.text_fields.index("fault")
+            strings[i] = strings[i][: max(0, len(strings[i]) - (len(raw) - TEXT_SIZE) - 64)]
+            raw = json.dumps([*strings, self._layout]).encode()[: TEXT_SIZE - TEXT_HEAD.size]
         off = self._text_off + (v % TEXT_SLOTS) * TEXT_SIZE
         SEQ.pack_into(self._buf, off, -1)
         self._buf[off + TEXT_HEAD.size : off + TEXT_HEAD.size + len(raw)] = raw
@@ -163,44 +154,8 @@ class RingWriter:
         SEQ.pack_into(self._buf, off, v)
 
 
-_ZEROS = (0.0,) * MAX_GAINS
-Text = tuple[str, str, str, str, list[list[Any]]]
-"""A record's text: controller, mode, fault, phase and the observer gains' layout."""
-
-
-_NUM_END = 1 + N_VEC + 24
-_INT0 = _NUM_END + 5
-
-
-class Record:
-    """One decoded record (what the publisher formats)."""
-
-    __slots__ = (
-        "controller", "fault", "gains", "held", "held_cycles", "late_cycles", "mode", "numbers", "phase",
-        "seq", "t", "t_cycle", "t_irregular", "tail",
-    )  # fmt: skip
-
-    def __init__(self, seq: int, body: tuple[Any, ...], text: Text) -> None:
-        self.seq = seq
-        self.t = body[0]
-        self.numbers = body[1:_NUM_END]
-        # tank, period error, compute, overruns
-        self.tail = (*body[_NUM_END : _NUM_END + 3], body[_INT0])
-        self.t_cycle = body[_NUM_END + 3]
-        self.t_irregular = body[_NUM_END + 4]
-        self.held_cycles = body[_INT0 + 1]
-        self.late_cycles = body[_INT0 + 2]
-        bits = body[_INT0 + 3]
-        self.held = (bool(bits & 1), bool(bits & 2))
-        self.controller, self.mode, self.fault, self.phase, layout = text
-        n = body[_INT0 + 5]
-        vals = body[_INT0 + 6 : _INT0 + 6 + n]
-        gains: dict[str, list[float]] = {}
-        i = 0
-        for name, k in layout:
-            gains[name] = list(vals[i : i + k])
-            i += k
-        self.gains = gains
+Text = tuple[tuple[str, ...], list[list[Any]]]
+"""A record's text: the state's string fields and the observer gains' layout."""
 
 
 class RingReader:
@@ -244,8 +199,9 @@ class RingReader:
         SEQ.pack_into(self._buf, _OFF_PUB, published)
         SEQ.pack_into(self._buf, _OFF_DROP, self.dropped)
 
-    def read_new(self) -> list[Record]:
-        """Every complete record since the last call (records lost to overwriting are counted)."""
+    def read_new(self) -> list[Any]:
+        """Every complete record since the last call, as ``Snapshot`` s (records lost to overwriting are
+        counted)."""
         last = self.last_seq
         if last <= 0:
             return []
@@ -261,7 +217,7 @@ class RingReader:
             if skip > 0:
                 self.dropped += skip
                 nxt += skip
-        out: list[Record] = []
+        out: list[Any] = []
         buf = self._buf
         for seq in range(nxt, last + 1):
             off = self._rec_off + (seq % self.slots) * RECORD.size
@@ -271,11 +227,11 @@ class RingReader:
             if begin != seq or end != seq:
                 self.dropped += 1
                 continue
-            text = self._text(body[_INT0 + 4])
+            text = self._text(LAYOUT.text_version(body))
             if text is None:
                 self.dropped += 1
                 continue
-            out.append(Record(seq, body, text))
+            out.append(LAYOUT.unpack(body, text[0], text[1]))
         self.next = last + 1
         return out
 
@@ -290,8 +246,8 @@ class RingReader:
         raw = bytes(self._buf[off + TEXT_HEAD.size : off + TEXT_HEAD.size + n])
         if SEQ.unpack_from(self._buf, off)[0] != version:
             return None
-        c, m, f, ph, layout = json.loads(raw)
-        t = (c, m, f, ph, layout)
+        *strings, layout = json.loads(raw)
+        t = (tuple(strings), layout)
         if len(self._texts) > 64:
             self._texts.clear()
         self._texts[version] = t

@@ -145,13 +145,11 @@ def lockstep_trace(
         states: list[dict[str, Any]] = []
         truth: list[tuple[float, Any]] = []
         period = 1.0 / cfg.loop.rate_hz
-        loop_base = {"period_error_us_p99": None, "compute_us": None, "period_error_us": None}
         for _ in range(round(duration_s * cfg.loop.rate_hz)):
             d.step()
             truth.append((d.cycle * d.dt, ls.plant.truth()))
             for snap in d.telemetry.get_all(0.0):
-                loop = {**loop_base, "overruns": snap.overruns, "telemetry_dropped": 0}
-                states.append(json.loads(payloads.dumps(payloads.state_message(snap, {}, loop))))
+                states.append(payloads.state_message(snap, {}))
             ls.plant.clock.sleep(period)
         t, arrays = _truth_arrays(truth)
         return build_trace(states, t, arrays, period)

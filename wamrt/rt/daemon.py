@@ -28,7 +28,7 @@ import time
 from array import array
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, NamedTuple, Protocol
+from typing import Any, Protocol
 
 from wamrt.config import ConfigError, ProcessConfig
 from wamrt.control.factory import CONTROLLER_NAMES, TRACKING_NAMES, make_controller, make_mover
@@ -52,11 +52,11 @@ from wamrt.rt.handoff import DropOldestQueue
 from wamrt.rt.pipeline import ControlPipeline, TorqueCompensator
 from wamrt.rt.reference import LoopingReference
 from wamrt.rt.scheduler import FixedRateClock
+from wamrt.rt.state import Snapshot
 from wamrt.trajectory import CartesianRef
 
 log = logging.getLogger(__name__)
 
-MODES = ("disconnected", "idle", "active", "fault")
 _NOT_HELD = (False, False)
 LATE_FRACTION = 0.25
 """A cycle whose wake-up comes later than this fraction of a period after its release counts as late."""
@@ -74,49 +74,6 @@ class SnapshotSink(Protocol):
 
 class RequestRejectedError(ValueError):
     """A rejected operator request; the message is the reason."""
-
-
-class Snapshot(NamedTuple):
-    """One telemetry sample, taken in the loop (plain values only; formatted elsewhere)."""
-
-    t: float
-    seq: int
-    mode: str
-    controller: str
-    q: Vec2
-    qd_hat: Vec2
-    tau: Vec2
-    x: Vec2
-    x_d: Vec2
-    xd_hat: Vec2
-    f_hat: Vec2
-    i_e: Vec2
-    s: Vec2
-    gains: dict[str, list[float]]
-    imp_effective: ImpedanceParams
-    imp_target: ImpedanceParams
-    tank_j: float
-    period_error_us: float
-    compute_us: float
-    overruns: int
-    fault: str
-    t_cycle: float = 0.0
-    """The cycle's time, s: the loop's wake-up (CLOCK_MONOTONIC, as the emulator's ``sim/cycles`` stamps
-    the GET P it answered) or, lock-step, cycle x period. Pairs a sample with ground truth exactly."""
-    phase: str = "hold"
-    """The reference's segment (``wamrt.rt.reference.PHASES``) or hold."""
-    xd_d: Vec2 = (0.0, 0.0)
-    """Reference velocity, m/s."""
-    xdd_d: Vec2 = (0.0, 0.0)
-    """Reference acceleration, m/s^2."""
-    held: tuple[bool, bool] = (False, False)
-    """Per joint: the observer found it held by friction (its external torque is ambiguous by +-stiction)."""
-    held_cycles: int = 0
-    """Cycles with an incomplete position reply so far (the last command held, the observer not fed)."""
-    late_cycles: int = 0
-    """Cycles released late so far (skipped releases or a wake-up later than a quarter period)."""
-    t_irregular: float = -math.inf
-    """``t_cycle`` of the last held or late cycle, s (-inf: none)."""
 
 
 @dataclass
@@ -690,27 +647,32 @@ class ControlDaemon:
         z = (0.0, 0.0)
         self.telemetry.put(
             Snapshot(
-                self._clock(),
-                self.seq,
-                self.mode,
-                self.controller_name,
-                z,
-                z,
-                z,
-                z,
-                z,
-                z,
-                z,
-                z,
-                z,
-                {},
-                self.ramp.effective,
-                self.ramp.target,
-                float("nan"),
-                0.0,
-                0.0,
-                self.overruns,
-                self.fault,
+                t=self._clock(),
+                seq=self.seq,
+                controller=self.controller_name,
+                mode=self.mode,
+                fault=self.fault,
+                t_cycle=self._t_cycle,
+                phase="hold",
+                q=z,
+                qd_hat=z,
+                tau=z,
+                x=z,
+                x_d=z,
+                xd_hat=z,
+                f_hat=z,
+                i_e=z,
+                s=z,
+                xd_d=z,
+                xdd_d=z,
+                held=_NOT_HELD,
+                gains={},
+                imp_effective=self.ramp.effective,
+                imp_target=self.ramp.target,
+                tank_j=float("nan"),
+                compute_us=0.0,
+                overruns=self.overruns,
+                period_error_us=0.0,
                 held_cycles=self.held_cycles,
                 late_cycles=self.late_cycles,
                 t_irregular=self._t_irregular,
