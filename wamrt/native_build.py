@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
         os.utime(shared, (started, started))
     left = native.stale_reason()
     if left is not None:
-        print(f"native: build incomplete or outdated ({left}); the hot path runs interpreted", file=sys.stderr)
+        print(f"native: build outdated ({left}); the hot path runs interpreted", file=sys.stderr)
         return 0
     print(f"native: built in {time.monotonic() - t0:.0f} s")
     return 0
