@@ -246,19 +246,15 @@ class DemoStack:
         return None
 
     def query(self, key: str, request: dict[str, Any] | None = None, timeout: float = 2.0) -> dict[str, Any]:
+        """One RPC (``wamrt.api.client.query``) as a dict with ``ok``; failures are ``ok: False``."""
+        from wamrt.api.client import query
+
         payload = json.dumps(request).encode() if request is not None else None
         try:
-            for reply in self.session.get(key, payload=payload, timeout=timeout):
-                if reply.ok is not None:
-                    return dict(json.loads(reply.ok.payload.to_bytes()), ok=True)
-                try:
-                    body = json.loads(reply.err.payload.to_bytes())
-                except ValueError:
-                    body = {"error": reply.err.payload.to_string()}
-                return {**body, "ok": False}
-        except Exception as e:
+            ok, body = query(self.session, key, payload, timeout)
+        except Exception as e:  # no reply, zenoh errors
             return {"ok": False, "error": str(e)}
-        return {"ok": False, "error": f"no reply from {key}"}
+        return {**body, "ok": ok}
 
     def status(self) -> dict[str, Any]:
         return self.query(f"wam/{self.cfg_client.zenoh.arm}/rpc/get")

@@ -18,6 +18,7 @@ from collections.abc import Callable
 from typing import Any
 
 from dashboard.store import TelemetryStore
+from wamrt.api.client import RpcFailedError, query
 from wamrt.config import ProcessConfig
 
 log = logging.getLogger(__name__)
@@ -132,24 +133,16 @@ class DashboardLink:
         """One query; the first reply as an RpcResult (a timeout or a malformed reply is an error result)."""
         payload = json.dumps(request).encode() if request is not None else None
         try:
-            replies = self.session.get(key, payload=payload, timeout=timeout)
-            for reply in replies:
-                if reply.ok is not None:
-                    body = _payload_json(reply.ok)
-                    out = RpcResult(body if isinstance(body, dict) else {"value": body})
-                    out.setdefault("ok", True)
-                    return out
-                try:
-                    body = _payload_json(reply.err)
-                except (ValueError, UnicodeDecodeError):
-                    body = {"error": reply.err.payload.to_string()}
-                out = RpcResult(body if isinstance(body, dict) else {"error": str(body)})
-                out["ok"] = False
-                out.setdefault("error", "rejected")
-                return out
+            ok, body = query(self.session, key, payload, timeout)
+        except RpcFailedError as e:
+            return RpcResult(ok=False, error=str(e))
         except Exception as e:  # zenoh errors (session closed, ...)
             return RpcResult(ok=False, error=f"{key}: {e}")
-        return RpcResult(ok=False, error=f"no reply from {key} within {timeout:.1f} s (is it running?)")
+        out = RpcResult(body)
+        out["ok"] = ok
+        if not ok:
+            out.setdefault("error", "rejected")
+        return out
 
     def _control(self, key: str, request: dict[str, Any]) -> RpcResult:
         if self.token is None:

@@ -1,4 +1,5 @@
-"""A small client for the wamrt Zenoh API (scripts, tests, the dashboard).
+"""The client side of the wamrt Zenoh API: :func:`query` is the one RPC call (scripts, tests, the
+dashboard and ``wamrt demo`` all go through it), :class:`Client` adds the arm's keys and the token.
 
 from wamrt.api.client import Client
 with Client(cfg) as c:
@@ -21,7 +22,8 @@ class RpcFailedError(RuntimeError):
 
 
 def query(session: Any, key: str, payload: bytes | None, timeout: float = 5.0) -> tuple[bool, dict[str, Any]]:
-    """One query: (ok, reply object); ``ok`` is False for a ``reply_err``. RpcFailedError: no reply."""
+    """One query: (ok, reply object); ``ok`` is False for a ``reply_err`` (whose text, when not a JSON
+    object, becomes ``{"error": text}``). RpcFailedError: no reply, or an ok reply that is not an object."""
     replies = list(session.get(key, payload=payload, timeout=timeout))
     for r in replies:
         sample = r.ok
@@ -29,7 +31,10 @@ def query(session: Any, key: str, payload: bytes | None, timeout: float = 5.0) -
             return True, _obj(sample.payload.to_bytes())
         err = r.err
         if err is not None:
-            return False, _obj(err.payload.to_bytes())
+            try:
+                return False, _obj(err.payload.to_bytes())
+            except RpcFailedError:
+                return False, {"error": err.payload.to_bytes().decode("utf-8", "replace")}
     raise RpcFailedError(f"{key}: no reply within {timeout} s (is the daemon running?)")
 
 
