@@ -10,9 +10,10 @@ import sys
 import time
 from pathlib import Path
 
+from mcap_reader import read_mcap
+
 from tests.api.conftest import Collector, validator
 from wamrt.api.client import Client, query
-from wamrt.api.record import read_mcap
 from wamrt.bench.system import LocalSystem, ensure_active
 from wamrt.bench.telemetry import StateCounter
 from wamrt.protocol.bus import DEFAULT_UDP_GROUP

@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 import pytest
+from network_oracle import torch_predict
 
 from wamrt.compensator.identification import (
     ExcitationSettings,
@@ -18,7 +19,7 @@ from wamrt.compensator.identification import (
     physical_params,
     regressor,
 )
-from wamrt.compensator.network import NetworkWeights, NeuralCompensator, torch_predict, train_network
+from wamrt.compensator.network import NetworkWeights, NeuralCompensator, train_network
 from wamrt.experiment.identify import compensation_summary, plant_model
 from wamrt.model import DATASHEET_PARAMS, TRUE_PARAMS, PlanarWamModel
 

@@ -256,22 +256,3 @@ def train_network(
         tuple(float(v) for v in out_mean),
         tuple(float(v) for v in out_std),
     )
-
-
-def torch_predict(weights: NetworkWeights, inputs: Sequence[Sequence[float]]) -> np.ndarray:
-    """Reference evaluation with torch (tests): dtau (n, 2) for inputs (n, 6)."""
-    import torch
-
-    x = torch.tensor(np.asarray(inputs, dtype=float), dtype=torch.float64)
-    m = torch.tensor(weights.in_mean, dtype=torch.float64)
-    s = torch.tensor(weights.in_std, dtype=torch.float64)
-    w1 = torch.tensor(weights.W1, dtype=torch.float64)
-    b1 = torch.tensor(weights.b1, dtype=torch.float64)
-    w2 = torch.tensor(weights.W2, dtype=torch.float64)
-    b2 = torch.tensor(weights.b2, dtype=torch.float64)
-    h = torch.sigmoid(((x - m) / s) @ w1.T + b1)
-    y = h @ w2.T + b2
-    out = y * torch.tensor(weights.out_std, dtype=torch.float64) + torch.tensor(
-        weights.out_mean, dtype=torch.float64
-    )
-    return np.asarray(out.numpy())
