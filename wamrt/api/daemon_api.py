@@ -41,6 +41,7 @@ from wamrt.api.payloads import IMPEDANCE_FIELDS, RpcError
 from wamrt.api.rpc import RpcServer
 from wamrt.api.session import arm_keys, open_session
 from wamrt.config import ProcessConfig
+from wamrt.rt.daemon import ControlDaemon
 from wamrt.stats import percentile
 
 log = logging.getLogger(__name__)
@@ -94,7 +95,7 @@ def publisher_kind(cfg: ProcessConfig, publisher: str | None = None) -> str:
 
 class DaemonApi:
     def __init__(
-        self, daemon: Any, cfg: ProcessConfig, session: Any = None, publisher: str | None = None
+        self, daemon: ControlDaemon, cfg: ProcessConfig, session: Any = None, publisher: str | None = None
     ) -> None:
         import zenoh
 
@@ -330,6 +331,6 @@ def _call(fn: Any, *args: Any) -> Mapping[str, Any]:
     return result
 
 
-def serve(daemon: Any, cfg: ProcessConfig) -> DaemonApi:
+def serve(daemon: ControlDaemon, cfg: ProcessConfig) -> DaemonApi:
     """Start the daemon's Zenoh API; ``.close()`` stops it."""
     return DaemonApi(daemon, cfg)
