@@ -15,6 +15,7 @@ import time
 from typing import NamedTuple
 
 from sim_backend.encoders import quantise
+from sim_backend.plant_errors import PlantErrors
 from sim_backend.world import ArmWorld, JointFriction, SurfaceConfig, Truth, WorldConfig
 from wamrt.config import EmulatorSettings
 from wamrt.model.linalg2 import Vec2
@@ -43,6 +44,12 @@ def world_config(settings: EmulatorSettings) -> WorldConfig:
         torque_noise=settings.noise,
         seed=settings.seed,
         q1_lower=settings.q1_lower,
+        errors=PlantErrors(
+            mass_scale=settings.mass_scale,
+            inertia_scale=settings.inertia_scale,
+            friction_scale=settings.friction_scale,
+            payload_kg=settings.payload_kg,
+        ),
     )
 
 

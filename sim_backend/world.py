@@ -20,11 +20,13 @@ import math
 import random
 import tempfile
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import NamedTuple
 
 import pybullet as pb
 from pybullet_utils.bullet_client import BulletClient
 
+from sim_backend.plant_errors import NO_ERRORS, PlantErrors, apply_errors
 from sim_backend.urdf import TOOL_RADIUS, URDF_PATH, render_urdf
 from wamrt.model.kinematics import elbow_position, forward_kinematics, jacobian
 from wamrt.model.linalg2 import Vec2
@@ -92,6 +94,17 @@ class JointFriction:
             return 0.0
         return math.copysign(self.bound(i, v), v) + self.viscous[i] * v
 
+    def scaled(self, k: float) -> JointFriction:
+        """Coulomb, static and viscous friction times ``k`` (the Stribeck velocity kept)."""
+        if k == 1.0:
+            return self
+        return JointFriction(
+            coulomb=(self.coulomb[0] * k, self.coulomb[1] * k),
+            static=(self.static[0] * k, self.static[1] * k),
+            stribeck_velocity=self.stribeck_velocity,
+            viscous=(self.viscous[0] * k, self.viscous[1] * k),
+        )
+
 
 NO_FRICTION = JointFriction(coulomb=(0.0, 0.0), static=(0.0, 0.0), viscous=(0.0, 0.0))
 
@@ -109,6 +122,19 @@ class WorldConfig:
     seed: int = 0
     q1_lower: float = -2.2
     """Widened J2 stop (rad): the paper's start pose needs q1 = -2.09, past the real -2.0 stop."""
+    errors: PlantErrors = NO_ERRORS
+    """Model errors applied to ``params`` and ``friction`` (link masses and inertias, joint friction, a
+    tool payload): the plant the world simulates is ``plant_params`` with ``plant_friction``."""
+
+    @property
+    def plant_params(self) -> PlanarWamParams:
+        """The inertial parameters the world simulates (``params`` with ``errors`` applied)."""
+        return apply_errors(self.params, self.errors)
+
+    @property
+    def plant_friction(self) -> JointFriction:
+        """The joint friction the world applies (``friction`` times ``errors.friction_scale``)."""
+        return self.friction.scaled(self.errors.friction_scale)
 
 
 class Truth(NamedTuple):
@@ -155,9 +181,15 @@ class ArmWorld:
     def __init__(self, config: WorldConfig | None = None) -> None:
         self.config = cfg = config or WorldConfig()
         cfg.surface.validate()
+        cfg.errors.validate()
+        self.friction = cfg.plant_friction
+        """The joint friction applied (the configured one with the model errors' scale)."""
+        plant = cfg.plant_params
         if not (cfg.physics_hz >= 500.0 and math.isfinite(cfg.physics_hz)):
             raise ValueError(f"physics_hz must be >= 500 Hz, got {cfg.physics_hz}")
         self.model = PlanarWamModel.from_params(cfg.params)
+        """The configured parameter set's model, for ground-truth kinematics only (geometry, which the
+        model errors do not change)."""
         self.dt = 1.0 / cfg.physics_hz
         self._rng = random.Random(cfg.seed)
         self._c = _quiet_client()
@@ -165,13 +197,13 @@ class ArmWorld:
         c.setGravity(0.0, 0.0, -cfg.params.gravity)
         c.setTimeStep(self.dt)
         c.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=50)
-        if cfg.params == TRUE_PARAMS and cfg.q1_lower == -2.2:
-            path = str(URDF_PATH)
+        if plant == TRUE_PARAMS and cfg.q1_lower == -2.2:
+            self.arm = c.loadURDF(str(URDF_PATH), useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE)
         else:
-            with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as tmp:
-                tmp.write(render_urdf(cfg.params, q1_lower=cfg.q1_lower))
-            path = tmp.name
-        self.arm = c.loadURDF(path, useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE)
+            with tempfile.TemporaryDirectory() as tmp:
+                path = Path(tmp) / "planar_wam.urdf"
+                path.write_text(render_urdf(plant, q1_lower=cfg.q1_lower))
+                self.arm = c.loadURDF(str(path), useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE)
         self.joints = (0, 1)
         self.tool_link = 1
         for link in (-1, 0, 1):
@@ -270,7 +302,7 @@ class ArmWorld:
     def _substep(self) -> None:
         c = self._c
         cfg = self.config
-        fr = cfg.friction
+        fr = self.friction
         qd = self._qd
         tau = self._tau
         if cfg.torque_noise > 0.0:

@@ -9,6 +9,7 @@ safety, auth, emulator). A *scenario* file configures one experiment: any of ``[
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,10 +46,32 @@ class EmulatorSettings:
     the daemon refuses; the plant stays the planar 4-DOF arm)."""
     joint_encoders: bool = False
     """Motor pucks with joint encoders (ROLE option 0x4000): 6-byte position replies."""
+    mass_scale: float = 1.0
+    """Model error: both link masses times this (> 0; centres of mass kept, so gravity torque scales by
+    it). Read by the emulator only, never by a controller or observer."""
+    inertia_scale: float = 1.0
+    """Model error: both links' inertias about their centres of mass times this (> 0)."""
+    friction_scale: float = 1.0
+    """Model error: the joints' Coulomb, static and viscous friction times this (>= 0)."""
+    payload_kg: float = 0.0
+    """Model error: a point mass at the tool point, kg (>= 0)."""
 
     def __post_init__(self) -> None:
         if self.dof not in (4, 7):
             raise ConfigError(f"emulator.dof: must be 4 or 7, got {self.dof!r}")
+        for key, low, strict in (
+            ("mass_scale", 0.0, True),
+            ("inertia_scale", 0.0, True),
+            ("friction_scale", 0.0, False),
+            ("payload_kg", 0.0, False),
+        ):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise ConfigError(f"emulator.{key}: expected a number, got {v!r}")
+            bad = not math.isfinite(v) or (v <= low if strict else v < low)
+            if bad:
+                rule = f"> {low:g}" if strict else f">= {low:g}"
+                raise ConfigError(f"emulator.{key}: must be a finite number {rule}, got {v!r}")
 
 
 @dataclass(frozen=True, slots=True)
