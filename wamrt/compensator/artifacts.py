@@ -24,10 +24,27 @@ def load_params(path: str | Path) -> PlanarWamParams:
     return PlanarWamParams.from_dict(table)
 
 
+def load_coulomb_params(path: str | Path) -> PlanarWamParams:
+    """The paper's Eq. (1) fit (rigid body + Coulomb + viscous friction, no Stribeck term) stored with an
+    identified set (its ``coulomb`` table, written by ``identify`` from the same excitation run)."""
+    data = json.loads(Path(path).read_text())
+    if "coulomb" not in data:
+        raise KeyError(f"{path} has no 'coulomb' table (the Eq. (1) fit); regenerate it with wamrt identify")
+    return PlanarWamParams.from_dict(data["coulomb"]["params"])
+
+
+NOMINAL_KINDS = ("datasheet", "true", "identified", "identified_coulomb")
+"""Named nominal models (besides a path to an identified set)."""
+
+
 def resolve_params(spec: str) -> PlanarWamParams:
-    """``datasheet`` | ``true`` | ``identified`` (the default artifact) | a path to an identified set."""
+    """``datasheet`` | ``true`` | ``identified`` (the default artifact, Stribeck friction) |
+    ``identified_coulomb`` (the default artifact's Eq. (1) fit: Coulomb + viscous) | a path to an
+    identified set."""
     if spec in PARAMETER_SETS:
         return PARAMETER_SETS[spec]
     if spec == "identified":
         return load_params(DEFAULT_IDENTIFIED_PATH)
+    if spec == "identified_coulomb":
+        return load_coulomb_params(DEFAULT_IDENTIFIED_PATH)
     return load_params(spec)

@@ -149,13 +149,25 @@ def coulomb_model(data: ExcitationData) -> PlanarWamModel:
     return base_model(theta)
 
 
+def coulomb_entry(data: ExcitationData) -> dict[str, Any]:
+    """The Eq. (1) fit of ``data`` as stored beside the identified set (``coulomb`` in its JSON): base
+    parameters and the physical set the ``identified_coulomb`` nominal model is built from."""
+    theta, _ = least_squares(data.q, data.qd, data.qdd, data.tau)
+    return {
+        "base": dict(zip(BASE_NAMES, (float(v) for v in theta), strict=True)),
+        "params": physical_params(theta, name="identified_coulomb").to_dict(),
+    }
+
+
 def identify(
     out_path: str | Path = DEFAULT_IDENTIFIED_PATH,
     duration: float = 60.0,
     seed: int = TRAIN_SEED,
     verbose: bool = True,
 ) -> dict[str, Any]:
-    """Excitation run, least squares; write {base, params, held_out_rms} JSON to ``out_path``."""
+    """Excitation run, least squares; write {base, stribeck, params, condition_number, coulomb (the paper's
+    Eq. (1) fit of the same run: the ``identified_coulomb`` nominal model), held_out_rms_torque_residual,
+    excitation} JSON to ``out_path``."""
     st = ExcitationSettings(duration=duration)
     data = _run("excitation", st, seed)
     held = _run("held-out", ExcitationSettings(duration=max(20.0, duration / 2)), HELD_OUT_SEED)
@@ -178,6 +190,7 @@ def identify(
         "stribeck": {"excess": list(fit.excess), "vs": list(fit.vs)},
         "params": physical_params(theta, stribeck=fit).to_dict(),
         "condition_number": cond,
+        "coulomb": coulomb_entry(data),
         "held_out_rms_torque_residual": report,
         "excitation": {"duration_s": duration, "seed": seed, "held_out_seed": HELD_OUT_SEED},
     }
