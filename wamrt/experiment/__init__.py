@@ -2,3 +2,7 @@
 
 OBSERVER_KINDS = ("hosm", "gmo", "fd", "truth", "truth-velocity", "truth-force")
 """What ``wamrt experiment --observer`` accepts (here, so that parsing arguments imports no PyBullet)."""
+
+PAIRINGS = ("equal", "paper")
+"""What ``wamrt experiment --compare --pairing`` accepts: which models the controllers are given
+(``wamrt.experiment.compare``)."""

@@ -11,20 +11,85 @@ from typing import Any
 from wamrt.cli_args import number_in, positive, positive_int
 from wamrt.config import Scenario, load_scenario
 from wamrt.control.factory import CONTROLLER_NAMES
-from wamrt.experiment import OBSERVER_KINDS
+from wamrt.experiment import OBSERVER_KINDS, PAIRINGS
 
 DURATION = number_in(0.0, 3600.0, "s", lo_open=True)
 RATE = number_in(50.0, 2000.0, "Hz")
 
 
+def _check_modes(args: argparse.Namespace) -> None:
+    """Refuse option combinations that mean nothing (ValueError: exit 2 with the reason)."""
+    if args.compare and args.robustness:
+        raise ValueError("--compare and --robustness are separate commands: give one")
+    if args.pairing is not None and not args.compare:
+        raise ValueError("--pairing needs --compare")
+    if args.jobs is not None and not args.robustness:
+        raise ValueError("--jobs needs --robustness")
+    if args.small_ensemble_for_tests and not args.robustness:
+        raise ValueError("--small-ensemble-for-tests needs --robustness")
+    if args.ensemble is not None and not (args.compare or args.robustness):
+        raise ValueError("--ensemble needs --compare or --robustness")
+
+
+def cmd_robustness(args: argparse.Namespace, scenario: Scenario, out: Path) -> int:
+    """``--robustness``: the map into ``out``; the results page beside its parent gains its section."""
+    import time
+
+    from wamrt.experiment.results_doc import write_results_doc
+    from wamrt.experiment.robustness import MIN_ENSEMBLE, run_map
+
+    ensemble = MIN_ENSEMBLE if args.ensemble is None else args.ensemble
+    if ensemble < MIN_ENSEMBLE and not args.small_ensemble_for_tests:
+        raise ValueError(
+            f"--ensemble {ensemble}: the robustness map needs at least {MIN_ENSEMBLE} members per cell "
+            "(--small-ensemble-for-tests allows fewer, for tests only)"
+        )
+    t0 = time.monotonic()
+
+    def progress(k: int, n: int) -> None:
+        if k == n or k % 20 == 0:
+            print(f"robustness: {k}/{n} members done ({time.monotonic() - t0:.0f} s)", flush=True)
+
+    data = run_map(
+        out,
+        ensemble=ensemble,
+        jobs=args.jobs,
+        seed=args.seed,
+        duration=args.duration,
+        rate_hz=args.rate,
+        scenario=scenario,
+        progress=progress,
+    )
+    f = data["findings"]
+    print(f"robustness map: {f['cells']} cells x {ensemble} members in {time.monotonic() - t0:.1f} s")
+    print(f"  claim (SMC / ID <= 0.5 on x and z) holds in {len(f['claim_holds'])} of {f['cells']} cells")
+    print(f"  SMC keeps I_e < 2 N (x and z, every member) in {f['smc_below_2n_cells']} cells")
+    print(f"  ID diverged in {len(f['diverged']['id'])} cells, SMC in {len(f['diverged']['smc'])}")
+    print(f"map: {out / 'robustness.json'}")
+    summary = out.parent / "summary.json"
+    if summary.exists():
+        doc = write_results_doc(summary, out.parent.parent / f"{out.parent.name}.md")
+        print(f"results page: {doc}")
+    return 0
+
+
 def cmd_experiment(args: argparse.Namespace) -> int:
+    _check_modes(args)
     scenario = load_scenario(args.scenario)
     compensator: str | None = None if args.compensator == "none" else args.compensator
     out = Path(args.out)
+    if args.robustness:
+        return cmd_robustness(args, scenario, out)
     if args.compare:
-        from wamrt.experiment.compare import compare
+        from wamrt.experiment.compare import PAPER_RUNS, RUNS, compare
         from wamrt.experiment.results_doc import write_results_doc
 
+        pairing = args.pairing or "equal"
+        ensemble = args.ensemble or 1
+        # The paper pairing's runs go beside the equal one's: OUT/paper/ (its summary.json included).
+        page_dir = out
+        if pairing == "paper":
+            out = out / "paper"
         summary = compare(
             scenario,
             out,
@@ -35,13 +100,18 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             bus=args.bus,
             nominal=args.nominal,
             compensator=compensator,
-            ensemble=args.ensemble,
+            ensemble=ensemble,
             progress=(lambda k, n: print(f"ensemble member {k}/{n} done", flush=True))
-            if args.ensemble > 1
+            if ensemble > 1
             else None,
+            pairing=pairing,
+            runs=RUNS if pairing == "equal" else PAPER_RUNS,
         )
-        # The page sits beside the output folder (docs/results -> docs/results.md), figures linked inside.
-        doc = write_results_doc(out / "summary.json", out.parent / f"{out.name}.md")
+        # The page sits beside the output folder (docs/results -> docs/results.md), figures linked inside;
+        # it shows the paper pairing (OUT/paper/) and the robustness map (OUT/robustness/) when present.
+        doc = None
+        if (page_dir / "summary.json").exists():
+            doc = write_results_doc(page_dir / "summary.json", page_dir.parent / f"{page_dir.name}.md")
         checks = summary.get("checks", {})
         for name, c in checks.items():
             if isinstance(c, dict) and "ok" in c:
@@ -55,7 +125,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
                     f"  {name}: median {_short(e['median'])}, range {_short(e['min'])} .. "
                     f"{_short(e['max'])}, passed {e['passed']}/{ens['members']}"
                 )
-        print(f"summary: {out / 'summary.json'}\nresults page: {doc}")
+        print(f"summary: {out / 'summary.json'}")
+        print(f"results page: {doc}" if doc else "results page: needs the equal pairing's summary.json")
         return 0
     from wamrt.experiment.runner import run_experiment
 
@@ -169,14 +240,43 @@ def register(sub: Any) -> None:
         default="inprocess",
         help="inprocess: plant called directly; virtual: through the CAN codec and emulated pucks",
     )
-    c.add_argument("--nominal", default="identified", help="datasheet | true | identified | PATH")
+    c.add_argument(
+        "--nominal",
+        default="identified",
+        help="datasheet | true | identified | identified_coulomb (the Eq. (1) fit) | PATH",
+    )
     c.add_argument("--compensator", default="default", help="none | default | PATH (network weights)")
     c.add_argument("--compare", action="store_true", help="run smc, id, position (+ sign SMC) and compare")
     c.add_argument(
         "--ensemble",
         type=positive_int,
-        default=1,
-        help="with --compare: repeat it N times from start poses 1e-9 rad apart; report each check's spread",
+        default=None,
+        help="with --compare: repeat it N times from start poses 1e-9 rad apart; report each check's spread "
+        "(default 1); with --robustness: members per cell (default and minimum 8)",
+    )
+    c.add_argument(
+        "--pairing",
+        choices=PAIRINGS,
+        default=None,
+        help="with --compare: equal (default: every run the same model and compensator) | paper (the ID run "
+        "with the identified Eq. (1) model and no network, as Eq. (40); written to OUT/paper/)",
+    )
+    c.add_argument(
+        "--robustness",
+        action="store_true",
+        help="the SMC / ID map over model errors the controllers do not know (link mass and inertia, joint "
+        "friction, tool payload, nominal-model kind): OUT/robustness.json and figures",
+    )
+    c.add_argument(
+        "--jobs",
+        type=positive_int,
+        default=None,
+        help="with --robustness: worker processes (default: all CPUs)",
+    )
+    c.add_argument(
+        "--small-ensemble-for-tests",
+        action="store_true",
+        help="with --robustness: allow --ensemble below 8 (tests only; such a map is not a result)",
     )
     c.set_defaults(func=cmd_experiment)
 

@@ -19,6 +19,8 @@ FREE_PHASE_END_S = 1.8
 """Free-space tracking error is measured before this time, s."""
 CONTACT_THRESHOLD_N = 1e-6
 """A true contact force above this norm (N) counts as contact."""
+FIRST_CONTACT_WINDOW_S = 0.5
+"""The initial phase of contact: I_e is also given over this long from first contact, s."""
 
 
 def arrays(cols: dict[str, list[float]]) -> dict[str, np.ndarray]:
@@ -121,8 +123,15 @@ def compute_metrics(
     pos_err = _pair(a, "x") - _pair(a, "ref_x")
     dtau = np.abs(np.diff(tau, axis=0)) if tau.shape[0] > 1 else np.zeros((1, 2))
     fpeak = [float(v) for v in np.max(np.abs(f[contact]), axis=0)] if contact.any() else [0.0, 0.0]
+    first = np.zeros_like(t, dtype=bool) if t_c is None else (t >= t_c) & (t < t_c + FIRST_CONTACT_WINDOW_S)
+    qd_true = _pair(a, "qd")
+    q_true = _pair(a, "q")
     out: dict[str, Any] = {
         "impedance_error_rms": _rms(ie, contact),
+        # The initial phase: before the contact phase (free motion, t < t_contact_phase), and the first
+        # FIRST_CONTACT_WINDOW_S of contact (the impact and its settling).
+        "impedance_error_rms_initial": _rms(ie, ~contact),
+        "impedance_error_rms_first_contact": _rms(ie, first),
         "impedance_error_rms_est": _rms(ie_est, contact),
         "force_peak": fpeak,
         "force_rms": _rms(f, contact),
@@ -136,6 +145,11 @@ def compute_metrics(
             k: _rms(v, contact) for k, v in impedance_error_terms(a, imp, dt).items()
         },
         "first_contact_s": t_c,
+        "joint_speed_max": [float(v) for v in np.max(np.abs(qd_true), axis=0)] if t.shape[0] else [0.0, 0.0],
+        "joint_range": [[float(q_true[:, i].min()), float(q_true[:, i].max())] for i in range(2)]
+        if t.shape[0]
+        else [[0.0, 0.0], [0.0, 0.0]],
+        "torque_peak": [float(v) for v in np.max(np.abs(tau), axis=0)] if t.shape[0] else [0.0, 0.0],
         "force_peak_norm": float(np.max(np.hypot(f[:, 0], f[:, 1]))) if f.shape[0] else 0.0,
         "penetration_max_m": float(np.max(a["penetration"])) if t.shape[0] else 0.0,
         "compute_us": {

@@ -1,4 +1,6 @@
-"""``docs/results.md`` generated from a comparison's ``summary.json`` (tables + figure links)."""
+"""``docs/results.md`` generated from a comparison's ``summary.json`` (tables + figure links), with the
+paper pairing (``paper/summary.json`` beside it, ``--pairing paper``) and the robustness map
+(``robustness/robustness.json``, ``--robustness``) when those exist."""
 
 from __future__ import annotations
 
@@ -146,9 +148,22 @@ def render(summary: dict[str, Any], fig_dir: str) -> str:
 
 
 def write_results_doc(summary_path: str | Path, out_md: str | Path) -> Path:
-    """Write ``out_md`` from ``summary_path`` (figure links relative to the document)."""
-    summary = json.loads(Path(summary_path).read_text())
+    """Write ``out_md`` from ``summary_path`` (figure links relative to the document), with the paper
+    pairing's ``paper/summary.json`` and the map's ``robustness/robustness.json`` beside it if present."""
+    from wamrt.experiment.results_robustness import pairing_section, robustness_section
+
+    summary_path = Path(summary_path)
+    summary = json.loads(summary_path.read_text())
     out = Path(out_md)
-    rel = os.path.relpath(Path(summary_path).parent, out.parent)
-    out.write_text(render(summary, rel))
+    rel = os.path.relpath(summary_path.parent, out.parent)
+    text = render(summary, rel)
+    paper_path = summary_path.parent / "paper" / "summary.json"
+    paper = json.loads(paper_path.read_text()) if paper_path.exists() else None
+    extra = pairing_section(summary, paper, f"{rel}/paper")
+    rob_path = summary_path.parent / "robustness" / "robustness.json"
+    if rob_path.exists():
+        extra += robustness_section(json.loads(rob_path.read_text()), f"{rel}/robustness")
+    # The pairing and map sections go before the per-run figure list.
+    head, sep, figs = text.partition("\n## Figures\n")
+    out.write_text(head + "\n".join(extra) + "\n" + sep + figs if sep else text + "\n".join(extra) + "\n")
     return out

@@ -1,0 +1,226 @@
+"""The robustness map: its grid, the divergence verdict, what it concludes, its determinism and the
+command's refusals."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from wamrt.cli import main
+from wamrt.config import Scenario
+from wamrt.experiment.compare import ENSEMBLE_STEP
+from wamrt.experiment.results_robustness import robustness_section
+from wamrt.experiment.robustness import (
+    MIN_ENSEMBLE,
+    MODEL_KINDS,
+    Cell,
+    Grid,
+    divergence,
+    findings,
+    run_map,
+)
+
+
+def test_the_default_grid_has_three_values_per_axis_and_the_three_model_kinds():
+    g = Grid()
+    assert len(g.link_scale) >= 3 and min(g.link_scale) == 0.7 and max(g.link_scale) == 1.3
+    assert len(g.friction_scale) >= 3 and min(g.friction_scale) == 0.5 and max(g.friction_scale) == 2.0
+    assert len(g.payload_kg) >= 3 and min(g.payload_kg) == 0.0 and max(g.payload_kg) == 2.0
+    assert set(g.models) == {"datasheet", "identified", "identified+network"} == set(MODEL_KINDS)
+    cells = g.cells()
+    assert len(cells) == 81 and len(set(cells)) == 81
+    assert MODEL_KINDS["identified+network"] == ("identified", "default")
+    assert MODEL_KINDS["identified"][1] is None and MIN_ENSEMBLE >= 8
+
+
+def test_a_cell_sets_only_the_emulators_model_errors():
+    base = Scenario()
+    sc = Cell("identified", 1.3, 0.5, 2.0).scenario(base)
+    e = sc.emulator
+    assert (e.mass_scale, e.inertia_scale, e.friction_scale, e.payload_kg) == (1.3, 1.3, 0.5, 2.0)
+    assert sc.controller == base.controller and sc.observer == base.observer
+    assert sc.trajectory == base.trajectory and sc.impedance == base.impedance
+
+
+def test_an_unknown_model_kind_or_an_empty_axis_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="unknown model kind 'exact'"):
+        run_map(tmp_path, grid=Grid(models=("exact",)), ensemble=1, jobs=1)
+    with pytest.raises(ValueError, match="payload_kg is empty"):
+        run_map(tmp_path, grid=Grid(payload_kg=()), ensemble=1, jobs=1)
+
+
+def _metrics(**kw):
+    m = {
+        "impedance_error_rms": [0.5, 1.0],
+        "impedance_error_rms_initial": [0.5, 1.0],
+        "joint_range": [[-2.09, -1.0], [0.5, 2.0]],
+        "joint_speed_max": [1.0, 1.5],
+    }
+    m.update(kw)
+    return m
+
+
+@pytest.mark.parametrize(
+    ("change", "reason"),
+    [
+        ({}, None),
+        ({"impedance_error_rms": [math.nan, 1.0]}, "non-finite I_e"),
+        ({"joint_range": [[-2.195, -1.0], [0.5, 2.0]]}, "q1 at its stop"),
+        ({"joint_range": [[-2.0, -1.0], [0.5, 3.145]]}, "q2 at its stop"),
+        ({"joint_speed_max": [1.0, 3.5]}, "q2 faster than 3 rad/s"),
+        ({"impedance_error_rms": [150.0, 1.0]}, "I_e above 100 N"),
+    ],
+)
+def test_divergence_names_the_first_sign_of_it(change, reason):
+    got = divergence(_metrics(**change), q1_lower=-2.2)
+    assert got == reason if reason is None else reason in got
+
+
+def _stat(med, lo=None, hi=None, n=8):
+    lo = med if lo is None else lo
+    hi = med if hi is None else hi
+    return {"median": med, "min": lo, "max": hi, "members": [n, n]}
+
+
+def _cell(model, ls, fs, pl, ratio, smc_ie, id_ie, smc_div=0, id_div=0, reason="q1 at its stop"):
+    def ctrl(ie, div):
+        return {
+            "impedance_error_rms": _stat(ie),
+            "impedance_error_rms_initial": _stat(ie),
+            "impedance_error_rms_first_contact": _stat(ie),
+            "force_estimate_rms_error": _stat([0.3, 0.3]),
+            "diverged": div,
+            "diverged_reasons": [reason] if div else [],
+        }
+
+    return {
+        "params": {"model": model, "link_scale": ls, "friction_scale": fs, "payload_kg": pl},
+        "members": 8,
+        "smc": ctrl(smc_ie, smc_div),
+        "id": ctrl(id_ie, id_div),
+        "ratio": _stat(ratio),
+        "ratio_initial": _stat(ratio),
+        "ratio_first_contact": _stat(ratio),
+    }
+
+
+def _data(cells):
+    return {
+        "grid": {
+            "link_scale": [1.0, 1.3],
+            "friction_scale": [1.0],
+            "payload_kg": [0.0],
+            "models": ["identified"],
+        },
+        "model_kinds": {"identified": {"nominal": "identified", "compensator": "none"}},
+        "ensemble": 8,
+        "offset_step_rad": ENSEMBLE_STEP,
+        "seed": 0,
+        "duration_s": 10.0,
+        "rate_hz": 500.0,
+        "limits": {"ratio": 0.5, "smc_impedance_error_n": 2.0, "ie_diverged_n": 100.0},
+        "cells": cells,
+    }
+
+
+def test_findings_say_where_the_claim_holds_and_where_id_diverges():
+    data = _data(
+        [
+            _cell("identified", 1.0, 1.0, 0.0, [0.4, 0.45], [0.5, 1.0], [1.2, 2.4]),
+            _cell("identified", 1.3, 1.0, 0.0, [0.4, 0.9], [1.5, 2.5], [4.0, 3.0], id_div=3),
+        ]
+    )
+    f = findings(data)
+    assert f["claim_holds"] == [data["cells"][0]["params"]]
+    assert f["claim_holds_one_axis"] == [{**data["cells"][1]["params"], "axis": "x"}]
+    assert f["smc_below_2n_cells"] == 1 and f["smc_below_2n_cells_every_member"] == 1
+    along = f["smc_below_2n_along_axes"]["identified"]["link_scale"]
+    assert along == {"values": [1.0, 1.3], "smc_below_2n": [1.0], "all": False}
+    assert f["smc_below_2n_largest_error"] == data["cells"][0]["params"]
+    assert [c["link_scale"] for c in f["diverged"]["id"]] == [1.3] and f["diverged"]["smc"] == []
+    assert f["diverged"]["id"][0]["members"] == 3
+    data["findings"] = f
+    page = "\n".join(robustness_section(data, "results/robustness"))
+    assert "holds in 1 of 2 cells" in page
+    assert "The inverse-dynamics controller ran a joint into its stop in 1 cells" in page
+    assert "The inverse-dynamics controller went unstable in no cell" in page
+    assert "The SMC went unstable in no cell" in page
+    assert f["unstable"] == {"id": [], "smc": []}
+    assert "links x1, friction x1, payload 0 kg" in page
+
+
+def test_instability_is_told_apart_from_a_joint_at_its_stop():
+    data = _data(
+        [
+            _cell(
+                "identified", 1.0, 1.0, 0.0, [0.9, 0.9], [0.5, 1.0], [1.2, 2.4], id_div=2, reason="non-finite"
+            ),
+            _cell("identified", 1.3, 1.0, 0.0, [0.9, 0.9], [0.5, 1.0], [1.2, 2.4], id_div=8),
+        ]
+    )
+    data["findings"] = f = findings(data)
+    assert [u["link_scale"] for u in f["unstable"]["id"]] == [1.0]
+    assert len(f["diverged"]["id"]) == 2
+    page = "\n".join(robustness_section(data, "results/robustness"))
+    assert "The inverse-dynamics controller went unstable in 1 cells: `identified` links x1" in page
+    assert (
+        "ran a joint into its stop in 1 cells: `identified` links x1.3, friction x1, payload 0 kg (8 of 8)"
+        in page
+    )
+
+
+def _tiny(tmp_path, name, jobs):
+    grid = Grid(link_scale=(1.0, 1.3), friction_scale=(1.0,), payload_kg=(0.0,), models=("identified",))
+    run_map(
+        tmp_path / name, grid=grid, ensemble=2, jobs=jobs, duration=2.1, rate_hz=250.0, plots=False, seed=3
+    )
+    return (tmp_path / name / "robustness.json").read_text()
+
+
+def test_the_map_is_deterministic_on_a_tiny_grid(tmp_path):
+    a, b = _tiny(tmp_path, "a", 1), _tiny(tmp_path, "b", 1)
+    assert a == b
+    data = json.loads(a)
+    assert len(data["cells"]) == 2 and data["seed"] == 3 and data["ensemble"] == 2
+    c = data["cells"][1]
+    assert c["params"]["link_scale"] == 1.3 and c["members"] == 2
+    assert c["smc"]["impedance_error_rms"]["members"] == [2, 2]
+    assert "wall" not in a  # nothing that differs between runs
+
+
+@pytest.mark.slow
+def test_the_map_does_not_depend_on_the_number_of_workers(tmp_path):
+    assert _tiny(tmp_path, "one", 1) == _tiny(tmp_path, "two", 2)
+
+
+@pytest.mark.parametrize(
+    ("argv", "reason"),
+    [
+        (["--robustness", "--ensemble", "4"], "at least 8 members"),
+        (["--robustness", "--compare"], "separate commands"),
+        (["--pairing", "paper"], "--pairing needs --compare"),
+        (["--compare", "--jobs", "2"], "--jobs needs --robustness"),
+        (["--small-ensemble-for-tests"], "needs --robustness"),
+    ],
+)
+def test_bad_robustness_arguments_exit_2_with_a_reason(argv, reason, tmp_path, capsys):
+    assert main(["experiment", "--out", str(tmp_path / "x"), *argv]) == 2
+    assert reason in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--compare", "--pairing", "ideal"],
+        ["--robustness", "--jobs", "0"],
+        ["--robustness", "--ensemble", "x"],
+    ],
+)
+def test_malformed_values_exit_2(argv, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["experiment", *argv])
+    assert e.value.code == 2
+    assert "error: argument" in capsys.readouterr().err
