@@ -165,10 +165,8 @@ def test_instability_is_told_apart_from_a_joint_at_its_stop():
     assert len(f["diverged"]["id"]) == 2
     page = "\n".join(robustness_section(data, "results/robustness"))
     assert "The inverse-dynamics controller went unstable in 1 cells: `identified` links x1" in page
-    assert (
-        "ran a joint into its stop in 1 cells: `identified` links x1.3, friction x1, payload 0 kg (8 of 8)"
-        in page
-    )
+    assert "ran a joint into its stop in 1 cells: payload 0 kg: 1 cells (8 members)" in page
+    assert "(`identified` links x1.3, friction x1, payload 0 kg)" in page
 
 
 def _tiny(tmp_path, name, jobs):

@@ -63,7 +63,7 @@ def cmd_robustness(args: argparse.Namespace, scenario: Scenario, out: Path) -> i
     f = data["findings"]
     print(f"robustness map: {f['cells']} cells x {ensemble} members in {time.monotonic() - t0:.1f} s")
     print(f"  claim (SMC / ID <= 0.5 on x and z) holds in {len(f['claim_holds'])} of {f['cells']} cells")
-    print(f"  SMC keeps I_e < 2 N (x and z, every member) in {f['smc_below_2n_cells']} cells")
+    print(f"  SMC keeps I_e < 2 N (x and z, ensemble median) in {f['smc_below_2n_cells']} cells")
     print(f"  ID diverged in {len(f['diverged']['id'])} cells, SMC in {len(f['diverged']['smc'])}")
     print(f"map: {out / 'robustness.json'}")
     summary = out.parent / "summary.json"

@@ -160,15 +160,16 @@ def plot_compare(
         axs[1].set_xlabel("t (s)")
         axs[0].set_title(f"Impedance error (ground truth), {label} impedance")
         files[f_ie] = _save(fig, out / f"{f_ie}.png")
-    fig, ax = plt.subplots(figsize=(7, 3.2))
-    for label, a in arr.items():
-        if label in ("smc", "id", "position"):
-            ax.plot(a["t"], a["f_1"], lw=0.9, label=label)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("true F_x (N)")
-    ax.set_title("Contact force x: position control vs impedance control")
-    ax.legend(fontsize=7)
-    files["fig14_position_force"] = _save(fig, out / "fig14_position_force.png")
+    if "position" in arr:  # not in the paper pairing's comparison (SMC and ID only)
+        fig, ax = plt.subplots(figsize=(7, 3.2))
+        for label, a in arr.items():
+            if label in ("smc", "id", "position"):
+                ax.plot(a["t"], a["f_1"], lw=0.9, label=label)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("true F_x (N)")
+        ax.set_title("Contact force x: position control vs impedance control")
+        ax.legend(fontsize=7)
+        files["fig14_position_force"] = _save(fig, out / "fig14_position_force.png")
     sw = [k for k in ("smc", "smc_sign", "smc_boundary") if k in arr]
     if len(sw) > 1:
         fig, axs = plt.subplots(2, 1, figsize=(7, 5), sharex=True)

@@ -151,6 +151,22 @@ WHY = (
 """The mechanism behind the map, in words (the figures are the map's own)."""
 
 
+def _by_payload(cells: list[dict[str, Any]]) -> str:
+    """The cells grouped by payload: '<payload> kg: <n> cells (<k> of their members), ...' and, for a
+    short list, the cells themselves."""
+    groups: dict[float, list[dict[str, Any]]] = {}
+    for p in cells:
+        groups.setdefault(p["payload_kg"], []).append(p)
+    parts = [
+        f"payload {pl:g} kg: {len(g)} cells ({sum(p['members'] for p in g)} members)"
+        for pl, g in sorted(groups.items())
+    ]
+    text = "; ".join(parts)
+    if len(cells) <= 4:
+        text += " (" + "; ".join(f"`{p['model']}` {_cell_name(p)}" for p in cells) + ")"
+    return text + " (the table's last column)."
+
+
 def robustness_section(data: dict[str, Any], rob_dir: str) -> list[str]:
     """The map's section: what was run, the verdicts (``findings``), the per-cell table and the figures."""
     g, f = data["grid"], data["findings"]
@@ -254,13 +270,7 @@ def robustness_section(data: dict[str, Any], rob_dir: str) -> list[str]:
             )
         stops = [p for p in bad if any("at its stop" in r for r in p["reasons"])]
         if stops:
-            lines.append(
-                f"- {label} ran a joint into its stop in {len(stops)} cells: "
-                + "; ".join(
-                    f"`{p['model']}` {_cell_name(p)} ({p['members']} of {data['ensemble']})" for p in stops
-                )
-                + "."
-            )
+            lines.append(f"- {label} ran a joint into its stop in {len(stops)} cells: " + _by_payload(stops))
     lines += ["", WHY, ""]
     lines += [
         "| model | links | friction | payload (kg) | SMC / ID, t >= 2 s, median (min-max) "
