@@ -201,6 +201,9 @@ def test_the_map_does_not_depend_on_the_number_of_workers(tmp_path):
         (["--pairing", "paper"], "--pairing needs --compare"),
         (["--compare", "--jobs", "2"], "--jobs needs --robustness"),
         (["--small-ensemble-for-tests"], "needs --robustness"),
+        (["--robustness", "--nominal", "datasheet"], "--nominal does not apply to --robustness"),
+        (["--robustness", "--observer", "gmo"], "--observer does not apply"),
+        (["--ensemble", "3"], "--ensemble needs --compare or --robustness"),
     ],
 )
 def test_bad_robustness_arguments_exit_2_with_a_reason(argv, reason, tmp_path, capsys):

@@ -29,6 +29,21 @@ def _check_modes(args: argparse.Namespace) -> None:
         raise ValueError("--small-ensemble-for-tests needs --robustness")
     if args.ensemble is not None and not (args.compare or args.robustness):
         raise ValueError("--ensemble needs --compare or --robustness")
+    if args.robustness:
+        # The map sets these itself: both controllers, the HOSM observer in process, and its model-kind
+        # axis for the nominal model and the compensator.
+        for opt, value, default in (
+            ("--controller", args.controller, "smc"),
+            ("--observer", args.observer, None),
+            ("--bus", args.bus, "inprocess"),
+            ("--nominal", args.nominal, "identified"),
+            ("--compensator", args.compensator, "default"),
+        ):
+            if value != default:
+                raise ValueError(
+                    f"{opt} does not apply to --robustness (it runs smc and id with the hosm observer in "
+                    "process, the nominal model and compensator of each cell's model kind)"
+                )
 
 
 def cmd_robustness(args: argparse.Namespace, scenario: Scenario, out: Path) -> int:
