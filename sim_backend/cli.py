@@ -14,7 +14,6 @@ activate|idle|estop|release``, ``drop <p>``, ``stats`` (one JSON line), ``quit``
 from __future__ import annotations
 
 import argparse
-import contextlib
 import logging
 import sys
 import threading
@@ -46,19 +45,10 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--stdin", action="store_true", help="commands on stdin, no Zenoh API (tests, benches)")
 
 
-def _api(kind: str) -> Any:
-    """The Zenoh API module, or None while it is not installed."""
-    import importlib
-
-    with contextlib.suppress(ModuleNotFoundError):
-        return importlib.import_module(f"wamrt.api.{kind}_api")
-    return None
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the emulator with parsed options until stopped."""
     from sim_backend.node import EmulatorNode, EmulatorOptions
-    from wamrt.cli_args import stop_on_signals
+    from wamrt.cli_args import api_module, stop_on_signals
     from wamrt.config import load_config, load_scenario
     from wamrt.rt.realtime import apply_realtime, set_gil_switch_interval
 
@@ -101,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
             node.stop()
         return 0
     stop = stop_on_signals()
-    api = _api("emulator")
+    api = api_module("emulator")
     server = api.serve(node, cfg) if api is not None else None
     node.start()
     logging.info("emulated WAM on bus %s", bus.interface)

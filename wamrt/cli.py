@@ -13,11 +13,6 @@ from typing import Any
 
 from wamrt.config import ConfigError
 
-
-class UsageError(Exception):
-    """A bad argument combination (exit code 2)."""
-
-
 # -- commands ---------------------------------------------------------------------------------------------
 
 
@@ -88,7 +83,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         rc: int = args.func(args)
         return rc
-    except (ConfigError, UsageError, ValueError) as e:
+    except (ConfigError, ValueError) as e:
         print(f"wamrt {args.command}: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -8,6 +8,7 @@ import math
 import signal
 import threading
 from collections.abc import Callable
+from typing import Any
 
 
 def number_in(lo: float, hi: float, unit: str = "", lo_open: bool = False) -> Callable[[str], float]:
@@ -68,3 +69,14 @@ def stop_on_signals() -> threading.Event:
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
     return stop
+
+
+def api_module(kind: str) -> Any:
+    """The Zenoh API module for ``kind`` (``daemon`` | ``emulator``: ``wamrt.api.<kind>_api``), or None while
+    it is not installed."""
+    import contextlib
+    import importlib
+
+    with contextlib.suppress(ModuleNotFoundError):
+        return importlib.import_module(f"wamrt.api.{kind}_api")
+    return None

@@ -15,6 +15,7 @@ from typing import Any
 
 from wamrt.api.auth import check_token
 from wamrt.rt.state import LAYOUT
+from wamrt.rt.state import json_number as num
 from wamrt.rt.state import observer_json as observer_json
 
 MAX_REQUEST_BYTES = 64 * 1024
@@ -29,23 +30,8 @@ class RpcError(ValueError):
 # -- numbers ---------------------------------------------------------------------------------------------
 
 
-def num(v: float) -> float | None:
-    """A JSON number, or null for NaN/inf (JSON has neither)."""
-    f = float(v)
-    return f if math.isfinite(f) else None
-
-
 def vec(v: Iterable[float]) -> list[float | None]:
     return [num(a) for a in v]
-
-
-def mat2(m: tuple[float, float, float, float]) -> list[list[float | None]]:
-    return [[num(m[0]), num(m[1])], [num(m[2]), num(m[3])]]
-
-
-def imp_table(p: Any) -> dict[str, list[list[float | None]]]:
-    """An ``ImpedanceParams`` as {M_d, B_d, K_d} 2x2 lists."""
-    return {"M_d": mat2(p.M_d), "B_d": mat2(p.B_d), "K_d": mat2(p.K_d)}
 
 
 def dumps(obj: Any) -> bytes:

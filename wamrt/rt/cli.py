@@ -3,22 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import logging
 from typing import Any
 
-from wamrt.cli_args import stop_on_signals
+from wamrt.cli_args import api_module, stop_on_signals
 from wamrt.config import load_config
 from wamrt.protocol.bus_log import BUS_LOG_HELP
-
-
-def _api_hooks(kind: str) -> Any:
-    """The Zenoh API module for ``kind`` (daemon | emulator), or None while it is not installed."""
-    import importlib
-
-    with contextlib.suppress(ModuleNotFoundError):
-        return importlib.import_module(f"wamrt.api.{kind}_api")
-    return None
 
 
 def cmd_daemon(args: argparse.Namespace) -> int:
@@ -35,7 +25,7 @@ def cmd_daemon(args: argparse.Namespace) -> int:
     bus_log = open_bus_log(cfg, args.bus_log) if args.bus_log else None  # (its writer process too)
     daemon = make_daemon(cfg, bus_log=bus_log)
     stop = stop_on_signals()
-    api = _api_hooks("daemon")
+    api = api_module("daemon")
     server = api.serve(daemon, cfg) if api is not None else None
     daemon.start()
     wd = LoopWatchdog(lambda: daemon.cycle if daemon.mode != "disconnected" else daemon.seq)

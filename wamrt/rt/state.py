@@ -275,7 +275,8 @@ def observer_json(gains: Mapping[str, Iterable[float]]) -> str:
 _IMP = ("M_d", "B_d", "K_d")
 
 
-def _num(v: float) -> float | None:
+def json_number(v: float) -> float | None:
+    """A JSON number, or None (null) for NaN/inf (JSON has neither)."""
     f = float(v)
     return f if math.isfinite(f) else None
 
@@ -301,19 +302,22 @@ class StateLayout:
         def value(f: Field) -> Any:
             v: Any = published.get(f.name) if f.published else getattr(snap, f.name)
             if f.kind == "float":
-                return None if v is None else _num(v)
+                return None if v is None else json_number(v)
             if f.kind == "int":
                 return None if v is None else int(v)
             if f.kind == "str":
                 return str(v)
             if f.kind == "vec2":
-                return [_num(v[0]), _num(v[1])]
+                return [json_number(v[0]), json_number(v[1])]
             if f.kind == "bool2":
                 return [bool(v[0]), bool(v[1])]
             if f.kind == "gains":
-                return {str(k): [_num(a) for a in vals] for k, vals in gains.items()}
+                return {str(k): [json_number(a) for a in vals] for k, vals in gains.items()}
             m = {k: getattr(v, k) for k in _IMP}
-            return {k: [[_num(a[0]), _num(a[1])], [_num(a[2]), _num(a[3])]] for k, a in m.items()}
+            return {
+                k: [[json_number(a[0]), json_number(a[1])], [json_number(a[2]), json_number(a[3])]]
+                for k, a in m.items()
+            }
 
         def build(node: dict[str, Any]) -> dict[str, Any]:
             return {k: value(v) if isinstance(v, Field) else build(v) for k, v in node.items()}
