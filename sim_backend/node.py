@@ -97,7 +97,9 @@ class EmulatorNode:
         return out
 
     def _advance(self, dt: float) -> None:
-        """Step physics by the wall-clock time elapsed, in whole physics steps (called under the arm lock).
+        """Step physics by the wall-clock time elapsed, in whole physics steps, and tell the world how far
+        the present is past the last one (``ArmWorld.lead``; called under the arm lock, before every frame
+        is handled and on every tick).
 
         While the safety puck is not active the motor pucks are in MODE 0, which brakes the motors: the arm
         is held where it is (time advances, physics does not)."""
@@ -109,9 +111,9 @@ class EmulatorNode:
             self._debt = 0.0
         else:
             self._debt -= n * h
-        if n == 0:
-            return
-        self.world.advance(n, braked=self.arm.safety.mode != SafetyMode.ACTIVE)
+        if n:
+            self.world.advance(n, braked=self.arm.safety.mode != SafetyMode.ACTIVE)
+        self.world.lead = self._debt
 
     def start(self) -> None:
         # What exists now (PyBullet, the model, the bus) lives as long as the emulator: out of the

@@ -176,6 +176,13 @@ class ArmWorld:
     """A PyBullet DIRECT world holding one planar WAM and the surface.
 
     Torques are held between calls to ``set_joint_torques``; ``step(dt)`` advances by whole physics steps.
+
+    In real time the wall clock runs between physics steps: :attr:`lead` (s, ``0 <= lead < dt``) is how far
+    the present instant is past the last completed step. A reading then gives the joints at the present
+    instant (extrapolated by their rates), and a torque that arrives part-way through a step acts for the
+    rest of that step only (the step applies the time-weighted torque), as a puck samples its encoder
+    and drives its motor when a frame arrives rather than on a physics step's boundary. Lock-step runs
+    keep ``lead`` at 0, where both are exact.
     """
 
     def __init__(self, config: WorldConfig | None = None) -> None:
@@ -224,7 +231,11 @@ class ArmWorld:
         if cfg.surface.enabled:
             self._make_surface(cfg.surface)
         self._tau: Vec2 = (0.0, 0.0)
+        self._tau_step: Vec2 = (0.0, 0.0)
+        """The torque the step in progress applies: the time-weighted mean of what arrived during it."""
         self._tau_applied: Vec2 = (0.0, 0.0)
+        self.lead = 0.0
+        """Wall time past the last completed step, s (set by the real-time emulator; 0 lock-step)."""
         self._t = 0.0
         self._steps = 0
         self._braked = False
@@ -263,8 +274,13 @@ class ArmWorld:
 
     # -- stepping -----------------------------------------------------------------------------------------
     def set_torque(self, tau: Vec2) -> None:
-        """Actuator torques on the planar joints (N m), held until the next call."""
-        self._tau = (float(tau[0]), float(tau[1]))
+        """Actuator torques on the planar joints (N m), held until the next call; from :attr:`lead` into the
+        step in progress."""
+        new = (float(tau[0]), float(tau[1]))
+        rest = 1.0 - min(max(self.lead / self.dt, 0.0), 1.0)
+        old, step = self._tau, self._tau_step
+        self._tau_step = (step[0] + (new[0] - old[0]) * rest, step[1] + (new[1] - old[1]) * rest)
+        self._tau = new
 
     def set_joint_torques(self, tau: Vec4) -> None:
         """WAM J1..J4 torques (N m); J1 and J3 are held by the fixture, so only J2 and J4 act."""
@@ -281,6 +297,7 @@ class ArmWorld:
         arm resting at its home pose, as a real WAM rests on its stops before it is zeroed."""
         self._steps += max(1, round(duration / self.dt))
         self._t = self._steps * self.dt
+        self._tau_step = self._tau
 
     def advance(self, steps: int, braked: bool) -> None:
         """``steps`` physics steps; ``braked`` (the motor pucks in MODE 0, not active): the arm is held at
@@ -304,7 +321,9 @@ class ArmWorld:
         cfg = self.config
         fr = self.friction
         qd = self._qd
-        tau = self._tau
+        tau = self._tau_step
+        self._tau_step = self._tau
+        self.lead = 0.0
         if cfg.torque_noise > 0.0:
             g = self._rng.gauss
             tau = (tau[0] + g(0.0, cfg.torque_noise), tau[1] + g(0.0, cfg.torque_noise))
@@ -345,9 +364,15 @@ class ArmWorld:
     def qd(self) -> Vec2:
         return self._qd
 
+    def q_now(self) -> Vec2:
+        """Joint angles (rad) at the present instant: the last step's, moved on by :attr:`lead`."""
+        q, qd, h = self._q, self._qd, self.lead
+        return (q[0] + qd[0] * h, q[1] + qd[1] * h)
+
     def joint_positions(self) -> Vec4:
-        """WAM J1..J4 angles (rad); J1 = J3 = 0 (fixture)."""
-        return (0.0, self._q[0], 0.0, self._q[1])
+        """WAM J1..J4 angles (rad) at the present instant; J1 = J3 = 0 (fixture)."""
+        q = self.q_now()
+        return (0.0, q[0], 0.0, q[1])
 
     def joint_velocities(self) -> Vec4:
         return (0.0, self._qd[0], 0.0, self._qd[1])
@@ -375,12 +400,13 @@ class ArmWorld:
         return (fx, fz)
 
     def truth(self) -> Truth:
-        q, qd = self._q, self._qd
+        """The state at the present instant (``lead`` past the last step; rates and force of that step)."""
+        q, qd = self.q_now(), self._qd
         x = forward_kinematics(self.model, q)
         j = jacobian(self.model, q)
         xd = (j[0] * qd[0] + j[1] * qd[1], j[2] * qd[0] + j[3] * qd[1])
         pen = max(0.0, x[0] - self.config.surface.x) if self.surface_body is not None else 0.0
-        return Truth(self._t, q, qd, x, xd, self.contact_force(), self._tau_applied, pen)
+        return Truth(self._t + self.lead, q, qd, x, xd, self.contact_force(), self._tau_applied, pen)
 
     def elbow(self) -> Vec2:
         return elbow_position(self.model, self._q)

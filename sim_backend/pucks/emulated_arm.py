@@ -258,8 +258,9 @@ class EmulatedArm:
         on_step: Callable[[float], None] | None = None,
         period_s: float = 0.001,
     ) -> None:
-        """Serve the bus until ``stop_event`` is set: frames are answered as they arrive; every ``period_s``
-        ``on_step(dt)`` (e.g. advance the plant by the wall-clock time elapsed) and :meth:`tick` run.
+        """Serve the bus until ``stop_event`` is set: frames are answered as they arrive; before each frame
+        and every ``period_s``, ``on_step(dt)`` (advance the plant by the wall-clock time elapsed) runs, and
+        :meth:`tick` every ``period_s``.
         """
         # Frames that queued on our socket before we served (a host polling while this process started)
         # were sent to pucks that were not powered yet: a real puck never sees them. Answering them all now
@@ -270,9 +271,15 @@ class EmulatedArm:
         next_tick = last + period_s
         while not stop_event.is_set():
             frame = self.port.recv(max(0.0, next_tick - time.monotonic()))
-            if frame is not None:
-                self.handle_frame(frame[0], frame[1])
             now = time.monotonic()
+            if frame is not None:
+                # The plant is brought up to the frame's arrival first: a position reply then reads the
+                # joints at the request, and a torque acts from its arrival (see ArmWorld.lead).
+                if on_step is not None:
+                    with self.lock:
+                        on_step(now - last)
+                    last = now
+                self.handle_frame(frame[0], frame[1])
             if now >= next_tick:
                 if on_step is not None:
                     with self.lock:

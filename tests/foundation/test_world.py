@@ -154,3 +154,42 @@ def test_bad_emulator_settings_are_rejected():
         world_config(EmulatorSettings(parameter_set="nope"))
     with pytest.raises(ValueError, match="physics_hz"):
         ArmWorld(WorldConfig(physics_hz=float("nan")))
+
+
+def test_a_reading_part_way_through_a_step_is_the_joints_at_that_instant():
+    w = ArmWorld(WorldConfig(friction=NO_FRICTION))
+    w.reset(inverse_kinematics(w.model, (0.07, 0.45)))
+    for _ in range(200):
+        w.set_torque((0.0, 0.0))  # falling under gravity: the joints move
+        w.step(w.dt)
+    q, qd = w.q, w.qd
+    assert abs(qd[0]) + abs(qd[1]) > 0.1
+    w.lead = 0.4 * w.dt
+    j = w.joint_positions()
+    assert (j[1], j[3]) == pytest.approx((q[0] + qd[0] * w.lead, q[1] + qd[1] * w.lead), abs=1e-12)
+    assert w.truth().t == pytest.approx(w.time() + w.lead)
+    w.close()
+
+
+def test_a_torque_arriving_part_way_through_a_step_acts_for_the_rest_of_it():
+    """Arriving at lead = 0.25 dt, a torque moves the step's mean torque by 0.75 of its change; the next
+    step applies it whole."""
+
+    def next_rate(frac: float, tau: tuple[float, float]) -> tuple[float, float]:
+        w = ArmWorld(WorldConfig(friction=NO_FRICTION))
+        w.reset(inverse_kinematics(w.model, (0.07, 0.45)))
+        g = gravity_torque(w.model, w.q)
+        w.set_torque(g)
+        w.step(w.dt)
+        w.lead = frac * w.dt
+        w.set_torque(la.add(g, tau))
+        w.step(w.dt)
+        out = w.qd
+        w.close()
+        return out
+
+    base = next_rate(0.0, (0.0, 0.0))
+    whole = next_rate(0.0, (2.0, -1.0))
+    part = next_rate(0.25, (2.0, -1.0))
+    for i in range(2):
+        assert part[i] - base[i] == pytest.approx(0.75 * (whole[i] - base[i]), rel=0.02)
