@@ -24,11 +24,11 @@ import threading
 import time
 import urllib.request
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 from typing import IO, Any
 
 from wamrt.config import ConfigError, ProcessConfig, load_config
+from wamrt.settings import replace
 
 PROCESSES = ("emulator", "daemon", "dashboard")
 STOP_GRACE_S = 1.5

@@ -17,8 +17,9 @@ import argparse
 import logging
 import sys
 import threading
-from dataclasses import replace
 from typing import Any
+
+from wamrt.settings import replace
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:

@@ -1,30 +1,34 @@
-"""The process configuration and scenario schemas (TOML), read with :mod:`wamrt.settings`. Every key has a
-default; unknown keys are errors naming the key.
+"""The process configuration and scenario schemas (TOML), read with :func:`wamrt.settings.load`. Every key
+has a default; unknown keys, wrong types and refused values are errors naming the key.
 
 A *config* file configures the processes (bus, loop, zenoh, telemetry, impedance, observer, controller,
 safety, auth, emulator). A *scenario* file configures one experiment: any of ``[emulator]``,
-``[trajectory]``, ``[impedance]``, ``[observer]``, ``[controller]``. Both are read into frozen dataclasses.
+``[trajectory]``, ``[impedance]``, ``[observer]``, ``[controller]``. The sections no factory owns are
+defined here; ``[trajectory]`` is ``wamrt.trajectory_settings``'s; ``[observer]`` and ``[controller]``
+stay raw tables here, read by the observer and controller factories (``wamrt.estimation.factory``,
+``wamrt.control.factory``), which own their settings types. This module imports only the settings layer,
+so every other part of the project can read the configuration.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from wamrt.control.impedance import ImpedanceParams
+import msgspec
+
 from wamrt.settings import ConfigError as ConfigError  # re-exported: the schema's errors are the library's
-from wamrt.settings import build_dataclass as build_dataclass
-from wamrt.settings import dataclass_to_table, load_toml
-from wamrt.trajectory import PaperTrajectory
+from wamrt.settings import Settings, load, load_toml, to_table
+from wamrt.trajectory_settings import TrajectorySettings
+
+Mat2 = tuple[float, float, float, float]
 
 # -- scenario ---------------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True, slots=True)
-class EmulatorSettings:
+class EmulatorSettings(Settings, frozen=True):
     """The emulated arm of a scenario. Units: m, N/m, N s/m, N m, Hz, rad."""
 
     surface_x: float = 0.08
@@ -74,76 +78,61 @@ class EmulatorSettings:
                 raise ConfigError(f"emulator.{key}: must be a finite number {rule}, got {v!r}")
 
 
-@dataclass(frozen=True, slots=True)
-class ImpedanceSettings:
-    """Target impedance, diagonal (2 values) or full 2x2 row-major (4 values)."""
+class ImpedanceSettings(Settings, frozen=True):
+    """Target impedance, diagonal (2 values) or full 2x2 row-major (4 values): M_d kg, B_d N s/m, K_d N/m.
+    Each must be symmetric, M_d positive definite (smallest eigenvalue >= 0.05 kg), B_d and K_d positive
+    semi-definite; ``wamrt.control.impedance.ImpedanceParams(*settings.matrices())`` is the controllers'
+    form."""
 
     M_d: tuple[float, ...] = (2.0, 2.0)
     B_d: tuple[float, ...] = (40.0, 40.0)
     K_d: tuple[float, ...] = (200.0, 200.0)
 
-    def params(self) -> ImpedanceParams:
-        def mat(name: str, v: tuple[float, ...]) -> tuple[float, float, float, float]:
-            if len(v) == 2:
-                return (v[0], 0.0, 0.0, v[1])
-            if len(v) == 4:
-                return (v[0], v[1], v[2], v[3])
-            raise ConfigError(f"impedance.{name}: expected 2 (diagonal) or 4 (2x2) values, got {len(v)}")
+    def matrices(self) -> tuple[Mat2, Mat2, Mat2]:
+        """(M_d, B_d, K_d), each 2x2 row-major."""
+        return (_mat2(self.M_d), _mat2(self.B_d), _mat2(self.K_d))
 
-        p = ImpedanceParams(mat("M_d", self.M_d), mat("B_d", self.B_d), mat("K_d", self.K_d))
-        try:
-            p.validate()
-        except ValueError as e:
-            raise ConfigError(f"impedance: {e}") from e
-        return p
+    def __post_init__(self) -> None:
+        for name in ("M_d", "B_d", "K_d"):
+            v = getattr(self, name)
+            if len(v) not in (2, 4):
+                raise ConfigError(f"impedance.{name}: expected 2 (diagonal) or 4 (2x2) values, got {len(v)}")
+            m = _mat2(v)
+            if not all(isinstance(x, float | int) and math.isfinite(x) for x in m):
+                raise ConfigError(f"impedance.{name}: must be finite numbers, got {v!r}")
+            if abs(m[1] - m[2]) > 1e-9 * max(1.0, abs(m[1]), abs(m[2])):
+                raise ConfigError(f"impedance.{name}: must be symmetric, got {v!r}")
+            tr, det = m[0] + m[3], m[0] * m[3] - m[1] * m[2]
+            lo = tr / 2.0 - math.sqrt(max(0.0, tr * tr / 4.0 - det))
+            floor = 0.05 if name == "M_d" else 0.0
+            if lo < floor or (name == "M_d" and lo <= 0.0):
+                raise ConfigError(f"impedance.{name}: smallest eigenvalue {lo:.6g} is below {floor:.6g}")
 
 
-@dataclass(frozen=True, slots=True)
-class Scenario:
-    """One experiment's settings. ``observer`` and ``controller`` are raw tables validated by the
-    observer and controller factories (``build_dataclass``)."""
+def _mat2(v: tuple[float, ...]) -> Mat2:
+    if len(v) == 2:
+        return (v[0], 0.0, 0.0, v[1])
+    return (v[0], v[1], v[2], v[3])
+
+
+class Scenario(Settings, frozen=True):
+    """One experiment's settings. ``observer`` and ``controller`` are raw tables read by the observer and
+    controller factories."""
 
     name: str = "paper"
-    emulator: EmulatorSettings = field(default_factory=EmulatorSettings)
-    trajectory: PaperTrajectory = field(default_factory=PaperTrajectory)
-    impedance: ImpedanceSettings = field(default_factory=ImpedanceSettings)
-    observer: dict[str, Any] = field(default_factory=dict)
-    controller: dict[str, Any] = field(default_factory=dict)
+    emulator: EmulatorSettings = msgspec.field(default_factory=EmulatorSettings)
+    trajectory: TrajectorySettings = msgspec.field(default_factory=TrajectorySettings)
+    impedance: ImpedanceSettings = msgspec.field(default_factory=ImpedanceSettings)
+    observer: dict[str, Any] = msgspec.field(default_factory=dict)
+    controller: dict[str, Any] = msgspec.field(default_factory=dict)
 
     def to_table(self) -> dict[str, Any]:
-        return {
-            "name": self.name,
-            "emulator": dataclass_to_table(self.emulator),
-            "trajectory": dataclass_to_table(self.trajectory),
-            "impedance": dataclass_to_table(self.impedance),
-            "observer": dict(self.observer),
-            "controller": dict(self.controller),
-        }
-
-
-SCENARIO_SECTIONS = ("name", "emulator", "trajectory", "impedance", "observer", "controller")
+        out: dict[str, Any] = to_table(self)
+        return out
 
 
 def scenario_from_table(table: dict[str, Any]) -> Scenario:
-    for key in table:
-        if key not in SCENARIO_SECTIONS:
-            raise ConfigError(f"unknown key {key!r} (scenario sections: {', '.join(SCENARIO_SECTIONS)})")
-    name = table.get("name", "paper")
-    if not isinstance(name, str):
-        raise ConfigError(f"name: expected a string, got {name!r}")
-    for sec in ("observer", "controller"):
-        if not isinstance(table.get(sec, {}), dict):
-            raise ConfigError(f"{sec}: expected a table")
-    sc = Scenario(
-        name=name,
-        emulator=build_dataclass(EmulatorSettings, table.get("emulator", {}), "emulator"),
-        trajectory=build_dataclass(PaperTrajectory, table.get("trajectory", {}), "trajectory"),
-        impedance=build_dataclass(ImpedanceSettings, table.get("impedance", {}), "impedance"),
-        observer=dict(table.get("observer", {})),
-        controller=dict(table.get("controller", {})),
-    )
-    sc.impedance.params()
-    return sc
+    return load(table, Scenario)
 
 
 def load_scenario(path: str | Path | None) -> Scenario:
@@ -160,8 +149,7 @@ def load_scenario(path: str | Path | None) -> Scenario:
 # -- process configuration --------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True, slots=True)
-class BusSettings:
+class BusSettings(Settings, frozen=True):
     interface: str = "auto"
     """auto | socketcan | udp_multicast | virtual (auto: socketcan vcan0 when present, else udp_multicast)."""
     channel: str = ""
@@ -177,8 +165,7 @@ class BusSettings:
     slow VM needs more; a later answer is still taken, out of libbarrett's frame order."""
 
 
-@dataclass(frozen=True, slots=True)
-class LoopSettings:
+class LoopSettings(Settings, frozen=True):
     rate_hz: float = 500.0
     priority: int = 80
     """SCHED_FIFO priority when permitted."""
@@ -200,8 +187,7 @@ class LoopSettings:
     50 ms. 0: never (the safety puck is then asked only when the position replies stop)."""
 
 
-@dataclass(frozen=True, slots=True)
-class ZenohSettings:
+class ZenohSettings(Settings, frozen=True):
     mode: str = "peer"
     listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
     connect: tuple[str, ...] = ()
@@ -212,16 +198,14 @@ class ZenohSettings:
     tls_root_ca: str = ""
 
 
-@dataclass(frozen=True, slots=True)
-class TelemetrySettings:
+class TelemetrySettings(Settings, frozen=True):
     rate_hz: float = 100.0
     publisher: str = "process"
     """process: a separate publisher process reads a shared-memory ring the loop writes (the loop's GIL is
     never contended by JSON formatting); thread: a publisher thread in the daemon process."""
 
 
-@dataclass(frozen=True, slots=True)
-class ImpedanceLimits:
+class ImpedanceLimits(Settings, frozen=True):
     M_d_min: float = 0.1
     M_d_max: float = 50.0
     B_d_max: float = 2000.0
@@ -232,8 +216,7 @@ class ImpedanceLimits:
     tank_max_j: float = 5.0
 
 
-@dataclass(frozen=True, slots=True)
-class SafetySettings:
+class SafetySettings(Settings, frozen=True):
     torque_limit: tuple[float, float] = (25.0, 15.0)
     """Per planar joint (q1 = WAM J2, q2 = WAM J4), N m."""
     velocity_limit: tuple[float, float] = (3.0, 3.0)
@@ -242,8 +225,7 @@ class SafetySettings:
     workspace_z: tuple[float, float] = (-0.3, 0.95)
 
 
-@dataclass(frozen=True, slots=True)
-class DaemonSettings:
+class DaemonSettings(Settings, frozen=True):
     """What the daemon runs."""
 
     controller: str = "smc"
@@ -264,12 +246,16 @@ class DaemonSettings:
 
 @dataclass(frozen=True, slots=True)
 class AuthSettings:
+    """A dataclass, not a Struct, for now: callers still copy it with ``dataclasses.replace``
+    (``wamrt.settings.replace`` copies either kind; ``load`` refuses a dataclass's unknown keys too)."""
+
     token_file: str = "~/.config/wamrt/token"
 
 
 @dataclass(frozen=True, slots=True)
 class ProcessConfig:
-    """Everything ``wamrt daemon``, ``emulator`` and ``dashboard`` read (``wamrt config`` prints it)."""
+    """Everything ``wamrt daemon``, ``emulator`` and ``dashboard`` read (``wamrt config`` prints it). A
+    dataclass of Structs, for now (see ``AuthSettings``)."""
 
     bus: BusSettings = field(default_factory=BusSettings)
     loop: LoopSettings = field(default_factory=LoopSettings)
@@ -285,44 +271,14 @@ class ProcessConfig:
     emulator: EmulatorSettings = field(default_factory=EmulatorSettings)
 
     def to_table(self) -> dict[str, Any]:
-        out = {}
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            out[f.name] = dict(v) if isinstance(v, dict) else dataclass_to_table(v)
+        out: dict[str, Any] = to_table(self)
         return out
 
 
-_CONFIG_SECTIONS: dict[str, Any] = {
-    "bus": BusSettings,
-    "loop": LoopSettings,
-    "zenoh": ZenohSettings,
-    "telemetry": TelemetrySettings,
-    "impedance": ImpedanceSettings,
-    "impedance_limits": ImpedanceLimits,
-    "safety": SafetySettings,
-    "auth": AuthSettings,
-    "emulator": EmulatorSettings,
-    "daemon": DaemonSettings,
-}
-
-
 def config_from_table(table: dict[str, Any]) -> ProcessConfig:
-    values: dict[str, Any] = {}
-    for key, sub in table.items():
-        if key in ("observer", "controller"):
-            if not isinstance(sub, dict):
-                raise ConfigError(f"{key}: expected a table")
-            values[key] = dict(sub)
-            continue
-        cls = _CONFIG_SECTIONS.get(key)
-        if cls is None:
-            known = ", ".join([*_CONFIG_SECTIONS, "observer", "controller"])
-            raise ConfigError(f"unknown key {key!r} (config sections: {known})")
-        if not isinstance(sub, dict):
-            raise ConfigError(f"{key}: expected a table")
-        values[key] = build_dataclass(cls, sub, key)
-    cfg = ProcessConfig(**values)
-    cfg.impedance.params()
+    """The configuration in a TOML table, with the checks across keys (a ``ProcessConfig`` built in code
+    skips them: benches and tests run outside the operator's ranges)."""
+    cfg = load(table, ProcessConfig)
     if not 50.0 <= cfg.loop.rate_hz <= 1000.0:
         raise ConfigError(f"loop.rate_hz: must be within 50..1000 Hz, got {cfg.loop.rate_hz}")
     if not 0.0 < cfg.bus.enumerate_wait_ms <= 1000.0:

@@ -1,23 +1,25 @@
-"""The configuration library at the bottom of the project: TOML tables into frozen dataclasses.
+"""The configuration library at the bottom of the project: TOML tables into msgspec Structs.
 
-Every key has a default; an unknown key or a wrong type is a :class:`ConfigError` naming the key path
-(``loop.rate_hz``); non-finite numbers are refused. Settings types live with what they configure (each
-factory owns its own: ``wamrt.control.factory``, ``wamrt.estimation.factory``) and the process and scenario
-schemas in :mod:`wamrt.config`; this module imports nothing of the project's but the native build's source
-lookup.
+Settings types derive from :class:`Settings` (a frozen ``msgspec.Struct`` that forbids unknown fields) and
+live with what they configure (``wamrt.control.settings``, ``wamrt.estimation.settings``,
+``wamrt.trajectory_settings``, the process and scenario sections in :mod:`wamrt.config`), in modules mypyc
+does not compile: mypyc strips the annotations msgspec reads. :func:`load` is ``msgspec.convert`` with the
+project's rules: every key has a default; an unknown key, a wrong type or a value a type's
+``__post_init__`` refuses is a :class:`ConfigError` naming the key path (``loop.rate_hz``,
+``observer.hosm.L[1]``); non-finite numbers are refused. This module imports nothing of the project's.
 """
 
 from __future__ import annotations
 
-import ast
 import dataclasses
 import math
-import sys
+import re
 import tomllib
-import types
-import typing
 from pathlib import Path
 from typing import Any, TypeVar
+
+import msgspec
+from msgspec import inspect as mi
 
 T = TypeVar("T")
 
@@ -26,114 +28,42 @@ class ConfigError(ValueError):
     """A bad configuration or scenario: the message names the key and the reason."""
 
 
-def _coerce(value: Any, tp: Any, key: str) -> Any:
-    origin = typing.get_origin(tp)
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{key}: expected a number, got {value!r}")
-        return float(value)
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{key}: expected an integer, got {value!r}")
-        return value
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{key}: expected true or false, got {value!r}")
-        return value
-    if tp is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{key}: expected a string, got {value!r}")
-        return value
-    if origin is tuple:
-        args = typing.get_args(tp)
-        if not isinstance(value, list | tuple):
-            raise ConfigError(f"{key}: expected a list, got {value!r}")
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_coerce(v, args[0], f"{key}[{i}]") for i, v in enumerate(value))
-        if len(value) != len(args):
-            raise ConfigError(f"{key}: expected {len(args)} values, got {len(value)}")
-        return tuple(_coerce(v, a, f"{key}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
-    if origin in (typing.Union, types.UnionType):
-        members = [a for a in typing.get_args(tp) if a is not type(None)]
-        if value is None:
-            return None
-        errors = []
-        for a in members:
-            try:
-                return _coerce(value, a, key)
-            except ConfigError as e:
-                errors.append(str(e))
-        raise ConfigError(errors[0])
-    if origin is typing.Literal:
-        allowed = typing.get_args(tp)
-        if value not in allowed:
-            raise ConfigError(f"{key}: expected one of {', '.join(map(repr, allowed))}, got {value!r}")
-        return value
-    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
-        if not isinstance(value, dict):
-            raise ConfigError(f"{key}: expected a table, got {value!r}")
-        return build_dataclass(tp, value, key)
-    return value
+class Settings(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """Base of every settings type: frozen, unknown fields forbidden (inherited by subclasses)."""
 
 
-def field_types(cls: type) -> dict[str, Any]:
-    """The declared type of every field of dataclass ``cls``.
-
-    A class compiled by mypyc (``wamrt.native``) keeps only runtime classes in ``__annotations__``
-    (``tuple[float, float]`` becomes ``type``), so its annotations are read from the source it was compiled
-    from and evaluated in its module's namespace."""
-    hints = typing.get_type_hints(cls)
-    module = sys.modules.get(cls.__module__)
-    path = str(getattr(module, "__file__", "") or "")
-    if module is None or path.endswith(".py") or not any(h is type for h in hints.values()):
-        return hints
-    from wamrt.native import source_path
-
-    tree = ast.parse(source_path(cls.__module__).read_text())
-    node = next(n for n in ast.walk(tree) if isinstance(n, ast.ClassDef) and n.name == cls.__name__)
-    namespace = dict(vars(module))
-    return {
-        a.target.id: eval(ast.unparse(a.annotation), namespace)  # the class's own source, not input
-        for a in node.body
-        if isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name)
-    }
+def replace(obj: T, **changes: Any) -> T:
+    """A copy of settings ``obj`` (a Struct or a dataclass) with ``changes``."""
+    if isinstance(obj, msgspec.Struct):
+        return msgspec.structs.replace(obj, **changes)
+    return dataclasses.replace(obj, **changes)  # type: ignore[type-var]
 
 
-def build_dataclass(cls: type[T], table: dict[str, Any], section: str, base: T | None = None) -> T:
-    """Build dataclass ``cls`` from a TOML table; keys missing keep the defaults (or ``base``'s values).
-
-    Unknown keys and wrong types raise ConfigError naming ``section.key``. Non-finite floats are rejected.
-    """
-    hints = field_types(cls)
-    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-    values: dict[str, Any] = {}
-    for key, value in table.items():
-        full = f"{section}.{key}" if section else key
-        if key not in names:
-            raise ConfigError(f"unknown key {full!r}")
-        v = _coerce(value, hints[key], full)
-        if isinstance(v, float) and not math.isfinite(v):
-            raise ConfigError(f"{full}: must be finite, got {v!r}")
-        values[key] = v
+def load(table: Any, tp: type[T], section: str = "", base: T | None = None) -> T:
+    """``tp`` from a TOML table; keys missing keep the defaults, or ``base``'s values (a key given replaces
+    ``base``'s value whole). ``section`` is the table's key path in the file, for the messages."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{section or 'table'}: expected a table, got {table!r}")
+    _walk(table, mi.type_info(tp), section)
     if base is not None:
-        return dataclasses.replace(base, **values)  # type: ignore[type-var]
-    return cls(**values)
+        table = {**_fields(base), **table}
+    try:
+        return msgspec.convert(table, tp)
+    except msgspec.ValidationError as e:
+        raise _translate(e, table, tp, section) from None
 
 
-def dataclass_to_table(obj: Any) -> dict[str, Any]:
-    """A dataclass as a TOML-serialisable table (tuples become lists, None dropped)."""
-    out: dict[str, Any] = {}
-    for f in dataclasses.fields(obj):
-        v = getattr(obj, f.name)
-        if v is None:
-            continue
-        if dataclasses.is_dataclass(v):
-            out[f.name] = dataclass_to_table(v)
-        elif isinstance(v, tuple):
-            out[f.name] = [list(x) if isinstance(x, tuple) else x for x in v]
-        else:
-            out[f.name] = v
-    return out
+def to_table(obj: Any) -> Any:
+    """Settings as a TOML-serialisable table (tuples become lists; None, which TOML lacks, is dropped)."""
+
+    def clean(v: Any) -> Any:
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items() if x is not None}
+        if isinstance(v, list | tuple):
+            return [clean(x) for x in v]
+        return v
+
+    return clean(msgspec.to_builtins(obj))
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
@@ -145,3 +75,106 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{p}: no such file") from e
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{p}: invalid TOML: {e}") from e
+
+
+# -- internals ---------------------------------------------------------------------------------------------
+
+
+def _fields(obj: Any) -> dict[str, Any]:
+    if isinstance(obj, msgspec.Struct):
+        return msgspec.structs.asdict(obj)
+    return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
+
+
+def _join(path: str, part: str | int) -> str:
+    if isinstance(part, int):
+        return f"{path}[{part}]"
+    return f"{path}.{part}" if path else part
+
+
+def _record(info: mi.Type) -> mi.StructType | mi.DataclassType | None:
+    """The Struct or dataclass an (optional) type is, if any."""
+    if isinstance(info, mi.UnionType):
+        records = [t for t in info.types if isinstance(t, mi.StructType | mi.DataclassType)]
+        return records[0] if len(records) == 1 else None
+    return info if isinstance(info, mi.StructType | mi.DataclassType) else None
+
+
+def _walk(value: Any, info: mi.Type | None, path: str) -> None:
+    """Refuse non-finite numbers and unknown keys (msgspec ignores a dataclass's unknown keys) before the
+    conversion, so the messages name the key."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(f"{path}: must be finite, got {value!r}")
+    record = _record(info) if info is not None else None
+    if isinstance(value, dict):
+        fields = {f.name: f.type for f in record.fields} if record is not None else None
+        for k, v in value.items():
+            if fields is not None and k not in fields:
+                raise ConfigError(f"unknown key {_join(path, k)!r} (known: {', '.join(fields)})")
+            _walk(v, fields.get(k) if fields is not None else None, _join(path, str(k)))
+    elif isinstance(value, list | tuple):
+        for i, v in enumerate(value):
+            item = None
+            if isinstance(info, mi.TupleType) and i < len(info.item_types):
+                item = info.item_types[i]
+            elif isinstance(info, mi.VarTupleType | mi.ListType):
+                item = info.item_type
+            _walk(v, item, _join(path, i))
+
+
+_AT = re.compile(r"(.*) - at `\$(.*)`", re.S)
+_PART = re.compile(r"\.([^.\[]+)|\[(\d+)\]")
+_WHAT = {
+    "float": "a number",
+    "int": "an integer",
+    "bool": "true or false",
+    "str": "a string",
+    "array": "a list",
+    "object": "a table",
+}
+
+
+def _translate(e: msgspec.ValidationError, table: dict[str, Any], tp: type, section: str) -> ConfigError:
+    """msgspec's message (``Expected `float`, got `str` - at `$.a.x```) in the project's words."""
+    if isinstance(e.__cause__, ConfigError):  # a __post_init__ that names its key itself
+        return ConfigError(str(e.__cause__))
+    m = _AT.fullmatch(str(e))
+    reason, at = (m.group(1), m.group(2)) if m else (str(e), "")
+    parts: list[str | int] = [int(i) if i else str(k) for k, i in _PART.findall(at)]
+    key, value = section, table
+    info: mi.Type | None = mi.type_info(tp)
+    for p in parts:
+        key = _join(key, p)
+        value = _step(value, p)
+        info = _child(info, p)
+    key = key or "table"
+    if e.__cause__ is not None:  # any other error of a __post_init__
+        return ConfigError(f"{key}: {e.__cause__}")
+    if n := re.fullmatch(r"Expected `array` of length (\d+), got (\d+)", reason):
+        return ConfigError(f"{key}: expected {n.group(1)} values, got {n.group(2)}")
+    if n := re.fullmatch(r"Expected `([^`]+)`, got `[^`]+`", reason):
+        wanted = [_WHAT.get(w, w) for w in n.group(1).split(" | ") if w != "null"]
+        return ConfigError(f"{key}: expected {' or '.join(wanted)}, got {value!r}")
+    if reason.startswith("Invalid enum value") and isinstance(info, mi.LiteralType):
+        return ConfigError(f"{key}: expected one of {', '.join(map(repr, info.values))}, got {value!r}")
+    return ConfigError(f"{key}: {reason}")
+
+
+def _step(value: Any, part: str | int) -> Any:
+    try:
+        return value[part]
+    except (KeyError, IndexError, TypeError):
+        return None
+
+
+def _child(info: mi.Type | None, part: str | int) -> mi.Type | None:
+    if isinstance(info, mi.UnionType):
+        info = next((t for t in info.types if not isinstance(t, mi.NoneType)), None)
+    record = _record(info) if info is not None else None
+    if record is not None and isinstance(part, str):
+        return next((f.type for f in record.fields if f.name == part), None)
+    if isinstance(info, mi.TupleType) and isinstance(part, int) and part < len(info.item_types):
+        return info.item_types[part]
+    if isinstance(info, mi.VarTupleType | mi.ListType):
+        return info.item_type
+    return None

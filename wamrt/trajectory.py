@@ -16,9 +16,9 @@ Before t = 0 the reference holds the start point.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 from wamrt.model.linalg2 import Vec2
+from wamrt.trajectory_settings import TrajectorySettings
 from wamrt.values import Value
 
 PRINTED_PHASE1 = {
@@ -67,20 +67,22 @@ def _poly(c: tuple[float, ...], t: float) -> tuple[float, float, float]:
     return p, v, a
 
 
-@dataclass(frozen=True, slots=True)
 class PaperTrajectory:
-    """The paper's reference. All values can be overridden from a scenario's ``[trajectory]`` table."""
+    """The paper's reference, from its settings (a scenario's ``[trajectory]`` table), copied into native
+    attributes: ``TrajectorySampler.sample`` reads them every cycle."""
 
-    x0: float = -0.4691
-    z0: float = 0.1193
-    t_switch: float = 2.0
-    x_contact: float = 0.1
-    amplitude: float = 0.1
-    omega: float = 1.272
-    phase: float = -1.878
-    z_offset: float = 0.5382
-    use_printed: bool = False
-    """Use the paper's printed phase-1 coefficients (discontinuous by 0.5 mm at t_switch)."""
+    def __init__(self, settings: TrajectorySettings | None = None) -> None:
+        s = settings or TrajectorySettings()
+        self.settings = s
+        self.x0: float = s.x0
+        self.z0: float = s.z0
+        self.t_switch: float = s.t_switch
+        self.x_contact: float = s.x_contact
+        self.amplitude: float = s.amplitude
+        self.omega: float = s.omega
+        self.phase: float = s.phase
+        self.z_offset: float = s.z_offset
+        self.use_printed: bool = s.use_printed
 
     def phase2(self, t: float) -> CartesianRef:
         s = math.sin(self.omega * t + self.phase)

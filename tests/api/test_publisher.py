@@ -11,7 +11,6 @@ import sys
 import threading
 import time
 from array import array
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +21,7 @@ from wamrt.api.shm_ring import RECORD, SEQ, RingReader, RingWriter
 from wamrt.control.impedance import ImpedanceParams
 from wamrt.rt.handoff import DropOldestQueue
 from wamrt.rt.state import Snapshot
+from wamrt.settings import replace
 
 GAINS = {"L": [1.0, 2.0], "g0": [3.0, math.inf], "cutoff": [5.0]}
 

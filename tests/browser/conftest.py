@@ -9,7 +9,6 @@ import shutil
 import threading
 import time
 from collections.abc import Iterator
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +20,7 @@ from wamrt.bench.dashboard import (  # one launch recipe for tests and the bench
     VIEWPORT,
     chromium_executable,
 )
+from wamrt.settings import replace
 
 
 def _skip_reason() -> str | None:

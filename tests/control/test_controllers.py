@@ -16,7 +16,8 @@ from wamrt.control.gravity import GravityController
 from wamrt.control.id_impedance import IdImpedanceController
 from wamrt.control.impedance import ImpedanceParams, impedance_error
 from wamrt.control.position import PositionController
-from wamrt.control.smc_impedance import SmcImpedanceController, SmcImpedanceSettings, switching_term
+from wamrt.control.settings import SmcImpedanceSettings
+from wamrt.control.smc_impedance import SmcImpedanceController, switching_term
 from wamrt.model import (
     DATASHEET_PARAMS,
     TRUE_PARAMS,

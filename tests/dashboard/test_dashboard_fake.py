@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator
-from dataclasses import replace
 from types import SimpleNamespace
 from typing import Any
 
@@ -13,6 +12,7 @@ import pytest
 from fake_system import FakeSystem, free_port
 
 from wamrt.config import ProcessConfig
+from wamrt.settings import replace
 
 
 def _wait(pred: Any, timeout: float = 15.0) -> bool:

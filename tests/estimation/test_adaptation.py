@@ -10,13 +10,13 @@ from hypothesis import strategies as st
 
 from wamrt.bench.estimation import TRAJ_PERIOD, adaptation_run
 from wamrt.estimation.adaptation import (
-    AdaptationSettings,
     BoundedAdaptation,
     ConstantGains,
     PaperAdaptation,
     make_adapter,
 )
 from wamrt.estimation.differentiators import LEVANT_RATIOS, levant_gains
+from wamrt.estimation.settings import AdaptationSettings
 
 errors = st.lists(st.tuples(st.floats(-1.0, 1.0), st.floats(-10.0, 10.0)), min_size=1, max_size=200)
 
@@ -94,8 +94,8 @@ def test_make_adapter_and_constant() -> None:
     assert isinstance(make_adapter(AdaptationSettings(law="paper"), 10.0, 1), PaperAdaptation)
     b = make_adapter(AdaptationSettings(dead_zone=(1e-3, 2e-3)), 10.0, 1)
     assert isinstance(b, BoundedAdaptation) and b.mu == 2e-3
-    with pytest.raises(ValueError):
-        AdaptationSettings(floor=2.0).validate()
+    with pytest.raises(ValueError, match=r"observer\.adaptation: need 0 < floor <= 1 <= ceiling"):
+        AdaptationSettings(floor=2.0)
 
 
 def test_bounded_gains_do_not_drift_under_quantisation() -> None:

@@ -8,8 +8,9 @@ import pytest
 
 from wamrt.bench.estimation import RAMP_Q0, RAMP_QD, ModelPlant, force_recovery_run
 from wamrt.estimation.base import Observer, ObserverOutput
-from wamrt.estimation.finite_difference import FdSettings, FiniteDifferenceObserver, TustinLowPass
-from wamrt.estimation.momentum_observer import GmoSettings, MomentumObserver
+from wamrt.estimation.finite_difference import FiniteDifferenceObserver, TustinLowPass
+from wamrt.estimation.momentum_observer import MomentumObserver
+from wamrt.estimation.settings import FdSettings, GmoSettings
 from wamrt.model import TRUE_PARAMS, PlanarWamModel
 from wamrt.model.linalg2 import Vec2
 

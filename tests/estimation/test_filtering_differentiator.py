@@ -21,7 +21,8 @@ from wamrt.estimation.differentiators import (
     step_filtering_implicit,
     step_implicit,
 )
-from wamrt.estimation.hosm_observer import HosmObserver, HosmSettings
+from wamrt.estimation.hosm_observer import HosmObserver
+from wamrt.estimation.settings import HosmSettings
 from wamrt.model import TRUE_PARAMS, PlanarWamModel
 
 MODEL = PlanarWamModel.from_params(TRUE_PARAMS)
@@ -174,14 +175,15 @@ def test_observer_with_filtering_recovers_the_force(nf: int) -> None:
 
 
 def test_observer_filtering_settings_validated() -> None:
-    from wamrt.estimation.adaptation import AdaptationSettings
+    """Refused when the settings are built (a ``__post_init__``), before any observer."""
+    from wamrt.estimation.settings import AdaptationSettings
 
     for bad in (
-        HosmSettings(filtering=4),
-        HosmSettings(filtering=-1),
-        HosmSettings(filtering=1, discretisation="homogeneous"),
-        HosmSettings(filtering=1, k1=(1.0, 0.0)),
-        HosmSettings(filtering=1, adaptation=AdaptationSettings(law="paper")),
+        {"filtering": 4},
+        {"filtering": -1},
+        {"filtering": 1, "discretisation": "homogeneous"},
+        {"filtering": 1, "k1": (1.0, 0.0)},
+        {"filtering": 1, "adaptation": AdaptationSettings(law="paper")},
     ):
         with pytest.raises(ValueError, match="filtering"):
-            HosmObserver(MODEL, bad)
+            HosmSettings(**bad)

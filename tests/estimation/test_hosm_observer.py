@@ -7,9 +7,9 @@ import math
 import pytest
 
 from wamrt.bench.estimation import convergence_time, force_recovery_run
-from wamrt.estimation.adaptation import AdaptationSettings
 from wamrt.estimation.base import Observer
-from wamrt.estimation.hosm_observer import HosmObserver, HosmSettings
+from wamrt.estimation.hosm_observer import HosmObserver
+from wamrt.estimation.settings import AdaptationSettings, HosmSettings
 from wamrt.model import TRUE_PARAMS, PlanarWamModel
 
 MODEL = PlanarWamModel.from_params(TRUE_PARAMS)

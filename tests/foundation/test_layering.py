@@ -14,11 +14,12 @@ PACKAGES = ("wamrt", "sim_backend", "dashboard")
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("wamrt.native",),
     ("wamrt", "wamrt.values", "wamrt.stats", "wamrt.cli_args", "wamrt.settings"),
+    ("wamrt.trajectory_settings",),
+    ("wamrt.config",),
     ("wamrt.model", "wamrt.protocol"),
     ("wamrt.trajectory",),
     ("wamrt.estimation", "wamrt.control"),
     ("wamrt.compensator",),
-    ("wamrt.config",),
     ("wamrt.rt",),
     ("wamrt.api",),
     ("sim_backend",),
@@ -77,11 +78,21 @@ def test_imports_run_downhill() -> None:
 
 
 def test_the_check_sees_an_uphill_import() -> None:
-    """The rule itself: control importing the daemon, or the model importing the configuration, fails."""
+    """The rule itself: control importing the daemon, or the configuration importing the model or a
+    factory, fails."""
     tree = ast.parse("def f():\n    from wamrt.rt.daemon import ControlDaemon\n")
     ((target, _),) = _imports(tree)
     assert LAYER_OF[_unit(target)] > LAYER_OF["wamrt.control"]
-    assert LAYER_OF["wamrt.config"] > LAYER_OF["wamrt.model"]
+    for above in ("wamrt.model", "wamrt.trajectory", "wamrt.control", "wamrt.estimation", "wamrt.rt"):
+        assert LAYER_OF[above] > LAYER_OF["wamrt.config"]
+
+
+def test_the_configuration_imports_only_the_settings_layer() -> None:
+    """``wamrt.config`` sits below everything that reads it: it imports the settings library and the
+    trajectory's settings type, nothing else of the project's."""
+    path = ROOT / "wamrt" / "config.py"
+    targets = {t for t, _ in _imports(ast.parse(path.read_text()))}
+    assert targets == {"wamrt.settings", "wamrt.trajectory_settings"}, targets
 
 
 PRIVATE = re.compile(r"(?<![\w.])(\w+(?:\.\w+)*)\.(_[a-z]\w*)")

@@ -157,18 +157,31 @@ def test_the_loop_modules_unit_tests_pass_interpreted() -> None:
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
 
 
-def test_config_sees_the_declared_field_types_of_compiled_settings_classes() -> None:
-    """mypyc keeps only runtime classes in a compiled dataclass's annotations; the config reads them from
-    the source, so TOML lists still become the declared tuples (and are checked) either way."""
-    from typing import Literal
+def test_settings_types_live_in_interpreted_modules_and_keep_their_declared_types() -> None:
+    """mypyc strips the annotations of the classes it compiles (``tuple[float, float]`` becomes ``type``),
+    which msgspec reads: every settings type lives in a module the build leaves interpreted, so TOML lists
+    still become the declared tuples (and are checked) whether the hot path runs compiled or not."""
+    import msgspec
 
-    from wamrt.control.smc_impedance import SmcImpedanceSettings
-    from wamrt.estimation.hosm_observer import HosmSettings
-    from wamrt.settings import ConfigError, build_dataclass, field_types
+    import wamrt.config as config
+    from wamrt.control.factory import CONTROLLERS, ControllerTables
+    from wamrt.estimation.factory import OBSERVER_SETTINGS
+    from wamrt.estimation.settings import AdaptationSettings, HosmSettings
+    from wamrt.settings import ConfigError, load
+    from wamrt.trajectory_settings import TrajectorySettings
 
-    assert field_types(SmcImpedanceSettings)["K_g"] == tuple[float, float]
-    assert field_types(SmcImpedanceSettings)["switching"] == Literal["sign", "boundary", "implicit"]
-    s = build_dataclass(HosmSettings, {"L": [40, 400], "adaptation": {"dead_zone": [1e-4, 2e-4]}}, "observer")
+    types = [
+        *(e.settings for e in CONTROLLERS.values()),
+        *OBSERVER_SETTINGS.values(),
+        AdaptationSettings,
+        ControllerTables,
+        TrajectorySettings,
+        *(v for v in vars(config).values() if isinstance(v, type) and issubclass(v, msgspec.Struct)),
+    ]
+    assert len(types) > 15
+    for t in types:
+        assert t.__module__ not in native.MODULES, t
+    s = load({"L": [40, 400], "adaptation": {"dead_zone": [1e-4, 2e-4]}}, HosmSettings, "observer")
     assert s.L == (40.0, 400.0) and s.adaptation.dead_zone == (1e-4, 2e-4)
-    with pytest.raises(ConfigError, match=r"observer\.L: expected 2 values"):
-        build_dataclass(HosmSettings, {"L": [1.0]}, "observer")
+    with pytest.raises(ConfigError, match=r"observer\.L: expected 2 values, got 1"):
+        load({"L": [1.0]}, HosmSettings, "observer")

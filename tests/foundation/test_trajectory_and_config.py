@@ -8,6 +8,7 @@ import pytest
 
 from wamrt.config import ConfigError, Scenario, load_scenario, scenario_from_table
 from wamrt.trajectory import PRINTED_PHASE1, PaperTrajectory
+from wamrt.trajectory_settings import TrajectorySettings
 
 PAPER_TOML = Path(__file__).parents[2] / "wamrt" / "scenarios" / "paper.toml"
 
@@ -34,7 +35,7 @@ def test_c1_continuous_at_the_switch():
 
 
 def test_printed_coefficients_are_discontinuous_and_close_to_ours():
-    printed = PaperTrajectory(use_printed=True).sampler()
+    printed = PaperTrajectory(TrajectorySettings(use_printed=True)).sampler()
     ours = PaperTrajectory().sampler()
     gap = printed.sample(2.0 - 1e-9).x[0] - printed.sample(2.0 + 1e-9).x[0]
     assert gap == pytest.approx(0.0005, abs=2e-4)

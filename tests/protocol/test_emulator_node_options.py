@@ -3,7 +3,6 @@ frames with ``--bus-log``."""
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -12,6 +11,7 @@ from wamrt.config import Scenario, config_from_table
 from wamrt.protocol import codec
 from wamrt.protocol.bus import FramePort, open_bus
 from wamrt.protocol.bus_log import read_frames
+from wamrt.settings import replace
 
 pytest.importorskip("pybullet")
 

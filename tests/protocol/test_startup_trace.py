@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 
 from libbarrett_startup import (
@@ -27,6 +26,7 @@ from wamrt.config import load_config
 from wamrt.protocol import ids
 from wamrt.protocol.bus_log import BusLog, read_frames
 from wamrt.rt.service import make_daemon, open_bus_log
+from wamrt.settings import replace
 
 
 def _trace(path: Path, rx: bool | None = False) -> list[tuple[int, bytes, float]]:

@@ -3,7 +3,6 @@ impedance, the energy tank, faults and request validation."""
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import math
 import random
@@ -276,7 +275,7 @@ def test_status_reports_the_effective_state():
         st = ld.daemon.status()
         assert st["mode"] == "active" and st["controller"] == "smc"
         assert st["impedance"]["effective"]["K_d"][0][0] == pytest.approx(200.0)
-        assert list(dataclasses.asdict(ld.daemon.cfg.safety)["torque_limit"]) == st["limits"]["torque"]
+        assert list(ld.daemon.cfg.safety.torque_limit) == st["limits"]["torque"]
         assert math.isfinite(st["rate_hz"])
     finally:
         ld.close()

@@ -12,7 +12,6 @@ from __future__ import annotations
 import itertools
 import time
 from collections.abc import Callable
-from dataclasses import replace
 
 import pytest
 
@@ -20,6 +19,7 @@ from wamrt.bench.bus import PYBULLET_EMULATOR, FakeArmProcess
 from wamrt.config import TelemetrySettings, load_config
 from wamrt.rt.daemon import ControlDaemon
 from wamrt.rt.service import make_daemon
+from wamrt.settings import replace
 
 pytest.importorskip("pybullet")
 

@@ -32,7 +32,6 @@ import sys
 import threading
 import time
 from collections.abc import Mapping
-from dataclasses import asdict
 from typing import Any
 
 from wamrt.api import payloads
@@ -42,6 +41,7 @@ from wamrt.api.rpc import RpcServer
 from wamrt.api.session import arm_keys, open_session
 from wamrt.config import ProcessConfig
 from wamrt.rt.daemon import ControlDaemon
+from wamrt.settings import to_table
 from wamrt.stats import percentile
 
 log = logging.getLogger(__name__)
@@ -163,7 +163,7 @@ class DaemonApi:
 
     def _spawn(self) -> None:
         opts = {
-            "zenoh": asdict(self.cfg.zenoh),
+            "zenoh": to_table(self.cfg.zenoh),
             "rate_hz": float(self.cfg.telemetry.rate_hz),
             "avoid_cpu": self.cfg.loop.cpu if self.cfg.loop.cpu >= 0 else None,
         }

@@ -17,11 +17,11 @@ import os
 import signal
 import sys
 import time
-from dataclasses import replace
 from typing import Any
 
 from wamrt.api import payloads
 from wamrt.api.shm_ring import RingReader
+from wamrt.settings import load, replace
 
 
 def _die_with_parent() -> None:
@@ -52,8 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__("now", True))
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the daemon, which stops us
     opts: dict[str, Any] = json.loads(sys.stdin.readline())
-    z: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in opts["zenoh"].items()}
-    zs = ZenohSettings(**z)
+    zs = load(opts["zenoh"], ZenohSettings, "zenoh")
     cfg = ProcessConfig(zenoh=replace(zs, mode="client"))
     if opts.get("avoid_cpu") is not None:
         _avoid_cpu(int(opts["avoid_cpu"]))

@@ -33,10 +33,10 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from wamrt.settings import replace
 from wamrt.stats import percentile
 
 if TYPE_CHECKING:

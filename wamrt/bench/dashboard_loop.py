@@ -25,7 +25,6 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 from typing import IO, Any
 
@@ -37,6 +36,7 @@ from wamrt.bench.dashboard import (
     chromium_executable,
     loop_unaffected,
 )
+from wamrt.settings import replace
 
 
 def _wait_or_kill(proc: subprocess.Popen[Any], grace_s: float) -> None:

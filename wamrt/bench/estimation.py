@@ -235,8 +235,9 @@ def adaptation_run(
     ``in_bounds``: every gain stayed inside the projection's bounds for the whole run (bounded law).
     """
     from sim_backend.encoders import quantise
-    from wamrt.estimation.adaptation import AdaptationSettings, BoundedAdaptation
-    from wamrt.estimation.hosm_observer import HosmObserver, HosmSettings
+    from wamrt.estimation.adaptation import BoundedAdaptation
+    from wamrt.estimation.hosm_observer import HosmObserver
+    from wamrt.estimation.settings import AdaptationSettings, HosmSettings
 
     m = PlanarWamModel.from_params(TRUE_PARAMS)
     obs = HosmObserver(m, HosmSettings(adaptation=AdaptationSettings(law=law)))  # type: ignore[arg-type]

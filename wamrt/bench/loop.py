@@ -21,12 +21,12 @@ import tempfile
 import threading
 import time
 from array import array
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from wamrt.bench.bus import PYBULLET_EMULATOR, FakeArmProcess
 from wamrt.config import LoopSettings, ProcessConfig, TelemetrySettings, load_config
+from wamrt.settings import replace
 from wamrt.stats import percentiles
 
 _QUANTILES = {"p50": 0.5, "p99": 0.99, "p999": 0.999, "max": 1.0}

@@ -147,10 +147,9 @@ class _OwnedQueue(DropOldestQueue[Any]):
 
 def _bench_config() -> tuple[Any, int]:
     """The default configuration with the daemon's Zenoh session on a free loopback port (arm ``bench``)."""
-    from dataclasses import replace
-
     from wamrt.bench.system import free_tcp_port
     from wamrt.config import ZenohSettings, load_config
+    from wamrt.settings import replace
 
     port = free_tcp_port()
     cfg = load_config(None)

@@ -1,8 +1,10 @@
 """Build a controller by name from a scenario's or config's ``[controller]`` table.
 
-The table holds one sub-table per controller name (``[controller.smc]``, ``[controller.id]``, ...); each
-sub-table's keys are the fields of that controller's settings dataclass. Unknown names and keys raise
-``ConfigError`` naming them.
+The table holds one sub-table per controller name (``[controller.smc]``, ``[controller.id]``, ...) and the
+joint-space move's (``[controller.move]``); each sub-table's keys are the fields of that controller's
+settings type (``wamrt.control.settings``). The table's type, :data:`ControllerTables`, is generated from
+the registry; every sub-table is validated whichever controller is built, and unknown names, keys and
+values raise ``ConfigError`` naming them.
 """
 
 from __future__ import annotations
@@ -11,15 +13,25 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+import msgspec
+
 from wamrt.control.base import Controller
-from wamrt.control.gravity import GravityController, GravitySettings
-from wamrt.control.id_impedance import IdImpedanceController, IdImpedanceSettings
-from wamrt.control.idle import IdleController, IdleSettings
-from wamrt.control.joint_move import JointMoveController, JointMoveSettings
-from wamrt.control.position import PositionController, PositionSettings
-from wamrt.control.smc_impedance import SmcImpedanceController, SmcImpedanceSettings
+from wamrt.control.gravity import GravityController
+from wamrt.control.id_impedance import IdImpedanceController
+from wamrt.control.idle import IdleController
+from wamrt.control.joint_move import JointMoveController
+from wamrt.control.position import PositionController
+from wamrt.control.settings import (
+    GravitySettings,
+    IdImpedanceSettings,
+    IdleSettings,
+    JointMoveSettings,
+    PositionSettings,
+    SmcImpedanceSettings,
+)
+from wamrt.control.smc_impedance import SmcImpedanceController
 from wamrt.model.model import PlanarWamModel
-from wamrt.settings import ConfigError, build_dataclass
+from wamrt.settings import ConfigError, Settings, load
 
 
 @dataclass(frozen=True, slots=True)
@@ -28,8 +40,8 @@ class ControllerEntry:
 
     build: Callable[[Any], Controller]
     """The controller class (called with its settings)."""
-    settings: type[Any]
-    """Its ``[controller.<name>]`` settings dataclass."""
+    settings: type[Settings]
+    """Its ``[controller.<name>]`` settings type (``wamrt.control.settings``)."""
     tracking: bool
     """It follows the reference: the daemon moves the arm between runs of the task in joint space
     (``make_mover``) while it is selected; the others leave the arm to the operator."""
@@ -55,28 +67,28 @@ MOVER_NAME = "move"
 choice."""
 
 
-def _check_table(table: dict[str, Any]) -> None:
-    for key, value in table.items():
-        if key not in CONTROLLER_NAMES and key != MOVER_NAME:
-            raise ConfigError(
-                f"unknown key 'controller.{key}' (expected sub-tables named "
-                f"{', '.join((*CONTROLLER_NAMES, MOVER_NAME))})"
-            )
-        if not isinstance(value, dict):
-            raise ConfigError(f"controller.{key}: expected a table, got {value!r}")
+_TABLES: dict[str, type[Settings]] = {
+    **{name: entry.settings for name, entry in CONTROLLERS.items()},
+    MOVER_NAME: JointMoveSettings,
+}
+ControllerTables: type[msgspec.Struct] = msgspec.defstruct(
+    "ControllerTables",
+    [(name, cls, msgspec.field(default_factory=cls)) for name, cls in _TABLES.items()],
+    bases=(Settings,),
+    frozen=True,
+    module=__name__,
+)
+"""The ``[controller]`` table's type: one field per registered controller, and ``move``."""
+
+
+def controller_tables(table: dict[str, Any] | None) -> Any:
+    """The validated settings of every controller in a ``[controller]`` table (a ``ControllerTables``)."""
+    return load(table or {}, ControllerTables, "controller")
 
 
 def make_mover(model: PlanarWamModel, table: dict[str, Any] | None = None) -> JointMoveController:
     """The joint-space move on ``model`` with settings from ``table["move"]``."""
-    table = dict(table or {})
-    _check_table(table)
-    try:
-        settings = build_dataclass(JointMoveSettings, table.get(MOVER_NAME, {}), "controller.move")
-        return JointMoveController(model, settings)
-    except ValueError as e:
-        if isinstance(e, ConfigError):
-            raise
-        raise ConfigError(str(e)) from e
+    return JointMoveController(model, getattr(controller_tables(table), MOVER_NAME))
 
 
 def make_controller(
@@ -88,16 +100,7 @@ def make_controller(
     model's terms per cycle from ``ControlInput.terms`` and hold no model of their own.
     """
     del model
-    table = dict(table or {})
-    _check_table(table)
+    tables = controller_tables(table)
     if name not in CONTROLLER_NAMES:
         raise ConfigError(f"unknown controller {name!r} (known: {', '.join(CONTROLLER_NAMES)})")
-    sub = table.get(name, {})
-    section = f"controller.{name}"
-    try:
-        entry = CONTROLLERS[name]
-        return entry.build(build_dataclass(entry.settings, sub, section))
-    except ValueError as e:
-        if isinstance(e, ConfigError):
-            raise
-        raise ConfigError(str(e)) from e
+    return CONTROLLERS[name].build(getattr(tables, name))

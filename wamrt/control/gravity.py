@@ -2,18 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from wamrt.control.base import ControlInput
+from wamrt.control.settings import GravitySettings
 from wamrt.model.linalg2 import Vec2
-
-
-@dataclass(frozen=True, slots=True)
-class GravitySettings:
-    """Settings of the gravity compensator (``[controller.gravity]``)."""
-
-    add_compensator: bool = False
-    """Also add the neural compensator's dtau (it includes friction, so off by default)."""
 
 
 class GravityController:

@@ -9,20 +9,11 @@ go straight into the impedance error. J^-1 is damped near the singularity.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from wamrt.control.base import ControlInput
+from wamrt.control.settings import IdImpedanceSettings
 from wamrt.model import linalg2 as la
 from wamrt.model.cartesian import adaptive_damping, damped_inverse
 from wamrt.model.linalg2 import Vec2
-
-
-@dataclass(frozen=True, slots=True)
-class IdImpedanceSettings:
-    """Settings of the inverse-dynamics impedance controller (``[controller.id]``)."""
-
-    friction: bool = True
-    """Include the nominal joint friction."""
 
 
 def impedance_acceleration(inp: ControlInput) -> Vec2:

@@ -2,15 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from wamrt.control.base import ControlInput
+from wamrt.control.settings import IdleSettings
 from wamrt.model.linalg2 import Vec2
-
-
-@dataclass(frozen=True, slots=True)
-class IdleSettings:
-    """The idle controller has no settings (``[controller.idle]`` must be empty)."""
 
 
 class IdleController:

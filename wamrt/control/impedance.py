@@ -6,7 +6,6 @@ M_d kg, B_d N s/m, K_d N/m, each a 2x2 row-major matrix over world (x, z) (diago
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from wamrt.model import linalg2 as la
@@ -24,27 +23,6 @@ class ImpedanceParams:
     @property
     def M_d_inv(self) -> Mat2:
         return la.inv(self.M_d)
-
-    def validate(self, m_floor: float = 0.05) -> None:
-        """Raise ValueError with a reason unless finite, symmetric, M_d positive definite above ``m_floor``
-        (kg) and B_d, K_d positive semi-definite."""
-        for name in ("M_d", "B_d", "K_d"):
-            m = getattr(self, name)
-            if len(m) != 4 or not all(isinstance(v, float | int) and math.isfinite(v) for v in m):
-                raise ValueError(f"{name} must be 4 finite numbers (2x2 row-major), got {m!r}")
-            if abs(m[1] - m[2]) > 1e-9 * max(1.0, abs(m[1]), abs(m[2])):
-                raise ValueError(f"{name} must be symmetric, got {m!r}")
-            lo = _min_eig(m)
-            floor = m_floor if name == "M_d" else 0.0
-            if lo < floor or (name == "M_d" and lo <= 0.0):
-                raise ValueError(f"{name} smallest eigenvalue {lo:.6g} is below {floor:.6g}")
-
-
-def _min_eig(m: Mat2) -> float:
-    tr = m[0] + m[3]
-    d = m[0] * m[3] - m[1] * m[2]
-    disc = max(0.0, tr * tr / 4.0 - d)
-    return tr / 2.0 - math.sqrt(disc)
 
 
 def impedance_error(

@@ -22,37 +22,12 @@ the model misses.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from wamrt.control.base import ControlInput
+from wamrt.control.settings import JointMoveSettings
 from wamrt.model import linalg2 as la
 from wamrt.model.dynamics import friction_along
 from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
-
-
-@dataclass(frozen=True, slots=True)
-class JointMoveSettings:
-    """Settings of the joint-space move (``[controller.move]``), per planar joint (q1 = WAM J2, q2 = J4)."""
-
-    K_p: tuple[float, float] = (200.0, 60.0)
-    """Stiffness, N m/rad (libbarrett's WAM defaults are 2500 / 500: these are softer, for people nearby)."""
-    K_d: tuple[float, float] = (20.0, 3.0)
-    """Damping, N m s/rad (damping ratio about 0.5 / 1 with the WAM's inertias)."""
-    friction: bool = True
-    """Compensate the nominal joint friction."""
-    friction_band: float = 0.01
-    """Rate of w over which the dry-friction compensation ramps through zero, rad/s."""
-    friction_lambda: float = 20.0
-    """Weight of the position error in w, 1/s."""
-
-    def validate(self) -> None:
-        if min(self.K_p) < 0.0 or min(self.K_d) < 0.0:
-            raise ValueError(f"controller.move gains must be >= 0, got K_p={self.K_p}, K_d={self.K_d}")
-        if not self.friction_band > 0.0:
-            raise ValueError(f"controller.move.friction_band must be > 0, got {self.friction_band}")
-        if self.friction_lambda < 0.0:
-            raise ValueError(f"controller.move.friction_lambda must be >= 0, got {self.friction_lambda}")
 
 
 class JointMoveController:
@@ -62,8 +37,13 @@ class JointMoveController:
 
     def __init__(self, model: PlanarWamModel, settings: JointMoveSettings | None = None) -> None:
         self.model = model
-        self.settings = settings or JointMoveSettings()
-        self.settings.validate()
+        st = self.settings = settings or JointMoveSettings()
+        # The settings as native attributes: the law reads them every cycle.
+        self._k_p: Vec2 = st.K_p
+        self._k_d: Vec2 = st.K_d
+        self._friction: bool = st.friction
+        self._band: float = st.friction_band
+        self._lambda: float = st.friction_lambda
         self.target: tuple[Vec2, Vec2, Vec2] | None = None
         """(q_r rad, qd_r rad/s, qdd_r rad/s^2); None: hold the pose at activation."""
         self._hold: Vec2 = (0.0, 0.0)
@@ -73,8 +53,8 @@ class JointMoveController:
         self._hold = inp.q
 
     def update(self, inp: ControlInput) -> Vec2:
-        st = self.settings
         t = inp.terms
+        k_p, k_d = self._k_p, self._k_d
         if self.target is None:
             q_r, qd_r, qdd_r = self._hold, (0.0, 0.0), (0.0, 0.0)
         else:
@@ -82,12 +62,12 @@ class JointMoveController:
         e = la.sub(q_r, inp.q)
         ev = la.sub(qd_r, inp.qd)
         ma = la.matvec(t.M, qdd_r)
-        tau0 = ma[0] + t.Cqd[0] + t.G[0] + inp.dtau[0] + st.K_p[0] * e[0] + st.K_d[0] * ev[0]
-        tau1 = ma[1] + t.Cqd[1] + t.G[1] + inp.dtau[1] + st.K_p[1] * e[1] + st.K_d[1] * ev[1]
-        if st.friction:
-            lam = st.friction_lambda
+        tau0 = ma[0] + t.Cqd[0] + t.G[0] + inp.dtau[0] + k_p[0] * e[0] + k_d[0] * ev[0]
+        tau1 = ma[1] + t.Cqd[1] + t.G[1] + inp.dtau[1] + k_p[1] * e[1] + k_d[1] * ev[1]
+        if self._friction:
+            lam = self._lambda
             w = (qd_r[0] + lam * e[0], qd_r[1] + lam * e[1])
-            fr = friction_along(self.model, inp.qd, w, st.friction_band)
+            fr = friction_along(self.model, inp.qd, w, self._band)
             tau0 += fr[0]
             tau1 += fr[1]
         return (tau0, tau1)

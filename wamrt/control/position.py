@@ -12,29 +12,11 @@ the contact force grows to the surface stiffness times the reference's depth (th
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from wamrt.control.base import ControlInput
 from wamrt.control.id_impedance import joint_space_law
+from wamrt.control.settings import PositionSettings
 from wamrt.model import linalg2 as la
 from wamrt.model.linalg2 import Vec2
-
-
-@dataclass(frozen=True, slots=True)
-class PositionSettings:
-    """Settings of the position controller (``[controller.position]``)."""
-
-    K_p: tuple[float, float] = (900.0, 900.0)
-    """Position gain per world axis, 1/s^2."""
-    K_D: tuple[float, float] = (60.0, 60.0)
-    """Velocity gain per world axis, 1/s."""
-    cancel_force: bool = True
-    """Cancel the estimated external force (the paper's control group)."""
-    friction: bool = True
-
-    def validate(self) -> None:
-        if min(self.K_p) < 0.0 or min(self.K_D) < 0.0:
-            raise ValueError(f"controller.position gains must be >= 0, got K_p={self.K_p}, K_D={self.K_D}")
 
 
 class PositionController:
@@ -44,7 +26,6 @@ class PositionController:
 
     def __init__(self, settings: PositionSettings | None = None) -> None:
         self.settings = settings or PositionSettings()
-        self.settings.validate()
         self._damping = 0.0
         self._e: Vec2 = (0.0, 0.0)
 

@@ -26,45 +26,11 @@ Switching variants ``sw``:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Literal
-
 from wamrt.control.base import ControlInput
+from wamrt.control.settings import SmcImpedanceSettings, Switching
 from wamrt.model import linalg2 as la
 from wamrt.model.cartesian import cartesian_terms
 from wamrt.model.linalg2 import Vec2
-
-Switching = Literal["sign", "boundary", "implicit"]
-
-
-@dataclass(frozen=True, slots=True)
-class SmcImpedanceSettings:
-    """Settings of the sliding-mode impedance controller (``[controller.smc]``)."""
-
-    K_g: tuple[float, float] = (10.0, 10.0)
-    """Switching gain per world axis (x, z), m/s^2."""
-    switching: Switching = "implicit"
-    boundary_layer: float = 0.005
-    """Half-width phi of the boundary layer (``boundary`` variant), m/s."""
-    horizon: float = 5.0
-    """Periods in which the implicit variant removes s (>= 1; 1 is the exact implicit Euler step). With
-    estimated velocities s carries estimator noise, and removing it in one period (a 500 1/s gain at
-    500 Hz) passes that noise to the torque: measured on the paper scenario, horizon 5 gives RMS I_e
-    0.75 / 1.17 N and chattering 0.08 / 0.08 N m, against 0.87 / 3.42 N and 0.37 / 0.17 N m at horizon 1."""
-    friction: bool = True
-    """Include the nominal joint friction in H."""
-    s_limit: float = 1.0
-    """Anti-windup bound on |s| per axis, m/s."""
-
-    def validate(self) -> None:
-        if self.K_g[0] < 0.0 or self.K_g[1] < 0.0:
-            raise ValueError(f"controller.smc.K_g must be >= 0, got {self.K_g}")
-        if self.boundary_layer <= 0.0:
-            raise ValueError(f"controller.smc.boundary_layer must be > 0, got {self.boundary_layer}")
-        if self.horizon < 1.0:
-            raise ValueError(f"controller.smc.horizon must be >= 1, got {self.horizon}")
-        if self.s_limit <= 0.0:
-            raise ValueError(f"controller.smc.s_limit must be > 0, got {self.s_limit}")
 
 
 def _sign(v: float) -> float:
@@ -90,8 +56,14 @@ class SmcImpedanceController:
     name = "smc"
 
     def __init__(self, settings: SmcImpedanceSettings | None = None) -> None:
-        self.settings = settings or SmcImpedanceSettings()
-        self.settings.validate()
+        st = self.settings = settings or SmcImpedanceSettings()
+        # The settings as native attributes: the law reads them every cycle.
+        self._k_g: Vec2 = st.K_g
+        self._mode: Switching = st.switching
+        self._phi: float = st.boundary_layer
+        self._horizon: float = st.horizon
+        self._friction: bool = st.friction
+        self._s_limit: float = st.s_limit
         self._sigma: Vec2 = (0.0, 0.0)
         """Integral part of s (m/s), seeded so that s = 0 at activation."""
         self._s: Vec2 = (0.0, 0.0)
@@ -115,10 +87,9 @@ class SmcImpedanceController:
     def update(self, inp: ControlInput) -> Vec2:
         if not self._active:
             self.activate(inp, (0.0, 0.0))
-        st = self.settings
         imp = inp.impedance
         t = inp.terms
-        ct = cartesian_terms(t, st.friction, inp.friction)
+        ct = cartesian_terms(t, self._friction, inp.friction)
         self._damping = ct.damping
         e = la.sub(t.x, inp.ref.x)
         ev = self._velocity_error(inp)
@@ -129,11 +100,11 @@ class SmcImpedanceController:
         r = (bv[0] + ke[0] - f[0], bv[1] + ke[1] - f[1])
         mr = la.matvec(imp.M_d_inv, r)
         sig = self._sigma
-        lim = st.s_limit
+        lim = self._s_limit
         s = (_clip(ev[0] + sig[0], -lim, lim), _clip(ev[1] + sig[1], -lim, lim))
         sw = (
-            switching_term(s[0], st.K_g[0], st.switching, st.boundary_layer, inp.dt, st.horizon),
-            switching_term(s[1], st.K_g[1], st.switching, st.boundary_layer, inp.dt, st.horizon),
+            switching_term(s[0], self._k_g[0], self._mode, self._phi, inp.dt, self._horizon),
+            switching_term(s[1], self._k_g[1], self._mode, self._phi, inp.dt, self._horizon),
         )
         # Advance the integral with the anti-windup bound applied to s = e_v + sigma.
         dt = inp.dt

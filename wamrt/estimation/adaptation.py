@@ -17,47 +17,10 @@ injection gains (g0, g1, g2) of ``differentiators`` (on |e|^(2/3), |e|^(1/3), si
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Protocol
 
 from wamrt.estimation.differentiators import LEVANT_RATIOS, State3, levant_gains
-
-AdaptationLaw = Literal["bounded", "paper", "none"]
-
-
-@dataclass(frozen=True, slots=True)
-class AdaptationSettings:
-    """Settings of the gain adaptation (TOML table ``[observer.adaptation]``)."""
-
-    law: AdaptationLaw = "bounded"
-    dead_zone: tuple[float, float] = (1.1e-4, 3.4e-4)
-    """Bounded law: |e| (rad) below which the gains do not grow, per joint; 4 encoder quanta of the planar
-    WAM (2.7e-5 rad on q1, 8.5e-5 rad on q2, motor-space 4096 counts/rev)."""
-    gamma: float = 2.0
-    """Bounded law: growth rate of ln L_hat per unit of normalised excess |e|/mu - 1, 1/s."""
-    max_excess: float = 10.0
-    """Bounded law: cap on the normalised excess (limits the growth rate to gamma * max_excess)."""
-    leakage: float = 2.0
-    """Bounded law: leakage rate of ln L_hat toward ln L0, 1/s."""
-    floor: float = 0.5
-    """Bounded law: lower bound of L_hat as a multiple of the nominal L0."""
-    ceiling: float = 20.0
-    """Bounded law: upper bound of L_hat as a multiple of the nominal L0."""
-    paper_gamma: float = 1.0
-    """Paper law: rate multiplier of Eqs. (12)-(14) (1 = as printed)."""
-    nonnegative: bool = False
-    """Paper law: clip lam0 at 0 (the printed law lets it change sign)."""
-
-    def validate(self) -> None:
-        if self.law not in ("bounded", "paper", "none"):
-            raise ValueError(f"adaptation.law: unknown law {self.law!r}")
-        if not (self.dead_zone[0] > 0.0 and self.dead_zone[1] > 0.0):
-            raise ValueError("adaptation.dead_zone: must be positive")
-        if not (0.0 < self.floor <= 1.0 <= self.ceiling):
-            raise ValueError("adaptation: need 0 < floor <= 1 <= ceiling")
-        for name in ("gamma", "max_excess", "leakage", "paper_gamma"):
-            if getattr(self, name) < 0.0:
-                raise ValueError(f"adaptation.{name}: must be >= 0")
+from wamrt.estimation.settings import AdaptationSettings
 
 
 class GainAdapter(Protocol):

@@ -22,15 +22,21 @@ from __future__ import annotations
 from typing import Any, Literal
 
 from wamrt.estimation.base import Observer
-from wamrt.estimation.finite_difference import FdSettings, FiniteDifferenceObserver
-from wamrt.estimation.hosm_observer import HosmObserver, HosmSettings
-from wamrt.estimation.momentum_observer import GmoSettings, MomentumObserver
+from wamrt.estimation.finite_difference import FiniteDifferenceObserver
+from wamrt.estimation.hosm_observer import HosmObserver
+from wamrt.estimation.momentum_observer import MomentumObserver
+from wamrt.estimation.settings import FdSettings, GmoSettings, HosmSettings
 from wamrt.model.model import PlanarWamModel
-from wamrt.settings import ConfigError, build_dataclass
+from wamrt.settings import ConfigError, Settings, load
 
 ObserverKind = Literal["hosm", "gmo", "fd"]
-KINDS: tuple[ObserverKind, ...] = ("hosm", "gmo", "fd")
-_SETTINGS: dict[str, type[Any]] = {"hosm": HosmSettings, "gmo": GmoSettings, "fd": FdSettings}
+OBSERVER_SETTINGS: dict[ObserverKind, type[Settings]] = {
+    "hosm": HosmSettings,
+    "gmo": GmoSettings,
+    "fd": FdSettings,
+}
+"""The registry: each kind's settings type (``wamrt.estimation.settings``), in the order offered."""
+KINDS: tuple[ObserverKind, ...] = tuple(OBSERVER_SETTINGS)
 
 
 def _check_kind(kind: object, where: str) -> ObserverKind:
@@ -40,24 +46,17 @@ def _check_kind(kind: object, where: str) -> ObserverKind:
 
 
 def observer_settings(kind: str, table: dict[str, Any] | None = None) -> Any:
-    """The validated settings dataclass of ``kind`` from an ``[observer]`` table (see module doc)."""
+    """The validated settings of ``kind`` from an ``[observer]`` table (see module doc)."""
     k = _check_kind(kind, "make_observer")
     tbl = dict(table or {})
     table_kind = _check_kind(tbl.pop("kind", "hosm"), "observer.kind")
     subs = {name: tbl.pop(name) for name in KINDS if name in tbl}
-    for name, sub in subs.items():
-        if not isinstance(sub, dict):
-            raise ConfigError(f"observer.{name}: expected a table, got {sub!r}")
     built: dict[str, Any] = {}
     for name in KINDS:
-        cls = _SETTINGS[name]
-        s = build_dataclass(cls, tbl, "observer") if name == table_kind else cls()
+        cls = OBSERVER_SETTINGS[name]
+        s = load(tbl, cls, "observer") if name == table_kind else cls()
         if name in subs:
-            s = build_dataclass(cls, subs[name], f"observer.{name}", base=s)
-        try:
-            s.validate()
-        except ValueError as e:
-            raise ConfigError(str(e)) from e
+            s = load(subs[name], cls, f"observer.{name}", base=s)
         built[name] = s
     return built[k]
 

@@ -9,24 +9,11 @@ It estimates no force (``f_ext_hat`` and ``tau_ext_hat`` are zero).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from wamrt.estimation.base import ObserverOutput
+from wamrt.estimation.settings import FdSettings
 from wamrt.model.linalg2 import Vec2
 
 ZERO: Vec2 = (0.0, 0.0)
-
-
-@dataclass(frozen=True, slots=True)
-class FdSettings:
-    """Settings of the finite-difference velocity baseline (kind "fd")."""
-
-    cutoff: float = 180.0
-    """Low-pass corner frequency, rad/s (libbarrett's default velocity filter)."""
-
-    def validate(self) -> None:
-        if not self.cutoff > 0.0:
-            raise ValueError(f"observer.cutoff: must be positive, got {self.cutoff!r}")
 
 
 class TustinLowPass:
@@ -66,7 +53,6 @@ class FiniteDifferenceObserver:
 
     def __init__(self, settings: FdSettings | None = None) -> None:
         s = settings or FdSettings()
-        s.validate()
         self.settings = s
         self.filter = TustinLowPass(s.cutoff)
         self._q: Vec2 = ZERO

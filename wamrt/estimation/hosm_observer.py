@@ -28,112 +28,21 @@ use e at t_(k-1), the implicit one at t_k (backward Euler, ``differentiators.ste
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Literal
 
-from wamrt.estimation.adaptation import AdaptationSettings, GainAdapter, make_adapter
+from wamrt.estimation.adaptation import GainAdapter, make_adapter
 from wamrt.estimation.base import ObserverOutput
 from wamrt.estimation.differentiators import (
-    LEVANT_RATIOS,
-    SCHEMES,
-    Scheme,
     State3,
     filtering_gains,
     step_explicit,
     step_filtering_implicit,
     step_implicit,
 )
+from wamrt.estimation.settings import HosmSettings
 from wamrt.model.cartesian import adaptive_damping, damped_inverse
 from wamrt.model.dynamics import compute_all_terms, coulomb_bound
 from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
-
-FrictionLaw = Literal["implicit", "smooth"]
-
-
-@dataclass(frozen=True, slots=True)
-class HosmSettings:
-    """Settings of the HOSM observer (the scenario's ``[observer]`` table for kind "hosm").
-
-    Units: L rad/s^3, k1 and k2 1/s, singular_threshold m^2, max_damping m.
-    """
-
-    L: tuple[float, float] = (50.0, 500.0)
-    """Nominal Levant constant per joint (bound on the rate of the lumped disturbance acceleration)."""
-    ratios: tuple[float, float, float] = LEVANT_RATIOS
-    k1: tuple[float, float] = (0.0, 0.0)
-    """The paper's linear gain on s1 in Eq. (7)."""
-    k2: tuple[float, float] = (0.0, 0.0)
-    """The paper's linear gain on e in Eq. (6)."""
-    discretisation: Scheme = "implicit"
-    """Default chosen by measurement (``python -m wamrt.bench.estimation``, 500 Hz, true model, F = (8, -6)
-    N): implicit settles to 3 % in 0.11 s with 0.002 N RMS error; explicit and homogeneous chatter
-    (about 0.25 N RMS, never inside 3 %). With quantised encoders: 0.17 N (implicit) vs 0.26 N RMS."""
-    filtering: int = 0
-    """Filtering order n_f (0..3) of Levant & Livne's filtering differentiator in each joint's channel: the
-    output error q - x1hat is integrated n_f times before the injections, and the gains are those of the
-    order 2 + n_f differentiator for the same L (``differentiators.step_filtering_implicit``). Backward
-    Euler only (needs ``discretisation = "implicit"``), without the linear gains k1, k2, and with the
-    ``bounded`` or ``none`` adaptation (the gains are rebuilt from the adapted L_hat). 0 = the paper's
-    observer."""
-    adaptation: AdaptationSettings = field(default_factory=AdaptationSettings)
-    use_compensator: bool = True
-    """Add the compensator's dtau to the nominal model inside f."""
-    singular_threshold: float = 0.02
-    max_damping: float = 0.05
-    force_cutoff: float = 0.0
-    """Corner (rad/s) of a first-order low-pass on z before the force output (0 = the paper's raw z).
-    The observer's own state z is not filtered; only tau_ext_hat and F_ext_hat are."""
-    friction: FrictionLaw = "implicit"
-    """Nominal Coulomb term of f. ``implicit`` (default): backward Euler of F_c Sgn(qd), Acary-Brogliato
-    style: with v = x2hat + h (a + z) the rate predicted without Coulomb friction (a the model acceleration
-    without it), the term is F_c sign(v) when |v| > h F_c (M^-1)_ii and v / (h (M^-1)_ii) otherwise
-    (the nominal friction stops the joint within the step, as stiction does). Stable at any h, no 2-cycle
-    at rest; during stick, friction absorbs the lumped torque up to F_c, so z only moves to the edge of
-    the admissible set (the external torque on a stuck joint is observable only up to +-F_c). Measured
-    (compare run, identified + network): HOSM force RMS error 1.17 / 1.75 N -> 0.62 / 1.18 N (x / z).
-    ``smooth``: F_c sat(x2hat / friction_smoothing),
-    the previous default (sgn when friction_smoothing = 0, the paper's literal term)."""
-    friction_smoothing: float = 0.1
-    """Width (rad/s) of the saturation replacing sgn(x2hat) in the nominal Coulomb term of f; 0 = the
-    paper's sgn. Measured: with sgn, an arm at rest makes x2hat toggle sign every step and f chatter by
-    2 F_c / M (a 2-cycle of about 0.04 rad/s in x2hat). f is evaluated explicitly, so the saturation's slope
-    must satisfy h F_c / (eps M_ii) < 1: 0.01 rad/s still cycles at 500 Hz on q2; 0.1 rad/s is stable."""
-    stribeck_smoothing: float = 0.02
-    """Width (rad/s) of the saturation sat(x2hat / eps) on the nominal model's Stribeck excess
-    (F_s - F_c) exp(-(x2hat/v_s)^2), used when the model has one (identified sets). The Coulomb part stays in
-    the implicit set-valued term (half-width F_c: widening the admissible set to F_s at rest let friction
-    absorb the contact torque of stuck joints, measured force RMS error 4.98 / 4.07 -> 7.28 / 5.36 % of
-    peak), the excess is explicit. Stability of the explicit term: h (F_s - F_c) / (eps M_ii) < 1, about
-    eps > 0.018 rad/s on q2 at 500 Hz. Measured (compare run, force error % of peak, x / z): without the
-    excess 4.98 / 4.07; eps 0.01 3.38 / 4.27 (q2 cycles: impedance error z 3.7 N); 0.02 3.58 / 2.99;
-    0.03 3.88 / 3.44; 0.05 4.04 / 3.21."""
-
-    def validate(self) -> None:
-        if self.force_cutoff < 0.0:
-            raise ValueError("observer.force_cutoff: must be >= 0")
-        if self.friction not in ("implicit", "smooth"):
-            raise ValueError(f"observer.friction: expected 'implicit' or 'smooth', got {self.friction!r}")
-        if self.stribeck_smoothing <= 0.0:
-            raise ValueError("observer.stribeck_smoothing: must be > 0")
-        if self.friction_smoothing < 0.0:
-            raise ValueError("observer.friction_smoothing: must be >= 0")
-        if self.discretisation not in SCHEMES:
-            raise ValueError(f"observer.discretisation: unknown scheme {self.discretisation!r}")
-        if not (self.L[0] > 0.0 and self.L[1] > 0.0):
-            raise ValueError("observer.L: must be positive")
-        if min(self.k1) < 0.0 or min(self.k2) < 0.0 or min(self.ratios) <= 0.0:
-            raise ValueError("observer: k1, k2 must be >= 0 and ratios > 0")
-        if not (isinstance(self.filtering, int) and 0 <= self.filtering <= 3):
-            raise ValueError(f"observer.filtering: expected an integer 0..3, got {self.filtering!r}")
-        if self.filtering > 0:
-            if self.discretisation != "implicit":
-                raise ValueError("observer.filtering: needs discretisation = 'implicit'")
-            if max(self.k1) > 0.0 or max(self.k2) > 0.0:
-                raise ValueError("observer.filtering: the linear gains k1, k2 must be 0")
-            if self.adaptation.law == "paper":
-                raise ValueError("observer.filtering: needs adaptation.law 'bounded' or 'none'")
-        self.adaptation.validate()
 
 
 def coulomb_step(
@@ -197,7 +106,6 @@ class HosmObserver:
 
     def __init__(self, model: PlanarWamModel, settings: HosmSettings | None = None) -> None:
         s = settings or HosmSettings()
-        s.validate()
         self.model = model
         self.settings = s
         self._implicit = s.discretisation == "implicit"
@@ -214,6 +122,9 @@ class HosmObserver:
         self._fc = (model.params.fc1, model.params.fc2)
         self._stribeck = model.stribeck
         self._es = s.stribeck_smoothing
+        self._eps = s.friction_smoothing
+        self._singular = s.singular_threshold
+        self._max_damping = s.max_damping
         self._hf = -1.0
         self._af = 1.0
         self._nf = s.filtering
@@ -255,7 +166,7 @@ class HosmObserver:
         self.terms_at = (q, x2, t)
         """The nominal terms at (q, qd_hat) of the last output, for a caller that needs them too."""
         self._M = M = t.M
-        eps = self.settings.friction_smoothing
+        eps = self._eps
         if self._ifr:
             p = self.model.params
             fr = (p.fv1 * x2[0], p.fv2 * x2[1])
@@ -277,7 +188,7 @@ class HosmObserver:
         te = (M[0] * z0 + M[1] * z1, M[2] * z0 + M[3] * z1)
         J = t.J
         det_j = J[0] * J[3] - J[1] * J[2]
-        lam = adaptive_damping(det_j, self.settings.singular_threshold, self.settings.max_damping)
+        lam = adaptive_damping(det_j, self._singular, self._max_damping)
         ji = damped_inverse(J, lam)
         f = (ji[0] * te[0] + ji[2] * te[1], ji[1] * te[0] + ji[3] * te[1])  # J^-T tau_ext
         return ObserverOutput(x2, f, te, (self.x1[0], self.x1[1]))

@@ -18,34 +18,13 @@ on the tool), J^-1 damped near the singularity. K_O in 1/s, per joint.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Literal
 
 from wamrt.estimation.base import Observer, ObserverOutput
+from wamrt.estimation.settings import GmoSettings
 from wamrt.model.cartesian import adaptive_damping, damped_inverse
 from wamrt.model.dynamics import compute_all_terms, coriolis_matrix
 from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
-
-VelocitySource = Literal["fd", "hosm"]
-
-
-@dataclass(frozen=True, slots=True)
-class GmoSettings:
-    """Settings of the momentum observer (kind "gmo"). K_O in 1/s."""
-
-    K_O: tuple[float, float] = (50.0, 50.0)
-    velocity: VelocitySource = "fd"
-    """Where qd comes from: the finite-difference baseline or the HOSM observer (its own settings)."""
-    use_compensator: bool = True
-    singular_threshold: float = 0.02
-    max_damping: float = 0.05
-
-    def validate(self) -> None:
-        if not (self.K_O[0] > 0.0 and self.K_O[1] > 0.0):
-            raise ValueError(f"observer.K_O: must be positive, got {self.K_O!r}")
-        if self.velocity not in ("fd", "hosm"):
-            raise ValueError(f"observer.velocity: expected 'fd' or 'hosm', got {self.velocity!r}")
 
 
 class MomentumObserver:
@@ -57,7 +36,6 @@ class MomentumObserver:
         self, model: PlanarWamModel, velocity: Observer, settings: GmoSettings | None = None
     ) -> None:
         s = settings or GmoSettings()
-        s.validate()
         self.model = model
         self.settings = s
         self.velocity = velocity

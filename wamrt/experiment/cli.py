@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -12,6 +11,7 @@ from wamrt.cli_args import number_in, positive, positive_int
 from wamrt.config import Scenario, load_scenario
 from wamrt.control.factory import CONTROLLER_NAMES
 from wamrt.experiment import OBSERVER_KINDS, PAIRINGS
+from wamrt.settings import replace
 
 DURATION = number_in(0.0, 3600.0, "s", lo_open=True)
 RATE = number_in(50.0, 2000.0, "Hz")
@@ -216,7 +216,7 @@ def cmd_fidelity(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     scenario = load_scenario(args.scenario) if args.scenario else Scenario(emulator=cfg.emulator)
     if args.rate is not None:
-        cfg = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, rate_hz=args.rate))
+        cfg = replace(cfg, loop=replace(cfg.loop, rate_hz=args.rate))
     res = run_fidelity(
         cfg,
         scenario,

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from wamrt.config import Scenario
+from wamrt.control.impedance import ImpedanceParams
 from wamrt.experiment import PAIRINGS
 from wamrt.experiment.runner import (
     TorqueCompensator,
@@ -64,13 +65,13 @@ def run_models(
 
 
 def _with_overrides(scenario: Scenario, name: str, overrides: dict[str, Any]) -> Scenario:
-    import dataclasses
+    from wamrt.settings import replace
 
     if not overrides:
         return scenario
     table = {k: dict(v) for k, v in scenario.controller.items()}
     table.setdefault(name, {}).update(overrides)
-    return dataclasses.replace(scenario, controller=table)
+    return replace(scenario, controller=table)
 
 
 def ratio_of(a: float, b: float) -> float:
@@ -299,7 +300,7 @@ def compare(
         traces[label] = (cols, m)
     summary["checks"] = checks({k: v for k, v in summary.items() if isinstance(v, dict)})
     summary["pairing"] = pairing
-    summary["plots"] = plot_compare(out, traces, scenario.impedance.params())
+    summary["plots"] = plot_compare(out, traces, ImpedanceParams(*scenario.impedance.matrices()))
     report = compensator_training_report(compensator)  # the training report of the SMC's network
     if report is not None:
         summary["compensation"] = report

@@ -37,6 +37,7 @@ import numpy as np
 
 from wamrt.config import SafetySettings, Scenario, scenario_from_table
 from wamrt.experiment.compare import ENSEMBLE_STEP, RUNS, ratio_of, run_member
+from wamrt.settings import replace
 
 MODEL_KINDS: dict[str, tuple[str, str | None]] = {
     "datasheet": ("datasheet", None),
@@ -86,14 +87,14 @@ class Cell:
 
     def scenario(self, base: Scenario) -> Scenario:
         """``base`` with this cell's model errors in its ``[emulator]`` table."""
-        emu = dataclasses.replace(
+        emu = replace(
             base.emulator,
             mass_scale=self.link_scale,
             inertia_scale=self.link_scale,
             friction_scale=self.friction_scale,
             payload_kg=self.payload_kg,
         )
-        return dataclasses.replace(base, emulator=emu)
+        return replace(base, emulator=emu)
 
     def params(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -24,6 +24,7 @@ import numpy as np
 from wamrt.config import ConfigError, Scenario
 from wamrt.control.base import Controller
 from wamrt.control.factory import make_controller
+from wamrt.control.impedance import ImpedanceParams
 from wamrt.estimation.base import Observer
 from wamrt.experiment import OBSERVER_KINDS
 from wamrt.experiment.metrics import compute_metrics
@@ -35,6 +36,8 @@ from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
 from wamrt.model.params import DATASHEET_PARAMS
 from wamrt.rt.pipeline import ControlPipeline, TorqueCompensator
+from wamrt.settings import Settings, to_table
+from wamrt.trajectory import PaperTrajectory
 
 TRACE_FIELDS = (
     "t",
@@ -115,7 +118,7 @@ def start_pose(scenario: Scenario, model: PlanarWamModel) -> Vec2:
     """Initial joint angles (rad): ``emulator.start_q`` or IK of the trajectory start, elbow-positive."""
     if scenario.emulator.start_q is not None:
         return scenario.emulator.start_q
-    ref0 = scenario.trajectory.sample(0.0)
+    ref0 = PaperTrajectory(scenario.trajectory).sample(0.0)
     return inverse_kinematics(model, ref0.x, elbow_positive=True)
 
 
@@ -136,8 +139,8 @@ def run_loop(
     plant's start pose off the scenario's (ensembles of otherwise identical runs)."""
     dt = 1.0 / rate_hz
     n = round(duration * rate_hz)
-    imp = scenario.impedance.params()
-    sampler = scenario.trajectory.sampler()
+    imp = ImpedanceParams(*scenario.impedance.matrices())
+    sampler = PaperTrajectory(scenario.trajectory).sampler()
     q0 = la.add(start_pose(scenario, nominal), start_offset)
     meas = plant.reset(q0)
     observer.reset(meas.q)
@@ -277,14 +280,14 @@ def run_experiment(
     ``shadow_observers``: baselines run on the same data (default: gmo and fd when available, minus the
     main one). ``seed`` seeds the emulator's noise. ``start_offset``: see ``run_loop``.
     """
-    import dataclasses
+    from wamrt.settings import replace
 
     if duration <= 0.0 or not math.isfinite(duration):
         raise ConfigError(f"duration must be a positive number of seconds, got {duration}")
     if not (rate_hz > 0.0 and math.isfinite(rate_hz)):
         raise ConfigError(f"rate_hz must be positive, got {rate_hz}")
-    scenario = dataclasses.replace(scenario, emulator=dataclasses.replace(scenario.emulator, seed=seed))
-    imp = scenario.impedance.params()
+    scenario = replace(scenario, emulator=replace(scenario.emulator, seed=seed))
+    imp = ImpedanceParams(*scenario.impedance.matrices())
     model, model_label = resolve_nominal(nominal)
     comp, comp_label = resolve_compensator(compensator)
     ctrl = (
@@ -320,10 +323,8 @@ def run_experiment(
         "label": label or ctrl.name,
     }
     settings = getattr(ctrl, "settings", None)
-    if settings is not None and dataclasses.is_dataclass(settings) and not isinstance(settings, type):
-        metrics["controller_settings"] = {
-            k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(settings).items()
-        }
+    if isinstance(settings, Settings):
+        metrics["controller_settings"] = to_table(settings)
     metrics.update(compute_metrics(cols, sh_cols, imp, rate_hz, scenario.trajectory.t_switch))
     if out_dir is not None:
         out = Path(out_dir)

@@ -139,7 +139,8 @@ class ControlDaemon:
         lim = config.impedance_limits
         self.bounds = ImpedanceBounds(lim.M_d_min, lim.M_d_max, lim.B_d_max, lim.K_d_max)
         tank = EnergyTank(lim.tank_initial_j, lim.tank_max_j) if lim.energy_tank else None
-        self.ramp = ImpedanceRamp(config.impedance.params(), lim.ramp_time_s, tank)
+        m_d, b_d, k_d = config.impedance.matrices()
+        self.ramp = ImpedanceRamp(ImpedanceParams(m_d, b_d, k_d), lim.ramp_time_s, tank)
         self.mode = "disconnected"
         self.fault = ""
         self.fault_at = 0.0
