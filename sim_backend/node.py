@@ -98,8 +98,7 @@ class EmulatorNode:
 
     def _advance(self, dt: float) -> None:
         """Step physics by the wall-clock time elapsed, in whole physics steps, and tell the world how far
-        the present is past the last one (``ArmWorld.lead``; called under the arm lock, before every frame
-        is handled and on every tick).
+        the present is past the last one (``ArmWorld.lead``; called under the arm lock on every tick).
 
         While the safety puck is not active the motor pucks are in MODE 0, which brakes the motors: the arm
         is held where it is (time advances, physics does not)."""
@@ -115,19 +114,26 @@ class EmulatorNode:
             self.world.advance(n, braked=self.arm.safety.mode != SafetyMode.ACTIVE)
         self.world.lead = self._debt
 
+    def _at_frame(self, elapsed: float) -> None:
+        """A frame arrived ``elapsed`` s after the last tick: the world answers for that instant (called
+        under the arm lock). No physics steps here: they wait for the tick, after the reply has gone."""
+        self.world.lead = self._debt + elapsed
+
     def start(self) -> None:
-        # What exists now (PyBullet, the model, the bus) lives as long as the emulator: out of the
-        # collector's reach, so a full collection while serving walks only new objects (a long one would
-        # look to the host like lost position replies).
-        gc.collect()
-        gc.freeze()
+        """Serve the bus in a thread of its own (:meth:`run`)."""
         self._stop.clear()
         self._thread = threading.Thread(target=self.run, name="emulator", daemon=True)
         self._thread.start()
 
     def run(self) -> None:
         """Serve the bus in this thread until :attr:`stopping` is set."""
-        self.arm.run_forever(self._stop, self._advance, self.options.tick_s)
+        # What exists now (PyBullet, the model, the bus) lives as long as the emulator: out of the
+        # collector's reach, so a full collection while serving walks only new objects. A full collection
+        # of everything took 30 ms here, 3.5 s into serving at 1 kHz: 20 position requests unanswered, and
+        # the host faults.
+        gc.collect()
+        gc.freeze()
+        self.arm.run_forever(self._stop, self._advance, self.options.tick_s, on_frame=self._at_frame)
 
     @property
     def stopping(self) -> threading.Event:

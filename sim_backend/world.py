@@ -177,12 +177,14 @@ class ArmWorld:
 
     Torques are held between calls to ``set_joint_torques``; ``step(dt)`` advances by whole physics steps.
 
-    In real time the wall clock runs between physics steps: :attr:`lead` (s, ``0 <= lead < dt``) is how far
-    the present instant is past the last completed step. A reading then gives the joints at the present
-    instant (extrapolated by their rates), and a torque that arrives part-way through a step acts for the
-    rest of that step only (the step applies the time-weighted torque), as a puck samples its encoder
-    and drives its motor when a frame arrives rather than on a physics step's boundary. Lock-step runs
-    keep ``lead`` at 0, where both are exact.
+    In real time the wall clock runs between physics steps: :attr:`lead` (s, >= 0; below ``dt`` unless the
+    emulator's tick is late) is how far the present instant is past the last completed step. A reading then
+    gives the joints at the present instant (extrapolated by their rates), and a torque that arrives
+    part-way through a step acts for the rest of that step only (the step applies the time-weighted torque),
+    as a puck samples its encoder and drives its motor when a frame arrives rather than on a physics step's
+    boundary. The real-time emulator sets ``lead`` at each frame and steps physics only on its tick, after
+    the reply: a physics step between a request and its reply would delay every reply by a step's compute.
+    Lock-step runs keep ``lead`` at 0, where both are exact.
     """
 
     def __init__(self, config: WorldConfig | None = None) -> None:

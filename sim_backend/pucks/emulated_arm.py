@@ -257,11 +257,14 @@ class EmulatedArm:
         stop_event: threading.Event,
         on_step: Callable[[float], None] | None = None,
         period_s: float = 0.001,
+        on_frame: Callable[[float], None] | None = None,
     ) -> None:
-        """Serve the bus until ``stop_event`` is set: frames are answered as they arrive; before each frame
-        and every ``period_s``, ``on_step(dt)`` (advance the plant by the wall-clock time elapsed) runs, and
-        :meth:`tick` every ``period_s``.
-        """
+        """Serve the bus until ``stop_event`` is set: frames are answered as they arrive; every ``period_s``
+        ``on_step(dt)`` (e.g. advance the plant by the wall-clock time elapsed) and :meth:`tick` run.
+
+        ``on_frame(elapsed)`` runs before each frame is handled, with the time since the last ``on_step``
+        (s): the plant can then answer for the frame's arrival instant (``ArmWorld.lead``) without stepping
+        its physics between a request and its reply."""
         # Frames that queued on our socket before we served (a host polling while this process started)
         # were sent to pucks that were not powered yet: a real puck never sees them. Answering them all now
         # would burst hundreds of stale replies onto the bus.
@@ -273,12 +276,9 @@ class EmulatedArm:
             frame = self.port.recv(max(0.0, next_tick - time.monotonic()))
             now = time.monotonic()
             if frame is not None:
-                # The plant is brought up to the frame's arrival first: a position reply then reads the
-                # joints at the request, and a torque acts from its arrival (see ArmWorld.lead).
-                if on_step is not None:
+                if on_frame is not None:
                     with self.lock:
-                        on_step(now - last)
-                    last = now
+                        on_frame(now - last)
                 self.handle_frame(frame[0], frame[1])
             if now >= next_tick:
                 if on_step is not None:

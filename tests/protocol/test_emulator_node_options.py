@@ -36,3 +36,29 @@ def test_the_emulator_node_builds_the_configured_variant_and_traces_its_frames(t
         node.stop()
     frames = [(m.arbitration_id, bytes(m.data), m.is_rx, m.channel) for m in read_frames(log_path)]
     assert frames == [(0x007, b"\x05", True, "virtual"), (0x4E6, bytes.fromhex("85000000"), False, "virtual")]
+
+
+def test_serving_puts_the_emulator_out_of_the_collectors_reach_whichever_entry_point() -> None:
+    """``run()`` (the stdin-driven emulator of the benches) freezes the heap as ``start()`` does: a full
+    collection of PyBullet's and the model's objects stalled the emulator 30 ms (a host fault at 1 kHz)."""
+    import gc
+    import threading
+
+    from sim_backend.node import EmulatorNode, EmulatorOptions
+
+    gc.unfreeze()
+    node = EmulatorNode(Scenario(), EmulatorOptions("virtual", "wamrt-emu-freeze"))
+    t = threading.Thread(target=node.run, daemon=True)
+    try:
+        t.start()
+        for _ in range(200):
+            if gc.get_freeze_count() > 0:
+                break
+            threading.Event().wait(0.01)
+        assert gc.get_freeze_count() > 0
+    finally:
+        node.stopping.set()
+        t.join(2.0)
+        node.stop()
+        gc.unfreeze()
+    assert not t.is_alive()
