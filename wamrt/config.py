@@ -13,7 +13,6 @@ so every other part of the project can read the configuration.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -244,31 +243,25 @@ class DaemonSettings(Settings, frozen=True):
     """Time constant of the bumpless torque blend at a controller switch, s."""
 
 
-@dataclass(frozen=True, slots=True)
-class AuthSettings:
-    """A dataclass, not a Struct, for now: callers still copy it with ``dataclasses.replace``
-    (``wamrt.settings.replace`` copies either kind; ``load`` refuses a dataclass's unknown keys too)."""
-
+class AuthSettings(Settings, frozen=True):
     token_file: str = "~/.config/wamrt/token"
 
 
-@dataclass(frozen=True, slots=True)
-class ProcessConfig:
-    """Everything ``wamrt daemon``, ``emulator`` and ``dashboard`` read (``wamrt config`` prints it). A
-    dataclass of Structs, for now (see ``AuthSettings``)."""
+class ProcessConfig(Settings, frozen=True):
+    """Everything ``wamrt daemon``, ``emulator`` and ``dashboard`` read (``wamrt config`` prints it)."""
 
-    bus: BusSettings = field(default_factory=BusSettings)
-    loop: LoopSettings = field(default_factory=LoopSettings)
-    zenoh: ZenohSettings = field(default_factory=ZenohSettings)
-    telemetry: TelemetrySettings = field(default_factory=TelemetrySettings)
-    impedance: ImpedanceSettings = field(default_factory=ImpedanceSettings)
-    impedance_limits: ImpedanceLimits = field(default_factory=ImpedanceLimits)
-    daemon: DaemonSettings = field(default_factory=DaemonSettings)
-    observer: dict[str, Any] = field(default_factory=dict)
-    controller: dict[str, Any] = field(default_factory=dict)
-    safety: SafetySettings = field(default_factory=SafetySettings)
-    auth: AuthSettings = field(default_factory=AuthSettings)
-    emulator: EmulatorSettings = field(default_factory=EmulatorSettings)
+    bus: BusSettings = msgspec.field(default_factory=BusSettings)
+    loop: LoopSettings = msgspec.field(default_factory=LoopSettings)
+    zenoh: ZenohSettings = msgspec.field(default_factory=ZenohSettings)
+    telemetry: TelemetrySettings = msgspec.field(default_factory=TelemetrySettings)
+    impedance: ImpedanceSettings = msgspec.field(default_factory=ImpedanceSettings)
+    impedance_limits: ImpedanceLimits = msgspec.field(default_factory=ImpedanceLimits)
+    daemon: DaemonSettings = msgspec.field(default_factory=DaemonSettings)
+    observer: dict[str, Any] = msgspec.field(default_factory=dict)
+    controller: dict[str, Any] = msgspec.field(default_factory=dict)
+    safety: SafetySettings = msgspec.field(default_factory=SafetySettings)
+    auth: AuthSettings = msgspec.field(default_factory=AuthSettings)
+    emulator: EmulatorSettings = msgspec.field(default_factory=EmulatorSettings)
 
     def to_table(self) -> dict[str, Any]:
         out: dict[str, Any] = to_table(self)

@@ -32,6 +32,7 @@ import numpy as np
 from wamrt.api.payloads import parse_cycles
 from wamrt.config import ProcessConfig, Scenario
 from wamrt.experiment.fidelity_metrics import RATIO_KEYS, FidelityTrace, Impedance, fidelity_metrics
+from wamrt.settings import replace
 
 HOME = (-2.0, 3.13)
 """The emulated WAM's power-on pose (libbarrett's home), where the daemon activates it in both runs."""
@@ -211,9 +212,7 @@ def live_trace(
     from dashboard.demo import DemoStack, free_port
 
     with tempfile.TemporaryDirectory(prefix="wamrt-fidelity-") as tmp:
-        cfg = dataclasses.replace(
-            cfg, auth=dataclasses.replace(cfg.auth, token_file=str(Path(tmp) / "token"))
-        )
+        cfg = replace(cfg, auth=replace(cfg.auth, token_file=str(Path(tmp) / "token")))
         stack = DemoStack(
             cfg,
             bus="udp_multicast",
@@ -281,7 +280,7 @@ def run_fidelity(
     spread as to the median."""
     from wamrt.rt.service import nominal_model
 
-    cfg = dataclasses.replace(cfg, emulator=scenario.emulator)
+    cfg = replace(cfg, emulator=scenario.emulator)
     model = nominal_model("true")  # figures use the true kinematics (the reference's joint rates)
     live_tr = live_trace(cfg, duration_s, progress)
     progress("lock-step: the same daemon, the same scenario")
