@@ -58,6 +58,10 @@ from wamrt.trajectory import CartesianRef
 log = logging.getLogger(__name__)
 
 _NOT_HELD = (False, False)
+START_FREE_S = (0.2, 0.5)
+"""After a joint-space move hands the arm to the task at rest, the observer keeps its free-motion friction
+treatment for the first of these (s), then until no joint is held, for at most the second (see
+``ControlDaemon._reference``)."""
 LATE_FRACTION = 0.25
 """A cycle whose wake-up comes later than this fraction of a period after its release counts as late."""
 
@@ -125,6 +129,9 @@ class ControlDaemon:
         self._moving = False
         """The pipeline runs the joint-space move (the reference's approach and return segments, while a
         tracking controller is selected: it takes over again when the move ends)."""
+        self._start_free_at = -1.0
+        """When the task started from rest after a joint-space move, t (s since activation), while the
+        observer still treats the arm as in free motion (< 0: not)."""
         self._q: Vec2 = (0.0, 0.0)
         self._qd_hat: Vec2 = (0.0, 0.0)
         self.phase = "hold"
@@ -557,8 +564,11 @@ class ControlDaemon:
         return self._last_ref
 
     def _tell_observer(self, free_motion: bool) -> None:
-        """Whether the arm is in a joint-space move (free space expected): an observer with that notion
-        (``HosmObserver.free_motion``) then splits the friction of a held joint exactly."""
+        """Whether the arm is known to be in free space (a joint-space move, and a task's first moments
+        from rest after one): an observer with that notion (``HosmObserver.free_motion``) then splits the
+        friction of a held joint exactly."""
+        if not free_motion:
+            self._start_free_at = -1.0
         obs = self.pipeline.observer
         if hasattr(obs, "free_motion"):
             obs.free_motion = free_motion
@@ -582,6 +592,7 @@ class ControlDaemon:
             self._mover.target = sample.joint
         if move != self._moving:
             self._moving = move
+            self._tell_observer(True)
             if move:
                 self.pipeline.switch(self._mover)
             else:
@@ -591,7 +602,15 @@ class ControlDaemon:
                 # first acceleration).
                 self.pipeline.observer.reset(self._q, self._qd_hat)
                 self.pipeline.switch(self._controllers[self.controller_name], blend=False)
-            self._tell_observer(move)
+                # The arm is in free space until it has moved: a joint creeping out of stiction is held by
+                # friction, not by the environment, and an estimate that called it a force (3.8 N for
+                # 0.15 s at every start, measured) would have the impedance law comply with it.
+                self._start_free_at = t
+        elif self._start_free_at >= 0.0:
+            held = getattr(self.pipeline.observer, "held", _NOT_HELD)
+            since = t - self._start_free_at
+            if since >= START_FREE_S[1] or (since >= START_FREE_S[0] and not (held[0] or held[1])):
+                self._tell_observer(False)
         self._last_ref = sample.ref
         return sample.ref
 

@@ -26,6 +26,9 @@ FRICTION_SLEW_S = 0.004
 """Default ``ControlPipeline.friction_slew_s``, s."""
 REF_RATE_MIN = 1e-3
 """A reference joint rate below this (rad/s) gives a held joint no friction direction."""
+REST_RATE = 1e-3
+"""After a start at rest, a joint whose estimated rate has not yet left +-this (rad/s) counts as at rest
+for the friction feed-forward's direction."""
 
 
 class TorqueCompensator(Protocol):
@@ -52,6 +55,8 @@ class ControlPipeline:
         +1 in at least this many s instead of in one cycle, which bounds a cycle's torque step to
         2 F_s dt / slew (0.52 N m on q2 at 500 Hz instead of 2.6); 0: the plain sgn."""
         self._fsign: Vec2 = (0.0, 0.0)
+        self._at_rest = (False, False)
+        """Per joint: started at rest and not moved since (see ``control``)."""
         self._no_blend = False
         self.observer = observer
         # An observer that evaluates this very model at (q, qd_hat) itself (the HOSM observer's
@@ -95,6 +100,7 @@ class ControlPipeline:
         self._pending = controller
         if not blend:
             self._no_blend = True
+            self._at_rest = (True, True)
 
     def control(
         self,
@@ -119,8 +125,22 @@ class ControlPipeline:
             qd = est.qd_hat
             # A joint the observer holds at rest (rate exactly zero) is compensated in the direction its
             # reference starts to move: at a start from rest sgn(qd_hat) is 0 until the joint has broken
-            # free on the impedance error alone, which is a stick and then a jolt.
+            # free on the impedance error alone, which is a stick and then a jolt. After a start at rest
+            # (``start_from``, a switch without blend) a joint counts as at rest until its estimated rate
+            # first leaves +-REST_RATE: the estimate of a joint at rest is +-1e-5 rad/s of the observer's
+            # own dynamics, not zero, and its sign pushed F_s the wrong way (a kick backwards, then the
+            # joint held against the tracking law by its own compensation until it broke free, 1 rad/s).
             w0, w1 = qd
+            r0, r1 = self._at_rest
+            if r0 and not -REST_RATE < w0 < REST_RATE:
+                r0 = False
+            if r1 and not -REST_RATE < w1 < REST_RATE:
+                r1 = False
+            self._at_rest = (r0, r1)
+            if r0:
+                w0 = 0.0
+            if r1:
+                w1 = 0.0
             if w0 == 0.0 or w1 == 0.0:
                 jd = abs(la.det(terms.J))
                 ji = damped_inverse(terms.J, 0.0 if jd > 1e-3 else 0.05)
@@ -187,6 +207,7 @@ class ControlPipeline:
         controller with no blend (a start, not a switch: the previous torque was not the controller's)."""
         self.tau = tau
         self._no_blend = True
+        self._at_rest = (True, True)
 
     def hold(self, tau: Vec2) -> None:
         """Record a torque applied without the controller (idle, hold on lost replies, fault)."""
