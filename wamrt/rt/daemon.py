@@ -60,8 +60,8 @@ log = logging.getLogger(__name__)
 _NOT_HELD = (False, False)
 START_FREE_S = (0.2, 0.5)
 """After a joint-space move hands the arm to the task at rest, the observer keeps its free-motion friction
-treatment for the first of these (s), then until no joint is held, for at most the second (see
-``ControlDaemon._reference``)."""
+treatment for the first of these (s), then until no joint is held, for at most the second: the arm is in
+free space until it has moved."""
 LATE_FRACTION = 0.25
 """A cycle whose wake-up comes later than this fraction of a period after its release counts as late."""
 
