@@ -114,3 +114,51 @@ def test_a_held_joint_is_compensated_along_its_reference() -> None:
     assert out[-1][0] == pytest.approx(MODEL.params.fs1, rel=1e-6)
     assert out[-1][1] == pytest.approx(-MODEL.params.fs2, rel=1e-6)
     assert _max_step(out) <= max(MODEL.params.fs1, MODEL.params.fs2) * 2.0 * DT / FRICTION_SLEW_S + 1e-9
+
+
+class _HeldObserver(_Observer):
+    """Scripted rates, with the HOSM observer's ``held`` and ``free_motion`` flags."""
+
+    def __init__(self, rates: list[Vec2], held: Vec2, free_motion: bool) -> None:
+        super().__init__(rates)
+        self.held = held
+        self.free_motion = free_motion
+
+
+def _run(pipe: ControlPipeline, qd_ref: Vec2, n: int) -> list[Vec2]:
+    from wamrt.model import linalg2 as la
+    from wamrt.model.kinematics import jacobian
+
+    imp = ImpedanceParams((2.0, 0.0, 0.0, 2.0), (40.0, 0.0, 0.0, 40.0), (200.0, 0.0, 0.0, 200.0))
+    ref = CartesianRef((0.0, 0.5), la.matvec(jacobian(MODEL, Q), qd_ref), (0.0, 0.0))
+    out = []
+    for _ in range(n):
+        est, terms = pipe.estimate(Q, DT)
+        out.append(pipe.control(0.0, DT, Q, est, terms, ref, imp))
+    return out
+
+
+def test_after_a_start_at_rest_the_estimates_sign_does_not_choose_the_direction() -> None:
+    """A joint at rest reads +-1e-5 rad/s, not 0: after ``start_from`` its dry friction follows the
+    reference (+ on q1, - on q2) rather than that sign (- on q1, + on q2), until it has moved."""
+    tiny = [(-1e-5, 1e-5)] * 6
+    pipe = ControlPipeline(MODEL, _Observer(tiny), _FrictionOut(), None, blend_s=0.0)
+    pipe.start_from((0.0, 0.0))
+    out = _run(pipe, (0.02, -0.03), 6)
+    assert out[-1][0] > 0.9 * MODEL.params.fs1 and out[-1][1] < -0.9 * MODEL.params.fs2
+    # Without a start at rest (a running controller) the estimate's sign still rules: the relay.
+    pipe = ControlPipeline(MODEL, _Observer(list(tiny)), _FrictionOut(), None, blend_s=0.0)
+    out = _run(pipe, (0.02, -0.03), 6)
+    assert out[-1][0] < 0.0 and out[-1][1] > 0.0
+
+
+def test_at_a_free_start_a_held_joint_follows_its_reference() -> None:
+    """q2 stopped again, its estimate still +1e-5 rad/s, the reference going the other way: while the daemon
+    marks the task's start free (``free_start``) the held joint is compensated along the reference; in the
+    task at large (contact possible), by the estimate's sign."""
+    rates = [(0.2, 1e-5)] * 6
+    free = ControlPipeline(MODEL, _HeldObserver(rates, (False, True), True), _FrictionOut(), None, 0.0)
+    free.free_start = True
+    assert _run(free, (0.2, -0.05), 6)[-1][1] < -0.9 * MODEL.params.fs2
+    task = ControlPipeline(MODEL, _HeldObserver(list(rates), (False, True), False), _FrictionOut(), None, 0.0)
+    assert _run(task, (0.2, -0.05), 6)[-1][1] > 0.9 * MODEL.params.fs2

@@ -569,6 +569,7 @@ class ControlDaemon:
         friction of a held joint exactly."""
         if not free_motion:
             self._start_free_at = -1.0
+        self.pipeline.free_start = free_motion and self._start_free_at >= 0.0
         obs = self.pipeline.observer
         if hasattr(obs, "free_motion"):
             obs.free_motion = free_motion
@@ -592,6 +593,7 @@ class ControlDaemon:
             self._mover.target = sample.joint
         if move != self._moving:
             self._moving = move
+            self._start_free_at = -1.0
             self._tell_observer(True)
             if move:
                 self.pipeline.switch(self._mover)
@@ -602,6 +604,7 @@ class ControlDaemon:
                 # first acceleration).
                 self.pipeline.observer.reset(self._q, self._qd_hat)
                 self.pipeline.switch(self._controllers[self.controller_name], blend=False)
+                self.pipeline.free_start = True
                 # The arm is in free space until it has moved: a joint creeping out of stiction is held by
                 # friction, not by the environment, and an estimate that called it a force (3.8 N for
                 # 0.15 s at every start, measured) would have the impedance law comply with it.

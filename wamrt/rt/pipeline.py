@@ -62,6 +62,11 @@ class ControlPipeline:
         # An observer that evaluates this very model at (q, qd_hat) itself (the HOSM observer's
         # ``terms_at``) saves a second evaluation: the terms are a pure function of (model, q, qd).
         self._observer_terms = getattr(observer, "model", None) is model and hasattr(observer, "terms_at")
+        self._observer_held = hasattr(observer, "held")
+        self.free_start = False
+        """Set by the daemon while a task that started at rest in free space has not got going (its
+        joints not yet broken away): a joint the observer holds (``held``) is then compensated along its
+        reference, not by the sign of its estimate."""
         self.controller = controller
         self.compensator = compensator
         self.blend_s = blend_s
@@ -137,6 +142,15 @@ class ControlPipeline:
             if r1 and not -REST_RATE < w1 < REST_RATE:
                 r1 = False
             self._at_rest = (r0, r1)
+            if self._observer_held and self.free_start:
+                # A task's first moments from rest in known free space (``free_start``): a joint the
+                # observer holds is at rest, whatever the sign of its estimate. Not in the task at large:
+                # there the relay on the estimate's sign measured better in contact (every held joint, or
+                # every one with an estimated force under 1 N: the force error along z 4.4 -> 5.8 % of the
+                # peak, 16 start poses); nor in the joint-space moves, whose return starts in contact.
+                held = self.observer.held  # type: ignore[attr-defined]
+                r0 = r0 or held[0]
+                r1 = r1 or held[1]
             if r0:
                 w0 = 0.0
             if r1:
