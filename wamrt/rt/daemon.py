@@ -146,8 +146,7 @@ class ControlDaemon:
         lim = config.impedance_limits
         self.bounds = ImpedanceBounds(lim.M_d_min, lim.M_d_max, lim.B_d_max, lim.K_d_max)
         tank = EnergyTank(lim.tank_initial_j, lim.tank_max_j) if lim.energy_tank else None
-        m_d, b_d, k_d = config.impedance.matrices()
-        self.ramp = ImpedanceRamp(ImpedanceParams(m_d, b_d, k_d), lim.ramp_time_s, tank)
+        self.ramp = ImpedanceRamp(ImpedanceParams(*config.impedance.matrices()), lim.ramp_time_s, tank)
         self.mode = "disconnected"
         self.fault = ""
         self.fault_at = 0.0
@@ -593,8 +592,6 @@ class ControlDaemon:
             self._mover.target = sample.joint
         if move != self._moving:
             self._moving = move
-            self._start_free_at = -1.0
-            self._tell_observer(True)
             if move:
                 self.pipeline.switch(self._mover)
             else:
@@ -604,11 +601,12 @@ class ControlDaemon:
                 # first acceleration).
                 self.pipeline.observer.reset(self._q, self._qd_hat)
                 self.pipeline.switch(self._controllers[self.controller_name], blend=False)
-                self.pipeline.free_start = True
-                # The arm is in free space until it has moved: a joint creeping out of stiction is held by
-                # friction, not by the environment, and an estimate that called it a force (3.8 N for
-                # 0.15 s at every start, measured) would have the impedance law comply with it.
-                self._start_free_at = t
+            # Free space either way: the move's, and a task's start until the arm has moved (a joint
+            # creeping out of stiction is held by friction, not by the environment, and an estimate that
+            # called it a force, 3.8 N for 0.15 s at every start, measured, would have the impedance law
+            # comply with it).
+            self._start_free_at = -1.0 if move else t
+            self._tell_observer(True)
         elif self._start_free_at >= 0.0:
             held = getattr(self.pipeline.observer, "held", _NOT_HELD)
             since = t - self._start_free_at
