@@ -62,7 +62,7 @@ PHASE_LABELS = {
     "paper": "the paper's motion",
     "stop": "stop",
     "return": "return (joint-space move)",
-    "hold": "hold",
+    "none": "no task",
 }
 
 
@@ -417,7 +417,7 @@ class Dashboard:
 
     def _estimate_html(self, st: dict[str, Any] | None) -> str:
         """What the operator needs to trust the force estimate: the reference's phase, joints held by
-        friction (their share of the estimate is uncertain by their stiction) and held or late cycles in the
+        friction (their share of the estimate is uncertain by their stiction) and incomplete or late cycles in the
         last ``TRUST_WINDOW_S`` (the loop ran without a complete reading, or late). A cause stays shown for
         ``TRUST_HOLD_S`` after it was last seen: the marker changes a few times a second at most (each change
         re-renders the panel, plots included)."""
@@ -427,19 +427,19 @@ class Dashboard:
         now = time.monotonic()
         raw = st.get("loop")
         loop: dict[str, Any] = raw if isinstance(raw, dict) else {}
-        counts = (int(loop.get("held_cycles") or 0), int(loop.get("late_cycles") or 0))
+        counts = (int(loop.get("incomplete_cycles") or 0), int(loop.get("late_cycles") or 0))
         hist = self._trust_hist
         hist.append((now, *counts))
         while len(hist) > 2 and now - hist[1][0] >= TRUST_WINDOW_S:
             hist.popleft()
         seen = self._trust_seen
-        held = st.get("held")
-        if isinstance(held, list):
-            for name, h in zip(("q1", "q2"), held, strict=False):
+        stuck = st.get("stuck")
+        if isinstance(stuck, list):
+            for name, h in zip(("q1", "q2"), stuck, strict=False):
                 if h:
                     seen[name] = now
         if counts[0] > hist[0][1]:
-            seen["held"] = now
+            seen["incomplete"] = now
         if counts[1] > hist[0][2]:
             seen["late"] = now
         recent = {k for k, t in seen.items() if now - t < TRUST_HOLD_S}
@@ -447,11 +447,11 @@ class Dashboard:
         joints = [j for j in ("q1", "q2") if j in recent]
         if joints:
             warnings.append(
-                f"{' and '.join(joints)} held by friction: the force estimate along "
+                f"{' and '.join(joints)} stuck in friction: the force estimate along "
                 f"{'them' if len(joints) > 1 else 'it'} is uncertain by the joint's stiction"
             )
-        if "held" in recent:
-            warnings.append("held cycles (incomplete position replies)")
+        if "incomplete" in recent:
+            warnings.append("incomplete cycles (position replies missing)")
         if "late" in recent:
             warnings.append("late cycles")
         phase = str(st.get("phase", ""))

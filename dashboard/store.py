@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from wamrt.rt.state import LAYOUT
+from wamrt.wire.state import LAYOUT
 
-# Plotted columns, in CSV order: flat names of the state's numbers (``wamrt.rt.state.LAYOUT.flatten``),
+# Plotted columns, in CSV order: flat names of the state's numbers (``wamrt.wire.state.LAYOUT.flatten``),
 # the emulator's true force and the observer gains. ``t`` is the daemon's clock (s).
 COLUMNS: tuple[str, ...] = (
     "t",

@@ -18,6 +18,7 @@ from typing import Any
 
 import msgspec
 
+from wamrt.impedance_rules import NAMES, ImpedanceBounds, ImpedanceRuleError, parse_matrix
 from wamrt.settings import ConfigError as ConfigError  # re-exported: the schema's errors are the library's
 from wamrt.settings import Settings, load, load_toml, to_table
 from wamrt.trajectory_settings import TrajectorySettings
@@ -79,8 +80,8 @@ class EmulatorSettings(Settings, frozen=True):
 
 class ImpedanceSettings(Settings, frozen=True):
     """Target impedance, diagonal (2 values) or full 2x2 row-major (4 values): M_d kg, B_d N s/m, K_d N/m.
-    Each must be symmetric, M_d positive definite (smallest eigenvalue >= 0.05 kg), B_d and K_d positive
-    semi-definite; ``wamrt.control.impedance.ImpedanceParams(*settings.matrices())`` is the controllers'
+    The rules are ``wamrt.impedance_rules``'s (symmetric, M_d positive definite, B_d and K_d positive
+    semi-definite); ``wamrt.control.impedance.ImpedanceParams(*settings.matrices())`` is the controllers'
     form."""
 
     M_d: tuple[float, ...] = (2.0, 2.0)
@@ -92,20 +93,11 @@ class ImpedanceSettings(Settings, frozen=True):
         return (_mat2(self.M_d), _mat2(self.B_d), _mat2(self.K_d))
 
     def __post_init__(self) -> None:
-        for name in ("M_d", "B_d", "K_d"):
-            v = getattr(self, name)
-            if len(v) not in (2, 4):
-                raise ConfigError(f"impedance.{name}: expected 2 (diagonal) or 4 (2x2) values, got {len(v)}")
-            m = _mat2(v)
-            if not all(isinstance(x, float | int) and math.isfinite(x) for x in m):
-                raise ConfigError(f"impedance.{name}: must be finite numbers, got {v!r}")
-            if abs(m[1] - m[2]) > 1e-9 * max(1.0, abs(m[1]), abs(m[2])):
-                raise ConfigError(f"impedance.{name}: must be symmetric, got {v!r}")
-            tr, det = m[0] + m[3], m[0] * m[3] - m[1] * m[2]
-            lo = tr / 2.0 - math.sqrt(max(0.0, tr * tr / 4.0 - det))
-            floor = 0.05 if name == "M_d" else 0.0
-            if lo < floor or (name == "M_d" and lo <= 0.0):
-                raise ConfigError(f"impedance.{name}: smallest eigenvalue {lo:.6g} is below {floor:.6g}")
+        for name in NAMES:
+            try:
+                parse_matrix(name, getattr(self, name))
+            except ImpedanceRuleError as e:
+                raise ConfigError(f"impedance.{e}") from None
 
 
 def _mat2(v: tuple[float, ...]) -> Mat2:
@@ -204,15 +196,25 @@ class TelemetrySettings(Settings, frozen=True):
     never contended by JSON formatting); thread: a publisher thread in the daemon process."""
 
 
+_BOUNDS = ImpedanceBounds()
+
+
 class ImpedanceLimits(Settings, frozen=True):
-    M_d_min: float = 0.1
-    M_d_max: float = 50.0
-    B_d_max: float = 2000.0
-    K_d_max: float = 5000.0
+    """What an operator may set live (eigenvalue ranges of the matrices, ``wamrt.impedance_rules``) and how
+    the effective impedance follows a new target."""
+
+    M_d_min: float = _BOUNDS.M_d_min
+    M_d_max: float = _BOUNDS.M_d_max
+    B_d_max: float = _BOUNDS.B_d_max
+    K_d_max: float = _BOUNDS.K_d_max
     ramp_time_s: float = 0.2
     energy_tank: bool = False
     tank_initial_j: float = 2.0
     tank_max_j: float = 5.0
+
+    def bounds(self) -> ImpedanceBounds:
+        """The ranges as the rules take them."""
+        return ImpedanceBounds(self.M_d_min, self.M_d_max, self.B_d_max, self.K_d_max)
 
 
 class SafetySettings(Settings, frozen=True):

@@ -40,7 +40,6 @@ MODULES: tuple[str, ...] = (
     "wamrt.control.smc_impedance",
     "wamrt.control.joint_move",
     "wamrt.compensator.network",
-    "wamrt.rt.pipeline",
     "wamrt.protocol.ids",
     "wamrt.protocol.udp_wire",
     "wamrt.protocol.codec",
@@ -49,6 +48,13 @@ MODULES: tuple[str, ...] = (
     "wamrt.protocol.host_driver",
     "wamrt.rt.reference",
     "wamrt.rt.scheduler",
+    "wamrt.rt.supervisor",
+    "wamrt.rt.sequencer",
+    "wamrt.rt.friction_feedforward",
+    "wamrt.rt.manager",
+    "wamrt.rt.estimator",
+    "wamrt.rt.cycle",
+    "wamrt.rt.recorder",
     "wamrt.rt.daemon",
 )
 """Compiled, in dependency order. What stays interpreted: the rarely used controllers and observers (they

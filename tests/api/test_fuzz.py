@@ -17,7 +17,8 @@ from hypothesis import strategies as st
 
 from tests.api.conftest import validator
 from wamrt.api.client import Client
-from wamrt.control.impedance_tuning import ImpedanceBounds, ImpedanceRequestError, validate_request
+from wamrt.control.impedance_tuning import validate_request
+from wamrt.impedance_rules import ImpedanceBounds, ImpedanceRuleError
 from wamrt.rt.daemon import RequestRejectedError  # noqa: F401  (the daemon's reason type)
 
 FUZZ = settings(
@@ -88,7 +89,7 @@ def _would_apply_impedance(req: dict[str, Any], status: dict[str, Any]) -> bool:
         return False
     try:
         validate_request(fields, cur, bounds)
-    except (ImpedanceRequestError, OverflowError, TypeError, ValueError):
+    except (ImpedanceRuleError, OverflowError, TypeError, ValueError):
         return False
     return True
 

@@ -19,7 +19,7 @@ from wamrt.api.schemas import schema_for_key, schema_names
 from wamrt.api.session import session_config
 from wamrt.config import ProcessConfig, ZenohSettings
 from wamrt.control.impedance import ImpedanceParams
-from wamrt.rt.state import Snapshot
+from wamrt.wire.state import Snapshot
 
 TOK = "a" * 64
 

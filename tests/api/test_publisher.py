@@ -20,7 +20,7 @@ from wamrt.api import payloads
 from wamrt.api.shm_ring import RECORD, SEQ, RingReader, RingWriter
 from wamrt.control.impedance import ImpedanceParams
 from wamrt.rt.handoff import DropOldestQueue
-from wamrt.rt.state import Snapshot
+from wamrt.wire.state import Snapshot
 from wamrt.settings import replace
 
 GAINS = {"L": [1.0, 2.0], "g0": [3.0, math.inf], "cutoff": [5.0]}

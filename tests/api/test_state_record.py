@@ -1,4 +1,4 @@
-"""One declaration of the state (``wamrt.rt.state.Snapshot``) and every form derived from it: the JSON
+"""One declaration of the state (``wamrt.wire.state.Snapshot``) and every form derived from it: the JSON
 message (dict and fast bytes), the shared-memory record, the published schema, the dashboard's decoding.
 A field added to the declaration appears in all of them with no other change."""
 
@@ -15,7 +15,7 @@ import pytest
 from wamrt.api.schemas import load_schema
 from wamrt.api.shm_ring import RingReader, RingWriter
 from wamrt.control.impedance import ImpedanceParams
-from wamrt.rt.state import LAYOUT, SCHEMA_PATH, F, Snapshot, StateLayout, observer_json
+from wamrt.wire.state import LAYOUT, SCHEMA_PATH, F, Snapshot, StateLayout, observer_json
 
 GAINS = {"L": [1.5, 2.5], "g0": [3.25, 4.75]}
 
@@ -105,7 +105,7 @@ def test_the_shared_memory_record_carries_every_field() -> None:
 
 
 def test_the_published_schema_file_is_the_derived_one() -> None:
-    """``wamrt/schemas/state.json`` is written by ``python -m wamrt.rt.state``; it must not drift."""
+    """``wamrt/schemas/state.json`` is written by ``python -m wamrt.wire.state``; it must not drift."""
     assert json.loads(SCHEMA_PATH.read_text()) == LAYOUT.schema()
     assert load_schema("state") == LAYOUT.schema()
 

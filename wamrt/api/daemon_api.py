@@ -64,16 +64,14 @@ class LoopStats:
         self._window: collections.deque[float] = collections.deque(
             maxlen=max(16, int(P99_WINDOW_S * float(getattr(daemon, "rate_hz", 500.0))))
         )
-        self._last_i = int(getattr(daemon, "timing_recorded", 0))
+        self._last_i = daemon.rings.recorded
         self._next = 0.0
         self.p99: float | None = None
 
     def update(self) -> None:
         d = self.d
-        ring = getattr(d, "period_err_us", None)
-        i1 = getattr(d, "timing_recorded", None)
-        if ring is None or i1 is None:
-            return
+        ring = d.rings.period_err_us
+        i1 = d.rings.recorded
         n = len(ring)
         i0 = max(self._last_i, i1 - min(n, self._window.maxlen or n))
         self._last_i = i1
@@ -117,7 +115,7 @@ class DaemonApi:
         self._alive = self.session.liveliness().declare_token(keys.alive)
         self._gains: Mapping[str, Any] = {}
         with contextlib.suppress(Exception):
-            self._gains = daemon.pipeline.observer.gains()
+            self._gains = daemon.cycle.estimator.observer.gains()
         self._observer = payloads.observer_json(self._gains)
         self._stats = LoopStats(daemon)
         self._stop = threading.Event()
@@ -287,7 +285,7 @@ class DaemonApi:
 
     def _stamp(self, result: Mapping[str, Any]) -> dict[str, Any]:
         """The daemon's result plus ``seq`` (the last telemetry seq) and ``cycle`` when the reply left."""
-        return {**result, "arm": self.keys.arm, "seq": self.daemon.seq, "cycle": self.daemon.cycle}
+        return {**result, "arm": self.keys.arm, "seq": self.daemon.seq, "cycle": self.daemon.cycles}
 
     def _get(self, payload: bytes | None) -> Mapping[str, Any]:
         payloads.parse_request(payload, (), None, allow_empty=True)
@@ -322,7 +320,7 @@ class DaemonApi:
 
 
 def _call(fn: Any, *args: Any) -> Mapping[str, Any]:
-    from wamrt.rt.daemon import RequestRejectedError
+    from wamrt.rt.commands import RequestRejectedError
 
     try:
         result: Mapping[str, Any] = fn(*args)

@@ -14,9 +14,10 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 from wamrt.api.auth import check_token
-from wamrt.rt.state import LAYOUT
-from wamrt.rt.state import json_number as num
-from wamrt.rt.state import observer_json as observer_json
+from wamrt.impedance_rules import ImpedanceRuleError, as_matrix, json_type
+from wamrt.wire.state import LAYOUT
+from wamrt.wire.state import json_number as num
+from wamrt.wire.state import observer_json as observer_json
 
 MAX_REQUEST_BYTES = 64 * 1024
 PENDANT_BUTTONS = ("activate", "idle", "estop", "release")
@@ -58,7 +59,7 @@ def state_message(
     period_error_us_p99: float | None = None,
     telemetry_dropped: int = 0,
 ) -> dict[str, Any]:
-    """``wam/<arm>/state`` as a dict (``wamrt.rt.state.LAYOUT.message``) from a daemon ``Snapshot``;
+    """``wam/<arm>/state`` as a dict (``wamrt.wire.state.LAYOUT.message``) from a daemon ``Snapshot``;
     ``gains``: the latest observer gains (the loop sends them only every tenth sample)."""
     return LAYOUT.message(
         snap, gains, period_error_us_p99=period_error_us_p99, telemetry_dropped=telemetry_dropped
@@ -134,7 +135,7 @@ def parse_request(
     except (ValueError, RecursionError) as e:
         raise RpcError(f"request is not valid JSON: {str(e)[:120]}") from None
     if not isinstance(req, dict):
-        raise RpcError(f"request must be a JSON object, got {_json_type(req)}")
+        raise RpcError(f"request must be a JSON object, got {json_type(req)}")
     allowed = {*fields, "token"}
     unknown = [k for k in req if k not in allowed]
     if unknown:
@@ -144,7 +145,7 @@ def parse_request(
         if "token" not in req:
             raise RpcError("missing token: state-changing requests need the control token (wamrt token)")
         if not isinstance(req["token"], str):
-            raise RpcError(f"token must be a string, got {_json_type(req['token'])}")
+            raise RpcError(f"token must be a string, got {json_type(req['token'])}")
         if not check_token(token, req["token"]):
             raise RpcError("invalid token")
     req.pop("token", None)
@@ -155,31 +156,19 @@ def _reject_constant(name: str) -> Any:
     raise RpcError(f"request is not valid JSON: {name} is not a JSON number")
 
 
-def _json_type(v: Any) -> str:
-    if v is None:
-        return "null"
-    if isinstance(v, bool):
-        return "a boolean"
-    if isinstance(v, int | float):
-        return "a number"
-    if isinstance(v, str):
-        return "a string"
-    if isinstance(v, list):
-        return "an array"
-    return "an object"
-
-
 def controller_request(req: Mapping[str, Any]) -> str:
     if "controller" not in req:
         raise RpcError("missing field 'controller'")
     name = req["controller"]
     if not isinstance(name, str):
-        raise RpcError(f"controller must be a string, got {_json_type(name)}")
+        raise RpcError(f"controller must be a string, got {json_type(name)}")
     return name
 
 
 def impedance_request(req: Mapping[str, Any]) -> dict[str, Any]:
-    """Shape and number checks for set_impedance (the daemon checks bounds and symmetry)."""
+    """The matrices of a set_impedance request in their accepted forms (``wamrt.impedance_rules.as_matrix``:
+    shape and numbers; the daemon checks the rest against its bounds), each as given: [x, z], 4 numbers or
+    two rows."""
     if not any(k in req for k in IMPEDANCE_FIELDS):
         raise RpcError("nothing to set: give at least one of M_d, B_d, K_d")
     out: dict[str, Any] = {}
@@ -187,27 +176,12 @@ def impedance_request(req: Mapping[str, Any]) -> dict[str, Any]:
         if name not in req:
             continue
         v = req[name]
-        if isinstance(v, list) and len(v) == 2 and all(isinstance(r, list) for r in v):
-            if not all(len(r) == 2 for r in v):
-                raise RpcError(f"{name}: a 2x2 matrix needs two rows of two numbers")
-            out[name] = [[_number(name, a) for a in r] for r in v]
-        elif isinstance(v, list) and len(v) in (2, 4):
-            out[name] = [_number(name, a) for a in v]
-        else:
-            raise RpcError(f"{name}: expected [x, z], [[a, b], [c, d]] or 4 numbers, got {_json_type(v)}")
+        try:
+            as_matrix(name, v)
+        except ImpedanceRuleError as e:
+            raise RpcError(str(e)) from None
+        out[name] = [[float(a) for a in r] for r in v] if isinstance(v[0], list) else [float(a) for a in v]
     return out
-
-
-def _number(name: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise RpcError(f"{name}: entries must be numbers, got {_json_type(v)}")
-    try:
-        f = float(v)
-    except OverflowError:
-        raise RpcError(f"{name}: entries must be finite numbers, got a huge integer") from None
-    if not math.isfinite(f):
-        raise RpcError(f"{name}: entries must be finite numbers")
-    return f
 
 
 def pendant_request(req: Mapping[str, Any]) -> str:
@@ -215,7 +189,7 @@ def pendant_request(req: Mapping[str, Any]) -> str:
         raise RpcError("missing field 'button'")
     b = req["button"]
     if not isinstance(b, str) or b not in PENDANT_BUTTONS:
-        shown = repr(b)[:40] if isinstance(b, str) else _json_type(b)
+        shown = repr(b)[:40] if isinstance(b, str) else json_type(b)
         raise RpcError(f"unknown button {shown} (buttons: {', '.join(PENDANT_BUTTONS)})")
     return b
 
@@ -229,6 +203,6 @@ def error(reason: str) -> bytes:
 
 
 def state_bytes(snap: Any, observer: str, p99: float | None, dropped: int) -> bytes:
-    """``dumps(state_message(snap, gains, p99, dropped))`` in one %-format (``wamrt.rt.state``);
+    """``dumps(state_message(snap, gains, p99, dropped))`` in one %-format (``wamrt.wire.state``);
     ``observer``: ``observer_json(gains)``."""
     return LAYOUT.encode(snap, observer, p99, dropped)

@@ -14,7 +14,7 @@ Layout (``multiprocessing.shared_memory``, little endian):
 - ``slots`` record slots, record ``seq`` in slot ``seq % slots``.
 
 A record is ``[seq_begin, body..., seq_end]``; the body's layout is derived from the state's declaration
-(``wamrt.rt.state.LAYOUT``: its numbers, then its integers, the text version, the gains). The single writer
+(``wamrt.wire.state.LAYOUT``: its numbers, then its integers, the text version, the gains). The single writer
 writes ``seq_begin``, then the body and ``seq_end`` (one ``pack_into``, front to back), then the header's
 ``last_seq``. The reader reads ``seq_end``, then the body, then ``seq_begin``: both equal to the seq it
 expects, the body is that record's (otherwise it was overwritten meanwhile: counted as dropped, like a text
@@ -32,7 +32,7 @@ from collections.abc import Mapping
 from multiprocessing import shared_memory
 from typing import Any
 
-from wamrt.rt.state import LAYOUT, MAX_GAINS
+from wamrt.wire.state import LAYOUT, MAX_GAINS
 
 MAGIC = 0x57414D5254534D31  # "WAMRTSM1"
 HEADER = struct.Struct("<QqqqqqdqqQ")  # magic, slots, rec size, last_seq, first_seq, stop, p99, pub, drop, -

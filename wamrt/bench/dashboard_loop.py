@@ -181,7 +181,7 @@ def browser_loop_bench(
         every = set(range(os.cpu_count() or 1))
         loop_cpu = daemon.cfg.loop.cpu
         cpus = every - {loop_cpu} if browser_cpus == "others" and len(every) > 1 else every
-        toggler = BrowserToggler(lambda: int(daemon.timing_recorded), url, segment_s, cpus)
+        toggler = BrowserToggler(lambda: int(daemon.rings.recorded), url, segment_s, cpus)
         holder["toggler"] = toggler
         holder["daemon"] = daemon
         toggler.start()
@@ -202,7 +202,7 @@ def browser_loop_bench(
         log.close()
     sub_report = _subscriber_report(holder, duration_s)
     d, toggler = holder["daemon"], holder["toggler"]
-    mask = d.timing_capacity - 1
+    mask = d.rings.capacity - 1
     result: dict[str, Any] = {
         "rate_hz": rate_hz,
         "duration_s": duration_s,
@@ -211,7 +211,7 @@ def browser_loop_bench(
         "loop_cpu": d.cfg.loop.cpu,
     }
     for state in ("without", "with"):
-        pe = _pooled(d.period_err_us, mask, toggler.spans[state])
+        pe = _pooled(d.rings.period_err_us, mask, toggler.spans[state])
         result[f"period_error_us_{state}"] = _pcts(pe)
         result[f"cycles_{state}"] = len(pe)
         result[f"segments_{state}"] = len(toggler.spans[state])

@@ -209,7 +209,7 @@ def run_loop_bench(
     p99, max} or null; extras: ``compute_parts_us`` (p50 and p99 of the compute's parts: ``read``, the
     driver's GET P and replies; ``decide``, observer, compensator and controller; ``send``, the torque
     frame), ``hot_path`` (compiled or interpreted, :mod:`wamrt.native`), ``rtt_us``
-    (GET P -> fourth reply), ``held_cycles`` (incomplete readings), the host's reply counters,
+    (GET P -> fourth reply), ``incomplete_cycles`` (incomplete readings), the host's reply counters,
     ``mode_at_end``, ``fault`` and the placement."""
     from wamrt.rt.realtime import keep_off_cpu, raise_helper_priority
     from wamrt.rt.service import make_daemon
@@ -234,7 +234,7 @@ def run_loop_bench(
     nice = os.getpriority(os.PRIO_PROCESS, 0)
     raise_helper_priority()
     daemon = make_daemon(cfg, bus_port=emu.port)
-    daemon.resize_rings(int(rate_hz * (duration_s + 5)))
+    daemon.rings.resize(int(rate_hz * (duration_s + 5)))
     # Snapshots go where ``wamrt daemon``'s default (process) publisher has the loop write them: a
     # shared-memory ring, never a wake-up of another thread. Nobody reads it here; ``on_daemon`` may attach
     # a real publisher, which brings its own ring.
@@ -266,10 +266,10 @@ def run_loop_bench(
         time.sleep(0.5)  # settle (first contact transients, lazy allocations)
         cyc_t0_ns = time.monotonic_ns()
         cyc = run_cyclictest(duration_s, round(1e6 / rate_hz), other_cpu) if with_cyclictest else None
-        link = daemon.link
+        link = daemon.driver
         stats0 = dict(getattr(link, "stats", {}))
-        overruns0, cycles0, held0 = daemon.overruns, daemon.cycle, daemon.held_cycles
-        ring0 = daemon.timing_recorded
+        overruns0, cycles0, held0 = daemon.counters.overruns, daemon.cycles, daemon.supervisor.incomplete_cycles
+        ring0 = daemon.rings.recorded
         t_end = time.monotonic() + duration_s
         if soak:
             rss.append(rss_mb())
@@ -283,10 +283,10 @@ def run_loop_bench(
                     progress(f"t={el:.0f} s rss {rss[-1]:.1f} MB mode {daemon.mode} {daemon.fault}")
         else:
             time.sleep(duration_s)
-        ring1 = daemon.timing_recorded
-        cycles = daemon.cycle - cycles0
-        overruns = daemon.overruns - overruns0
-        held = daemon.held_cycles - held0
+        ring1 = daemon.rings.recorded
+        cycles = daemon.cycles - cycles0
+        overruns = daemon.counters.overruns - overruns0
+        held = daemon.supervisor.incomplete_cycles - held0
         stats1 = dict(getattr(link, "stats", {}))
         drain_stop.set()
         faults = daemon.fault
@@ -303,14 +303,14 @@ def run_loop_bench(
             emu_stats = emu.stats()
         emu.close()
         ring.close()
-    pe = _ring_values(daemon.period_err_us, ring0, ring1)
-    ct = _ring_values(daemon.compute_us, ring0, ring1)
-    rd = _ring_values(daemon.read_us, ring0, ring1)
-    dc = _ring_values(daemon.decide_us, ring0, ring1)
-    rtt = [v for v in _ring_values(daemon.rtt_us, ring0, ring1) if v == v]
+    pe = _ring_values(daemon.rings.period_err_us, ring0, ring1)
+    ct = _ring_values(daemon.rings.compute_us, ring0, ring1)
+    rd = _ring_values(daemon.rings.read_us, ring0, ring1)
+    dc = _ring_values(daemon.rings.decide_us, ring0, ring1)
+    rtt = [v for v in _ring_values(daemon.rings.rtt_us, ring0, ring1) if v == v]
     period_ns = round(1e9 / rate_hz)
     miss_events = missed_release_events(
-        [int(v) for v in _ring_values(daemon.release_ns, ring0, ring1)], period_ns
+        [int(v) for v in _ring_values(daemon.rings.release_ns, ring0, ring1)], period_ns
     )
     n_rel = cycles + overruns
     result.update(
@@ -329,8 +329,8 @@ def run_loop_bench(
         overruns=overruns,
         missed_cycles=overruns,
         missed_fraction=overruns / max(1, n_rel),
-        held_cycles=held,
-        held_fraction=held / max(1, cycles),
+        incomplete_cycles=held,
+        incomplete_fraction=held / max(1, cycles),
         rtt_us=_pcts(rtt, ("p50", "p99", "p999", "max")),
         reply_timeout_us=timeout_us,
         complete_fraction=len(rtt) / max(1, len(ct)),
@@ -344,8 +344,8 @@ def run_loop_bench(
             "loop_scheduler_warnings": daemon.warnings,
         },
         emulator_errors=emu_stats.get("errors"),
-        host_errors=dict(daemon.link.errors)
-        if daemon.link is not None and hasattr(daemon.link, "errors")
+        host_errors=dict(daemon.driver.errors)
+        if daemon.driver is not None
         else None,
     )
     if soak:
@@ -491,9 +491,9 @@ def run_failover_bench(
             reason = faults[0]["detail"].get("reason") if faults else daemon.fault
             out["fault_latency_ms"].append(round((t_fault - t_kill) * 1e3, 1))
             out["fault_reasons"].append(reason)
-            c0 = daemon.cycle
+            c0 = daemon.cycles
             time.sleep(0.2)
-            out["loop_ran_in_fault"].append(daemon.cycle > c0 + 0.1 * rate_hz)
+            out["loop_ran_in_fault"].append(daemon.cycles > c0 + 0.1 * rate_hz)
             emu.close()
             emu = bench_emulator(other_cpu, port=emu.port)
             t0 = time.monotonic()

@@ -294,9 +294,9 @@ def interleaved_impact_bench(
 
     def toggle(daemon: Any) -> None:
         on = False
-        i0 = daemon.timing_recorded
+        i0 = daemon.rings.recorded
         while not stop.wait(segment_s):
-            i1 = daemon.timing_recorded
+            i1 = daemon.rings.recorded
             spans["on" if on else "off"].append((i0, i1))
             on = not on
             daemon.set_telemetry_decimation(1 if on else OFF_DECIMATION)
@@ -321,10 +321,10 @@ def interleaved_impact_bench(
             holder["api"].close()
     sub_report = _subscriber_report(holder, duration_s)
     d = holder["daemon"]
-    mask = d.timing_capacity - 1
+    mask = d.rings.capacity - 1
     result: dict[str, Any] = {"rate_hz": rate_hz, "duration_s": duration_s, "segment_s": segment_s}
     for state in ("off", "on"):
-        pe = _pooled(d.period_err_us, mask, spans[state])
+        pe = _pooled(d.rings.period_err_us, mask, spans[state])
         result[f"period_error_us_{state}"] = _pcts(pe)
         result[f"cycles_{state}"] = len(pe)
         result[f"late_fraction_{state}"] = sum(1 for v in pe if v > 50.0) / max(1, len(pe))

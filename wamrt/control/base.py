@@ -89,6 +89,12 @@ class Controller(Protocol):
 
     name: str
 
+    @property
+    def s(self) -> Vec2:
+        """The sliding variable of the last update, m/s, world x-z (sliding-mode controllers; (0, 0) for
+        the others)."""
+        ...
+
     def activate(self, inp: ControlInput, tau_prev: Vec2) -> None:
         """Seed internal state from the current state so the first update is bumpless."""
 
@@ -98,3 +104,12 @@ class Controller(Protocol):
 
     def deactivate(self) -> None:
         """Release internal state."""
+
+
+class TorqueCompensator(Protocol):
+    """What predicts the torque the nominal model misses (the paper's neural compensator,
+    ``wamrt.compensator.network.NeuralCompensator``)."""
+
+    def predict(self, q: Vec2, qd: Vec2, qdd: Vec2) -> Vec2:
+        """dtau (N m) at joint angles q (rad), rates qd (rad/s) and accelerations qdd (rad/s^2)."""
+        ...

@@ -11,6 +11,8 @@ class GravityController:
     """tau = G(q) (+ dtau if enabled)."""
 
     name = "gravity"
+    s: Vec2 = (0.0, 0.0)
+    """No sliding variable (``Controller.s``)."""
 
     def __init__(self, settings: GravitySettings | None = None) -> None:
         self.settings = settings or GravitySettings()

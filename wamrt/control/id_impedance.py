@@ -49,6 +49,8 @@ class IdImpedanceController:
     """Inverse-dynamics (feedback-linearising) impedance controller, Eq. (40)."""
 
     name = "id"
+    s: Vec2 = (0.0, 0.0)
+    """No sliding variable (``Controller.s``)."""
 
     def __init__(self, settings: IdImpedanceSettings | None = None) -> None:
         self.settings = settings or IdImpedanceSettings()

@@ -11,6 +11,8 @@ class IdleController:
     """tau = 0."""
 
     name = "idle"
+    s: Vec2 = (0.0, 0.0)
+    """No sliding variable (``Controller.s``)."""
 
     def __init__(self, settings: IdleSettings | None = None) -> None:
         self.settings = settings or IdleSettings()

@@ -1,4 +1,4 @@
-"""Live impedance tuning: request validation, first-order ramping of M_d, B_d, K_d toward their targets,
+"""Live impedance tuning: a request's new target, first-order ramping of M_d, B_d, K_d toward their targets,
 and an optional energy tank (Ferraguti et al. 2013) that refuses stiffness increases it cannot pay for.
 
 Units: M_d kg, B_d N s/m, K_d N/m (2x2 row-major over world x-z), energies J, times s.
@@ -12,84 +12,24 @@ from dataclasses import dataclass
 from typing import Any
 
 from wamrt.control.impedance import ImpedanceParams
+from wamrt.impedance_rules import NAMES, ImpedanceBounds, ImpedanceRuleError, parse_matrix
 from wamrt.model.linalg2 import Mat2, Vec2
-
-
-class ImpedanceRequestError(ValueError):
-    """A rejected impedance request; the message is the reason shown to the operator."""
-
-
-@dataclass(frozen=True, slots=True)
-class ImpedanceBounds:
-    M_d_min: float = 0.1
-    M_d_max: float = 50.0
-    B_d_max: float = 2000.0
-    K_d_max: float = 5000.0
-
-
-def _as_mat(name: str, value: Any) -> Mat2:
-    """[a, b] (diagonal), [a, b, c, d] (row-major) or [[a, b], [c, d]] -> Mat2, all finite numbers."""
-    if (
-        isinstance(value, list | tuple)
-        and len(value) == 2
-        and all(isinstance(r, list | tuple) for r in value)
-    ):
-        rows = value
-        if not all(len(r) == 2 for r in rows):
-            raise ImpedanceRequestError(f"{name}: a 2x2 matrix needs two rows of two numbers")
-        flat = [rows[0][0], rows[0][1], rows[1][0], rows[1][1]]
-    elif isinstance(value, list | tuple) and len(value) in (2, 4):
-        flat = list(value)
-        if len(flat) == 2:
-            flat = [flat[0], 0.0, 0.0, flat[1]]
-    else:
-        raise ImpedanceRequestError(f"{name}: expected [x, z], [[a, b], [c, d]] or 4 numbers, got {value!r}")
-    for v in flat:
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            raise ImpedanceRequestError(f"{name}: entries must be numbers, got {v!r}")
-        if not math.isfinite(v):
-            raise ImpedanceRequestError(f"{name}: entries must be finite, got {v!r}")
-    return (float(flat[0]), float(flat[1]), float(flat[2]), float(flat[3]))
-
-
-def _eigs(m: Mat2) -> tuple[float, float]:
-    tr = m[0] + m[3]
-    d = m[0] * m[3] - m[1] * m[2]
-    disc = math.sqrt(max(0.0, tr * tr / 4.0 - d))
-    return tr / 2.0 - disc, tr / 2.0 + disc
 
 
 def validate_request(
     request: Mapping[str, Any], current: ImpedanceParams, bounds: ImpedanceBounds
 ) -> ImpedanceParams:
-    """The new target impedance for a request holding any subset of M_d, B_d, K_d; raises
-    ImpedanceRequestError with a reason (and changes nothing) otherwise."""
-    allowed = {"M_d", "B_d", "K_d"}
-    keys = set(request)
-    unknown = keys - allowed
+    """The new target impedance for a request holding any subset of M_d, B_d, K_d (``wamrt.impedance_rules``
+    forms and rules, within ``bounds``); raises ImpedanceRuleError with a reason (and changes nothing)
+    otherwise."""
+    unknown = set(request) - set(NAMES)
     if unknown:
-        raise ImpedanceRequestError(f"unknown field(s): {', '.join(sorted(map(str, unknown)))}")
-    if not keys:
-        raise ImpedanceRequestError("nothing to set: give at least one of M_d, B_d, K_d")
-    new = {name: getattr(current, name) for name in allowed}
-    for name in sorted(keys):
-        m = _as_mat(name, request[name])
-        if abs(m[1] - m[2]) > 1e-9 * max(1.0, abs(m[1])):
-            raise ImpedanceRequestError(f"{name}: must be symmetric")
-        lo, hi = _eigs(m)
-        if name == "M_d":
-            if lo < bounds.M_d_min:
-                raise ImpedanceRequestError(f"M_d: must be at least {bounds.M_d_min} kg, got {lo:.6g}")
-            if hi > bounds.M_d_max:
-                raise ImpedanceRequestError(f"M_d: must be at most {bounds.M_d_max} kg, got {hi:.6g}")
-        else:
-            limit = bounds.B_d_max if name == "B_d" else bounds.K_d_max
-            unit = "N s/m" if name == "B_d" else "N/m"
-            if lo < 0.0:
-                raise ImpedanceRequestError(f"{name}: must be >= 0 {unit}, got {lo:.6g}")
-            if hi > limit:
-                raise ImpedanceRequestError(f"{name}: must be at most {limit} {unit}, got {hi:.6g}")
-        new[name] = m
+        raise ImpedanceRuleError(f"unknown field(s): {', '.join(sorted(map(str, unknown)))}")
+    if not request:
+        raise ImpedanceRuleError("nothing to set: give at least one of M_d, B_d, K_d")
+    new = {name: getattr(current, name) for name in NAMES}
+    for name in sorted(request):
+        new[name] = parse_matrix(name, request[name], bounds)
     return ImpedanceParams(new["M_d"], new["B_d"], new["K_d"])
 
 

@@ -45,18 +45,20 @@ class JointMoveController:
         self._band: float = st.friction_band
         self._lambda: float = st.friction_lambda
         self.target: tuple[Vec2, Vec2, Vec2] | None = None
-        """(q_r rad, qd_r rad/s, qdd_r rad/s^2); None: hold the pose at activation."""
-        self._hold: Vec2 = (0.0, 0.0)
+        """(q_r rad, qd_r rad/s, qdd_r rad/s^2); None: keep the pose at activation."""
+        self._pose: Vec2 = (0.0, 0.0)
+        self.s: Vec2 = (0.0, 0.0)
+        """No sliding variable (``Controller.s``)."""
 
     def activate(self, inp: ControlInput, tau_prev: Vec2) -> None:
-        """Remember the pose, held while no target is set."""
-        self._hold = inp.q
+        """Remember the pose, kept while no target is set."""
+        self._pose = inp.q
 
     def update(self, inp: ControlInput) -> Vec2:
         t = inp.terms
         k_p, k_d = self._k_p, self._k_d
         if self.target is None:
-            q_r, qd_r, qdd_r = self._hold, (0.0, 0.0), (0.0, 0.0)
+            q_r, qd_r, qdd_r = self._pose, (0.0, 0.0), (0.0, 0.0)
         else:
             q_r, qd_r, qdd_r = self.target
         e = la.sub(q_r, inp.q)

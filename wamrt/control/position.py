@@ -23,6 +23,8 @@ class PositionController:
     """Cartesian inverse-dynamics tracking of the reference."""
 
     name = "position"
+    s: Vec2 = (0.0, 0.0)
+    """No sliding variable (``Controller.s``)."""
 
     def __init__(self, settings: PositionSettings | None = None) -> None:
         self.settings = settings or PositionSettings()

@@ -6,7 +6,9 @@ from __future__ import annotations
 
 from typing import Protocol
 
+from wamrt.model.dynamics import DynamicsTerms
 from wamrt.model.linalg2 import Vec2
+from wamrt.model.model import PlanarWamModel
 from wamrt.values import Value
 
 
@@ -32,7 +34,20 @@ class ObserverOutput(Value):
 
 
 class Observer(Protocol):
+    """Every observer has these members; the ones a simple observer has no notion of have a neutral
+    value (``stuck`` all False, ``free_motion`` ignored, ``cached_terms`` None)."""
+
     name: str
+    stuck: tuple[bool, bool]
+    """Per joint: the last update found it stuck in friction (at rest, its share of the external torque
+    unobservable within its stiction)."""
+    free_motion: bool
+    """Set by the loop while the arm is known to be in free space (joint-space moves, a task's first
+    moments from rest)."""
+
+    def cached_terms(self, model: PlanarWamModel, q: Vec2, qd: Vec2) -> DynamicsTerms | None:
+        """The nominal terms of ``model`` at (q, qd), if the last update computed exactly those, else None."""
+        ...
 
     def reset(self, q: Vec2, qd: Vec2 = (0.0, 0.0)) -> None:
         """Start from a known state (rad, rad/s) with zero disturbance estimate."""
@@ -45,3 +60,15 @@ class Observer(Protocol):
     def gains(self) -> dict[str, list[float]]:
         """Current (adaptive) gains for telemetry."""
         ...
+
+
+class NeutralMembers:
+    """``Observer``'s members for an observer with no notion of stuck joints, free motion or cached terms:
+    inherit it."""
+
+    stuck: tuple[bool, bool] = (False, False)
+    free_motion: bool = False
+
+    def cached_terms(self, model: PlanarWamModel, q: Vec2, qd: Vec2) -> DynamicsTerms | None:
+        """None: this observer keeps no terms."""
+        return None

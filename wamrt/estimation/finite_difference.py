@@ -9,7 +9,7 @@ It estimates no force (``f_ext_hat`` and ``tau_ext_hat`` are zero).
 
 from __future__ import annotations
 
-from wamrt.estimation.base import ObserverOutput
+from wamrt.estimation.base import NeutralMembers, ObserverOutput
 from wamrt.estimation.settings import FdSettings
 from wamrt.model.linalg2 import Vec2
 
@@ -46,7 +46,7 @@ class TustinLowPass:
         return y
 
 
-class FiniteDifferenceObserver:
+class FiniteDifferenceObserver(NeutralMembers):
     """Finite difference + 180 rad/s low-pass velocity (implements ``Observer``; no force estimate)."""
 
     name = "fd"

@@ -40,7 +40,7 @@ from wamrt.estimation.differentiators import (
 )
 from wamrt.estimation.settings import HosmSettings
 from wamrt.model.cartesian import adaptive_damping, damped_inverse
-from wamrt.model.dynamics import compute_all_terms, coulomb_bound
+from wamrt.model.dynamics import DynamicsTerms, compute_all_terms, coulomb_bound
 from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
 
@@ -63,11 +63,11 @@ def coulomb_step(
     where v'_i != 0 and |c_i| <= fc_i where v'_i = 0 (the joint stops within the step, as stiction does):
     the minimiser of 1/2 dt c^T M^-1 c - c^T v over the box |c_i| <= fc_i.
 
-    - Both joints held (the exact c = M v / dt lies in the box): that c, always. Solving each joint on
-      M^-1's diagonal instead leaves each held joint the other's friction through m01, which near the
+    - Both joints stuck (the exact c = M v / dt lies in the box): that c, always. Solving each joint on
+      M^-1's diagonal instead leaves each stuck joint the other's friction through m01, which near the
       folded arm (the WAM's home pose) is as large as m00: the rate estimates, and from them the
       disturbance estimate, drift away from an arm at rest (a phantom external force of 5-20 N).
-    - Otherwise, ``coupled``: the exact law by projected Gauss-Seidel from the per-joint solution (a held
+    - Otherwise, ``coupled``: the exact law by projected Gauss-Seidel from the per-joint solution (a stuck
       joint beside a moving one); not ``coupled``: each joint on M^-1's diagonal (``HosmSettings.friction``:
       measured better in contact, see ``HosmObserver.free_motion``)."""
     b0 = (v0 * m11 - m01 * v1) / ((m00 * m11 - m01 * m01) * dt)
@@ -94,7 +94,7 @@ def coulomb_step(
 
 
 HELD_RELAX_S = 0.1
-"""In free motion, the time constant with which a held joint's disturbance estimate relaxes to zero, s."""
+"""In free motion, the time constant with which a stuck joint's disturbance estimate relaxes to zero, s."""
 COULOMB_SWEEPS = 12
 """Projected Gauss-Seidel sweeps of ``coulomb_step`` at most (the 2x2 problem converges in a few)."""
 
@@ -131,14 +131,16 @@ class HosmObserver:
         self._Lf = [0.0, 0.0]
         self._af_g: list[tuple[float, ...]] = [(), ()]
         self.free_motion = False
-        """The arm is known to move in free space (the daemon's joint-space moves): the friction model is the
-        plant's own kind, the whole Stribeck curve set-valued (F_s at rest), and a held joint beside a moving
-        one gets the exact coupled split (``coulomb_step``): what the encoders cannot tell from an external
-        torque is taken as friction. Off (the task phases, contact expected): the Coulomb part set-valued
-        (F_c), the Stribeck excess explicit, each joint's friction solved on M^-1's diagonal, which attributes
-        more of a held joint's torque to the environment; in contact, where q1 sits nearly still against the
-        surface while q2 slides, the exact split measured worse (16 start poses, paper scenario: force error
-        along z 3.0 -> 6.4 % of the peak, median), and so did an F_s-wide set (earlier measurements)."""
+        """The arm is known to move in free space (set by the loop during joint-space moves and a task's
+        first moments from rest): the friction model is then the plant's own kind (the whole Stribeck curve
+        set-valued, F_s at rest) and a stuck joint beside a moving one gets the exact coupled split
+        (``coulomb_step``): what the encoders cannot tell from an external torque is taken as friction.
+        Off (contact expected): the Coulomb part set-valued (F_c), the Stribeck excess explicit, each joint
+        solved on M^-1's diagonal. Why not the exact split everywhere: docs/design.md, "The observer's
+        friction in free space and in contact"."""
+        self._terms: DynamicsTerms = compute_all_terms(model, (0.0, 0.0), (0.0, 0.0))
+        self._terms_q: Vec2 = (0.0, 0.0)
+        self._terms_qd: Vec2 = (0.0, 0.0)
         self.reset((0.0, 0.0))
 
     def reset(self, q: Vec2, qd: Vec2 = (0.0, 0.0)) -> None:
@@ -146,8 +148,8 @@ class HosmObserver:
         self.x1 = [q[0], q[1]]
         self.x2 = [qd[0], qd[1]]
         self.z = [0.0, 0.0]
-        self.held = (False, False)
-        """Per joint: the last step found it held by friction (inside the friction set: at rest, the
+        self.stuck = (False, False)
+        """Per joint: the last step found it stuck in friction (inside the friction set: at rest, the
         external torque on it observable only beyond stiction). Implicit friction law only."""
         self.zf = [0.0, 0.0]
         self.e = [0.0, 0.0]
@@ -163,8 +165,9 @@ class HosmObserver:
         """Outputs at the measured q; caches M, C x2hat, F, G at (q, x2hat) for the next f."""
         x2 = (self.x2[0], self.x2[1])
         t = compute_all_terms(self.model, q, x2)
-        self.terms_at = (q, x2, t)
-        """The nominal terms at (q, qd_hat) of the last output, for a caller that needs them too."""
+        self._terms = t
+        self._terms_q = q
+        self._terms_qd = x2
         self._M = M = t.M
         eps = self._eps
         if self._ifr:
@@ -215,8 +218,8 @@ class HosmObserver:
         if self._ifr:
             # Backward-Euler Coulomb term of both joints together (see HosmSettings.friction).
             if self.free_motion and self._stribeck:
-                # In free motion the whole Stribeck curve is set-valued (F_s at rest): a joint held beside a
-                # moving one, or creeping, is held by up to F_s, not F_c (the torque between the two is the
+                # In free motion the whole Stribeck curve is set-valued (F_s at rest): a joint stuck beside a
+                # moving one, or creeping, is stuck by up to F_s, not F_c (the torque between the two is the
                 # stiction the explicit excess term, sat(x2hat / eps), cannot model at rest).
                 fc0 = coulomb_bound(self.model, 0, x2[0])
                 fc1 = coulomb_bound(self.model, 1, x2[1])
@@ -224,21 +227,21 @@ class HosmObserver:
                 fc0, fc1 = self._fc
             m0, m1 = M[3] / d, M[0] / d
             if self.free_motion:
-                # A held joint's share of the disturbance relaxes toward zero, before the friction solve (so
-                # that friction takes it over, and the implicit step, which keeps a held joint on its
+                # A stuck joint's share of the disturbance relaxes toward zero, before the friction solve (so
+                # that friction takes it over, and the implicit step, which keeps a stuck joint on its
                 # sample, does not put it back): the encoders cannot tell it from stiction, and in free
                 # space none is the likelier; otherwise the estimate keeps the value it had when the joint
                 # stuck, the contact force of a moment before, say.
                 k = dt / (HELD_RELAX_S + dt)
-                if self.held[0]:
+                if self.stuck[0]:
                     z[0] -= k * z[0]
-                if self.held[1]:
+                if self.stuck[1]:
                     z[1] -= k * z[1]
             v0 = x2[0] + dt * (f[0] + z[0])
             v1 = x2[1] + dt * (f[1] + z[1])
             c0, c1 = coulomb_step(v0, v1, m0, -M[1] / d, m1, fc0, fc1, dt, self.free_motion)
             f = (f[0] - (M[3] * c0 - M[1] * c1) / d, f[1] - (M[0] * c1 - M[2] * c0) / d)
-            self.held = (-fc0 < c0 < fc0, -fc1 < c1 < fc1)
+            self.stuck = (-fc0 < c0 < fc0, -fc1 < c1 < fc1)
         for i in (0, 1):
             g0, g1, g2 = g[i]
             if self._nf > 0:
@@ -278,6 +281,13 @@ class HosmObserver:
     def output(self) -> ObserverOutput:
         """The latest output."""
         return self._out
+
+    def cached_terms(self, model: PlanarWamModel, q: Vec2, qd: Vec2) -> DynamicsTerms | None:
+        """The terms of ``model`` at (q, qd) if the last update evaluated exactly those (its output is at
+        (q_meas, qd_hat) on its own model), else None: the loop then needs no second evaluation."""
+        if model is self.model and q == self._terms_q and qd == self._terms_qd:
+            return self._terms
+        return None
 
     @property
     def injection_gains(self) -> list[State3]:

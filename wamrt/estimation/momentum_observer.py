@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 
-from wamrt.estimation.base import Observer, ObserverOutput
+from wamrt.estimation.base import NeutralMembers, Observer, ObserverOutput
 from wamrt.estimation.settings import GmoSettings
 from wamrt.model.cartesian import adaptive_damping, damped_inverse
 from wamrt.model.dynamics import compute_all_terms, coriolis_matrix
@@ -27,7 +27,7 @@ from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
 
 
-class MomentumObserver:
+class MomentumObserver(NeutralMembers):
     """Generalized-momentum residual r (N m) and F_ext_hat = J^-T r (implements ``Observer``)."""
 
     name = "gmo"

@@ -67,7 +67,7 @@ def build_trace(
         {
             "cycles": float(len(active)),
             "unpaired": float(len(active)),
-            "held_cycles": float(last["held_cycles"] - first["held_cycles"]),
+            "incomplete_cycles": float(last["incomplete_cycles"] - first["incomplete_cycles"]),
             "late_cycles": float(last["late_cycles"] - first["late_cycles"]),
             "overruns": float(last["overruns"] - first["overruns"]),
         }
@@ -148,7 +148,7 @@ def lockstep_trace(
         period = 1.0 / cfg.loop.rate_hz
         for _ in range(round(duration_s * cfg.loop.rate_hz)):
             d.step()
-            truth.append((d.cycle * d.dt, ls.plant.truth()))
+            truth.append((d.cycles * d.dt, ls.plant.truth()))
             for snap in d.telemetry.get_all(0.0):
                 states.append(payloads.state_message(snap, {}))
             ls.plant.clock.sleep(period)
@@ -346,12 +346,12 @@ ROWS = (
     ("free_speed_excess_max", "free space: joint speed over the reference's, max (rad/s)"),
     ("contact_force_peak", "peak contact force (N)"),
     ("contact_s", "time in contact (s)"),
-    ("force_error_after_irregular_rms", "force error, 50 ms after a held/late cycle (N)"),
+    ("force_error_after_irregular_rms", "force error, 50 ms after an incomplete or late cycle (N)"),
     ("force_error_regular_rms", "force error, the other contact cycles (N)"),
-    ("samples_after_irregular", "contact samples after a held/late cycle"),
+    ("samples_after_irregular", "contact samples after an incomplete or late cycle"),
     ("cycles", "state samples while active"),
     ("unpaired", "samples without their cycle's truth"),
-    ("held_cycles", "held cycles (incomplete replies)"),
+    ("incomplete_cycles", "incomplete cycles (position replies missing)"),
     ("late_cycles", "late cycles"),
     ("overruns", "missed releases"),
     ("faults", "faults (s since activation: reason)"),

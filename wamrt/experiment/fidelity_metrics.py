@@ -26,7 +26,7 @@ SETTLE_S = 0.2
 """The force estimate is judged from this long after a contact begins; free space is this far from any
 contact (the estimate's settling after the contact begins or ends), s."""
 IRREGULAR_WINDOW_S = 0.05
-"""A cycle within this long after a held or late cycle counts as following one, s."""
+"""A cycle within this long after an incomplete or late cycle counts as following one, s."""
 
 COLUMNS = (
     "t",  # s since activation
@@ -36,7 +36,7 @@ COLUMNS = (
     "qd_hat_1", "qd_hat_2", "f_hat_1", "f_hat_2",  # the observer's estimates
     "ref_x_1", "ref_x_2", "ref_xd_1", "ref_xd_2", "ref_xdd_1", "ref_xdd_2",  # the reference
     "i_e_hat_1", "i_e_hat_2",  # the daemon's own I_e from its estimates
-    "since_irregular",  # s since the last held or late cycle (inf: none yet)
+    "since_irregular",  # s since the last incomplete or late cycle (inf: none yet)
 )  # fmt: skip
 
 
@@ -54,7 +54,7 @@ class FidelityTrace:
     )
     """Effective (M_d, B_d, K_d) of each cycle, row-major 2x2."""
     counters: dict[str, float] = field(default_factory=dict)
-    """cycles, held_cycles, late_cycles, overruns; unpaired (state samples without truth)."""
+    """cycles, incomplete_cycles, late_cycles, overruns; unpaired (state samples without truth)."""
     events: list[dict[str, Any]] = field(default_factory=list)
     """Changes of mode, fault and phase over the run (t: s since activation)."""
 

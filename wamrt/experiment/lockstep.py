@@ -10,6 +10,7 @@ from wamrt.config import ProcessConfig, Scenario
 from wamrt.experiment.bus_plant import BusPlant
 from wamrt.rt.daemon import ControlDaemon
 from wamrt.rt.service import load_compensator, nominal_model
+from wamrt.wire.modes import Mode
 
 
 class LockstepDaemon:
@@ -22,19 +23,18 @@ class LockstepDaemon:
         model = nominal_model(cfg.daemon.model)
         compensator = load_compensator(cfg.daemon.compensator)
         self.daemon = ControlDaemon(cfg, lambda: self.plant.host, model, compensator)
-        self.daemon.link = self.plant.host
+        self.daemon.driver = self.plant.host
 
     def bring_up(self, q0: tuple[float, float]) -> None:
         """Start-up, zeroing and the pendant's activate; the arm then rests at q0 (rad)."""
         self.plant.place(q0)
-        self.daemon.mode = "idle"
-        self.daemon.seed_observer(q0)
+        self.daemon.attach(self.plant.host)
 
     def step(self, n: int = 1) -> None:
         """n daemon cycles, each followed by one control period of emulator time; while disconnected (a
         reset of a lost link) the start-up runs first, as the daemon's own loop does."""
         for _ in range(n):
-            if self.daemon.mode == "disconnected":
+            if self.daemon.mode is Mode.DISCONNECTED:
                 self.daemon.try_startup()
             self.daemon.step()
             self.plant.clock.sleep(self.plant.period)

@@ -10,8 +10,9 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from sim_backend.world import Truth
-from wamrt.estimation.base import Observer, ObserverOutput
+from wamrt.estimation.base import NeutralMembers, Observer, ObserverOutput
 from wamrt.model import linalg2 as la
+from wamrt.model.dynamics import DynamicsTerms
 from wamrt.model.kinematics import jacobian
 from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
@@ -23,7 +24,7 @@ def _true_force(model: PlanarWamModel, tr: Truth, q: Vec2) -> tuple[Vec2, Vec2]:
     return f, la.tmatvec(jacobian(model, q), f)
 
 
-class TruthObserver:
+class TruthObserver(NeutralMembers):
     """Returns the true qd (rad/s) and the true contact force on the tool (world x-z, N)."""
 
     name = "truth"
@@ -72,3 +73,18 @@ class PartialTruthObserver:
 
     def gains(self) -> dict[str, list[float]]:
         return self.inner.gains()
+
+    @property
+    def stuck(self) -> tuple[bool, bool]:
+        return self.inner.stuck
+
+    @property
+    def free_motion(self) -> bool:
+        return self.inner.free_motion
+
+    @free_motion.setter
+    def free_motion(self, value: bool) -> None:
+        self.inner.free_motion = value
+
+    def cached_terms(self, model: PlanarWamModel, q: Vec2, qd: Vec2) -> DynamicsTerms | None:
+        return self.inner.cached_terms(model, q, qd)

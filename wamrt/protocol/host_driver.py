@@ -695,6 +695,17 @@ class HostDriver:
         idle)."""
         self.set_property(ids.SAFETY, int(SafetyProp.MODE), int(SafetyMode.ESTOP), handshake=False)
 
+    def request_idle(self) -> None:
+        """SET MODE = 1 (idle) on the safety puck (``SafetyModule::setMode(IDLE)``): active -> idle, the
+        motor pucks ignore torques and brake."""
+        self.set_property(ids.SAFETY, int(SafetyProp.MODE), int(SafetyMode.IDLE), handshake=False)
+
+    def request_active(self) -> None:
+        """SET MODE = 2 (active) on the safety puck. libbarrett's safety module ignores a host's idle ->
+        active (the operator activates on the pendant); the caller learns the outcome from the next MODE
+        poll."""
+        self.set_property(ids.SAFETY, int(SafetyProp.MODE), int(SafetyMode.ACTIVE), handshake=False)
+
     def _read_positions(self) -> int:
         """One GET P with the collection deadline (retried); bitmask of pucks that replied."""
         for _ in range(self.cfg.property_retries):

@@ -7,6 +7,7 @@ import logging
 from typing import Any
 
 from wamrt.cli_args import api_module, stop_on_signals
+from wamrt.wire.modes import Mode
 from wamrt.config import load_config
 from wamrt.protocol.bus_log import BUS_LOG_HELP
 
@@ -28,7 +29,7 @@ def cmd_daemon(args: argparse.Namespace) -> int:
     api = api_module("daemon")
     server = api.serve(daemon, cfg) if api is not None else None
     daemon.start()
-    wd = LoopWatchdog(lambda: daemon.cycle if daemon.mode != "disconnected" else daemon.seq)
+    wd = LoopWatchdog(lambda: daemon.cycles if daemon.mode is not Mode.DISCONNECTED else daemon.seq)
     wd.start()
     from wamrt import native
 

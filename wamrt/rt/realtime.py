@@ -109,3 +109,27 @@ def set_gil_switch_interval(seconds: float = 1e-4) -> None:
 def scheduler_name() -> str:
     policy = os.sched_getscheduler(0)
     return {os.SCHED_FIFO: "SCHED_FIFO", os.SCHED_RR: "SCHED_RR"}.get(policy, "SCHED_OTHER")
+
+
+def prepare_loop_thread(priority: int, cpu: int) -> list[str]:
+    """Everything the loop thread asks for itself before its first cycle: SCHED_FIFO ``priority`` on
+    ``cpu`` (-1: any) with memory locked, a short GIL switch interval, the CPU wake-up latency held at 0.
+    Returns the warnings of what was not permitted."""
+    warnings = apply_realtime(priority, cpu)
+    set_gil_switch_interval(1e-4)
+    w = hold_cpu_latency(0)
+    if w is not None:
+        warnings.append(w)
+    return warnings
+
+
+def freeze_heap() -> None:
+    """Move everything allocated so far (modules, models, the bus) out of the collector's reach and stop
+    automatic collections: a full collection stalls every thread for tens of milliseconds (seen as a lost
+    heartbeat ~100 s into a run). What the loop allocates is acyclic tuples freed by reference counting;
+    resident memory is watched by ``wamrt bench --soak``."""
+    import gc
+
+    gc.collect()
+    gc.freeze()
+    gc.disable()

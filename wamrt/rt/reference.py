@@ -2,7 +2,8 @@
 
 On activation at scenario time 0 with the arm at rest at joint angles q_now:
 
-1. approach: a rest-to-rest quintic *in joint space* from q_now to the paper's start pose (inverse
+1. approach (unless ``approach=False``: the arm is then at the paper's start and the paper begins at 0):
+   a rest-to-rest quintic *in joint space* from q_now to the paper's start pose (inverse
    kinematics, elbow-positive branch);
 2. the paper trajectory (``t_paper`` s, Cartesian);
 3. stop: a short Cartesian quintic from the paper's end state (position, velocity, acceleration) to rest a
@@ -28,6 +29,7 @@ from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
 from wamrt.trajectory import CartesianRef, PaperTrajectory, quintic
 from wamrt.values import Value
+from wamrt.wire.modes import Phase
 
 JOINT_SPEED = 0.5
 """Peak joint rate of the approach and return segments, rad/s."""
@@ -85,10 +87,6 @@ class _JointSegment:
         return CartesianRef(forward_kinematics(self.model, q), xd, xdd)
 
 
-PHASES = ("approach", "paper", "stop", "return")
-"""The segments of the looping reference, in order (then paper, stop, return again)."""
-
-
 class ReferenceSample(Value):
     """The reference at one instant (a value class: ``wamrt.values``)."""
 
@@ -98,13 +96,13 @@ class ReferenceSample(Value):
     """The tool point reference (world x-z; m, m/s, m/s^2)."""
     paper_t: float
     """The paper's own time, s (-1 outside the paper's motion)."""
-    phase: str
-    """One of ``PHASES``."""
+    phase: Phase
+    """The segment (approach, paper, stop, return)."""
     joint: tuple[Vec2, Vec2, Vec2] | None
     """(q, qd, qdd) of a joint-space segment (rad, rad/s, rad/s^2), else None."""
 
     def __init__(
-        self, ref: CartesianRef, paper_t: float, phase: str, joint: tuple[Vec2, Vec2, Vec2] | None
+        self, ref: CartesianRef, paper_t: float, phase: Phase, joint: tuple[Vec2, Vec2, Vec2] | None
     ) -> None:
         self.ref = ref
         self.paper_t = paper_t
@@ -128,6 +126,7 @@ class LoopingReference:
         trajectory: PaperTrajectory | None = None,
         t_paper: float = 10.0,
         speed: float = JOINT_SPEED,
+        approach: bool = True,
     ) -> None:
         self.model = model
         self.speed = speed
@@ -142,21 +141,23 @@ class LoopingReference:
         # distance the end velocity alone would cover); the quintic also absorbs the end acceleration.
         rest = la.add(end.x, la.scale(0.5 * STOP_S, end.xd))
         self.stop = _CartesianSegment(end, CartesianRef(rest, (0.0, 0.0), (0.0, 0.0)), STOP_S)
-        self._cycle0 = self.approach.duration
+        self._approach = approach
+        """False: the arm starts at the paper's start pose, the paper's motion at t = 0 (no approach)."""
+        self._cycle0 = self.approach.duration if approach else 0.0
         """Start of the current paper run, s since activation."""
         self.back: _JointSegment | None = None
         """The current return move (built when it begins)."""
 
     def sample(self, t: float, q_now: Vec2) -> ReferenceSample:
         """The reference at time t (s since activation, never decreasing), the arm at ``q_now`` (rad)."""
-        if t < self.approach.duration:
-            return ReferenceSample(self.approach.sample(t), -1.0, "approach", self.approach.joints(t))
+        if self._approach and t < self.approach.duration:
+            return ReferenceSample(self.approach.sample(t), -1.0, Phase.APPROACH, self.approach.joints(t))
         u = t - self._cycle0
         if u < self.t_paper:
-            return ReferenceSample(self.sampler.sample(u), u, "paper", None)
+            return ReferenceSample(self.sampler.sample(u), u, Phase.PAPER, None)
         u -= self.t_paper
         if u < STOP_S:
-            return ReferenceSample(self.stop.sample(u), -1.0, "stop", None)
+            return ReferenceSample(self.stop.sample(u), -1.0, Phase.STOP, None)
         u -= STOP_S
         if self.back is None:
             self.back = _JointSegment(self.model, q_now, self.q_start, self.speed)
@@ -165,4 +166,4 @@ class LoopingReference:
             self._cycle0 += self.t_paper + STOP_S + back.duration
             self.back = None
             return self.sample(t, q_now)
-        return ReferenceSample(back.sample(u), -1.0, "return", back.joints(u))
+        return ReferenceSample(back.sample(u), -1.0, Phase.RETURN, back.joints(u))

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 from wamrt.config import ConfigError, ProcessConfig
+from wamrt.control.base import TorqueCompensator
 from wamrt.model.model import PlanarWamModel
 from wamrt.protocol.bus import FramePort, open_bus, resolve_interface
 from wamrt.protocol.bus_log import BusLog, channel_name
 from wamrt.protocol.host_driver import HostConfig, HostDriver
 from wamrt.rt.daemon import ControlDaemon
-from wamrt.rt.pipeline import TorqueCompensator
 
 
 def nominal_model(spec: str) -> PlanarWamModel:

@@ -12,7 +12,7 @@ once, at import:
 - the shared-memory record the publisher process reads (:meth:`StateLayout.pack` / :meth:`unpack`,
   ``RECORD``): numbers in declaration order, then integers, then the observer gains;
 - the published JSON Schema (:meth:`StateLayout.schema`, written to ``wamrt/schemas/state.json``:
-  ``python -m wamrt.rt.state`` regenerates it, a test checks it);
+  ``python -m wamrt.wire.state`` regenerates it, a test checks it);
 - the dashboard's decoding (:meth:`StateLayout.flatten`: every number of a message by a flat name,
   ``f_hat_x``, ``q1``, ``compute_us``).
 
@@ -38,12 +38,8 @@ from typing import Annotated, Any, NamedTuple
 from wamrt.control.factory import CONTROLLER_NAMES
 from wamrt.control.impedance import ImpedanceParams
 from wamrt.model.linalg2 import Vec2
-from wamrt.rt.reference import PHASES
+from wamrt.wire.modes import MODES, PHASES
 
-MODES = ("disconnected", "idle", "active", "fault")
-"""The daemon's modes."""
-PHASE_VALUES = ("hold", *PHASES)
-"""The reference's segment, or hold outside an active run."""
 MAX_GAINS = 32
 """Observer gain values a shared-memory record holds."""
 WORLD = "world x-z"
@@ -70,7 +66,7 @@ class F:
 
 
 Gains = dict[str, list[float]]
-Held = tuple[bool, bool]
+Stuck = tuple[bool, bool]
 
 
 class Snapshot(NamedTuple):
@@ -93,9 +89,9 @@ class Snapshot(NamedTuple):
     phase: Annotated[
         str,
         F(
-            "the reference's segment: approach and return are joint-space moves, paper the task, stop the "
-            "stop after it; hold outside an active run",
-            enum=PHASE_VALUES,
+            "the task's segment: approach and return are joint-space moves, paper the task, stop the "
+            "stop after it; none outside an active run or while the reference holds the pose",
+            enum=PHASES,
         ),
     ]
     q: Annotated[Vec2, F("measured joint angles (WAM J2, J4)", "rad", JOINT)]
@@ -109,10 +105,10 @@ class Snapshot(NamedTuple):
     s: Annotated[Vec2, F("the SMC's sliding variable (zero for other controllers)", "", JOINT)]
     xd_d: Annotated[Vec2, F("reference tool velocity", "m/s", WORLD)]
     xdd_d: Annotated[Vec2, F("reference tool acceleration", "m/s^2", WORLD)]
-    held: Annotated[
-        Held,
+    stuck: Annotated[
+        Stuck,
         F(
-            "per joint: the observer found it held by friction (its share of f_hat is ambiguous by the "
+            "per joint: the observer found it stuck in friction (its share of f_hat is ambiguous by the "
             "joint's stiction)",
             frame=JOINT,
         ),
@@ -136,11 +132,11 @@ class Snapshot(NamedTuple):
     period_error_us: Annotated[
         float, F("this sample's wake-up minus release", "us", json="loop.period_error_us", nullable=True)
     ]
-    held_cycles: Annotated[
+    incomplete_cycles: Annotated[
         int,
         F(
-            "cycles with an incomplete position reply since start (the last command held)",
-            json="loop.held_cycles",
+            "cycles with an incomplete position reply since start (the last command was sent again)",
+            json="loop.incomplete_cycles",
             minimum=0,
         ),
     ]
@@ -155,7 +151,7 @@ class Snapshot(NamedTuple):
     t_irregular: Annotated[
         float,
         F(
-            "t_cycle of the last held or late cycle (null: none yet)",
+            "t_cycle of the last incomplete or late cycle (null: none yet)",
             "s",
             json="loop.t_irregular",
             nullable=True,
@@ -520,7 +516,7 @@ class StateLayout:
             "$id": "https://wamrt.invalid/schemas/state.json",
             "title": "wam/<arm>/state",
             "description": "Daemon telemetry, one message per sample at [telemetry] rate_hz, derived from "
-            "wamrt.rt.state.Snapshot. 2-vectors are [x, z] (world) or [q1, q2] (joints); non-finite "
+            "wamrt.wire.state.Snapshot. 2-vectors are [x, z] (world) or [q1, q2] (joints); non-finite "
             "numbers are null.",
             **obj(self.tree),
             "$defs": {

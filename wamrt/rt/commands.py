@@ -1,0 +1,159 @@
+"""The operator's requests to the daemon as typed commands: each validated once where it is made (the
+``ControlDaemon`` request methods), then applied by the loop at a cycle boundary (:func:`execute`: what
+each does to the supervisor, the controller manager, the task sequencer, the impedance ramp and the
+safety puck).
+
+A rejected request raises :class:`RequestRejectedError` (its message is the reason) and changes nothing.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from wamrt.config import ProcessConfig
+from wamrt.control.factory import CONTROLLER_NAMES, CONTROLLERS
+from wamrt.control.impedance import ImpedanceParams
+from wamrt.impedance_rules import NAMES, ImpedanceBounds
+from wamrt.protocol.host_driver import HostDriver
+from wamrt.protocol.properties import SafetyMode
+from wamrt.rt.cycle import Cycle
+from wamrt.rt.supervisor import FaultKind
+from wamrt.wire.modes import Mode
+
+
+class RequestRejectedError(ValueError):
+    """A rejected operator request; the message is the reason."""
+
+
+@dataclass(frozen=True, slots=True)
+class SetController:
+    """Switch to a registered controller (bumpless; deferred to the end of a joint-space move)."""
+
+    name: str
+
+
+@dataclass(frozen=True, slots=True)
+class SetImpedance:
+    """A new impedance target (ramped while active), already checked against the bounds."""
+
+    target: ImpedanceParams
+
+
+@dataclass(frozen=True, slots=True)
+class ResetFault:
+    """Clear a fault; the arm stays idle until it is activated."""
+
+
+@dataclass(frozen=True, slots=True)
+class EStop:
+    """Host E-stop: SET MODE = 0 on the safety puck, zero torque, a fault until the pendant releases it."""
+
+
+@dataclass(frozen=True, slots=True)
+class Idle:
+    """The daemon stops the controller (holding torque) and asks the safety puck to go idle."""
+
+
+@dataclass(frozen=True, slots=True)
+class Activate:
+    """Resume the controller: at once if the safety puck is active, else ask it (SET MODE = 2)."""
+
+
+Command = SetController | SetImpedance | ResetFault | EStop | Idle | Activate
+
+
+class Pending:
+    """A command on its way to the loop, and its outcome."""
+
+    def __init__(self, command: Command) -> None:
+        self.command = command
+        self.done = threading.Event()
+        self.result: dict[str, Any] | None = None
+        self.error: str | None = None
+
+
+def imp_table(p: ImpedanceParams) -> dict[str, list[list[float]]]:
+    """The impedance as JSON-ready 2x2 rows: M_d kg, B_d N s/m, K_d N/m."""
+    return {k: [[m[0], m[1]], [m[2], m[3]]] for k, m in (("M_d", p.M_d), ("B_d", p.B_d), ("K_d", p.K_d))}
+
+
+def safety_name(mode: SafetyMode | None) -> str:
+    """The safety puck's MODE as the daemon reports it (estop, idle, active; unknown before start-up)."""
+    return mode.name.lower() if mode is not None else "unknown"
+
+
+def execute(
+    c: Command,
+    cycle: Cycle,
+    driver: HostDriver | None,
+    link_lost: bool,
+    report: Callable[[str, dict[str, Any]], None],
+) -> dict[str, Any]:
+    """Apply ``c`` (in the loop thread, between two cycles); the result is the RPC's reply."""
+    sup, mgr, seq, ramp = cycle.supervisor, cycle.manager, cycle.sequencer, cycle.ramp
+    mode = sup.mode
+    if isinstance(c, ResetFault):
+        if mode is not Mode.FAULT:
+            raise RequestRejectedError(f"no fault to reset (mode {mode.value})")
+        sup.reset(link_lost)
+        return {"mode": sup.mode.value}
+    if isinstance(c, EStop):
+        if driver is not None:
+            driver.request_estop()
+        sup.fail(FaultKind.ESTOP, "estop (host)", cycle.t)
+        return {"mode": sup.mode.value, "fault": sup.reason}
+    if mode is Mode.FAULT:
+        raise RequestRejectedError(f"fault active ({sup.reason}): reset the fault first")
+    if isinstance(c, SetController):
+        if c.name != mgr.selected:
+            defer = seq.moving and CONTROLLERS[c.name].tracking  # it takes over when the move ends
+            if not defer:
+                seq.end_move()
+            mgr.select(c.name, now=not defer)
+            report("controller", {"controller": c.name})
+        return {"controller": c.name}
+    if isinstance(c, SetImpedance):
+        ramp.set_target(c.target)
+        if mode is not Mode.ACTIVE:
+            ramp.snap()
+        report("params", {"impedance_target": imp_table(c.target)})
+        return {"target": imp_table(ramp.target), "effective": imp_table(ramp.effective)}
+    if driver is None or mode is Mode.DISCONNECTED:
+        raise RequestRejectedError("the bus session is not up")
+    if isinstance(c, Idle):
+        if mode is Mode.ACTIVE:
+            driver.request_idle()
+            sup.request_idle()
+        return {"mode": sup.mode.value}
+    sup.resume()
+    if driver.safety_mode != SafetyMode.ACTIVE:
+        driver.request_active()
+    return {"mode": sup.mode.value, "safety": safety_name(driver.safety_mode)}
+
+
+def status(
+    cycle: Cycle, cfg: ProcessConfig, driver: HostDriver | None, bounds: ImpedanceBounds
+) -> dict[str, Any]:
+    """The daemon's state as ``rpc/get`` answers it."""
+    ramp, sl = cycle.ramp, cfg.safety
+    return {
+        "mode": cycle.supervisor.mode.value,
+        "fault": cycle.supervisor.reason,
+        "controller": cycle.manager.selected,
+        "controllers": list(CONTROLLER_NAMES),
+        "impedance": {"target": imp_table(ramp.target), "effective": imp_table(ramp.effective)},
+        "impedance_bounds": {name: list(bounds.range(name)) for name in NAMES},
+        "limits": {
+            "torque": list(sl.torque_limit),
+            "velocity": list(sl.velocity_limit),
+            "workspace_x": list(sl.workspace_x),
+            "workspace_z": list(sl.workspace_z),
+        },
+        "observer": {"kind": cfg.daemon.observer, "gains": cycle.estimator.observer.gains()},
+        "rate_hz": cfg.loop.rate_hz,
+        "energy_tank": ramp.tank is not None,
+        "safety": safety_name(driver.safety_mode if driver is not None else None),
+    }

@@ -1,0 +1,153 @@
+"""The task sequencer: what the arm should track this cycle, and nothing else (it switches no controller).
+
+The task (``[daemon] reference``):
+
+- ``paper-loop``: the paper's motion in a loop, joined to wherever the arm was activated
+  (``wamrt.rt.reference.LoopingReference``: approach, paper, stop, return, paper, ...). The approach and
+  return are joint-space moves: while a tracking controller is selected the joint-space move
+  (``[controller.move]``) drives the arm there, and the selected controller takes over when the move ends;
+- ``hold``: hold the tool where the arm was activated.
+
+Two options serve the lock-step experiments without a second loop: ``approach=False`` starts on the paper's
+motion at once (the arm placed at its start pose), and ``trajectory`` gives the scenario's own reference.
+
+Free space is known in two places, and the sequencer says so (:attr:`TaskSequencer.free_motion`, which the
+loop hands to the observer before each update): during a joint-space move, and at a task's start from rest
+until the arm has moved (``START_FREE_S``): a joint creeping out of stiction is held by friction, not by the
+environment. While that start window is open (:attr:`Task.free_start`) the friction feed-forward takes a
+stuck joint's direction from its reference (``wamrt.rt.friction_feedforward``).
+"""
+
+from __future__ import annotations
+
+from wamrt.model.linalg2 import Vec2
+from wamrt.model.model import PlanarWamModel
+from wamrt.rt.reference import LoopingReference
+from wamrt.trajectory import CartesianRef, PaperTrajectory
+from wamrt.trajectory_settings import TrajectorySettings
+from wamrt.values import Value
+from wamrt.wire.modes import Phase
+
+START_FREE_S = (0.2, 0.5)
+"""After a start at rest in free space, the observer keeps its free-motion friction treatment for the first
+of these (s), then until no joint is stuck, for at most the second."""
+TASKS = ("paper-loop", "hold")
+"""The tasks ``[daemon] reference`` names."""
+_AT_REST = CartesianRef((0.0, 0.0), (0.0, 0.0), (0.0, 0.0))
+
+
+class Task(Value):
+    """What one cycle should track (a value class: ``wamrt.values``)."""
+
+    FIELDS = ("ref", "phase", "joint", "move", "handover", "free_start")
+
+    ref: CartesianRef
+    """The tool point reference (world x-z; m, m/s, m/s^2)."""
+    phase: Phase
+    joint: tuple[Vec2, Vec2, Vec2] | None
+    """The joint-space move's reference (q rad, qd rad/s, qdd rad/s^2) while ``move``."""
+    move: bool
+    """The joint-space move drives the arm this cycle."""
+    handover: bool
+    """The move ended this cycle at rest in free space: the observer restarts at the measured state and the
+    selected controller takes over at once (both give the holding torque there; a blend would overlap the
+    task's first acceleration)."""
+    free_start: bool
+    """A task that started at rest in free space has not got going yet."""
+
+    def __init__(
+        self,
+        ref: CartesianRef,
+        phase: Phase,
+        joint: tuple[Vec2, Vec2, Vec2] | None,
+        move: bool,
+        handover: bool,
+        free_start: bool,
+    ) -> None:
+        self.ref = ref
+        self.phase = phase
+        self.joint = joint
+        self.move = move
+        self.handover = handover
+        self.free_start = free_start
+
+
+class TaskSequencer:
+    """The task of one activation (``start`` ... ``stop``); t is s since activation."""
+
+    def __init__(
+        self,
+        model: PlanarWamModel,
+        task: str = "paper-loop",
+        trajectory: TrajectorySettings | None = None,
+        approach: bool = True,
+    ) -> None:
+        if task not in TASKS:
+            raise ValueError(f"unknown task {task!r} (known: {', '.join(TASKS)})")
+        self.model = model
+        self.task = task
+        self.trajectory = trajectory
+        self.approach = approach
+        self._ref: LoopingReference | None = None
+        self._pose = _AT_REST
+        self.moving = False
+        """The joint-space move drives the arm."""
+        self.free_motion = False
+        """The arm is known to be in free space (the observer's ``free_motion``)."""
+        self._start_free_at = -1.0
+        """When the task started from rest (t, s), while the start window is open; < 0: closed."""
+        self.last = Task(_AT_REST, Phase.NONE, None, False, False, False)
+        """The task of the last cycle."""
+
+    def start(self, q: Vec2, x: Vec2) -> None:
+        """Activation with the arm at rest at joint angles q (rad), tool point x (m)."""
+        self._pose = CartesianRef(x, (0.0, 0.0), (0.0, 0.0))
+        self._ref = None
+        if self.task == "paper-loop":
+            traj = PaperTrajectory(self.trajectory) if self.trajectory is not None else None
+            self._ref = LoopingReference(self.model, q, traj, approach=self.approach)
+        self.end_move()
+        if self._ref is not None and not self.approach:
+            self._open_start_window(0.0)
+
+    def stop(self) -> None:
+        """No task (idle, fault)."""
+        self._ref = None
+        self.last = Task(self.last.ref, Phase.NONE, None, False, False, False)
+
+    def end_move(self) -> None:
+        """The move gives the arm up (another controller was selected, or a fallback): free space no longer
+        known."""
+        self.moving = False
+        self._close_start_window()
+
+    def _open_start_window(self, t: float) -> None:
+        self._start_free_at = t
+        self.free_motion = True
+
+    def _close_start_window(self) -> None:
+        self._start_free_at = -1.0
+        self.free_motion = False
+
+    def next(self, t: float, q: Vec2, tracking: bool, stuck: tuple[bool, bool]) -> Task:
+        """The task at t (s since activation, never decreasing), the arm at q (rad); ``tracking``: the
+        selected controller follows the reference; ``stuck``: the observer's stuck joints (last update)."""
+        ref = self._ref
+        if ref is None:
+            self.last = Task(self._pose, Phase.NONE, None, False, False, False)
+            return self.last
+        sample = ref.sample(t, q)
+        move = sample.joint is not None and tracking
+        handover = False
+        if move != self.moving:
+            self.moving = move
+            handover = not move
+            self._start_free_at = -1.0 if move else t
+            self.free_motion = True  # free space either way: the move's, or a task's start at rest
+        elif self._start_free_at >= 0.0:
+            since = t - self._start_free_at
+            if since >= START_FREE_S[1] or (since >= START_FREE_S[0] and not (stuck[0] or stuck[1])):
+                self._close_start_window()
+        free_start = self.free_motion and self._start_free_at >= 0.0
+        self.last = Task(sample.ref, sample.phase, sample.joint, move, handover, free_start)
+        return self.last
