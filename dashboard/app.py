@@ -416,8 +416,8 @@ class Dashboard:
         )
 
     def _estimate_html(self, st: dict[str, Any] | None) -> str:
-        """What the operator needs to trust the force estimate: the reference's phase, joints held by
-        friction (their share of the estimate is uncertain by their stiction) and incomplete or late cycles in the
+        """What the operator needs to trust the force estimate: the task's phase, joints stuck in friction
+        (their share of the estimate is uncertain by their stiction) and incomplete or late cycles in the
         last ``TRUST_WINDOW_S`` (the loop ran without a complete reading, or late). A cause stays shown for
         ``TRUST_HOLD_S`` after it was last seen: the marker changes a few times a second at most (each change
         re-renders the panel, plots included)."""

@@ -45,7 +45,7 @@ def _snapshot(**kw: object) -> Snapshot:
         x=(0.3, 0.4), x_d=(0.3, 0.4), xd_hat=(0.0, 0.0), f_hat=(0.0, float("nan")), i_e=(0.0, 0.0),
         s=(0.0, 0.0), gains={"L": [1.0, 2.0]}, imp_effective=p, imp_target=p, tank_j=float("nan"),
         period_error_us=3.0, compute_us=40.0, overruns=0, fault="", t_cycle=1.0, phase="paper",
-        xd_d=(0.0, 0.1), xdd_d=(0.0, 0.0), held=(False, True), held_cycles=0, late_cycles=0,
+        xd_d=(0.0, 0.1), xdd_d=(0.0, 0.0), stuck=(False, True), incomplete_cycles=0, late_cycles=0,
         t_irregular=-math.inf,
     )  # fmt: skip
     base.update(kw)

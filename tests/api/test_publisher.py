@@ -20,8 +20,8 @@ from wamrt.api import payloads
 from wamrt.api.shm_ring import RECORD, SEQ, RingReader, RingWriter
 from wamrt.control.impedance import ImpedanceParams
 from wamrt.rt.handoff import DropOldestQueue
-from wamrt.wire.state import Snapshot
 from wamrt.settings import replace
+from wamrt.wire.state import Snapshot
 
 GAINS = {"L": [1.0, 2.0], "g0": [3.0, math.inf], "cutoff": [5.0]}
 
@@ -33,8 +33,8 @@ def _snap(seq: int, v: float = 0.5, **kw: Any) -> Snapshot:
         tau=(1.0, -1.0), x=(0.3, 0.4), x_d=(0.3, v), xd_hat=(0.0, 0.0), f_hat=(0.0, math.nan), i_e=(v, v),
         s=(0.0, 0.0), gains={}, imp_effective=p, imp_target=ImpedanceParams(), tank_j=math.nan,
         period_error_us=3.0, compute_us=40.0 + v, overruns=seq // 7, fault="", t_cycle=seq * 2e-3,
-        phase="paper", xd_d=(v, 0.0), xdd_d=(0.0, -v), held=(seq % 2 == 0, False), held_cycles=seq // 3,
-        late_cycles=seq // 5, t_irregular=-math.inf,
+        phase="paper", xd_d=(v, 0.0), xdd_d=(0.0, -v), stuck=(seq % 2 == 0, False),
+        incomplete_cycles=seq // 3, late_cycles=seq // 5, t_irregular=-math.inf,
     )  # fmt: skip
     base.update(kw)
     return Snapshot(**base)
@@ -155,19 +155,25 @@ class FakeDaemon:
         self.rate_hz = 1000.0
         self.telemetry: Any = DropOldestQueue(256)
         self.events: Any = DropOldestQueue(256)
-        self.period_err_us = array("d", [1.5] * 1024)
-        self.timing_recorded = 2048
         self.seq = 0
-        self.cycle = 0
+        self.cycles = 0
+
+        class _Rings:
+            period_err_us = array("d", [1.5] * 1024)
+            recorded = 2048
 
         class _Obs:
             def gains(self) -> dict[str, list[float]]:
                 return dict(GAINS)
 
-        class _Pipe:
+        class _Estimator:
             observer = _Obs()
 
-        self.pipeline = _Pipe()
+        class _Cycle:
+            estimator = _Estimator()
+
+        self.rings = _Rings()
+        self.cycle = _Cycle()
 
     def status(self) -> dict[str, Any]:
         return {"mode": "active"}

@@ -99,16 +99,20 @@ def test_set_impedance_target_in_state_within_two_cycles_and_effective_ramps(cli
     assert first_new["seq"] >= seq_reply - 25, (seq_reply, first_new["seq"])
     assert all(_k(m, "target") == k0 for m in msgs if m["seq"] < first_new["seq"])
     # Effective value: a first-order ramp from k0 toward k1 in time (time constant ramp_time_s = 0.2 s),
-    # advanced by the time the loop actually took between complete readings (``t_cycle``: held cycles and
-    # skipped releases included): never ahead of the ideal curve, monotone, and on the target after 6 time
+    # advanced by the time the loop actually took between complete readings (``t_cycle``: incomplete cycles
+    # and skipped releases included): never ahead of the ideal curve, monotone, and on the target after 6 time
     # constants.
     after = [m for m in msgs if m["seq"] >= first_new["seq"] and m["mode"] == "active"]
     assert len(after) > 300
     tau = 0.2
-    # The ramp starts from the last complete reading before the request (a held cycle, whose count
-    # ``loop.held_cycles`` went up, does not advance it).
+    # The ramp starts from the last complete reading before the request (an incomplete cycle, whose count
+    # ``loop.incomplete_cycles`` went up, does not advance it).
     before = [m for m in msgs if m["seq"] < first_new["seq"]]
-    fresh = [b for a, b in itertools.pairwise(before) if b["loop"]["held_cycles"] == a["loop"]["held_cycles"]]
+    fresh = [
+        b
+        for a, b in itertools.pairwise(before)
+        if b["loop"]["incomplete_cycles"] == a["loop"]["incomplete_cycles"]
+    ]
     t_ref = fresh[-1]["t_cycle"]
     prev = None
     for m in after:

@@ -136,30 +136,34 @@ def test_link_reports_a_missing_daemon() -> None:
         link.close()
 
 
-def test_the_estimate_marker_shows_held_joints_and_irregular_cycles(fake: FakeSystem) -> None:
-    """Active, no flags: ESTIMATE OK with the phase; a joint held by friction, or held / late cycles within
-    the last second, turn it to ESTIMATE DEGRADED naming the cause (for two seconds); empty unless active."""
+def test_the_estimate_marker_shows_stuck_joints_and_irregular_cycles(fake: FakeSystem) -> None:
+    """Active, no flags: ESTIMATE OK with the phase; a joint stuck in friction, or incomplete / late cycles
+    within the last second, turn it to ESTIMATE DEGRADED naming the cause (for two seconds); empty unless
+    active."""
     from dashboard.app import Dashboard
 
     d = Dashboard(_cfg(fake), port=free_port(), token="secret-token")
     try:
 
         def state(**kw: Any) -> dict[str, Any]:
-            loop = {"held_cycles": kw.pop("held_cycles", 3), "late_cycles": kw.pop("late_cycles", 7)}
-            return {"mode": "active", "phase": "return", "held": [False, False], "loop": loop, **kw}
+            loop = {
+                "incomplete_cycles": kw.pop("incomplete_cycles", 3),
+                "late_cycles": kw.pop("late_cycles", 7),
+            }
+            return {"mode": "active", "phase": "return", "stuck": [False, False], "loop": loop, **kw}
 
         assert 'data-degraded=""' in d._estimate_html({"mode": "idle"})
         ok = d._estimate_html(state())
         assert 'data-degraded="0"' in ok and "ESTIMATE OK" in ok and "joint-space move" in ok
-        held = d._estimate_html(state(held=[False, True]))
-        assert 'data-degraded="1"' in held and "q2 held by friction" in held and "q1" not in held
-        more = d._estimate_html(state(held_cycles=5))
-        assert 'data-degraded="1"' in more and "held cycles" in more
-        late = d._estimate_html(state(held_cycles=5, late_cycles=9))
+        stuck = d._estimate_html(state(stuck=[False, True]))
+        assert 'data-degraded="1"' in stuck and "q2 stuck in friction" in stuck and "q1" not in stuck
+        more = d._estimate_html(state(incomplete_cycles=5))
+        assert 'data-degraded="1"' in more and "incomplete cycles" in more
+        late = d._estimate_html(state(incomplete_cycles=5, late_cycles=9))
         assert "late cycles" in late
         # two seconds later, nothing new: OK again
         d._trust_hist.clear()
         d._trust_seen = {k: v - 2.5 for k, v in d._trust_seen.items()}
-        assert 'data-degraded="0"' in d._estimate_html(state(held_cycles=5, late_cycles=9))
+        assert 'data-degraded="0"' in d._estimate_html(state(incomplete_cycles=5, late_cycles=9))
     finally:
         d.stop()

@@ -32,7 +32,7 @@ def _state(k: int, t_cycle: float, f_hat: tuple[float, float], held: int = 0) ->
         "xdd_d": [0.0, 0.0],
         "i_e": [0.0, 0.0],
         "impedance": {"effective": IMP, "target": IMP},
-        "loop": {"held_cycles": held, "late_cycles": 0, "overruns": 0, "t_irregular": None},
+        "loop": {"incomplete_cycles": held, "late_cycles": 0, "overruns": 0, "t_irregular": None},
     }
 
 
@@ -97,7 +97,7 @@ def test_a_short_run_of_both_sides_pairs_every_sample() -> None:
     live, lock = res["live"], res["lockstep"]
     assert live["cycles"] > 300 and lock["cycles"] == pytest.approx(500, abs=2)
     assert live["unpaired"] <= 0.05 * live["cycles"]
-    assert lock["unpaired"] == 0 and lock["held_cycles"] == 0
+    assert lock["unpaired"] == 0 and lock["incomplete_cycles"] == 0
     assert live["faults"] == [] and lock["faults"] == []
     for fig in ("velocity_error_rms", "free_force_rms"):
         assert all(math.isfinite(v) for v in live[fig] + lock[fig]), fig

@@ -13,13 +13,14 @@ PACKAGES = ("wamrt", "sim_backend", "dashboard")
 
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("wamrt.native",),
-    ("wamrt", "wamrt.values", "wamrt.stats", "wamrt.cli_args", "wamrt.settings"),
+    ("wamrt", "wamrt.values", "wamrt.stats", "wamrt.cli_args", "wamrt.settings", "wamrt.impedance_rules"),
     ("wamrt.trajectory_settings",),
     ("wamrt.config",),
     ("wamrt.model", "wamrt.protocol"),
     ("wamrt.trajectory",),
     ("wamrt.estimation", "wamrt.control"),
     ("wamrt.compensator",),
+    ("wamrt.wire",),
     ("wamrt.rt",),
     ("wamrt.api",),
     ("sim_backend",),
@@ -88,11 +89,11 @@ def test_the_check_sees_an_uphill_import() -> None:
 
 
 def test_the_configuration_imports_only_the_settings_layer() -> None:
-    """``wamrt.config`` sits below everything that reads it: it imports the settings library and the
-    trajectory's settings type, nothing else of the project's."""
+    """``wamrt.config`` sits below everything that reads it: it imports the settings library, the impedance
+    rules and the trajectory's settings type, nothing else of the project's."""
     path = ROOT / "wamrt" / "config.py"
     targets = {t for t, _ in _imports(ast.parse(path.read_text()))}
-    assert targets == {"wamrt.settings", "wamrt.trajectory_settings"}, targets
+    assert targets == {"wamrt.settings", "wamrt.impedance_rules", "wamrt.trajectory_settings"}, targets
 
 
 PRIVATE = re.compile(r"(?<![\w.])(\w+(?:\.\w+)*)\.(_[a-z]\w*)")

@@ -57,7 +57,7 @@ def _run(code: str, **env: str) -> dict[str, object]:
 
 
 _FILES = """
-import json, sys, wamrt.rt.pipeline, wamrt.protocol.host_driver
+import json, sys, wamrt.rt.daemon, wamrt.protocol.host_driver
 from wamrt import native
 print(json.dumps({"status": native.status(),
                   "files": [sys.modules[m].__file__ for m in native.MODULES if m in sys.modules]}))
@@ -76,40 +76,56 @@ def test_wamrt_pure_imports_every_module_of_the_group_from_its_source() -> None:
 # One deterministic closed loop of the hot path: the nominal model as the plant, driven through the
 # observer, the compensator and the SMC impedance controller; every float of the outputs is printed.
 _LOOP = """
-import json, math
+import json
 from wamrt.config import load_config
-from wamrt.control.factory import make_controller
-from wamrt.control.impedance import ImpedanceParams
-from wamrt.estimation.factory import make_observer
 from wamrt.model.dynamics import forward_dynamics
-from wamrt.model.kinematics import forward_kinematics, jacobian
-from wamrt.rt.pipeline import ControlPipeline
+from wamrt.model.kinematics import jacobian
+from wamrt.protocol.host_driver import JointReading, LinkState
+from wamrt.protocol.properties import SafetyMode
+from wamrt.rt.build import build_cycle
 from wamrt.rt.service import load_compensator, nominal_model
-from wamrt.trajectory import CartesianRef
 from wamrt import native
+
+
+class Plant:
+    # The nominal model integrated with explicit Euler, positions on a 5e-6 rad grid; pushed from cycle 200.
+    def __init__(self, model):
+        self.model, self.q, self.qd, self.tau, self.k = model, (0.3, 1.2), (0.0, 0.0), (0.0, 0.0), 0
+
+    def read(self):
+        self.k += 1
+        q = self.q
+        return JointReading(self.k, 0.0, (0.0, q[0], 0.0, q[1]), (0, 0, 0, 0), 0xF, 4, LinkState.OK, 0,
+                            SafetyMode.ACTIVE, None, False, 0.0, ())
+
+    def send_torques(self, tau):
+        self.tau = tau
+
+    def set_idle(self):
+        pass
+
+    def advance(self, dt):
+        q, qd, m = self.q, self.qd, self.model
+        f = (0.0, -5.0) if self.k > 200 else (0.0, 0.0)
+        J = jacobian(m, q)
+        tau_ext = (J[0] * f[0] + J[2] * f[1], J[1] * f[0] + J[3] * f[1])
+        qdd = forward_dynamics(m, q, qd, self.tau, True, tau_ext)
+        self.qd = (qd[0] + dt * qdd[0], qd[1] + dt * qdd[1])
+        self.q = (round((q[0] + dt * self.qd[0]) * 2e5) / 2e5, round((q[1] + dt * self.qd[1]) * 2e5) / 2e5)
+
+
 cfg = load_config(None)
 model = nominal_model(cfg.daemon.model)
-obs = make_observer("hosm", model, dict(cfg.observer), 500.0)
-smc = make_controller("smc", model, dict(cfg.controller))
-p = ControlPipeline(model, obs, smc, load_compensator("default"))
-q, qd = (0.3, 1.2), (0.0, 0.0)
-p.reset(q)
-x0 = forward_kinematics(model, q)
-imp = ImpedanceParams()
+plant = Plant(model)
+cycle = build_cycle(cfg, model, plant, load_compensator("default"))
+cycle.supervisor.connected()
 out = []
 dt = 0.002
 for k in range(400):
-    t = k * dt
-    est, terms = p.estimate(q, dt)
-    s, c = math.sin(3 * t), math.cos(3 * t)
-    ref = CartesianRef((x0[0] + 0.02 * s, x0[1] - 0.01 * t), (0.06 * c, -0.01), (-0.18 * s, 0.0))
-    tau = p.control(t, dt, q, est, terms, ref, imp)
-    f = (0.0, -5.0) if k > 200 else (0.0, 0.0)
-    J = jacobian(model, q)
-    qdd = forward_dynamics(model, q, qd, tau, True, (J[0] * f[0] + J[2] * f[1], J[1] * f[0] + J[3] * f[1]))
-    qd = (qd[0] + dt * qdd[0], qd[1] + dt * qdd[1])
-    q = (round((q[0] + dt * qd[0]) * 2e5) / 2e5, round((q[1] + dt * qd[1]) * 2e5) / 2e5)
-    out.append([*tau, *est.qd_hat, *est.f_ext_hat, *p.dtau])
+    cycle.step((k + 1) * dt)
+    est = cycle.est
+    out.append([*cycle.tau, *est.qd_hat, *est.f_ext_hat, *cycle.manager.dtau])
+    plant.advance(dt)
 print(json.dumps({"compiled": native.status()["compiled"], "out": out}))
 """
 

@@ -14,7 +14,7 @@ from wamrt.control.factory import CONTROLLER_NAMES
 from wamrt.experiment.lockstep import LockstepDaemon
 from wamrt.model import TRUE_PARAMS, PlanarWamModel, inverse_kinematics
 from wamrt.protocol.properties import SafetyProp
-from wamrt.rt.daemon import RequestRejectedError
+from wamrt.rt.commands import RequestRejectedError
 from wamrt.trajectory import PaperTrajectory
 
 MODEL = PlanarWamModel.from_params(TRUE_PARAMS)
@@ -48,7 +48,7 @@ def torques_while(ld: LockstepDaemon, n: int) -> list[tuple[float, float]]:
     out = []
     for _ in range(n):
         ld.step()
-        out.append(ld.daemon.pipeline.tau)
+        out.append(ld.daemon.cycle.manager.tau)
     return out
 
 
@@ -64,8 +64,8 @@ def test_activation_runs_the_controller_and_reaches_contact():
         run_into_contact(ld)
         f = ld.plant.truth().f_contact
         assert f[0] < -1.0  # the surface pushes back
-        assert ld.daemon.pipeline.last_est is not None
-        assert ld.daemon.pipeline.last_est.f_ext_hat[0] < 0.0
+        assert ld.daemon.cycle.est is not None
+        assert ld.daemon.cycle.est.f_ext_hat[0] < 0.0
     finally:
         ld.close()
 
@@ -109,7 +109,7 @@ def test_kd_step_in_contact_is_ramped_without_a_torque_step():
         assert reply["effective"]["K_d"][0][0] < 2000.0
         taus = before[-1:] + torques_while(ld, 1000)  # 2 s = 10 time constants
         assert max_step(taus) < 2.0
-        eff = ld.daemon.ramp.effective.K_d
+        eff = ld.daemon.cycle.ramp.effective.K_d
         assert eff[0] == pytest.approx(2000.0, rel=1e-3)
         # first-order: after one time constant about 63 % of the way
         ld2 = make()
@@ -117,7 +117,7 @@ def test_kd_step_in_contact_is_ramped_without_a_torque_step():
             run_into_contact(ld2)
             ld2.daemon.set_impedance({"K_d": [2000.0, 2000.0]})
             ld2.step(round(0.2 * ld2.daemon.rate_hz))
-            k = ld2.daemon.ramp.effective.K_d[0]
+            k = ld2.daemon.cycle.ramp.effective.K_d[0]
             assert 200.0 + 0.55 * 1800.0 < k < 200.0 + 0.72 * 1800.0
         finally:
             ld2.close()
@@ -143,12 +143,12 @@ def test_bad_impedance_requests_are_rejected_and_change_nothing(request_):
     ld = make()
     try:
         ld.step(10)
-        before = (ld.daemon.ramp.target, ld.daemon.ramp.effective)
+        before = (ld.daemon.cycle.ramp.target, ld.daemon.cycle.ramp.effective)
         with pytest.raises(RequestRejectedError) as e:
             ld.daemon.set_impedance(request_)
         assert str(e.value)
         ld.step(5)
-        assert (ld.daemon.ramp.target, ld.daemon.ramp.effective) == before
+        assert (ld.daemon.cycle.ramp.target, ld.daemon.cycle.ramp.effective) == before
     finally:
         ld.close()
 
@@ -176,13 +176,13 @@ def test_estop_faults_within_25_cycles_and_requests_mid_fault_are_rejected():
             ld.step()
             cycles += 1
         assert ld.daemon.mode == "fault" and "estop" in ld.daemon.fault, (cycles, ld.daemon.fault)
-        assert ld.daemon.pipeline.tau == (0.0, 0.0)
-        target = ld.daemon.ramp.target
+        assert ld.daemon.cycle.manager.tau == (0.0, 0.0)
+        target = ld.daemon.cycle.ramp.target
         with pytest.raises(RequestRejectedError, match="fault"):
             ld.daemon.set_controller("gravity")
         with pytest.raises(RequestRejectedError, match="fault"):
             ld.daemon.set_impedance({"K_d": [300.0, 300.0]})
-        assert ld.daemon.controller_name == "smc" and ld.daemon.ramp.target == target
+        assert ld.daemon.controller_name == "smc" and ld.daemon.cycle.ramp.target == target
         events = [e["kind"] for e in ld.daemon.events.get_all(0.0)]
         assert "fault" in events
     finally:
@@ -219,11 +219,11 @@ def test_lost_replies_hold_then_fault_and_recover_after_reset():
     ld = make()
     try:
         ld.step(200)
-        held = ld.daemon.pipeline.tau
+        held = ld.daemon.cycle.manager.tau
         ld.plant.arm.drop_probability = 1.0
         ld.step(5)
         assert ld.daemon.mode == "active"
-        assert ld.daemon.pipeline.tau == held  # last command held
+        assert ld.daemon.cycle.manager.tau == held  # last command held
         cycles = 5
         while ld.daemon.mode != "fault" and cycles < 100:
             ld.step()
@@ -251,7 +251,7 @@ def test_energy_tank_never_goes_negative_under_random_operator_changes():
         ld.plant.arm.safety.props[int(SafetyProp.VL2)] = 0
         run_into_contact(ld)
         rng = random.Random(3)
-        tank = ld.daemon.ramp.tank
+        tank = ld.daemon.cycle.ramp.tank
         assert tank is not None
         lowest = tank.energy_j
         for _ in range(60):  # 60 s, a change every second
@@ -286,7 +286,7 @@ def test_an_applied_request_is_published_in_the_next_cycle_not_at_the_next_decim
     try:
         run_into_contact(ld)
         d = ld.daemon
-        while d.cycle % d._decim != 0:  # just after a decimated sample: the next one is 5 cycles away
+        while d.cycles % d._decim != 0:  # just after a decimated sample: the next one is 5 cycles away
             ld.step()
         d.telemetry.get_all(0.0)
         d.set_impedance({"K_d": [900.0, 900.0]})
@@ -299,47 +299,50 @@ def test_an_applied_request_is_published_in_the_next_cycle_not_at_the_next_decim
         with pytest.raises(RequestRejectedError):  # a rejected request publishes nothing extra
             d.set_impedance({"K_d": [-1.0, 900.0]})
         ld.step(1)
-        assert d.cycle % d._decim != 0
+        assert d.cycles % d._decim != 0
         assert d.telemetry.get_all(0.0) == []
     finally:
         ld.close()
 
 
 class _StaleTerms:
-    """The daemon's observer, whose cached terms claim another pose (a stale cache must not be taken)."""
+    """The daemon's observer, whose cached terms claim to be of every pose (a stale cache: never taken,
+    because ``cached_terms`` is asked for the exact point and answers None here)."""
 
     def __init__(self, obs):
-        self.inner, self.model = obs, obs.model
-        self.terms_at = obs.terms_at
+        self.inner = obs
+        self.stuck = obs.stuck
+        self.free_motion = False
 
     def update(self, *args):
-        out = self.inner.update(*args)
-        self.terms_at = ((9.0, 9.0), out.qd_hat, self.inner.terms_at[2])
-        return out
+        return self.inner.update(*args)
+
+    def cached_terms(self, model, q, qd):
+        return None
 
 
-def test_the_pipeline_reuses_the_observers_terms_and_they_equal_a_fresh_evaluation():
+def test_the_estimator_reuses_the_observers_terms_and_they_equal_a_fresh_evaluation():
     from wamrt.model.dynamics import compute_all_terms
     from wamrt.model.model import PlanarWamModel
-    from wamrt.rt.pipeline import ControlPipeline
+    from wamrt.rt.estimator import Estimator
 
     ld = make()
     try:
         run_into_contact(ld)
         d = ld.daemon
-        obs = d.pipeline.observer
+        obs = d.cycle.estimator.observer
         q = ld.plant.host.read().q_planar  # any measured pose
-        est, terms = d.pipeline.estimate(q, d.dt)
-        assert terms is obs.terms_at[2]  # the HOSM observer's own evaluation at (q, qd_hat), reused
+        est, terms = d.cycle.estimator.update(q, d.cycle.manager.tau, d.dt, (0.0, 0.0), False)
+        assert terms is obs.cached_terms(d.model, q, est.qd_hat)  # the HOSM observer's own evaluation
         assert terms == compute_all_terms(d.model, q, est.qd_hat)
-        # Evaluated afresh: when the cache is of another pose, or the observer's model is another object.
-        for p in (
-            ControlPipeline(d.model, _StaleTerms(obs), d.pipeline.controller),
-            ControlPipeline(PlanarWamModel.from_params(d.model.params), obs, d.pipeline.controller),
-        ):
-            est, terms = p.estimate(q, d.dt)
-            assert terms is not obs.terms_at[2]
-            assert terms == compute_all_terms(d.model, q, est.qd_hat)
+        # Not the observer's: another point, another model object.
+        assert obs.cached_terms(d.model, (9.0, 9.0), est.qd_hat) is None
+        assert obs.cached_terms(PlanarWamModel.from_params(d.model.params), q, est.qd_hat) is None
+        # Evaluated afresh when the observer has none.
+        est, terms = Estimator(d.model, _StaleTerms(obs)).update(
+            q, d.cycle.manager.tau, d.dt, (0.0, 0.0), False
+        )
+        assert terms == compute_all_terms(d.model, q, est.qd_hat)
     finally:
         ld.close()
 
@@ -358,7 +361,7 @@ def test_reset_of_a_lost_link_does_not_fault_again_before_reinitialising():
             n += 1
         assert ld.daemon.mode == "fault"
         # The count the fault left behind when the last missing cycle was partial, not silent: at the limit.
-        ld.daemon._hold = ld.daemon.cfg.loop.hold_cycles
+        ld.daemon.supervisor.incomplete_in_row = ld.daemon.cfg.loop.hold_cycles
         assert ld.daemon.reset_fault()["mode"] == "disconnected"
         ld.step(3)
         assert ld.daemon.mode == "disconnected", ld.daemon.fault
@@ -398,12 +401,13 @@ def test_each_cycle_records_its_compute_time_and_the_parts_of_it():
     ld = make()
     ld.step(200)
     d = ld.daemon
-    n = d.timing_recorded
+    n = d.rings.recorded
     assert n == 200
     for i in range(n):
-        read, decide, total = d.read_us[i], d.decide_us[i], d.compute_us[i]
+        r = d.rings
+        read, decide, total = r.read_us[i], r.decide_us[i], r.compute_us[i]
         assert read > 0.0 and decide > 0.0, (i, read, decide)
         # The rest of the compute is the torque frame's clamp and send: never negative.
         assert read + decide <= total + 1e-6, (i, read, decide, total)
     # The parts are per-cycle figures, not copies of one another or of the total.
-    assert len({round(d.read_us[i], 3) for i in range(n)}) > 10
+    assert len({round(d.rings.read_us[i], 3) for i in range(n)}) > 10

@@ -24,17 +24,17 @@ def _run(ld: LockstepDaemon, seconds: float) -> list[dict[str, object]]:
     for _ in range(round(seconds * d.rate_hz)):
         ld.step()
         tr = ld.plant.truth()
-        est = d.pipeline.last_est
+        est = d.cycle.est
         assert est is not None
         rows.append(
             {
-                "phase": d.phase,
+                "phase": d.cycle.task.phase,
                 "q": tr.q,
                 "qd": tr.qd,
                 "f": tr.f_contact,
                 "f_hat": est.f_ext_hat,
-                "ref_xd": d.reference.xd,
-                "moving": d.pipeline.controller.name == "move",
+                "ref_xd": d.cycle.task.ref.xd,
+                "moving": d.cycle.manager.controller.name == "move",
             }
         )
     return rows
@@ -103,13 +103,13 @@ def test_idle_publishes_no_force_and_activation_starts_the_observer_at_rest() ->
             ld.step()
         d = ld.daemon
         assert d.mode == "idle"
-        est = d.pipeline.last_est
+        est = d.cycle.est
         assert est is not None and est.f_ext_hat == (0.0, 0.0) and est.qd_hat == (0.0, 0.0)
         ld.plant.arm.press("activate")
         worst = 0.0
         for _ in range(100):  # the first 0.2 s after activation, the arm at its home pose
             ld.step()
-            est = d.pipeline.last_est
+            est = d.cycle.est
             assert est is not None
             worst = max(worst, abs(est.f_ext_hat[0]), abs(est.f_ext_hat[1]))
         assert d.mode == "active"
@@ -124,17 +124,17 @@ def test_an_operator_switch_during_a_move_takes_over_when_the_move_ends() -> Non
         ld.bring_up(HOME)
         d = ld.daemon
         ld.step(50)
-        assert d.phase == "approach" and d.pipeline.controller.name == "move"
+        assert d.cycle.task.phase == "approach" and d.cycle.manager.controller.name == "move"
         d.set_controller("id")
         ld.step(10)
-        assert d.controller_name == "id" and d.pipeline.controller.name == "move"
-        while d.phase == "approach":
+        assert d.controller_name == "id" and d.cycle.manager.controller.name == "move"
+        while d.cycle.task.phase == "approach":
             ld.step()
         ld.step(2)
-        assert d.pipeline.controller.name == "id"
+        assert d.cycle.manager.controller.name == "id"
         # gravity compensation leaves the arm to the operator: no move, even in a joint segment
         d.set_controller("gravity")
         ld.step(round((10.0 + STOP_S + 0.5) * d.rate_hz))
-        assert d.phase == "return" and d.pipeline.controller.name == "gravity"
+        assert d.cycle.task.phase == "return" and d.cycle.manager.controller.name == "gravity"
     finally:
         ld.close()

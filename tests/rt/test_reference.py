@@ -11,8 +11,9 @@ from wamrt.model import PlanarWamModel
 from wamrt.model.ik import inverse_kinematics
 from wamrt.model.kinematics import forward_kinematics, jacobian
 from wamrt.model.params import TRUE_PARAMS
-from wamrt.rt.reference import PHASES, STOP_S, LoopingReference, ReferenceSample
+from wamrt.rt.reference import STOP_S, LoopingReference, ReferenceSample
 from wamrt.trajectory import PaperTrajectory
+from wamrt.wire.modes import PHASES
 
 MODEL = PlanarWamModel.from_params(TRUE_PARAMS)
 HOME = (-2.0, 3.13)

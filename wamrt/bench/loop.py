@@ -268,7 +268,11 @@ def run_loop_bench(
         cyc = run_cyclictest(duration_s, round(1e6 / rate_hz), other_cpu) if with_cyclictest else None
         link = daemon.driver
         stats0 = dict(getattr(link, "stats", {}))
-        overruns0, cycles0, held0 = daemon.counters.overruns, daemon.cycles, daemon.supervisor.incomplete_cycles
+        overruns0, cycles0, held0 = (
+            daemon.counters.overruns,
+            daemon.cycles,
+            daemon.supervisor.incomplete_cycles,
+        )
         ring0 = daemon.rings.recorded
         t_end = time.monotonic() + duration_s
         if soak:
@@ -344,9 +348,7 @@ def run_loop_bench(
             "loop_scheduler_warnings": daemon.warnings,
         },
         emulator_errors=emu_stats.get("errors"),
-        host_errors=dict(daemon.driver.errors)
-        if daemon.driver is not None
-        else None,
+        host_errors=dict(daemon.driver.errors) if daemon.driver is not None else None,
     )
     if soak:
         result["rss_mb"] = {

@@ -38,12 +38,15 @@ class Observer(Protocol):
     value (``stuck`` all False, ``free_motion`` ignored, ``cached_terms`` None)."""
 
     name: str
-    stuck: tuple[bool, bool]
-    """Per joint: the last update found it stuck in friction (at rest, its share of the external torque
-    unobservable within its stiction)."""
     free_motion: bool
     """Set by the loop while the arm is known to be in free space (joint-space moves, a task's first
     moments from rest)."""
+
+    @property
+    def stuck(self) -> tuple[bool, bool]:
+        """Per joint: the last update found it stuck in friction (at rest, its share of the external torque
+        unobservable within its stiction)."""
+        ...
 
     def cached_terms(self, model: PlanarWamModel, q: Vec2, qd: Vec2) -> DynamicsTerms | None:
         """The nominal terms of ``model`` at (q, qd), if the last update computed exactly those, else None."""

@@ -7,20 +7,20 @@ reproducible frame for frame.
 
 Bring-up (start-up, zeroing, the pendant's activate) takes about 1.2 s of emulator time, during which the
 pucks are idle and the arm would sag under gravity; afterwards the arm is placed back at rest at the
-requested pose, which is what ``reset`` promises.
+requested pose, which is what ``place`` promises.
 """
 
 from __future__ import annotations
 
 import itertools
 
-from sim_backend.drivers import Measurement, world_config
+from sim_backend.drivers import world_config
 from sim_backend.pucks.emulated_arm import EmulatedArm, LockStepClock
 from sim_backend.world import ArmWorld, Truth
 from wamrt.config import Scenario
 from wamrt.model.linalg2 import Vec2
 from wamrt.protocol.bus import FramePort, open_bus
-from wamrt.protocol.host_driver import HostConfig, HostDriver, JointReading
+from wamrt.protocol.host_driver import HostConfig, HostDriver
 from wamrt.protocol.properties import SafetyMode
 
 _channels = itertools.count()
@@ -48,7 +48,6 @@ class BusPlant:
         self._up = False
         self._frames0 = 0
         self._cycles0 = 0
-        self.last_reading: JointReading | None = None
 
     def _advance(self, dt: float) -> None:
         """Emulator time in whole physics steps (LockStepClock hands out steps of at most world.dt)."""
@@ -83,28 +82,16 @@ class BusPlant:
             self._bring_up()
         self.world.reset(q)
         self.world.set_torque((0.0, 0.0))
-
-    def reset(self, q: Vec2) -> Measurement:
-        self.place(q)
         self._frames0 = self.host.stats["frames_sent"] + self.host.stats["frames_received"]
         self._cycles0 = self.host.stats["cycles"]
-        return self._read()
 
-    def _read(self) -> Measurement:
-        r = self.host.read()
-        self.last_reading = r
-        return Measurement(self.world.time(), r.q_planar)
+    @property
+    def driver(self) -> HostDriver:
+        return self.host
 
-    def measure(self) -> Measurement:
-        r = self.last_reading
-        assert r is not None, "reset() first"
-        return Measurement(self.world.time(), r.q_planar)
-
-    def apply(self, tau: Vec2) -> Measurement:
-        """Torque frame for this cycle, one period of emulator time, then the next cycle's position read."""
-        self.host.send_torques(tau)
+    def advance(self) -> None:
+        """One control period of emulator time (the frames the pucks owe are handled as it passes)."""
         self.clock.sleep(self.period)
-        return self._read()
 
     @property
     def frames_per_cycle(self) -> float | None:
@@ -121,7 +108,3 @@ class BusPlant:
         self._host_bus.shutdown()
         self._arm_bus.shutdown()
         self.world.close()
-
-
-def make_bus_plant(scenario: Scenario, rate_hz: float) -> BusPlant:
-    return BusPlant(scenario, rate_hz)

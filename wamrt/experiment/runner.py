@@ -1,13 +1,17 @@
-"""Deterministic lock-step experiment of the paper scenario against the emulator.
+"""Deterministic lock-step experiment of the paper scenario against the emulator, on the daemon's own cycle.
 
-Per cycle k (period dt = 1 / rate_hz, t_k = k dt): quantised q_k -> observer (with tau_{k-1}) -> nominal
-terms at (q_k, qd_hat) -> compensator dtau -> controller -> tau_k -> plant.apply(tau_k) (one period, physics
-substeps included). The arm starts at rest at the inverse kinematics of the trajectory's start (elbow-positive
-branch) unless the scenario gives ``emulator.start_q``.
+Each experiment builds the cycle the daemon runs (``wamrt.rt.build.build_cycle``: supervisor, task
+sequencer, observer, controller manager with every registered controller, the impedance ramp, the safety
+limits) from the scenario's tables, with two options of the task sequencer: the paper's motion from its
+start pose at once (no approach) and the scenario's trajectory. Per cycle k (period dt = 1 / rate_hz): the
+cycle at t = (k + 1) dt reads the quantised q_k, estimates, controls and sends tau_k; the trace records the
+cycle and the ground truth at that read; then one period of physics (``wamrt.experiment.plant``). The arm
+starts at rest at the inverse kinematics of the trajectory's start (elbow-positive branch) unless the scenario
+gives ``emulator.start_q``.
 
-Shadow observers (the baselines: momentum observer, finite-difference velocity) run on the same q and tau
-without affecting the loop. Everything recorded goes into preallocated float lists; numpy is used only after
-the loop (metrics, trace, plots).
+Shadow observers (the baselines: momentum observer, finite-difference velocity) run on what the cycle's
+observer is fed, without affecting the loop. Everything recorded goes into preallocated float lists; numpy is
+used only after the loop (metrics, trace, plots).
 """
 
 from __future__ import annotations
@@ -21,21 +25,23 @@ from typing import Any
 
 import numpy as np
 
-from wamrt.config import ConfigError, Scenario
-from wamrt.control.base import Controller
-from wamrt.control.factory import make_controller
+from sim_backend.encoders import quantise
+from sim_backend.world import Truth
+from wamrt.config import ConfigError, ProcessConfig, Scenario
+from wamrt.control.base import Controller, TorqueCompensator
 from wamrt.control.impedance import ImpedanceParams
 from wamrt.estimation.base import Observer
 from wamrt.experiment import OBSERVER_KINDS
 from wamrt.experiment.metrics import compute_metrics
-from wamrt.experiment.plant import Plant, make_plant
+from wamrt.experiment.plant import LockstepPlant, make_plant
 from wamrt.experiment.truth_observer import PartialTruthObserver, TruthObserver
 from wamrt.model import linalg2 as la
 from wamrt.model.ik import inverse_kinematics
 from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
 from wamrt.model.params import DATASHEET_PARAMS
-from wamrt.rt.pipeline import ControlPipeline, TorqueCompensator
+from wamrt.rt.build import build_cycle
+from wamrt.rt.cycle import Cycle
 from wamrt.settings import Settings, to_table
 from wamrt.trajectory import PaperTrajectory
 
@@ -81,7 +87,7 @@ the nominal forward kinematics of the measured (quantised) q, the position the c
 
 
 def make_observer(
-    kind: str, model: PlanarWamModel, table: dict[str, Any], rate_hz: float, plant: Plant
+    kind: str, model: PlanarWamModel, table: dict[str, Any], rate_hz: float, plant: LockstepPlant
 ) -> Observer:
     """An observer of ``kind`` (hosm|gmo|fd from ``wamrt.estimation.factory``; truth reads the plant;
     truth-velocity / truth-force: the HOSM observer with that output taken from the plant)."""
@@ -122,87 +128,102 @@ def start_pose(scenario: Scenario, model: PlanarWamModel) -> Vec2:
     return inverse_kinematics(model, ref0.x, elbow_positive=True)
 
 
-def run_loop(
-    scenario: Scenario,
-    controller: Controller,
-    observer: Observer,
-    plant: Plant,
-    nominal: PlanarWamModel,
-    duration: float,
-    rate_hz: float,
-    compensator: TorqueCompensator | None = None,
-    shadows: Sequence[Observer] = (),
-    start_offset: Vec2 = (0.0, 0.0),
-) -> tuple[dict[str, list[float]], dict[str, dict[str, list[float]]], float]:
-    """Run the closed loop for ``duration`` s; return the trace columns, the shadow observers' estimates
-    (name -> qd_hat_1/2, f_hat_1/2 columns) and the loop's wall time (s). ``start_offset`` (rad) moves the
-    plant's start pose off the scenario's (ensembles of otherwise identical runs)."""
-    dt = 1.0 / rate_hz
-    n = round(duration * rate_hz)
-    imp = ImpedanceParams(*scenario.impedance.matrices())
-    sampler = PaperTrajectory(scenario.trajectory).sampler()
-    q0 = la.add(start_pose(scenario, nominal), start_offset)
-    meas = plant.reset(q0)
-    observer.reset(meas.q)
-    for sh in shadows:
-        sh.reset(meas.q)
-    cols: dict[str, list[float]] = {k: [0.0] * n for k in TRACE_FIELDS}
-    sh_cols = {
-        sh.name: {k: [0.0] * n for k in ("qd_hat_1", "qd_hat_2", "f_hat_1", "f_hat_2")} for sh in shadows
-    }
-    c = cols
-    # The daemon's own per-cycle pipeline; no cross-fade at t = 0 (the controller acts from the start).
-    pipe = ControlPipeline(nominal, observer, controller, compensator, blend_s=0.0)
-    pipe.reset(meas.q)
-    s_get = getattr(controller, "s", None)
-    has_s = s_get is not None
-    perf = time.perf_counter
-    t_start = perf()
-    truth = plant.truth()
-    for k in range(n):
-        c0 = perf()
-        t = k * dt
-        q = meas.q
-        tau_prev, dtau_prev = pipe.tau, pipe.dtau
-        est, terms = pipe.estimate(q, dt)
-        for sh in shadows:
-            so = sh.update(q, tau_prev, dt, dtau_prev)
-            col = sh_cols[sh.name]
-            col["qd_hat_1"][k], col["qd_hat_2"][k] = so.qd_hat
-            col["f_hat_1"][k], col["f_hat_2"][k] = so.f_ext_hat
-        qd_hat = est.qd_hat
-        ref = sampler.sample(t)
-        tau = pipe.control(t, dt, q, est, terms, ref, imp)
-        dtau = pipe.dtau
-        compute = perf() - c0
-        # Record cycle k: ground truth at t_k (before this period's physics).
-        c["t"][k] = t
+class TraceRecorder:
+    """Every cycle of a lock-step run into preallocated float columns (``TRACE_FIELDS``), with the shadow
+    observers' estimates: each shadow is fed what the cycle's observer was (the measured q, the torque
+    applied over the last period, the period)."""
+
+    def __init__(self, n: int, shadows: Sequence[Observer]) -> None:
+        self.n = n
+        self.cols: dict[str, list[float]] = {k: [0.0] * n for k in TRACE_FIELDS}
+        self.shadows = list(shadows)
+        self.shadow_cols = {
+            sh.name: {k: [0.0] * n for k in ("qd_hat_1", "qd_hat_2", "f_hat_1", "f_hat_2")} for sh in shadows
+        }
+
+    def record(self, k: int, cycle: Cycle, truth: Truth, compute_s: float) -> None:
+        """Cycle k: the cycle's measurement, estimates, reference and torque; ground truth at its read."""
+        c = self.cols
+        terms = cycle.terms
+        est = cycle.est
+        q = cycle.q
+        if cycle.active and terms is not None:
+            for sh in self.shadows:
+                so = sh.update(q, cycle.tau_in, cycle.dt_used, cycle.dtau_in)
+                col = self.shadow_cols[sh.name]
+                col["qd_hat_1"][k], col["qd_hat_2"][k] = so.qd_hat
+                col["f_hat_1"][k], col["f_hat_2"][k] = so.f_ext_hat
+            c["xm_1"][k], c["xm_2"][k] = terms.x
+            c["xhat_d_1"][k], c["xhat_d_2"][k] = la.matvec(terms.J, est.qd_hat)
+        ref = cycle.task.ref
+        c["t"][k] = cycle.t - cycle.t_active
         c["q_meas_1"][k], c["q_meas_2"][k] = q
         c["q_1"][k], c["q_2"][k] = truth.q
         c["qd_1"][k], c["qd_2"][k] = truth.qd
-        c["qd_hat_1"][k], c["qd_hat_2"][k] = qd_hat
+        c["qd_hat_1"][k], c["qd_hat_2"][k] = est.qd_hat
         c["x_1"][k], c["x_2"][k] = truth.x
-        c["xm_1"][k], c["xm_2"][k] = terms.x
         c["xd_1"][k], c["xd_2"][k] = truth.xd
-        xh = la.matvec(terms.J, qd_hat)
-        c["xhat_d_1"][k], c["xhat_d_2"][k] = xh
         c["ref_x_1"][k], c["ref_x_2"][k] = ref.x
         c["ref_xd_1"][k], c["ref_xd_2"][k] = ref.xd
         c["ref_xdd_1"][k], c["ref_xdd_2"][k] = ref.xdd
         c["f_1"][k], c["f_2"][k] = truth.f_contact
         c["f_hat_1"][k], c["f_hat_2"][k] = est.f_ext_hat
-        c["tau_1"][k], c["tau_2"][k] = tau
-        c["dtau_1"][k], c["dtau_2"][k] = dtau
-        if has_s:
-            s = controller.s  # type: ignore[attr-defined]
-            c["s_1"][k], c["s_2"][k] = s
+        c["tau_1"][k], c["tau_2"][k] = cycle.tau
+        c["dtau_1"][k], c["dtau_2"][k] = cycle.manager.dtau
+        c["s_1"][k], c["s_2"][k] = cycle.s
         c["penetration"][k] = truth.penetration
-        c["compute_us"][k] = compute * 1e6
-        if not (math.isfinite(tau[0]) and math.isfinite(tau[1])):
-            raise FloatingPointError(f"non-finite torque {tau} at t = {t:.4f} s")
-        meas = plant.apply(tau)
-        truth = plant.truth()
-    return cols, sh_cols, perf() - t_start
+        c["compute_us"][k] = compute_s * 1e6
+
+
+def run_cycle(
+    cycle: Cycle, plant: LockstepPlant, q0: Vec2, n: int, recorder: TraceRecorder
+) -> tuple[float, str, float]:
+    """The cycle against ``plant`` for n periods from rest at q0 (rad): each cycle at t = k x period (the
+    daemon's lock-step clock), recorded, then one period of physics. Returns (wall time s, the fault's
+    reason or "", when it came, s of task time or NaN)."""
+    plant.place(q0)
+    cycle.driver = plant.driver
+    cycle.supervisor.connected()
+    dt = cycle.dt
+    perf = time.perf_counter
+    t_start = perf()
+    for k in range(n):
+        c0 = perf()
+        cycle.step((k + 1) * dt)
+        compute = perf() - c0
+        recorder.record(k, cycle, plant.truth(), compute)
+        plant.advance()
+    wall = perf() - t_start
+    fault = cycle.supervisor.fault
+    if fault is None:
+        return wall, "", math.nan
+    return wall, fault.reason, fault.t - cycle.t_active
+
+
+def experiment_cycle(
+    scenario: Scenario,
+    controller: str,
+    rate_hz: float,
+    model: PlanarWamModel,
+    compensator: TorqueCompensator | None,
+    observer: Observer,
+) -> Cycle:
+    """The daemon's cycle for a scenario: its impedance, controller and observer tables, the paper's
+    motion from its start pose with no approach, the daemon's safety limits."""
+    from wamrt.settings import replace
+
+    base = ProcessConfig()
+    cfg = replace(
+        base,
+        loop=replace(base.loop, rate_hz=rate_hz),
+        impedance=scenario.impedance,
+        controller=scenario.controller,
+        observer=scenario.observer,
+        daemon=replace(base.daemon, controller=controller),
+        emulator=scenario.emulator,
+    )
+    traj = scenario.trajectory
+    return build_cycle(cfg, model, None, compensator, observer, trajectory=traj, approach=False)
 
 
 def resolve_nominal(spec: str | PlanarWamModel) -> tuple[PlanarWamModel, str]:
@@ -290,9 +311,7 @@ def run_experiment(
     imp = ImpedanceParams(*scenario.impedance.matrices())
     model, model_label = resolve_nominal(nominal)
     comp, comp_label = resolve_compensator(compensator)
-    ctrl = (
-        make_controller(controller, model, scenario.controller) if isinstance(controller, str) else controller
-    )
+    name = controller if isinstance(controller, str) else controller.name
     obs_kind = observer or default_observer()
     plant = make_plant(scenario, rate_hz, bus)
     try:
@@ -300,9 +319,17 @@ def run_experiment(
         if shadow_observers is None:
             shadow_observers = [k for k in ("gmo", "fd") if k in available_observers() and k != obs_kind]
         shadows = [make_observer(k, model, scenario.observer, rate_hz, plant) for k in shadow_observers]
-        cols, sh_cols, wall = run_loop(
-            scenario, ctrl, obs, plant, model, duration, rate_hz, comp, shadows, start_offset
-        )
+        cycle = experiment_cycle(scenario, name, rate_hz, model, comp, obs)
+        if not isinstance(controller, str):
+            cycle.manager.controllers[name] = controller
+        ctrl = cycle.manager.controllers[name]
+        n = round(duration * rate_hz)
+        q0 = la.add(start_pose(scenario, model), start_offset)
+        for sh in shadows:
+            sh.reset(quantise(q0))
+        rec = TraceRecorder(n, shadows)
+        wall, fault, fault_t = run_cycle(cycle, plant, q0, n, rec)
+        cols, sh_cols = rec.cols, rec.shadow_cols
     finally:
         plant.close()
     metrics: dict[str, Any] = {
@@ -321,6 +348,9 @@ def run_experiment(
         "nominal_model": model_label,
         "compensator": comp_label,
         "label": label or ctrl.name,
+        "fault": fault,
+        "fault_t": fault_t,
+        "clamped_cycles": cycle.supervisor.torque.clamped_cycles,
     }
     settings = getattr(ctrl, "settings", None)
     if isinstance(settings, Settings):

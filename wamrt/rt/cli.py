@@ -7,9 +7,9 @@ import logging
 from typing import Any
 
 from wamrt.cli_args import api_module, stop_on_signals
-from wamrt.wire.modes import Mode
 from wamrt.config import load_config
 from wamrt.protocol.bus_log import BUS_LOG_HELP
+from wamrt.wire.modes import Mode
 
 
 def cmd_daemon(args: argparse.Namespace) -> int:

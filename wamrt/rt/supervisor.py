@@ -3,7 +3,7 @@
 Each cycle the loop asks it what the arm may do (:meth:`Supervisor.review` of the driver's reading, then
 :meth:`Supervisor.check_motion` and :meth:`Supervisor.check_output` of the estimates and the torque); the
 torque that leaves for the bus passes its :class:`TorqueLimit`. The mode changes here and nowhere else
-(:meth:`Supervisor._enter`), and every change is reported through the ``report`` callback as an event.
+(the supervisor's ``_enter``), and every change is reported through the ``report`` callback as an event.
 
 Faults latch: the mode stays ``fault`` (zero torque, motor pucks idle) until :meth:`Supervisor.reset`.
 """
