@@ -68,3 +68,41 @@ def test_raise_helper_priority_applies_to_the_thread_and_what_it_starts() -> Non
         return
     assert out["nice"] == -5 and out["child"] == -5
     assert out["again"] is None and out["nice_after"] == -5
+
+
+def test_apply_realtime_makes_only_the_calling_thread_fifo() -> None:
+    """What systemd/wamrt-daemon.service relies on (no process-wide CPUSchedulingPolicy=): the loop
+    thread's own call gives SCHED_FIFO to that thread alone; the thread that started it, and threads
+    created elsewhere, stay SCHED_OTHER."""
+    from wamrt.rt.realtime import apply_realtime
+
+    out: dict[str, object] = {}
+    other_policy: list[int] = []
+    started = threading.Event()
+    finish = threading.Event()
+
+    def bystander() -> None:  # a helper that already exists, like the Zenoh runtime's threads
+        started.set()
+        finish.wait(5.0)
+        other_policy.append(os.sched_getscheduler(0))
+
+    def loop() -> None:
+        out["warnings"] = apply_realtime(1, lock_memory=False)
+        out["policy"] = os.sched_getscheduler(0)
+        out["priority"] = os.sched_getparam(0).sched_priority
+
+    b = threading.Thread(target=bystander)
+    b.start()
+    started.wait(5.0)
+    t = threading.Thread(target=loop)
+    t.start()
+    t.join()
+    finish.set()
+    b.join()
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
+    assert other_policy == [os.SCHED_OTHER]
+    if out["warnings"]:  # neither CAP_SYS_NICE nor RLIMIT_RTPRIO: a warning, the thread unchanged
+        assert "SCHED_FIFO priority 1 not permitted" in str(out["warnings"])
+        assert out["policy"] == os.SCHED_OTHER
+        return
+    assert out["policy"] == os.SCHED_FIFO and out["priority"] == 1
