@@ -58,7 +58,7 @@ def test_compare_with_an_ensemble_writes_the_spread_and_the_results_page(tmp_pat
         ensemble=3,
         progress=lambda k, n: done.append((k, n)),
     )
-    assert done == [(2, 3), (3, 3)]
+    assert done == [(1, 3), (2, 3), (3, 3)]  # member 0 included
     disk = json.loads((out / "summary.json").read_text())
     ens = disk["ensemble"]
     assert ens["members"] == 3

@@ -3,6 +3,7 @@ command's refusals."""
 
 from __future__ import annotations
 
+import io
 import json
 import math
 
@@ -11,6 +12,7 @@ import pytest
 from wamrt.cli import main
 from wamrt.config import Scenario
 from wamrt.experiment.compare import ENSEMBLE_STEP
+from wamrt.experiment.progress import Progress
 from wamrt.experiment.results_robustness import robustness_section
 from wamrt.experiment.robustness import (
     MIN_ENSEMBLE,
@@ -169,17 +171,28 @@ def test_instability_is_told_apart_from_a_joint_at_its_stop():
     assert "(`identified` links x1.3, friction x1, payload 0 kg)" in page
 
 
-def _tiny(tmp_path, name, jobs):
+def _tiny(tmp_path, name, jobs, progress=None):
     grid = Grid(link_scale=(1.0, 1.3), friction_scale=(1.0,), payload_kg=(0.0,), models=("identified",))
     run_map(
-        tmp_path / name, grid=grid, ensemble=2, jobs=jobs, duration=2.1, rate_hz=250.0, plots=False, seed=3
+        tmp_path / name,
+        grid=grid,
+        ensemble=2,
+        jobs=jobs,
+        duration=2.1,
+        rate_hz=250.0,
+        plots=False,
+        seed=3,
+        progress=progress,
     )
     return (tmp_path / name / "robustness.json").read_text()
 
 
 def test_the_map_is_deterministic_on_a_tiny_grid(tmp_path):
-    a, b = _tiny(tmp_path, "a", 1), _tiny(tmp_path, "b", 1)
-    assert a == b
+    log = io.StringIO()
+    shown = Progress(99, "robustness map", "members", stream=log)  # the run corrects the total
+    a, b = _tiny(tmp_path, "a", 1), _tiny(tmp_path, "b", 1, progress=shown)
+    assert a == b  # byte for byte, whether its progress is shown or not
+    assert log.getvalue().splitlines()[-1].startswith("robustness map: 4/4 members (100 %)")
     data = json.loads(a)
     assert len(data["cells"]) == 2 and data["seed"] == 3 and data["ensemble"] == 2
     c = data["cells"][1]

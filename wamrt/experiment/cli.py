@@ -50,8 +50,9 @@ def cmd_robustness(args: argparse.Namespace, scenario: Scenario, out: Path) -> i
     """``--robustness``: the map into ``out``; the results page beside its parent gains its section."""
     import time
 
+    from wamrt.experiment.progress import Progress
     from wamrt.experiment.results_doc import write_results_doc
-    from wamrt.experiment.robustness import MIN_ENSEMBLE, run_map
+    from wamrt.experiment.robustness import MIN_ENSEMBLE, Grid, run_map
 
     ensemble = MIN_ENSEMBLE if args.ensemble is None else args.ensemble
     if ensemble < MIN_ENSEMBLE and not args.small_ensemble_for_tests:
@@ -60,11 +61,7 @@ def cmd_robustness(args: argparse.Namespace, scenario: Scenario, out: Path) -> i
             "(--small-ensemble-for-tests allows fewer, for tests only)"
         )
     t0 = time.monotonic()
-
-    def progress(k: int, n: int) -> None:
-        if k == n or k % 20 == 0:
-            print(f"robustness: {k}/{n} members done ({time.monotonic() - t0:.0f} s)", flush=True)
-
+    progress = Progress(len(Grid().cells()) * ensemble, "robustness map", "members")
     data = run_map(
         out,
         ensemble=ensemble,
@@ -75,6 +72,7 @@ def cmd_robustness(args: argparse.Namespace, scenario: Scenario, out: Path) -> i
         scenario=scenario,
         progress=progress,
     )
+    progress.close()
     f = data["findings"]
     print(f"robustness map: {f['cells']} cells x {ensemble} members in {time.monotonic() - t0:.1f} s")
     print(f"  claim (SMC / ID <= 0.5 on x and z) holds in {len(f['claim_holds'])} of {f['cells']} cells")
@@ -97,6 +95,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         return cmd_robustness(args, scenario, out)
     if args.compare:
         from wamrt.experiment.compare import PAPER_RUNS, RUNS, compare
+        from wamrt.experiment.progress import Progress
         from wamrt.experiment.results_doc import write_results_doc
 
         pairing = args.pairing or "equal"
@@ -105,6 +104,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         page_dir = out
         if pairing == "paper":
             out = out / "paper"
+        progress = Progress(ensemble, "ensemble", "members", enabled=ensemble > 1)
         summary = compare(
             scenario,
             out,
@@ -116,12 +116,11 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             nominal=args.nominal,
             compensator=compensator,
             ensemble=ensemble,
-            progress=(lambda k, n: print(f"ensemble member {k}/{n} done", flush=True))
-            if ensemble > 1
-            else None,
+            progress=progress if ensemble > 1 else None,
             pairing=pairing,
             runs=RUNS if pairing == "equal" else PAPER_RUNS,
         )
+        progress.close()
         # The page sits beside the output folder (docs/results -> docs/results.md), figures linked inside;
         # it shows the paper pairing (OUT/paper/) and the robustness map (OUT/robustness/) when present.
         doc = None
@@ -208,10 +207,12 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_fidelity(args: argparse.Namespace) -> int:
+    import functools
     import sys
 
     from wamrt.config import load_config, load_scenario
     from wamrt.experiment.fidelity import format_report, run_fidelity
+    from wamrt.experiment.progress import Progress
 
     cfg = load_config(args.config)
     scenario = load_scenario(args.scenario) if args.scenario else Scenario(emulator=cfg.emulator)
@@ -224,6 +225,7 @@ def cmd_fidelity(args: argparse.Namespace) -> int:
         progress=lambda s: print(f"wamrt fidelity: {s}", file=sys.stderr),
         out_dir=Path(args.out) if args.out else None,
         ensemble=args.ensemble,
+        bar=functools.partial(Progress, json_output=args.json),
     )
     if args.json:
         print(json.dumps(res, indent=2, allow_nan=True))

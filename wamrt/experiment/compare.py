@@ -271,7 +271,7 @@ def compare(
     """Run ``runs`` on ``scenario``; write per-run outputs, comparison plots and ``summary.json``.
     Returns the summary: {label: metrics, ..., "checks": {...}, "plots": {...}, "compensation": {...},
     "pairing": ..., "ensemble": {...} (``ensemble > 1``)}. ``progress(done, total)`` is called after each
-    ensemble member. ``pairing``: ``equal`` or ``paper`` (module docstring)."""
+    ensemble member (member 0 included). ``pairing``: ``equal`` or ``paper`` (module docstring)."""
     if ensemble < 1:
         raise ValueError(f"ensemble must be >= 1, got {ensemble}")
     run_models(pairing, "id", nominal, compensator)  # refuses an unknown pairing before any run
@@ -305,6 +305,8 @@ def compare(
     if report is not None:
         summary["compensation"] = report
     if ensemble > 1:
+        if progress is not None:
+            progress(1, ensemble)
         members = [summary["checks"]]
         figs = [member_figures(summary)]
         for k in range(1, ensemble):

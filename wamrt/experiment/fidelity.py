@@ -32,10 +32,19 @@ import numpy as np
 from wamrt.api.payloads import parse_cycles
 from wamrt.config import ProcessConfig, Scenario
 from wamrt.experiment.fidelity_metrics import RATIO_KEYS, FidelityTrace, Impedance, fidelity_metrics
+from wamrt.experiment.progress import Progress
 from wamrt.settings import replace
 
 HOME = (-2.0, 3.13)
 """The emulated WAM's power-on pose (libbarrett's home), where the daemon activates it in both runs."""
+
+ProgressBar = Callable[[int, str, str], Progress]
+"""Makes the display of a run's progress from (total, description, unit): ``Progress`` or one of its
+partials; the default ``no_bar`` shows nothing."""
+
+
+def no_bar(total: int, desc: str, unit: str) -> Progress:
+    return Progress.off()
 
 
 def _imp(m: dict[str, Any]) -> Impedance:
@@ -206,9 +215,13 @@ class _TruthRow:
 
 
 def live_trace(
-    cfg: ProcessConfig, duration_s: float, progress: Callable[[str], None] = lambda s: None
+    cfg: ProcessConfig,
+    duration_s: float,
+    progress: Callable[[str], None] = lambda s: None,
+    bar: ProgressBar = no_bar,
 ) -> FidelityTrace:
-    """The live stack for ``duration_s`` s of real time after activation (see the module docstring)."""
+    """The live stack for ``duration_s`` s of real time after activation (see the module docstring);
+    ``bar``: the recording's progress (s)."""
     from dashboard.demo import DemoStack, free_port
 
     with tempfile.TemporaryDirectory(prefix="wamrt-fidelity-") as tmp:
@@ -232,11 +245,15 @@ def live_trace(
             rec.recording = True
             progress(f"live: recording {duration_s:.0f} s")
             t_end = time.monotonic() + duration_s
+            shown = bar(math.ceil(duration_s), "live run", "s")
             while time.monotonic() < t_end:
                 dead = stack.dead()
                 if dead is not None:
+                    shown.close()
                     raise RuntimeError(f"the {dead} exited:\n{stack.log_tail(dead)}")
                 time.sleep(0.2)
+                shown.update(math.ceil(duration_s - max(0.0, t_end - time.monotonic())))
+            shown.close()
             time.sleep(0.2)  # the last cycles' truth batch
             rec.recording = False
         finally:
@@ -269,9 +286,11 @@ def run_fidelity(
     progress: Callable[[str], None] = lambda s: None,
     out_dir: Path | None = None,
     ensemble: int = 1,
+    bar: ProgressBar = no_bar,
 ) -> dict[str, Any]:
     """Both runs and their figures: {"live": {...}, "lockstep": {...}, "ratio": {...}}; with ``out_dir``,
-    also each run's paired cycles and events there (live.npz, lockstep.npz, *.events.json).
+    also each run's paired cycles and events there (live.npz, lockstep.npz, *.events.json). ``bar``: the
+    progress of the live recording and of the lock-step members.
 
     ``ensemble`` > 1: the lock-step run is repeated from start poses k x 1e-9 rad apart (k = 0 .. n-1): the
     contact runs are chaotic (a joint reversing in stiction sticks or slips on a difference that small), so
@@ -282,18 +301,19 @@ def run_fidelity(
 
     cfg = replace(cfg, emulator=scenario.emulator)
     model = nominal_model("true")  # figures use the true kinematics (the reference's joint rates)
-    live_tr = live_trace(cfg, duration_s, progress)
+    live_tr = live_trace(cfg, duration_s, progress, bar)
     progress("lock-step: the same daemon, the same scenario")
     members = []
+    shown = bar(ensemble, "lock-step", "runs")
     for member in range(ensemble):
-        if ensemble > 1:
-            progress(f"lock-step member {member + 1}/{ensemble}")
         tr = lockstep_trace(cfg, scenario, duration_s, start_offset=member * 1e-9)
         if member == 0 and out_dir is not None:
             out_dir.mkdir(parents=True, exist_ok=True)
             save_trace(out_dir / "live.npz", live_tr)
             save_trace(out_dir / "lockstep.npz", tr)
         members.append(fidelity_metrics(tr, model))
+        shown.update(member + 1)
+    shown.close()
     live = fidelity_metrics(live_tr, model)
     lock, spread = _median_of(members)
     ratio: dict[str, Any] = {}

@@ -24,7 +24,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from wamrt.compensator.artifacts import DEFAULT_IDENTIFIED_PATH, DEFAULT_NETWORK_PATH
 from wamrt.compensator.identification import (
@@ -42,6 +41,7 @@ from wamrt.compensator.identification import (
 )
 from wamrt.compensator.network import N_HIDDEN, NeuralCompensator, train_network
 from wamrt.experiment.excitation import excitation_run
+from wamrt.experiment.progress import Progress
 from wamrt.model.model import PlanarWamModel
 from wamrt.model.params import DATASHEET_PARAMS, TRUE_PARAMS
 
@@ -60,18 +60,10 @@ def torch_threads(n: int) -> None:
     torch.set_num_threads(n)
 
 
-def _run(label: str, st: ExcitationSettings, seed: int) -> ExcitationData:
-    bar = tqdm(total=round(st.duration * st.rate_hz), desc=label, unit="cyc", leave=False)
-    last = [0]
-
-    def progress(k: int, n: int) -> None:
-        bar.update(k - last[0])
-        last[0] = k
-
-    try:
-        return excitation_run(st, seed, progress).trimmed(1.0)
-    finally:
-        bar.close()
+def _run(label: str, st: ExcitationSettings, seed: int, show: bool = True) -> ExcitationData:
+    """An excitation run, its progress on stderr (``show``)."""
+    with Progress(round(st.duration * st.rate_hz), label, "cycles", enabled=show, leave=False) as bar:
+        return excitation_run(st, seed, bar).trimmed(1.0)
 
 
 def _rms_masked(residual: np.ndarray, mask: np.ndarray) -> list[float]:
@@ -169,8 +161,8 @@ def identify(
     Eq. (1) fit of the same run: the ``identified_coulomb`` nominal model), held_out_rms_torque_residual,
     excitation} JSON to ``out_path``."""
     st = ExcitationSettings(duration=duration)
-    data = _run("excitation", st, seed)
-    held = _run("held-out", ExcitationSettings(duration=max(20.0, duration / 2)), HELD_OUT_SEED)
+    data = _run("excitation", st, seed, verbose)
+    held = _run("held-out", ExcitationSettings(duration=max(20.0, duration / 2)), HELD_OUT_SEED, verbose)
     theta, fit, cond = stribeck_least_squares(
         data.q, data.qd, data.qdd, data.tau, data.qd_dry, data.smoothing
     )
@@ -202,32 +194,30 @@ def identify(
 
 
 def _fit_network(
-    label: str, data: ExcitationData, model: PlanarWamModel, epochs: int, lr: float, seed: int, hidden: int
+    label: str,
+    data: ExcitationData,
+    model: PlanarWamModel,
+    epochs: int,
+    lr: float,
+    seed: int,
+    hidden: int,
+    show: bool = True,
 ) -> NeuralCompensator:
-    """The network trained on ``data.tau - model`` (each joint's stiction samples out of its loss)."""
+    """The network trained on ``data.tau - model`` (each joint's stiction samples out of its loss), its
+    progress on stderr (``show``)."""
     res = data.tau - predict_torque(model, data)
     x = np.hstack([data.q, data.qd, data.qdd])
-    bar = tqdm(total=epochs, desc=label, unit="epoch", leave=False)
-    last = [0]
-
-    def progress(epoch: int, loss: float) -> None:
-        bar.update(epoch + 1 - last[0])
-        last[0] = epoch + 1
-        bar.set_postfix(loss=f"{loss:.4f}")
-
-    try:
+    with Progress(epochs, label, "epochs", enabled=show, leave=False) as bar:
         w = train_network(
             x,
             res,
             epochs=epochs,
             lr=lr,
             seed=seed,
-            progress=progress,
+            progress=lambda epoch, loss: bar.update(epoch + 1, postfix=f"loss {loss:.4f}"),
             hidden=hidden,
             mask=data.moving(STICK_SPEED),
         )
-    finally:
-        bar.close()
     return NeuralCompensator(w)
 
 
@@ -279,12 +269,12 @@ def train(
     paper's Eq. (1) least squares of the same run (the paper's pairing; not written). Print and return the
     held-out RMS residual per joint of every model, with the ``compensation`` summary."""
     model = load_identified(identified_path)
-    data = _run("excitation", ExcitationSettings(duration=duration), TRAIN_SEED)
-    held = _run("held-out", ExcitationSettings(duration=max(20.0, duration / 2)), HELD_OUT_SEED)
+    data = _run("excitation", ExcitationSettings(duration=duration), TRAIN_SEED, verbose)
+    held = _run("held-out", ExcitationSettings(duration=max(20.0, duration / 2)), HELD_OUT_SEED, verbose)
     torch_threads(2)
-    net = _fit_network("training", data, model, epochs, lr, seed, hidden)
+    net = _fit_network("training", data, model, epochs, lr, seed, hidden, verbose)
     eq1 = coulomb_model(data)
-    net_eq1 = _fit_network("training, Eq. (1) pairing", data, eq1, epochs, lr, seed, hidden)
+    net_eq1 = _fit_network("training, Eq. (1) pairing", data, eq1, epochs, lr, seed, hidden, verbose)
     ds = PlanarWamModel.from_params(DATASHEET_PARAMS)
     tau_id = predict_torque(model, held)
     tau_eq1 = predict_torque(eq1, held)
