@@ -3,13 +3,16 @@ short real run of both sides (emulator and daemon processes on udp_multicast and
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from wamrt.experiment.fidelity import build_trace, format_report, run_fidelity
-from wamrt.experiment.fidelity_metrics import fidelity_metrics
+from wamrt.experiment.fidelity_metrics import COLUMNS, FidelityTrace, fidelity_metrics
+from wamrt.experiment.progress import Progress
 from wamrt.model import PlanarWamModel
 from wamrt.model.params import TRUE_PARAMS
 
@@ -104,3 +107,84 @@ def test_a_short_run_of_both_sides_pairs_every_sample() -> None:
     # the first 5 s are the approach (a joint-space move) and the paper's free start: no phantom force
     assert max(lock["free_force_rms"]) < 0.5
     assert "live/lock-step" in format_report(res)
+
+
+def _synthetic_trace(n: int, phase: float, fault_at: float | None = None) -> FidelityTrace:
+    """n cycles at 500 Hz of a tool pressing into a surface from t = 0.5 s: the true force ramps to -5 N
+    along x and 1 N along z, the estimate follows it with an offset; ``phase`` shifts the wiggles."""
+    imp = ((2.0, 0.0, 0.0, 2.0), (40.0, 0.0, 0.0, 40.0), (200.0, 0.0, 0.0, 200.0))
+    tr = FidelityTrace()
+    for k in range(n):
+        t = k * PERIOD
+        press = min(1.0, max(0.0, t - 0.5))
+        row = {c: 0.0 for c in COLUMNS}
+        row.update(
+            t=t,
+            since_irregular=math.inf,
+            x_1=0.09,
+            x_2=0.5 + 0.05 * math.sin(3.0 * t + phase),
+            f_1=-5.0 * press,
+            f_2=1.0 * press,
+            f_hat_1=-5.0 * press + 0.2 * math.sin(20.0 * t + phase),
+            f_hat_2=1.0 * press - 0.1,
+            ref_x_1=0.1,
+            ref_x_2=0.5,
+        )
+        tr.add(row, imp)
+    if fault_at is not None:
+        tr.events.append({"t": fault_at, "mode": "fault", "fault": "velocity", "phase": "paper"})
+    return tr
+
+
+def test_the_fidelity_plot_of_two_traces_is_written(tmp_path) -> None:
+    from PIL import Image
+
+    from wamrt.experiment.fidelity_plots import plot_fidelity
+
+    path = plot_fidelity(
+        tmp_path / "sub" / "fidelity.png", _synthetic_trace(1000, 0.0, 1.2), _synthetic_trace(900, 1.0)
+    )
+    assert path.exists() and path.stat().st_size > 10_000
+    with Image.open(path) as img:
+        assert img.format == "PNG" and img.size == (1320, 880)
+        # drawn on: far from a blank white page
+        assert len(img.convert("RGB").getcolors(maxcolors=1 << 20) or []) > 50
+    # an empty run (no active cycle) is drawn as such, not an error
+    assert plot_fidelity(tmp_path / "empty.png", FidelityTrace(), _synthetic_trace(10, 0.0)).exists()
+
+
+def test_run_fidelity_with_out_dir_writes_the_plot_beside_the_traces(tmp_path, monkeypatch) -> None:
+    import wamrt.experiment.fidelity as fidelity
+    import wamrt.experiment.fidelity_plots as fidelity_plots
+    from wamrt.config import ProcessConfig, Scenario
+
+    plotted: list[tuple[object, FidelityTrace, FidelityTrace]] = []
+    real_plot = fidelity_plots.plot_fidelity
+
+    def spy(path, live, lockstep):
+        plotted.append((path, live, lockstep))
+        return real_plot(path, live, lockstep)
+
+    live, lock = _synthetic_trace(800, 0.3), _synthetic_trace(800, 0.0)
+    monkeypatch.setattr(fidelity, "live_trace", lambda cfg, duration_s, progress, bar: live)
+    monkeypatch.setattr(fidelity, "lockstep_trace", lambda cfg, sc, duration_s, start_offset=0.0: lock)
+    monkeypatch.setattr(fidelity_plots, "plot_fidelity", spy)
+    cfg = ProcessConfig()
+    shown: list[tuple[int, str, str]] = []
+
+    def bar(total: int, desc: str, unit: str) -> Progress:
+        shown.append((total, desc, unit))
+        return Progress.off()
+
+    res = run_fidelity(
+        cfg, Scenario(emulator=cfg.emulator), 1.6, out_dir=tmp_path / "out", ensemble=2, bar=bar
+    )
+    assert [(p, a, b) for p, a, b in plotted] == [(tmp_path / "out" / "fidelity.png", live, lock)]
+    assert res["plot"] == str(tmp_path / "out" / "fidelity.png") and Path(res["plot"]).stat().st_size > 0
+    assert (tmp_path / "out" / "live.npz").exists() and (tmp_path / "out" / "lockstep.npz").exists()
+    assert f"plot: {tmp_path / 'out' / 'fidelity.png'}" in format_report(res)
+    assert (2, "lock-step", "runs") in shown
+    # without out_dir nothing is drawn, and the figures are the same
+    plain = run_fidelity(cfg, Scenario(emulator=cfg.emulator), 1.6, ensemble=2)
+    assert len(plotted) == 1 and "plot" not in plain
+    assert json.dumps(plain["live"]) == json.dumps(res["live"])

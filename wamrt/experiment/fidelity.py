@@ -289,14 +289,16 @@ def run_fidelity(
     bar: ProgressBar = no_bar,
 ) -> dict[str, Any]:
     """Both runs and their figures: {"live": {...}, "lockstep": {...}, "ratio": {...}}; with ``out_dir``,
-    also each run's paired cycles and events there (live.npz, lockstep.npz, *.events.json). ``bar``: the
-    progress of the live recording and of the lock-step members.
+    also each run's paired cycles and events there (live.npz, lockstep.npz, *.events.json) and the
+    figure of both runs (fidelity.png, ``fidelity_plots``; its path in "plot"). ``bar``: the progress of
+    the live recording and of the lock-step members.
 
     ``ensemble`` > 1: the lock-step run is repeated from start poses k x 1e-9 rad apart (k = 0 .. n-1): the
     contact runs are chaotic (a joint reversing in stiction sticks or slips on a difference that small), so
     one run's contact figures are one sample. The lock-step figures are then the members' medians, and
     ``lockstep_range`` holds each figure's [min, max]: the live run's figures are as comparable to that
     spread as to the median."""
+    from wamrt.experiment.fidelity_plots import plot_fidelity
     from wamrt.rt.service import nominal_model
 
     cfg = replace(cfg, emulator=scenario.emulator)
@@ -304,6 +306,7 @@ def run_fidelity(
     live_tr = live_trace(cfg, duration_s, progress, bar)
     progress("lock-step: the same daemon, the same scenario")
     members = []
+    plot: Path | None = None
     shown = bar(ensemble, "lock-step", "runs")
     for member in range(ensemble):
         tr = lockstep_trace(cfg, scenario, duration_s, start_offset=member * 1e-9)
@@ -311,6 +314,7 @@ def run_fidelity(
             out_dir.mkdir(parents=True, exist_ok=True)
             save_trace(out_dir / "live.npz", live_tr)
             save_trace(out_dir / "lockstep.npz", tr)
+            plot = plot_fidelity(out_dir / "fidelity.png", live_tr, tr)
         members.append(fidelity_metrics(tr, model))
         shown.update(member + 1)
     shown.close()
@@ -323,7 +327,7 @@ def run_fidelity(
             ratio[k] = [x / y if y else math.nan for x, y in zip(a, b, strict=True)]
         elif isinstance(a, float) and isinstance(b, float):
             ratio[k] = a / b if b else math.nan
-    return {
+    res: dict[str, Any] = {
         "duration_s": duration_s,
         "rate_hz": cfg.loop.rate_hz,
         "scenario": scenario.name,
@@ -333,6 +337,9 @@ def run_fidelity(
         "lockstep_range": spread,
         "ratio": ratio,
     }
+    if plot is not None:
+        res["plot"] = str(plot)
+    return res
 
 
 def _median_of(members: list[dict[str, Any]]) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -406,4 +413,6 @@ def format_report(res: dict[str, Any]) -> str:
         spread = res.get("lockstep_range", {}).get(key)
         if spread is not None and key in RATIO_KEYS:
             lines.append(f"{'':58s} {'':>17s} {'(' + fmt(spread) + ')':>17s}")
+    if res.get("plot"):
+        lines.append(f"plot: {res['plot']}")
     return "\n".join(lines)

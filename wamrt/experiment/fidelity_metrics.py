@@ -106,6 +106,24 @@ def contact_masks(t: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return settled, free
 
 
+def impedance_error_truth(trace: FidelityTrace) -> np.ndarray:
+    """(n, 2) I_e from ground truth of every cycle, N (world x, z): M_d (xdd - xdd_d) + B_d (xd - xd_d)
+    + K_d (x - x_d) - F with the cycle's effective impedance and the true tool motion and force."""
+    a = {k: np.asarray(v, dtype=float) for k, v in trace.cols.items()}
+    n = a["t"].size
+    x, xd, xdd = _pair(a, "x"), _pair(a, "xd"), _pair(a, "xdd")
+    rx, rxd, rxdd = _pair(a, "ref_x"), _pair(a, "ref_xd"), _pair(a, "ref_xdd")
+    md = np.array([m for m, _, _ in trace.impedance]).reshape(n, 2, 2)
+    bd = np.array([b for _, b, _ in trace.impedance]).reshape(n, 2, 2)
+    kd = np.array([k for _, _, k in trace.impedance]).reshape(n, 2, 2)
+    return (
+        np.einsum("nij,nj->ni", md, xdd - rxdd)
+        + np.einsum("nij,nj->ni", bd, xd - rxd)
+        + np.einsum("nij,nj->ni", kd, x - rx)
+        - _pair(a, "f")
+    )
+
+
 def fidelity_metrics(trace: FidelityTrace, model: PlanarWamModel) -> dict[str, Any]:
     """The figures of one run (see ``wamrt fidelity``); 2-lists over (x, z) or (q1, q2)."""
     a = {k: np.asarray(v, dtype=float) for k, v in trace.cols.items()}
@@ -118,17 +136,8 @@ def fidelity_metrics(trace: FidelityTrace, model: PlanarWamModel) -> dict[str, A
     t = a["t"]
     f, fh = _pair(a, "f"), _pair(a, "f_hat")
     contact, free = contact_masks(t, f)
-    x, xd, xdd = _pair(a, "x"), _pair(a, "xd"), _pair(a, "xdd")
-    rx, rxd, rxdd = _pair(a, "ref_x"), _pair(a, "ref_xd"), _pair(a, "ref_xdd")
-    md = np.array([m for m, _, _ in trace.impedance]).reshape(n, 2, 2)
-    bd = np.array([b for _, b, _ in trace.impedance]).reshape(n, 2, 2)
-    kd = np.array([k for _, _, k in trace.impedance]).reshape(n, 2, 2)
-    ie = (
-        np.einsum("nij,nj->ni", md, xdd - rxdd)
-        + np.einsum("nij,nj->ni", bd, xd - rxd)
-        + np.einsum("nij,nj->ni", kd, x - rx)
-        - f
-    )
+    rxd = _pair(a, "ref_xd")
+    ie = impedance_error_truth(trace)
     qd, qdh = _pair(a, "qd"), _pair(a, "qd_hat")
     # The reference's joint rates at the true pose, for the free-space jolt figure.
     q = _pair(a, "q")
