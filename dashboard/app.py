@@ -178,6 +178,7 @@ class Dashboard:
     # -- scene ----------------------------------------------------------------------------------------
 
     def _build_scene(self) -> None:
+        from dashboard.camera import ArmFraming
         from dashboard.urdf_scene import UrdfArm
 
         sc = self.server.scene
@@ -187,14 +188,12 @@ class Dashboard:
         sc.configure_default_lights(True, cast_shadow=False)
         sc.add_light_ambient("/light/ambient", intensity=0.6)
         sc.add_light_directional("/light/key", intensity=1.5, position=(-1.0, -2.0, 2.0))
-        cam = self.server.initial_camera
-        cam.position = (-0.2, -2.4, 0.6)
-        cam.look_at = (-0.15, 0.0, 0.35)
         sc.add_grid("/grid", width=2.0, height=2.0, position=(0.0, 0.0, -0.2))
         self.arm = UrdfArm(self.server, urdf_path(), root="/arm")
         from sim_backend.urdf import TOOL_RADIUS
 
         face = self.cfg.emulator.surface_x + TOOL_RADIUS
+        self.framing = ArmFraming(self.server, face)
         self.surface = sc.add_box(
             "/surface",
             color=(230, 150, 140),
