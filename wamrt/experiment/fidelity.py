@@ -143,28 +143,58 @@ def _truth_arrays(records: list[tuple[float, Any]]) -> tuple[np.ndarray, dict[st
 def lockstep_trace(
     cfg: ProcessConfig, scenario: Scenario, duration_s: float, start_offset: float = 0.0
 ) -> FidelityTrace:
-    """The daemon lock-step against the emulated arm from its power-on pose (moved by ``start_offset`` rad
-    on both joints: members of an ensemble), ``duration_s`` s."""
-    from wamrt.api import payloads
-    from wamrt.experiment.lockstep import LockstepDaemon
+    """The daemon's cycle lock-step against the emulated arm from its power-on pose (moved by
+    ``start_offset`` rad on both joints: members of an ensemble), ``duration_s`` s: the experiments' runner
+    (``wamrt.experiment.runner.run_cycle``) with the daemon's own task (the approach first)."""
+    from wamrt.experiment.plant import make_plant
+    from wamrt.experiment.runner import HOME_Q, TraceRecorder, run_cycle
+    from wamrt.rt.build import build_cycle
+    from wamrt.rt.service import load_compensator, nominal_model
 
-    ls = LockstepDaemon(cfg, scenario)
+    rate = cfg.loop.rate_hz
+    n = round(duration_s * rate)
+    rec = TraceRecorder(n, ())
+    plant = make_plant(scenario, rate, "inprocess")
     try:
-        d = ls.daemon
-        ls.bring_up((HOME[0] + start_offset, HOME[1] + start_offset))
-        states: list[dict[str, Any]] = []
-        truth: list[tuple[float, Any]] = []
-        period = 1.0 / cfg.loop.rate_hz
-        for _ in range(round(duration_s * cfg.loop.rate_hz)):
-            d.step()
-            truth.append((d.cycles * d.dt, ls.plant.truth()))
-            for snap in d.telemetry.get_all(0.0):
-                states.append(payloads.state_message(snap, {}))
-            ls.plant.clock.sleep(period)
-        t, arrays = _truth_arrays(truth)
-        return build_trace(states, t, arrays, period)
+        cycle = build_cycle(
+            cfg, nominal_model(cfg.daemon.model), None, load_compensator(cfg.daemon.compensator)
+        )
+        run_cycle(cycle, plant, (HOME_Q[0] + start_offset, HOME_Q[1] + start_offset), n, rec)
+        counts = {"incomplete_cycles": float(cycle.supervisor.incomplete_cycles)}
     finally:
-        ls.close()
+        plant.close()
+    decim = max(1, round(rate / cfg.telemetry.rate_hz))
+    return trace_of_run(rec.cols, rec.impedance, rec.events, decim, counts)
+
+
+def trace_of_run(
+    cols: dict[str, list[float]],
+    impedance: list[Any],
+    events: list[dict[str, Any]],
+    every: int,
+    counters: dict[str, float],
+) -> FidelityTrace:
+    """A lock-step run's trace (``wamrt.experiment.runner.TRACE_FIELDS``) as the live run is seen: every
+    ``every``-th cycle (the daemon's telemetry samples), each with the ground truth of its own cycle; the
+    tool's true acceleration is the central difference over every cycle."""
+    trace = FidelityTrace()
+    a = {k: np.asarray(v, dtype=float) for k, v in cols.items()}
+    t = a["t"]
+    xd = np.stack([a["xd_1"], a["xd_2"]], axis=1)
+    xdd = np.gradient(xd, t, axis=0) if t.size >= 3 else np.zeros_like(xd)
+    picked = range(every - 1, t.size, every)
+    for i in picked:
+        row = {"t": float(t[i]), "since_irregular": math.inf}
+        for name in ("q", "qd", "x", "xd", "f", "qd_hat", "f_hat", "ref_x", "ref_xd", "ref_xdd", "i_e_hat"):
+            row[f"{name}_1"], row[f"{name}_2"] = float(a[f"{name}_1"][i]), float(a[f"{name}_2"][i])
+        row["xdd_1"], row["xdd_2"] = float(xdd[i, 0]), float(xdd[i, 1])
+        imp = impedance[i]
+        trace.add(row, (tuple(imp.M_d), tuple(imp.B_d), tuple(imp.K_d)))
+    trace.events = list(events)
+    trace.counters.update(
+        {"cycles": float(len(trace)), "unpaired": 0.0, "late_cycles": 0.0, "overruns": 0.0, **counters}
+    )
+    return trace
 
 
 # -- live -------------------------------------------------------------------------------------------------

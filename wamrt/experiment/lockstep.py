@@ -7,22 +7,38 @@ each ``step()`` is one daemon cycle followed by exactly one control period of em
 from __future__ import annotations
 
 from wamrt.config import ProcessConfig, Scenario
+from wamrt.control.base import TorqueCompensator
 from wamrt.experiment.bus_plant import BusPlant
+from wamrt.model.model import PlanarWamModel
 from wamrt.rt.daemon import ControlDaemon
 from wamrt.rt.service import load_compensator, nominal_model
 from wamrt.wire.modes import Mode
 
 
 class LockstepDaemon:
-    """A ``ControlDaemon`` whose link is the host driver of a ``BusPlant``."""
+    """A ``ControlDaemon`` whose driver is the host driver of a ``BusPlant``.
 
-    def __init__(self, config: ProcessConfig | None = None, scenario: Scenario | None = None) -> None:
+    ``model`` and ``compensator`` default to the configuration's (``[daemon] model``, ``compensator``);
+    ``approach`` False starts the task on the scenario's trajectory at once (as ``wamrt experiment``)."""
+
+    def __init__(
+        self,
+        config: ProcessConfig | None = None,
+        scenario: Scenario | None = None,
+        *,
+        model: PlanarWamModel | None = None,
+        compensator: TorqueCompensator | str | None = "config",
+        approach: bool = True,
+    ) -> None:
         self.config = cfg = config or ProcessConfig()
         self.scenario = scenario or Scenario(emulator=cfg.emulator)
         self.plant = BusPlant(self.scenario, cfg.loop.rate_hz)
-        model = nominal_model(cfg.daemon.model)
-        compensator = load_compensator(cfg.daemon.compensator)
-        self.daemon = ControlDaemon(cfg, lambda: self.plant.host, model, compensator)
+        model = model if model is not None else nominal_model(cfg.daemon.model)
+        comp = load_compensator(cfg.daemon.compensator) if isinstance(compensator, str) else compensator
+        traj = None if approach else self.scenario.trajectory
+        self.daemon = ControlDaemon(
+            cfg, lambda: self.plant.host, model, comp, trajectory=traj, approach=approach
+        )
         self.daemon.driver = self.plant.host
 
     def bring_up(self, q0: tuple[float, float]) -> None:
@@ -37,7 +53,7 @@ class LockstepDaemon:
             if self.daemon.mode is Mode.DISCONNECTED:
                 self.daemon.try_startup()
             self.daemon.step()
-            self.plant.clock.sleep(self.plant.period)
+            self.plant.advance()
 
     def close(self) -> None:
         self.plant.close()

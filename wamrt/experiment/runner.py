@@ -40,6 +40,7 @@ from wamrt.model.ik import inverse_kinematics
 from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
 from wamrt.model.params import DATASHEET_PARAMS
+from wamrt.protocol.host_driver import HOME as HOST_HOME
 from wamrt.rt.build import build_cycle
 from wamrt.rt.cycle import Cycle
 from wamrt.settings import Settings, to_table
@@ -80,10 +81,20 @@ TRACE_FIELDS = (
     "s_1",
     "s_2",
     "penetration",
+    "i_e_hat_1",
+    "i_e_hat_2",
     "compute_us",
 )
 """Columns of the trace (suffix _1/_2: world x/z or joints q1/q2). x, xd, f, q, qd are ground truth; xm is
-the nominal forward kinematics of the measured (quantised) q, the position the controllers see."""
+the nominal forward kinematics of the measured (quantised) q, the position the controllers see; i_e_hat the
+daemon's own impedance error from its estimates (what its telemetry publishes)."""
+
+STARTS = ("task", "home")
+"""Where a lock-step run starts: ``task``, at rest at the paper's start pose, the paper's motion at once (the
+paper's figures); ``home``, at the WAM's power-on pose with the daemon's approach first (what ``make run``
+does)."""
+HOME_Q = (HOST_HOME[1], HOST_HOME[3])
+"""The emulated WAM's power-on pose (libbarrett's home), planar joints (rad)."""
 
 
 def make_observer(
@@ -136,6 +147,11 @@ class TraceRecorder:
     def __init__(self, n: int, shadows: Sequence[Observer]) -> None:
         self.n = n
         self.cols: dict[str, list[float]] = {k: [0.0] * n for k in TRACE_FIELDS}
+        self.impedance: list[ImpedanceParams] = []
+        """The effective (ramped) impedance of each cycle."""
+        self.events: list[dict[str, Any]] = []
+        """Every change of mode, fault or phase (t: s since activation)."""
+        self._last: tuple[str, str, str] | None = None
         self.shadows = list(shadows)
         self.shadow_cols = {
             sh.name: {k: [0.0] * n for k in ("qd_hat_1", "qd_hat_2", "f_hat_1", "f_hat_2")} for sh in shadows
@@ -172,7 +188,14 @@ class TraceRecorder:
         c["dtau_1"][k], c["dtau_2"][k] = cycle.manager.dtau
         c["s_1"][k], c["s_2"][k] = cycle.s
         c["penetration"][k] = truth.penetration
+        c["i_e_hat_1"][k], c["i_e_hat_2"][k] = cycle.i_e
         c["compute_us"][k] = compute_s * 1e6
+        self.impedance.append(cycle.imp)
+        sup = cycle.supervisor
+        key = (sup.mode.value, sup.reason, cycle.task.phase.value if cycle.active else "none")
+        if key != self._last:
+            self._last = key
+            self.events.append({"t": round(c["t"][k], 3), "mode": key[0], "fault": key[1], "phase": key[2]})
 
 
 def run_cycle(
@@ -200,20 +223,13 @@ def run_cycle(
     return wall, fault.reason, fault.t - cycle.t_active
 
 
-def experiment_cycle(
-    scenario: Scenario,
-    controller: str,
-    rate_hz: float,
-    model: PlanarWamModel,
-    compensator: TorqueCompensator | None,
-    observer: Observer,
-) -> Cycle:
-    """The daemon's cycle for a scenario: its impedance, controller and observer tables, the paper's
-    motion from its start pose with no approach, the daemon's safety limits."""
+def experiment_config(scenario: Scenario, controller: str, rate_hz: float) -> ProcessConfig:
+    """The daemon configuration a scenario's run uses: its impedance, controller and observer tables and
+    emulator, ``controller`` selected, the default safety limits and loop settings at ``rate_hz``."""
     from wamrt.settings import replace
 
     base = ProcessConfig()
-    cfg = replace(
+    return replace(
         base,
         loop=replace(base.loop, rate_hz=rate_hz),
         impedance=scenario.impedance,
@@ -222,8 +238,15 @@ def experiment_cycle(
         daemon=replace(base.daemon, controller=controller),
         emulator=scenario.emulator,
     )
-    traj = scenario.trajectory
-    return build_cycle(cfg, model, None, compensator, observer, trajectory=traj, approach=False)
+
+
+def start_of(start: str, scenario: Scenario, model: PlanarWamModel) -> tuple[Vec2, bool]:
+    """The pose a run starts from (rad) and whether the task begins with the daemon's approach."""
+    if start == "task":
+        return start_pose(scenario, model), False
+    if start == "home":
+        return HOME_Q, True
+    raise ConfigError(f"unknown start {start!r} (known: {', '.join(STARTS)})")
 
 
 def resolve_nominal(spec: str | PlanarWamModel) -> tuple[PlanarWamModel, str]:
@@ -291,6 +314,7 @@ def run_experiment(
     plots: bool = True,
     label: str | None = None,
     start_offset: Vec2 = (0.0, 0.0),
+    start: str = "task",
 ) -> dict[str, Any]:
     """Run one deterministic lock-step experiment; return its metrics and, if ``out_dir`` is given, write
     ``metrics.json``, ``trace.npz`` and the plots there.
@@ -299,7 +323,8 @@ def run_experiment(
     ``observer``: hosm|gmo|fd|truth (settings from ``scenario.observer``); None: ``default_observer()``.
     ``nominal``: the model the controller and observers use; ``compensator``: the torque compensator.
     ``shadow_observers``: baselines run on the same data (default: gmo and fd when available, minus the
-    main one). ``seed`` seeds the emulator's noise. ``start_offset``: see ``run_loop``.
+    main one). ``seed`` seeds the emulator's noise. ``start``: ``STARTS``; ``start_offset`` (rad) moves the
+    start pose on both joints (the members of an ensemble).
     """
     from wamrt.settings import replace
 
@@ -319,12 +344,15 @@ def run_experiment(
         if shadow_observers is None:
             shadow_observers = [k for k in ("gmo", "fd") if k in available_observers() and k != obs_kind]
         shadows = [make_observer(k, model, scenario.observer, rate_hz, plant) for k in shadow_observers]
-        cycle = experiment_cycle(scenario, name, rate_hz, model, comp, obs)
+        q_start, approach = start_of(start, scenario, model)
+        cfg = experiment_config(scenario, name, rate_hz)
+        traj = scenario.trajectory
+        cycle = build_cycle(cfg, model, None, comp, obs, trajectory=traj, approach=approach)
         if not isinstance(controller, str):
             cycle.manager.controllers[name] = controller
         ctrl = cycle.manager.controllers[name]
         n = round(duration * rate_hz)
-        q0 = la.add(start_pose(scenario, model), start_offset)
+        q0 = la.add(q_start, start_offset)
         for sh in shadows:
             sh.reset(quantise(q0))
         rec = TraceRecorder(n, shadows)
@@ -344,6 +372,8 @@ def run_experiment(
         "frames_per_cycle": plant.frames_per_cycle,
         "bus": bus,
         "seed": seed,
+        "start": start,
+        "events": rec.events,
         "start_offset_rad": list(start_offset),
         "nominal_model": model_label,
         "compensator": comp_label,
