@@ -7,7 +7,7 @@ import logging
 import sys
 from typing import Any
 
-from wamrt.cli_args import number_in, port, stop_on_signals
+from wamrt.cli_args import add_bus_arguments, bus_overrides, number_in, port, stop_on_signals
 
 RATE = number_in(50.0, 1000.0, "Hz")
 
@@ -15,9 +15,8 @@ RATE = number_in(50.0, 1000.0, "Hz")
 def cmd_dashboard(args: argparse.Namespace) -> int:
     from dashboard.app import Dashboard
     from wamrt.api.auth import read_token
-    from wamrt.config import load_config
+    from wamrt.validate import load_config
 
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s wamrt dashboard %(levelname)s %(message)s")
     cfg = load_config(args.config)
     token = None if args.read_only else read_token(cfg.auth.token_file)
     stop = stop_on_signals()
@@ -39,8 +38,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from dashboard.demo import run_demo
 
     return run_demo(
-        bus=args.bus,
-        channel=args.channel,
+        bus=bus_overrides(args),
         rate_hz=args.rate,
         port=args.port,
         config=args.config,
@@ -64,8 +62,12 @@ def register(sub: Any) -> None:
         "(Zenoh on loopback, a fresh bus port), activates the arm through the emulator's pendant and runs "
         "the paper scenario in a loop with the SMC controller. Ctrl-C or SIGTERM stops all three.",
     )
-    c.add_argument("--bus", choices=("auto", "socketcan", "udp_multicast", "virtual"), default="auto")
-    c.add_argument("--channel", default="", help="bus channel (default: the interface's default)")
+    # Not python-can's virtual bus: it lives inside one process, the demo runs three.
+    add_bus_arguments(
+        c,
+        interfaces=("auto", "socketcan", "udp_multicast"),
+        port_help="udp_multicast UDP port (default: a fresh random one per run)",
+    )
     c.add_argument("--rate", type=RATE, default=None, help="control rate, Hz (default: [loop] rate_hz)")
     c.add_argument("--port", type=port, default=8080, help="dashboard HTTP port (default 8080)")
     c.add_argument("--host", default="127.0.0.1", help="dashboard bind address (default 127.0.0.1)")

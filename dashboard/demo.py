@@ -27,7 +27,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
-from wamrt.config import ConfigError, ProcessConfig, load_config
+from wamrt.config import ConfigError, ProcessConfig
 from wamrt.settings import replace
 
 PROCESSES = ("emulator", "daemon", "dashboard")
@@ -131,7 +131,9 @@ class DemoStack:
         workdir: Path | None = None,
         dashboard: bool = True,
         rt_emulator: bool = True,
+        bus_port: int | None = None,
     ) -> None:
+        """``bus_port``: the udp_multicast port (None: a fresh random one)."""
         interface = resolve_bus(bus)
         if not port_free(port, host):
             raise ConfigError(f"dashboard port {port} is in use (choose another with --port)")
@@ -144,7 +146,7 @@ class DemoStack:
             cfg.bus,
             interface=interface,
             channel=channel or cfg.bus.channel,
-            port=random.randint(44000, 60000) if interface == "udp_multicast" else cfg.bus.port,
+            port=(bus_port or random.randint(44000, 60000)) if interface == "udp_multicast" else cfg.bus.port,
         )
         loop = replace(cfg.loop, rate_hz=rate_hz) if rate_hz is not None else cfg.loop
         telemetry = cfg.telemetry
@@ -341,16 +343,22 @@ class DemoStack:
 
 
 def run_demo(
-    bus: str = "auto",
-    channel: str = "",
+    bus: dict[str, Any] | None = None,
     rate_hz: float | None = None,
     port: int = 8080,
     config: str | None = None,
     host: str = "127.0.0.1",
     recover: bool = True,
 ) -> int:
-    """``recover``: reset a fault and re-activate (the emulator demo keeps moving; a real arm would not)."""
-    cfg = load_config(config)
+    """``bus``: ``[bus]`` fields over the configuration's (``wamrt.cli_args.bus_overrides``; its ``port``
+    is the udp_multicast port, a fresh random one when not given). ``recover``: reset a fault and
+    re-activate (the emulator demo keeps moving; a real arm would not)."""
+    from wamrt.validate import load_config
+
+    cfg = load_config(config, artifacts=True)
+    overrides = dict(bus or {})
+    bus_port = overrides.pop("port", None)
+    cfg = replace(cfg, bus=replace(cfg.bus, **overrides))
     stop = threading.Event()
 
     def handler(signum: int, frame: object) -> None:
@@ -358,7 +366,15 @@ def run_demo(
 
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
-    stack = DemoStack(cfg, bus=bus, channel=channel, rate_hz=rate_hz, port=port, host=host)
+    stack = DemoStack(
+        cfg,
+        bus=cfg.bus.interface,
+        channel=cfg.bus.channel,
+        rate_hz=rate_hz,
+        port=port,
+        host=host,
+        bus_port=bus_port,
+    )
     bus_desc = stack.cfg_daemon.bus.interface + (
         f" port {stack.cfg_daemon.bus.port}" if stack.cfg_daemon.bus.interface == "udp_multicast" else ""
     )

@@ -1,11 +1,12 @@
 """The emulator's one entry point: ``wamrt emulator`` and ``python -m sim_backend`` are this parser.
 
     wamrt emulator [--config F] [--scenario F] [--bus-log F.log]
-                   [--interface I] [--channel C] [--port N] [--multicast-scope host|network]
-                   [--drop P] [--cpu N] [--priority N] [--stdin]
+                   [--bus I] [--channel C] [--bus-port N] [--multicast-scope host|network]
+                   [--drop P] [--cpu N] [--priority N] [--stdin] [--log-level L]
 
-The bus comes from the configuration's ``[bus]`` table; ``--interface``, ``--channel``, ``--port`` and
-``--multicast-scope`` override it. Without ``--stdin`` the emulator serves its Zenoh API (ground truth,
+The bus comes from the configuration's ``[bus]`` table; ``--bus``, ``--channel``, ``--bus-port`` and
+``--multicast-scope`` override it (the spelling of every command; ``--interface`` and ``--port`` are
+refused with the new names). Without ``--stdin`` the emulator serves its Zenoh API (ground truth,
 the pendant) and runs until SIGINT / SIGTERM. With ``--stdin`` (tests and benches) it serves no API,
 prints ``READY`` once the bus is open and takes commands on stdin, one per line: ``press
 activate|idle|estop|release``, ``drop <p>``, ``stats`` (one JSON line), ``quit``.
@@ -24,8 +25,7 @@ from wamrt.settings import replace
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     """The emulator's options (module docstring)."""
-    from wamrt.cli_args import number_in
-    from wamrt.cli_args import port as port_number
+    from wamrt.cli_args import Renamed, add_bus_arguments, number_in
     from wamrt.protocol.bus_log import BUS_LOG_HELP
 
     ap.add_argument("--config", help="configuration file (TOML)")
@@ -34,10 +34,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
         help="scenario file (TOML): surface, friction, parameter set, start pose, dof, joint encoders",
     )
     ap.add_argument("--bus-log", metavar="FILE", help=BUS_LOG_HELP)
-    ap.add_argument("--interface", choices=("auto", "socketcan", "udp_multicast", "virtual"))
-    ap.add_argument("--channel", help="socketcan interface, multicast group or virtual channel")
-    ap.add_argument("--port", type=port_number, help="udp_multicast port")
-    ap.add_argument("--multicast-scope", choices=("host", "network"))
+    add_bus_arguments(ap)
+    ap.add_argument("--interface", action=Renamed, new="--bus")
+    ap.add_argument("--port", action=Renamed, new="--bus-port (--port is the dashboard's HTTP port)")
     ap.add_argument(
         "--drop", type=number_in(0.0, 1.0), default=0.0, help="probability of dropping a received frame"
     )
@@ -49,11 +48,10 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the emulator with parsed options until stopped."""
     from sim_backend.node import EmulatorNode, EmulatorOptions
-    from wamrt.cli_args import api_module, stop_on_signals
-    from wamrt.config import load_config, load_scenario
+    from wamrt.cli_args import api_module, bus_overrides, stop_on_signals
     from wamrt.rt.realtime import apply_realtime, set_gil_switch_interval
+    from wamrt.validate import load_config, load_scenario
 
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s wamrt emulator %(levelname)s %(message)s")
     if args.priority > 0 or args.cpu >= 0:
         for w in apply_realtime(args.priority, args.cpu):
             logging.warning("%s", w)
@@ -61,14 +59,7 @@ def run(args: argparse.Namespace) -> int:
     # while the API's publishers run Python code (held cycles on the daemon's side otherwise).
     set_gil_switch_interval(1e-4)
     cfg = load_config(args.config)
-    bus = cfg.bus
-    overrides = {
-        "interface": args.interface,
-        "channel": args.channel,
-        "port": args.port,
-        "multicast_scope": args.multicast_scope,
-    }
-    bus = replace(bus, **{k: v for k, v in overrides.items() if v is not None})
+    bus = replace(cfg.bus, **bus_overrides(args))
     scenario = load_scenario(args.scenario)
     if args.scenario is None:
         scenario = type(scenario)(emulator=cfg.emulator)
@@ -116,6 +107,7 @@ def register(sub: Any) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m sim_backend``: the same command as ``wamrt emulator``."""
+    from wamrt.cli_args import add_log_level, setup_logging
     from wamrt.config import ConfigError
 
     ap = argparse.ArgumentParser(
@@ -124,9 +116,12 @@ def main(argv: list[str] | None = None) -> int:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_arguments(ap)
+    add_log_level(ap)
     args = ap.parse_args(argv)
+    setup_logging(args.log_level, "wamrt emulator")
     try:
         return run(args)
     except (ConfigError, OSError, ValueError) as e:
-        print(f"python -m sim_backend: {e}", file=sys.stderr)
-        return 2
+        for line in str(e).splitlines():
+            print(f"python -m sim_backend: {line}", file=sys.stderr)
+        return 1 if isinstance(e, OSError) else 2  # the exit codes of wamrt.cli

@@ -6,23 +6,42 @@ safety, auth, emulator). A *scenario* file configures one experiment: any of ``[
 ``[trajectory]``, ``[impedance]``, ``[observer]``, ``[controller]``. The sections no factory owns are
 defined here; ``[trajectory]`` is ``wamrt.trajectory_settings``'s; ``[observer]`` and ``[controller]``
 stay raw tables here, read by the observer and controller factories (``wamrt.estimation.factory``,
-``wamrt.control.factory``), which own their settings types. This module imports only the settings layer,
-so every other part of the project can read the configuration.
+``wamrt.control.factory``), which own their settings types; :mod:`wamrt.validate` checks a whole file
+with them. Every name a key chooses is a closed choice here (``Literal`` fields; the registries' tests keep
+them equal to the factories'). This module imports only the settings layer, so every other part of the
+project can read the configuration.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args
 
 import msgspec
 
 from wamrt.settings import ConfigError as ConfigError  # re-exported: the schema's errors are the library's
-from wamrt.settings import Settings, load, load_toml, to_table
+from wamrt.settings import Settings, load, load_toml, problems, raise_problems, to_table
 from wamrt.trajectory_settings import TrajectorySettings
 
 Mat2 = tuple[float, float, float, float]
+
+BusInterface = Literal["auto", "socketcan", "udp_multicast", "virtual"]
+MulticastScope = Literal["host", "network"]
+Publisher = Literal["process", "thread"]
+ControllerName = Literal["smc", "id", "position", "gravity", "idle"]
+"""The operator's controllers: ``wamrt.control.factory.CONTROLLER_NAMES``, in its order."""
+ObserverKind = Literal["hosm", "gmo", "fd"]
+"""``wamrt.estimation.factory.KINDS``."""
+ReferenceName = Literal["paper-loop", "hold"]
+
+BUS_INTERFACES: tuple[str, ...] = get_args(BusInterface)
+MULTICAST_SCOPES: tuple[str, ...] = get_args(MulticastScope)
+CONTROLLER_NAMES: tuple[str, ...] = get_args(ControllerName)
+OBSERVER_KINDS: tuple[str, ...] = get_args(ObserverKind)
+NOMINAL_MODELS = ("identified", "identified_coulomb", "datasheet", "true")
+"""``daemon.model``'s names (``wamrt.compensator.artifacts.NOMINAL_KINDS``); any other value is a path."""
 
 # -- scenario ---------------------------------------------------------------------------------------------
 
@@ -131,6 +150,8 @@ class Scenario(Settings, frozen=True):
 
 
 def scenario_from_table(table: dict[str, Any]) -> Scenario:
+    """The scenario in a TOML table; one ConfigError listing every problem this schema sees."""
+    raise_problems(problems(table, Scenario))
     return load(table, Scenario)
 
 
@@ -142,20 +163,20 @@ def load_scenario(path: str | Path | None) -> Scenario:
     try:
         return scenario_from_table(table)
     except ConfigError as e:
-        raise ConfigError(f"{path}: {e}") from e
+        raise e.within(f"{path}: ") from None
 
 
 # -- process configuration --------------------------------------------------------------------------------
 
 
 class BusSettings(Settings, frozen=True):
-    interface: str = "auto"
+    interface: BusInterface = "auto"
     """auto | socketcan | udp_multicast | virtual (auto: socketcan vcan0 when present, else udp_multicast)."""
     channel: str = ""
     """Interface channel; empty = the interface's default (vcan0, the loopback multicast group, 'wam')."""
     port: int = 0
     """UDP port of ``udp_multicast`` (0: python-can's default); one port per arm keeps arms apart."""
-    multicast_scope: str = "host"
+    multicast_scope: MulticastScope = "host"
     """``udp_multicast``: host (loopback only) | network (the default route's interface, for an emulator
     on another machine); every process on one bus needs the same scope."""
     enumerate_wait_ms: float = 1.0
@@ -199,7 +220,7 @@ class ZenohSettings(Settings, frozen=True):
 
 class TelemetrySettings(Settings, frozen=True):
     rate_hz: float = 100.0
-    publisher: str = "process"
+    publisher: Publisher = "process"
     """process: a separate publisher process reads a shared-memory ring the loop writes (the loop's GIL is
     never contended by JSON formatting); thread: a publisher thread in the daemon process."""
 
@@ -227,20 +248,38 @@ class SafetySettings(Settings, frozen=True):
 class DaemonSettings(Settings, frozen=True):
     """What the daemon runs."""
 
-    controller: str = "smc"
+    controller: ControllerName = "smc"
     """Controller active after start-up (smc | id | position | gravity | idle)."""
-    observer: str = "hosm"
+    observer: ObserverKind = "hosm"
     """hosm | gmo | fd."""
     model: str = "identified"
-    """Nominal model: identified (the shipped identified set, Stribeck friction included) | datasheet |
-    true | a path to an identified set (JSON)."""
+    """Nominal model: identified (the shipped identified set, Stribeck friction included) |
+    identified_coulomb (its Eq. (1) fit) | datasheet | true | a path to an identified set (JSON: a name
+    with a ``/`` or ending in ``.json``)."""
     compensator: str = "default"
     """Network weights: "default" (the shipped network, trained on the identified model's residual) | a
-    path (JSON) | empty: no compensator."""
-    reference: str = "paper-loop"
+    path (JSON: with a ``/`` or ending in ``.json``) | empty: no compensator."""
+    reference: ReferenceName = "paper-loop"
     """paper-loop: the paper scenario in a loop, joined to the arm's pose; hold: hold the pose."""
     switch_blend_s: float = 0.2
     """Time constant of the bumpless torque blend at a controller switch, s."""
+
+    def __post_init__(self) -> None:
+        if self.model not in NOMINAL_MODELS and not _is_path(self.model):
+            names = ", ".join(map(repr, NOMINAL_MODELS))
+            raise ConfigError(
+                f"daemon.model: expected one of {names} or a path to an identified set (.json), "
+                f"got {self.model!r}"
+            )
+        if self.compensator not in ("default", "") and not _is_path(self.compensator):
+            raise ConfigError(
+                "daemon.compensator: expected 'default', '' (none) or a path to network weights (.json), "
+                f"got {self.compensator!r}"
+            )
+
+
+def _is_path(value: str) -> bool:
+    return "/" in value or value.endswith(".json")
 
 
 class AuthSettings(Settings, frozen=True):
@@ -268,36 +307,78 @@ class ProcessConfig(Settings, frozen=True):
         return out
 
 
+_CHECKS: tuple[tuple[tuple[str, ...], Callable[[ProcessConfig], str | None]], ...] = (
+    (
+        ("loop",),
+        lambda c: (
+            None
+            if 50.0 <= c.loop.rate_hz <= 1000.0
+            else f"loop.rate_hz: must be within 50..1000 Hz, got {c.loop.rate_hz}"
+        ),
+    ),
+    (
+        ("bus",),
+        lambda c: (
+            None
+            if 0.0 < c.bus.enumerate_wait_ms <= 1000.0
+            else f"bus.enumerate_wait_ms: must be within (0, 1000] ms, got {c.bus.enumerate_wait_ms}"
+        ),
+    ),
+    (
+        ("loop",),
+        lambda c: (
+            None
+            if c.loop.safety_poll_ms >= 0.0
+            else f"loop.safety_poll_ms: must be >= 0, got {c.loop.safety_poll_ms}"
+        ),
+    ),
+    (
+        ("telemetry", "loop"),
+        lambda c: (
+            None
+            if 0.0 < c.telemetry.rate_hz <= c.loop.rate_hz
+            else f"telemetry.rate_hz: must be within (0, loop.rate_hz], got {c.telemetry.rate_hz}"
+        ),
+    ),
+)
+"""The checks across keys of a file (section names each reads, the check: a problem or None)."""
+
+
+def config_problems(table: Any) -> list[str]:
+    """Every problem of a process configuration table that this schema sees (the ``[observer]`` and
+    ``[controller]`` sub-tables are :mod:`wamrt.validate`'s), one line each naming its key path; the checks
+    across keys run on the sections that load."""
+    if not isinstance(table, dict):
+        return problems(table, ProcessConfig)
+    found: list[str] = []
+    bad: set[str] = set()
+    for key, value in table.items():
+        if section_problems := problems({key: value}, ProcessConfig):
+            bad.add(key)
+            found += section_problems
+    loaded = {k: v for k, v in table.items() if k not in bad}
+    cfg = load(loaded, ProcessConfig)
+    for sections, check in _CHECKS:
+        if not bad.intersection(sections) and (problem := check(cfg)) is not None:
+            found.append(problem)
+    return found
+
+
 def config_from_table(table: dict[str, Any]) -> ProcessConfig:
     """The configuration in a TOML table, with the checks across keys (a ``ProcessConfig`` built in code
-    skips them: benches and tests run outside the operator's ranges)."""
-    cfg = load(table, ProcessConfig)
-    if not 50.0 <= cfg.loop.rate_hz <= 1000.0:
-        raise ConfigError(f"loop.rate_hz: must be within 50..1000 Hz, got {cfg.loop.rate_hz}")
-    if not 0.0 < cfg.bus.enumerate_wait_ms <= 1000.0:
-        raise ConfigError(
-            f"bus.enumerate_wait_ms: must be within (0, 1000] ms, got {cfg.bus.enumerate_wait_ms}"
-        )
-    if cfg.loop.safety_poll_ms < 0.0:
-        raise ConfigError(f"loop.safety_poll_ms: must be >= 0, got {cfg.loop.safety_poll_ms}")
-    if not 0.0 < cfg.telemetry.rate_hz <= cfg.loop.rate_hz:
-        raise ConfigError(f"telemetry.rate_hz: must be within (0, loop.rate_hz], got {cfg.telemetry.rate_hz}")
-    if cfg.telemetry.publisher not in ("process", "thread"):
-        raise ConfigError(f"telemetry.publisher: expected process or thread, got {cfg.telemetry.publisher!r}")
-    if cfg.bus.interface not in ("auto", "socketcan", "udp_multicast", "virtual"):
-        raise ConfigError(f"bus.interface: unknown interface {cfg.bus.interface!r}")
-    if cfg.bus.multicast_scope not in ("host", "network"):
-        scope = cfg.bus.multicast_scope
-        raise ConfigError(f"bus.multicast_scope: must be 'host' or 'network', not {scope!r}")
-    return cfg
+    skips them: benches and tests run outside the operator's ranges). Raises one ConfigError listing every
+    problem (:func:`config_problems`)."""
+    raise_problems(config_problems(table))
+    return load(table, ProcessConfig)
 
 
 def load_config(path: str | Path | None) -> ProcessConfig:
-    """The process configuration in ``path`` (None: all defaults)."""
+    """The process configuration in ``path`` (None: all defaults), this schema's checks only: the
+    commands read files with :func:`wamrt.validate.load_config`, which checks the sub-tables too."""
     if path is None:
         return ProcessConfig()
     table = load_toml(path)
     try:
         return config_from_table(table)
     except ConfigError as e:
-        raise ConfigError(f"{path}: {e}") from e
+        raise e.within(f"{path}: ") from None

@@ -6,7 +6,8 @@ live with what they configure (``wamrt.control.settings``, ``wamrt.estimation.se
 does not compile: mypyc strips the annotations msgspec reads. :func:`load` is ``msgspec.convert`` with the
 project's rules: every key has a default; an unknown key, a wrong type or a value a type's
 ``__post_init__`` refuses is a :class:`ConfigError` naming the key path (``loop.rate_hz``,
-``observer.hosm.L[1]``); non-finite numbers are refused. This module imports nothing of the project's.
+``observer.hosm.L[1]``); non-finite numbers are refused. :func:`problems` lists every such error of a
+table instead of the first (``wamrt config --check``). This module imports nothing of the project's.
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ import dataclasses
 import math
 import re
 import tomllib
+import typing
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -25,7 +28,21 @@ T = TypeVar("T")
 
 
 class ConfigError(ValueError):
-    """A bad configuration or scenario: the message names the key and the reason."""
+    """A bad configuration or scenario: the message names the key and the reason, one line per problem."""
+
+    @property
+    def problems(self) -> list[str]:
+        return str(self).splitlines()
+
+    def within(self, prefix: str) -> ConfigError:
+        """The same problems, each line prefixed (``"FILE: "``)."""
+        return ConfigError("\n".join(prefix + p for p in self.problems))
+
+
+def raise_problems(found: Sequence[str]) -> None:
+    """Raise the problems found, if any, as one ConfigError (one line each)."""
+    if found:
+        raise ConfigError("\n".join(found))
 
 
 class Settings(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -51,6 +68,38 @@ def load(table: Any, tp: type[T], section: str = "", base: T | None = None) -> T
         return msgspec.convert(table, tp)
     except msgspec.ValidationError as e:
         raise _translate(e, table, tp, section) from None
+
+
+def problems(table: Any, tp: type, section: str = "") -> list[str]:
+    """Every error :func:`load` would raise for ``table`` as ``tp`` (empty: it loads), one line each naming
+    its key path: unknown keys, and each key's value checked on its own (nested tables key by key); the
+    checks across the keys of one table (a type's ``__post_init__``) only when each key alone passes."""
+    if not isinstance(table, dict):
+        return [f"{section or 'table'}: expected a table, got {table!r}"]
+    record = _record(mi.type_info(tp))
+    if record is None:
+        return _first_problem(table, tp, section)
+    fields = {f.name: f.type for f in record.fields}
+    found: list[str] = []
+    for key, value in table.items():
+        path = _join(section, str(key))
+        if key not in fields:
+            found.append(f"unknown key {path!r} (known: {', '.join(fields)})")
+            continue
+        inner = _record(fields[key])
+        if inner is not None and isinstance(value, dict):
+            found += problems(value, inner.cls, path)
+        else:
+            found += _first_problem({key: value}, tp, section)
+    return found or _first_problem(table, tp, section)
+
+
+def _first_problem(table: dict[str, Any], tp: type, section: str) -> list[str]:
+    try:
+        load(table, tp, section)
+    except ConfigError as e:
+        return [str(e)]
+    return []
 
 
 def to_table(obj: Any) -> Any:
@@ -143,9 +192,12 @@ def _translate(e: msgspec.ValidationError, table: dict[str, Any], tp: type, sect
     parts: list[str | int] = [int(i) if i else str(k) for k, i in _PART.findall(at)]
     key, value = section, table
     info: mi.Type | None = mi.type_info(tp)
+    owner: tuple[type, str] | None = None
     for p in parts:
         key = _join(key, p)
         value = _step(value, p)
+        record = _record(info) if info is not None else None
+        owner = (record.cls, p) if record is not None and isinstance(p, str) else None
         info = _child(info, p)
     key = key or "table"
     if e.__cause__ is not None:  # any other error of a __post_init__
@@ -156,8 +208,20 @@ def _translate(e: msgspec.ValidationError, table: dict[str, Any], tp: type, sect
         wanted = [_WHAT.get(w, w) for w in n.group(1).split(" | ") if w != "null"]
         return ConfigError(f"{key}: expected {' or '.join(wanted)}, got {value!r}")
     if reason.startswith("Invalid enum value") and isinstance(info, mi.LiteralType):
-        return ConfigError(f"{key}: expected one of {', '.join(map(repr, info.values))}, got {value!r}")
+        choices = _declared_choices(owner) or info.values
+        return ConfigError(f"{key}: expected one of {', '.join(map(repr, choices))}, got {value!r}")
     return ConfigError(f"{key}: {reason}")
+
+
+def _declared_choices(owner: tuple[type, str] | None) -> tuple[Any, ...]:
+    """A ``Literal`` field's values in the order written (msgspec's inspection sorts them)."""
+    if owner is None:
+        return ()
+    hint = typing.get_type_hints(owner[0]).get(owner[1])
+    for t in (hint, *typing.get_args(hint)):
+        if typing.get_origin(t) is typing.Literal:
+            return typing.get_args(t)
+    return ()
 
 
 def _step(value: Any, part: str | int) -> Any:

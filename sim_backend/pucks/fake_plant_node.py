@@ -1,6 +1,6 @@
 """The emulated arm with a fake plant as a standalone real-time process (no physics engine).
 
-    python -m sim_backend.pucks.fake_plant_node --interface udp_multicast --port 43200 [--dof 7]
+    python -m sim_backend.pucks.fake_plant_node --bus udp_multicast --bus-port 43200 [--dof 7]
         [--joint-encoders] [--motor-vers N] [--safety-vers N] [--safety-boot-firmware] [--bus-log FILE]
 
 Prints ``READY`` on stdout once the bus is open. Commands on stdin, one per line:
@@ -61,9 +61,9 @@ def serve_stdin_commands(arm: EmulatedArm, stop: threading.Event) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Run the emulated arm until ``quit`` or end of stdin."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--interface", default="udp_multicast")
+    ap.add_argument("--bus", default="udp_multicast", help="CAN interface (the spelling of wamrt's commands)")
     ap.add_argument("--channel", default=None)
-    ap.add_argument("--port", type=int, default=None)
+    ap.add_argument("--bus-port", type=int, default=None, help="udp_multicast UDP port")
     ap.add_argument("--period", type=float, default=0.001, help="plant/safety tick period, s")
     ap.add_argument("--drop", type=float, default=0.0, help="probability of dropping a received frame")
     ap.add_argument("--seed", type=int, default=0)
@@ -79,13 +79,13 @@ def main(argv: list[str] | None = None) -> int:
             args.dof, args.joint_encoders, args.motor_vers, args.safety_vers, args.safety_boot_firmware
         )
         bus_log = (
-            BusLog(args.bus_log, channel_name(resolve_interface(args.interface), args.channel))
+            BusLog(args.bus_log, channel_name(resolve_interface(args.bus), args.channel))
             if args.bus_log
             else None
         )
     except ValueError as e:
         ap.error(str(e))
-    bus = open_bus(args.interface, args.channel, args.port)
+    bus = open_bus(args.bus, args.channel, args.bus_port)
     plant = FakePlant()
     port = FramePort(bus)
     port.bus_log = bus_log

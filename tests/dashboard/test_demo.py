@@ -81,7 +81,9 @@ def test_demo_comes_up_and_stops_within_2_s(tmp_path: Path, sig: signal.Signals)
             p.wait(5)
 
 
-def test_demo_rejects_the_in_process_bus() -> None:
+def test_demo_does_not_offer_the_in_process_bus(tmp_path: Path) -> None:
+    """python-can's virtual bus lives inside one process and the demo runs three: not a ``--bus`` choice,
+    and a configuration naming it is refused with that reason."""
     r = subprocess.run(
         [sys.executable, "-m", "wamrt", "demo", "--bus", "virtual"],
         capture_output=True,
@@ -89,7 +91,14 @@ def test_demo_rejects_the_in_process_bus() -> None:
         timeout=60,
     )
     assert r.returncode == 2
-    assert "virtual" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert "invalid choice: 'virtual' (choose from 'auto', 'socketcan', 'udp_multicast')" in r.stderr
+    f = tmp_path / "c.toml"
+    f.write_text('[bus]\ninterface = "virtual"\n')
+    r = subprocess.run(
+        [sys.executable, "-m", "wamrt", "demo", "--config", str(f)], capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 2
+    assert "the virtual bus lives inside one process" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
 def test_demo_rejects_a_bad_port() -> None:

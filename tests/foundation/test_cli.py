@@ -1,4 +1,4 @@
-"""The command line: help, config, token, bad input."""
+"""The command line: help, config, token, bad input, exit codes."""
 
 from __future__ import annotations
 
@@ -7,6 +7,10 @@ import stat
 import subprocess
 import sys
 import tomllib
+from importlib.metadata import version
+from pathlib import Path
+
+import pytest
 
 from wamrt.cli import main
 
@@ -92,9 +96,83 @@ def test_the_emulator_has_one_entry_point_with_the_same_options():
         [sys.executable, "-m", "sim_backend", "--help"], capture_output=True, text=True, timeout=120
     )
     assert ours.returncode == 0 and theirs.returncode == 0
-    for option in ("--config", "--scenario", "--bus-log", "--interface", "--port", "--drop", "--stdin"):
+    options = ("--config", "--scenario", "--bus-log", "--bus", "--bus-port", "--drop", "--stdin")
+    for option in options:
         assert option in ours.stdout and option in theirs.stdout
     bad = subprocess.run(
         [sys.executable, "-m", "sim_backend", "--drop", "1.5"], capture_output=True, text=True, timeout=120
     )
     assert bad.returncode == 2 and "--drop" in bad.stderr
+
+
+def test_version_is_the_installed_distribution_s() -> None:
+    r = run("--version")
+    assert r.returncode == 0 and r.stdout == f"wamrt {version('wamrt')}\n"
+
+
+def test_the_daemon_refuses_a_bad_file_with_config_check_s_lines(tmp_path: Path) -> None:
+    """``wamrt daemon`` reads the file through the same validator: the same problems, naming the file."""
+    f = tmp_path / "bad.toml"
+    f.write_text('[daemon]\ncontroller = "smcc"\n[controller.smc]\nK_g = -1\n[observer.hosm]\nLx = 1\n')
+    check = run("config", "--check", str(f))
+    daemon = run("daemon", "--config", str(f))
+    assert check.returncode == daemon.returncode == 2
+    lines = check.stderr.splitlines()
+    assert len(lines) == 3 and all(line.startswith(f"wamrt config: {f}: ") for line in lines)
+    assert daemon.stderr.splitlines() == [line.replace("wamrt config:", "wamrt daemon:", 1) for line in lines]
+    emulator = run("emulator", "--config", str(f), "--stdin")
+    assert emulator.returncode == 2 and "controller.smc.K_g" in emulator.stderr
+
+
+@pytest.mark.parametrize("command", ["daemon", "emulator"])
+def test_a_missing_can_device_is_one_line_and_exit_1(command: str) -> None:
+    stdin = ["--stdin"] if command == "emulator" else []
+    r = run(command, "--bus", "socketcan", "--channel", "wamrtnone0", *stdin)
+    assert r.returncode == 1, r.stderr
+    (line,) = [ln for ln in r.stderr.splitlines() if not ln.startswith("pybullet build time")]
+    assert line.startswith(f"wamrt {command}: ") and "socketcan wamrtnone0" in line
+    assert "Traceback" not in r.stderr
+
+
+def test_renamed_options_are_refused_with_their_new_names() -> None:
+    r = run("emulator", "--interface", "udp_multicast")
+    assert r.returncode == 2 and "--interface udp_multicast: this option is now --bus" in r.stderr
+    r = run("emulator", "--port", "43113")
+    assert r.returncode == 2 and "this option is now --bus-port" in r.stderr
+    r = run("experiment", "--bus", "virtual")
+    assert r.returncode == 2 and "this option is now --plant inprocess|bus" in r.stderr
+
+
+def test_log_level_sets_the_threshold(tmp_path: Path) -> None:
+    """``--log-level`` on a command: its own INFO lines appear at info and not at warning."""
+    f = tmp_path / "c.toml"
+    f.write_text(f'[bus]\ninterface = "virtual"\n[zenoh]\nlisten = ["tcp/127.0.0.1:{_free_port()}"]\n')
+    env = {**os.environ, "WAMRT_PURE": "1"}
+    info = _run_briefly(["emulator", "--config", str(f), "--log-level", "info"], env)
+    warning = _run_briefly(["emulator", "--config", str(f), "--log-level", "warning"], env)
+    assert "INFO emulated WAM on bus virtual" in info
+    assert "INFO" not in warning
+    bad = run("emulator", "--log-level", "loud")
+    assert bad.returncode == 2 and "--log-level" in bad.stderr
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _run_briefly(args: list[str], env: dict[str, str], seconds: float = 8.0) -> str:
+    """stderr of ``wamrt ARGS`` stopped by SIGTERM after it logged its start (or after ``seconds``)."""
+    import signal
+    import time
+
+    p = subprocess.Popen(
+        [sys.executable, "-m", "wamrt", *args], stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, env=env
+    )
+    time.sleep(seconds)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=30)
+    return err.decode()

@@ -13,13 +13,15 @@ PACKAGES = ("wamrt", "sim_backend", "dashboard")
 
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("wamrt.native",),
-    ("wamrt", "wamrt.values", "wamrt.stats", "wamrt.cli_args", "wamrt.settings"),
+    ("wamrt", "wamrt.values", "wamrt.stats", "wamrt.settings"),
     ("wamrt.trajectory_settings",),
     ("wamrt.config",),
+    ("wamrt.cli_args",),
     ("wamrt.model", "wamrt.protocol"),
     ("wamrt.trajectory",),
     ("wamrt.estimation", "wamrt.control"),
     ("wamrt.compensator",),
+    ("wamrt.validate",),
     ("wamrt.rt",),
     ("wamrt.api",),
     ("sim_backend",),

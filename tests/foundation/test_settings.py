@@ -124,3 +124,29 @@ def test_observer_sub_tables_name_their_path() -> None:
         observer_settings("gmo", {"gmo": {"K_O": ["a", 1.0]}})
     s = observer_settings("hosm", {"L": [10, 100], "hosm": {"k1": [1, 2]}})
     assert (s.L, s.k1) == ((10.0, 100.0), (1.0, 2.0))
+
+
+def test_problems_lists_every_error_of_a_table_not_only_the_first() -> None:
+    from wamrt.settings import problems
+
+    table = {"rte": 1.0, "count": 1.5, "inner": {"gain": [1.0], "mode": 2}, "on": 1}
+    assert problems(table, Outer, "top") == [
+        "unknown key 'top.rte' (known: rate, count, on, inner, many)",
+        "top.count: expected an integer, got 1.5",
+        "top.inner.gain: expected 2 values, got 1",
+        "top.inner.mode: expected a string, got 2",
+        "top.on: expected true or false, got 1",
+    ]
+    assert problems({"rate": 2.0, "inner": {"gain": [3.0, 4.0]}}, Outer, "top") == []
+    assert problems(3, Outer, "top") == ["top: expected a table, got 3"]
+    # A check across keys (__post_init__) shows once every key passes on its own.
+    assert problems({"inner": {"gain": [-1.0, 0.0]}}, Outer, "top") == ["top.inner: must be >= 0, got -1.0"]
+
+
+def test_a_literal_s_choices_are_listed_in_their_declared_order() -> None:
+    from wamrt.config import DaemonSettings
+
+    with pytest.raises(ConfigError) as e:
+        load({"controller": "smcc"}, DaemonSettings, "daemon")
+    choices = "'smc', 'id', 'position', 'gravity', 'idle'"
+    assert str(e.value) == f"daemon.controller: expected one of {choices}, got 'smcc'"

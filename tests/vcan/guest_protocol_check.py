@@ -6,7 +6,7 @@ Two checks, each reported (never asserted here: the host-side tests judge the fi
 
 - ``smoke``: python-can opens ``socketcan`` on ``vcan0`` twice; the sockets exchange ping/pong frames
   (round trip measured), and a kernel filter on one socket must drop a frame it does not match;
-- ``protocol``: the emulated pucks (``python -m sim_backend.pucks.fake_plant_node --interface socketcan``,
+- ``protocol``: the emulated pucks (``python -m sim_backend.pucks.fake_plant_node --bus socketcan``,
   a second process) and :class:`wamrt.protocol.host_driver.HostDriver` in this process, both on vcan0:
   start-up, activation through the emulator's pendant, a window with exactly 6 frames per cycle checked
   on both sides, then ``--duration`` s of sinusoidal torque cycles at ``--rate`` Hz (absolute deadlines).

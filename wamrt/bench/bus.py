@@ -44,8 +44,8 @@ class FakeArmProcess:
     ) -> None:
         self.interface = interface
         self.port = port or random.randint(44000, 60000)
-        cmd = [sys.executable, "-m", module, "--interface", interface]
-        cmd += ["--port", str(self.port), "--drop", str(drop), *extra_args]
+        cmd = [sys.executable, "-m", module, "--bus", interface]
+        cmd += ["--bus-port", str(self.port), "--drop", str(drop), *extra_args]
         if module == PYBULLET_EMULATOR:
             cmd.append("--stdin")
         self.proc = subprocess.Popen(
@@ -168,9 +168,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="WAM CAN bus benchmark (host driver vs emulated pucks)")
     ap.add_argument("--duration", type=float, default=10.0, help="seconds of cycling")
     ap.add_argument("--rate", type=float, default=500.0, help="cycle rate, Hz")
-    ap.add_argument("--interface", default="udp_multicast")
+    ap.add_argument("--bus", default="udp_multicast", help="CAN interface")
     args = ap.parse_args(argv)
-    print(json.dumps(run_bus_bench(args.duration, args.rate, args.interface), indent=2))
+    print(json.dumps(run_bus_bench(args.duration, args.rate, args.bus), indent=2))
     return 0
 
 

@@ -35,10 +35,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         import sys
 
         from wamrt.bench.loop import run_loop_bench
-        from wamrt.config import load_config
+        from wamrt.validate import load_config
 
         result = run_loop_bench(
-            config=load_config(args.config),
+            config=load_config(args.config, artifacts=True),
             rate_hz=args.rate,
             duration_s=args.duration,
             reply_timeout_us=args.reply_timeout_us,
@@ -47,9 +47,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         )
     elif args.target == "failover":
         from wamrt.bench.loop import run_failover_bench
-        from wamrt.config import load_config
+        from wamrt.validate import load_config
 
-        result = run_failover_bench(rate_hz=args.rate, repeats=args.repeats, config=load_config(args.config))
+        cfg = load_config(args.config, artifacts=True)
+        result = run_failover_bench(rate_hz=args.rate, repeats=args.repeats, config=cfg)
     elif args.target == "emulator":
         from wamrt.bench.emulator import lockstep_cost
 
@@ -78,7 +79,7 @@ def cmd_telemetry_bench(args: argparse.Namespace) -> int:
         result = bench.interleaved_impact_bench(args.rate, args.duration, args.segment)
     else:
         result = bench.loop_impact_bench(args.rate, args.duration, args.repeat, args.publisher)
-    print(json.dumps(result, indent=2))
+    _print_json_or_table(result, args.json)
     return 0
 
 
@@ -165,6 +166,7 @@ def register(sub: Any) -> None:
         help="loop target: state publisher (default: the configuration's [telemetry] publisher); "
         "both: off, thread and process in each repeat",
     )
+    c.add_argument("--json", action="store_true", help="print JSON")
     c.set_defaults(func=cmd_telemetry_bench)
 
     c = sub.add_parser(

@@ -1,8 +1,9 @@
 """Where the identification and training outputs live by default, and how to load them.
 
 ``wamrt identify`` writes the identified parameter set (``PlanarWamParams`` as JSON); ``wamrt train`` writes
-the network weights. The defaults below are checked in so that experiments are reproducible without
-re-running the excitation; regenerate them with the CLI.
+the network weights. The defaults below are checked in (and shipped as package data) so that experiments
+are reproducible without re-running the excitation; the commands write elsewhere unless given
+``--install``, which regenerates these.
 """
 
 from __future__ import annotations

@@ -1,20 +1,32 @@
-"""``wamrt experiment``, ``wamrt identify`` and ``wamrt train``."""
+"""``wamrt experiment``, ``wamrt fidelity``, ``wamrt identify`` and ``wamrt train``.
+
+``identify`` and ``train`` write under the current directory by default (:data:`IDENTIFY_OUT`,
+:data:`TRAIN_OUT`); the files the package ships (the daemon's default model and network) are written only
+with ``--install``.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
-from wamrt.cli_args import number_in, positive, positive_int
-from wamrt.config import Scenario, load_scenario
+from wamrt.cli_args import Renamed, number_in, positive, positive_int
+from wamrt.config import Scenario
 from wamrt.control.factory import CONTROLLER_NAMES
 from wamrt.experiment import OBSERVER_KINDS, PAIRINGS
 from wamrt.settings import replace
+from wamrt.validate import load_scenario
 
 DURATION = number_in(0.0, 3600.0, "s", lo_open=True)
 RATE = number_in(50.0, 2000.0, "Hz")
+PLANTS = {"inprocess": "inprocess", "bus": "virtual"}
+"""``--plant``: the emulated arm called directly, or through the CAN codec and the emulated pucks on
+python-can's virtual bus (``run_experiment(bus=...)``)."""
+IDENTIFY_OUT = Path("out/identify/identified.json")
+TRAIN_OUT = Path("out/train/network.json")
 
 
 def _check_modes(args: argparse.Namespace) -> None:
@@ -35,7 +47,7 @@ def _check_modes(args: argparse.Namespace) -> None:
         for opt, value, default in (
             ("--controller", args.controller, "smc"),
             ("--observer", args.observer, None),
-            ("--bus", args.bus, "inprocess"),
+            ("--plant", args.plant, "inprocess"),
             ("--nominal", args.nominal, "identified"),
             ("--compensator", args.compensator, "default"),
         ):
@@ -61,9 +73,11 @@ def cmd_robustness(args: argparse.Namespace, scenario: Scenario, out: Path) -> i
         )
     t0 = time.monotonic()
 
+    text = _text_out(args)
+
     def progress(k: int, n: int) -> None:
         if k == n or k % 20 == 0:
-            print(f"robustness: {k}/{n} members done ({time.monotonic() - t0:.0f} s)", flush=True)
+            print(f"robustness: {k}/{n} members done ({time.monotonic() - t0:.0f} s)", file=text, flush=True)
 
     data = run_map(
         out,
@@ -75,16 +89,23 @@ def cmd_robustness(args: argparse.Namespace, scenario: Scenario, out: Path) -> i
         scenario=scenario,
         progress=progress,
     )
+    if args.json:
+        print(json.dumps(data, indent=2, allow_nan=True))
     f = data["findings"]
-    print(f"robustness map: {f['cells']} cells x {ensemble} members in {time.monotonic() - t0:.1f} s")
-    print(f"  claim (SMC / ID <= 0.5 on x and z) holds in {len(f['claim_holds'])} of {f['cells']} cells")
-    print(f"  SMC keeps I_e < 2 N (x and z, ensemble median) in {f['smc_below_2n_cells']} cells")
-    print(f"  ID diverged in {len(f['diverged']['id'])} cells, SMC in {len(f['diverged']['smc'])}")
-    print(f"map: {out / 'robustness.json'}")
+    print(
+        f"robustness map: {f['cells']} cells x {ensemble} members in {time.monotonic() - t0:.1f} s", file=text
+    )
+    print(
+        f"  claim (SMC / ID <= 0.5 on x and z) holds in {len(f['claim_holds'])} of {f['cells']} cells",
+        file=text,
+    )
+    print(f"  SMC keeps I_e < 2 N (x and z, ensemble median) in {f['smc_below_2n_cells']} cells", file=text)
+    print(f"  ID diverged in {len(f['diverged']['id'])} cells, SMC in {len(f['diverged']['smc'])}", file=text)
+    print(f"map: {out / 'robustness.json'}", file=text)
     summary = out.parent / "summary.json"
     if summary.exists():
         doc = write_results_doc(summary, out.parent.parent / f"{out.parent.name}.md")
-        print(f"results page: {doc}")
+        print(f"results page: {doc}", file=text)
     return 0
 
 
@@ -95,6 +116,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if args.robustness:
         return cmd_robustness(args, scenario, out)
+    text = _text_out(args)
     if args.compare:
         from wamrt.experiment.compare import PAPER_RUNS, RUNS, compare
         from wamrt.experiment.results_doc import write_results_doc
@@ -112,11 +134,11 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             rate_hz=args.rate,
             observer=args.observer,
             seed=args.seed,
-            bus=args.bus,
+            bus=PLANTS[args.plant],
             nominal=args.nominal,
             compensator=compensator,
             ensemble=ensemble,
-            progress=(lambda k, n: print(f"ensemble member {k}/{n} done", flush=True))
+            progress=(lambda k, n: print(f"ensemble member {k}/{n} done", file=text, flush=True))
             if ensemble > 1
             else None,
             pairing=pairing,
@@ -127,21 +149,30 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         doc = None
         if (page_dir / "summary.json").exists():
             doc = write_results_doc(page_dir / "summary.json", page_dir.parent / f"{page_dir.name}.md")
+        if args.json:
+            print(json.dumps(summary, indent=2, allow_nan=True))
         checks = summary.get("checks", {})
         for name, c in checks.items():
             if isinstance(c, dict) and "ok" in c:
                 verdict = "PASS" if c["ok"] else "FAIL"
-                print(f"{verdict}  {name}: {_short(c.get('value'))} (limit {_short(c.get('limit'))})")
+                print(
+                    f"{verdict}  {name}: {_short(c.get('value'))} (limit {_short(c.get('limit'))})", file=text
+                )
         ens = summary.get("ensemble")
         if ens:
-            print(f"ensemble of {ens['members']} (start pose offsets k * {ens['offset_step_rad']:g} rad):")
+            print(
+                f"ensemble of {ens['members']} (start pose offsets k * {ens['offset_step_rad']:g} rad):",
+                file=text,
+            )
             for name, e in ens["checks"].items():
                 print(
                     f"  {name}: median {_short(e['median'])}, range {_short(e['min'])} .. "
-                    f"{_short(e['max'])}, passed {e['passed']}/{ens['members']}"
+                    f"{_short(e['max'])}, passed {e['passed']}/{ens['members']}",
+                    file=text,
                 )
-        print(f"summary: {out / 'summary.json'}")
-        print(f"results page: {doc}" if doc else "results page: needs the equal pairing's summary.json")
+        print(f"summary: {out / 'summary.json'}", file=text)
+        page = f"results page: {doc}" if doc else "results page: needs the equal pairing's summary.json"
+        print(page, file=text)
         return 0
     from wamrt.experiment.runner import run_experiment
 
@@ -153,7 +184,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         out_dir=out,
         seed=args.seed,
         rate_hz=args.rate,
-        bus=args.bus,
+        bus=PLANTS[args.plant],
         nominal=args.nominal,
         compensator=compensator,
     )
@@ -169,11 +200,18 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         "velocity_estimate_rms_error",
         "chattering_index",
     )
+    if args.json:
+        print(json.dumps(m, indent=2, allow_nan=True))
     for k in keys:
         if k in m:
-            print(f"{k:>28}: {_short(m[k])}")
-    print(f"metrics: {out / 'metrics.json'}")
+            print(f"{k:>28}: {_short(m[k])}", file=text)
+    print(f"metrics: {out / 'metrics.json'}", file=text)
     return 0
+
+
+def _text_out(args: argparse.Namespace) -> Any:
+    """Where the human-readable lines go: stdout, or stderr when stdout carries ``--json``."""
+    return sys.stderr if args.json else sys.stdout
 
 
 def _short(v: Any) -> str:
@@ -184,36 +222,66 @@ def _short(v: Any) -> str:
     return json.dumps(v) if isinstance(v, dict) else str(v)
 
 
+def output_path(out: str | None, install: bool, default: Path, shipped: Path) -> Path:
+    """Where ``identify`` / ``train`` write: ``--out``, else ``default`` (under the current directory); the
+    ``shipped`` file only with ``--install`` (ValueError otherwise, before anything runs)."""
+    if install and out is not None:
+        raise ValueError("--install writes the shipped file; give it or --out, not both")
+    if install:
+        return shipped
+    path = Path(out) if out is not None else default
+    if path.resolve() == shipped.resolve():
+        raise ValueError(
+            f"{path} is the shipped file the daemon loads by default: give --install to replace it"
+        )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def _written(what: str, path: Path, install: bool, key: str) -> str:
+    if install:
+        return f"{what}: {path} (installed: the daemon's default from now on)"
+    return f'{what}: {path} (the shipped one is unchanged; use it with {key} = "{path}", or --install)'
+
+
 def cmd_identify(args: argparse.Namespace) -> int:
     from wamrt.compensator.artifacts import DEFAULT_IDENTIFIED_PATH
     from wamrt.experiment.identify import identify
 
-    identify(out_path=args.out or DEFAULT_IDENTIFIED_PATH, duration=args.duration, seed=args.seed)
+    out = output_path(args.out, args.install, IDENTIFY_OUT, DEFAULT_IDENTIFIED_PATH)
+    result = identify(out_path=out, duration=args.duration, seed=args.seed, verbose=not args.json)
+    if args.json:
+        print(json.dumps(result, indent=2, allow_nan=True))
+    print(_written("identified set", out, args.install, "[daemon] model"), file=_text_out(args))
     return 0
 
 
 def cmd_train(args: argparse.Namespace) -> int:
     from wamrt.compensator.artifacts import DEFAULT_IDENTIFIED_PATH, DEFAULT_NETWORK_PATH
-    from wamrt.experiment.identify import TRAIN_EPOCHS, TRAIN_LR, train
+    from wamrt.experiment.identify import TRAIN_EPOCHS, TRAIN_LR, require_torch, train
 
-    train(
-        out_path=args.out or DEFAULT_NETWORK_PATH,
+    require_torch()
+    out = output_path(args.out, args.install, TRAIN_OUT, DEFAULT_NETWORK_PATH)
+    report = train(
+        out_path=out,
         identified_path=args.identified or DEFAULT_IDENTIFIED_PATH,
         duration=args.duration,
         epochs=args.epochs or TRAIN_EPOCHS,
         seed=args.seed,
         lr=args.lr or TRAIN_LR,
+        verbose=not args.json,
     )
+    if args.json:
+        print(json.dumps(report, indent=2, allow_nan=True))
+    print(_written("network", out, args.install, "[daemon] compensator"), file=_text_out(args))
     return 0
 
 
 def cmd_fidelity(args: argparse.Namespace) -> int:
-    import sys
-
-    from wamrt.config import load_config, load_scenario
     from wamrt.experiment.fidelity import format_report, run_fidelity
+    from wamrt.validate import load_config
 
-    cfg = load_config(args.config)
+    cfg = load_config(args.config, artifacts=True)
     scenario = load_scenario(args.scenario) if args.scenario else Scenario(emulator=cfg.emulator)
     if args.rate is not None:
         cfg = replace(cfg, loop=replace(cfg.loop, rate_hz=args.rate))
@@ -250,10 +318,16 @@ def register(sub: Any) -> None:
     c.add_argument("--out", default="out/experiment", help="output directory")
     c.add_argument("--seed", type=int, default=0)
     c.add_argument(
-        "--bus",
-        choices=("inprocess", "virtual"),
+        "--plant",
+        choices=tuple(PLANTS),
         default="inprocess",
-        help="inprocess: plant called directly; virtual: through the CAN codec and emulated pucks",
+        help="inprocess: the emulated arm called directly; bus: through the CAN codec and the emulated "
+        "pucks on python-can's virtual bus (default inprocess)",
+    )
+    c.add_argument(
+        "--bus",
+        action=Renamed,
+        new="--plant inprocess|bus (--bus is the CAN interface of daemon, emulator, demo)",
     )
     c.add_argument(
         "--nominal",
@@ -293,6 +367,7 @@ def register(sub: Any) -> None:
         action="store_true",
         help="with --robustness: allow --ensemble below 8 (tests only; such a map is not a result)",
     )
+    c.add_argument("--json", action="store_true", help="print the metrics (summary, map) as JSON")
     c.set_defaults(func=cmd_experiment)
 
     c = sub.add_parser(
@@ -320,16 +395,27 @@ def register(sub: Any) -> None:
     c.set_defaults(func=cmd_fidelity)
 
     c = sub.add_parser("identify", help="excitation run on the emulator and least-squares identification")
-    c.add_argument("--out", help="output JSON (default: the shipped identified set)")
-    c.add_argument("--duration", type=DURATION, default=60.0)
+    c.add_argument("--out", help=f"output JSON (default {IDENTIFY_OUT}, under the current directory)")
+    c.add_argument(
+        "--install", action="store_true", help="write the shipped identified set (the daemon's default model)"
+    )
+    c.add_argument("--duration", type=DURATION, default=60.0, help="excitation run, s (default 60)")
     c.add_argument("--seed", type=int, default=1)
+    c.add_argument("--json", action="store_true", help="print the result as JSON")
     c.set_defaults(func=cmd_identify)
 
-    c = sub.add_parser("train", help="train the neural torque compensator on identified-model residuals")
-    c.add_argument("--out", help="output JSON weights (default: the shipped network)")
+    c = sub.add_parser(
+        "train",
+        help="train the neural torque compensator on identified-model residuals (needs wamrt[train])",
+    )
+    c.add_argument("--out", help=f"output JSON weights (default {TRAIN_OUT}, under the current directory)")
+    c.add_argument(
+        "--install", action="store_true", help="write the shipped network (the daemon's default compensator)"
+    )
     c.add_argument("--identified", help="identified set to train against (default: the shipped one)")
-    c.add_argument("--duration", type=DURATION, default=60.0)
+    c.add_argument("--duration", type=DURATION, default=60.0, help="excitation run, s (default 60)")
     c.add_argument("--epochs", type=positive_int, help="default 4000 (identify.TRAIN_EPOCHS)")
     c.add_argument("--lr", type=positive, help="Adam learning rate, default 0.05 (identify.TRAIN_LR)")
     c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--json", action="store_true", help="print the report as JSON")
     c.set_defaults(func=cmd_train)

@@ -53,6 +53,17 @@ TRAIN_EPOCHS = 4000
 TRAIN_LR = 0.05
 
 
+TORCH_MISSING = "training needs torch, which the daemon does not: pip install 'wamrt[train]'"
+
+
+def require_torch() -> None:
+    """Raise ValueError (:data:`TORCH_MISSING`) when torch cannot be imported, before any excitation run."""
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        raise ValueError(TORCH_MISSING) from None
+
+
 def torch_threads(n: int) -> None:
     """Keep training modest on a shared machine."""
     import torch
@@ -278,6 +289,7 @@ def train(
     ``out_path``. For the report, a second network of the same settings is trained on the residual of the
     paper's Eq. (1) least squares of the same run (the paper's pairing; not written). Print and return the
     held-out RMS residual per joint of every model, with the ``compensation`` summary."""
+    require_torch()
     model = load_identified(identified_path)
     data = _run("excitation", ExcitationSettings(duration=duration), TRAIN_SEED)
     held = _run("held-out", ExcitationSettings(duration=max(20.0, duration / 2)), HELD_OUT_SEED)

@@ -22,6 +22,7 @@ with the frames it sent.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import select
 import socket
@@ -74,9 +75,11 @@ def open_bus(
         raise ValueError(f"multicast_scope must be one of {MULTICAST_SCOPES}, not {multicast_scope!r}")
     interface = resolve_interface(interface)
     if interface == "socketcan":
-        return can.Bus(
-            interface="socketcan", channel=channel or DEFAULT_SOCKETCAN_CHANNEL, receive_own_messages=False
-        )
+        name = channel or DEFAULT_SOCKETCAN_CHANNEL
+        try:
+            return can.Bus(interface="socketcan", channel=name, receive_own_messages=False)
+        except OSError as e:
+            raise OSError(e.errno, f"socketcan {name}: {e.strerror or e}{_socketcan_hint(e.errno)}") from e
     if interface == "udp_multicast":
         group = channel or DEFAULT_UDP_GROUP
         if ":" in group:  # IPv6: python-can's own interface, its public API only
@@ -104,6 +107,17 @@ def open_bus(
             rx_queue_size=VIRTUAL_RX_QUEUE,
         )
     raise ValueError(f"unsupported interface {interface!r} (socketcan, udp_multicast, virtual, auto)")
+
+
+def _socketcan_hint(errno_value: int | None) -> str:
+    if errno_value == errno.ENODEV:
+        return (
+            " (for a virtual one: ip link add dev vcan0 type vcan && ip link set up vcan0; "
+            "without SocketCAN: --bus udp_multicast)"
+        )
+    if errno_value == errno.EAFNOSUPPORT:
+        return " (this kernel has no SocketCAN: modprobe can-raw vcan, or --bus udp_multicast)"
+    return ""
 
 
 def to_message(arb_id: int, data: bytes) -> can.Message:

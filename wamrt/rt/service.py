@@ -46,6 +46,13 @@ def host_config(cfg: ProcessConfig) -> HostConfig:
     )
 
 
+def probe_bus(cfg: ProcessConfig) -> None:
+    """Open and close the configured bus once (an OSError naming the device when it is missing: at start
+    that is a configuration to fix, while the running loop retries a bus that went away)."""
+    bus = cfg.bus
+    open_bus(bus.interface, bus.channel or None, bus.port or None, bus.multicast_scope).shutdown()
+
+
 def open_bus_log(cfg: ProcessConfig, path: str) -> BusLog:
     """A bus log for the configured bus (``--bus-log``); its lines name the SocketCAN interface (``can0``)
     or the python-can interface (``udp_multicast``, ``virtual``)."""
