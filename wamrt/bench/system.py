@@ -14,6 +14,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -88,7 +89,10 @@ class LocalSystem:
         connect: tuple[str, ...] = (),
         token_file: Path | None = None,
         controller: str = "smc",
+        command: Sequence[str] = (sys.executable, "-m", "wamrt"),
     ) -> None:
+        """``command``: how to run ``wamrt`` (e.g. an installed console script)."""
+        self.command = tuple(command)
         self.dir = Path(workdir)
         self.dir.mkdir(parents=True, exist_ok=True)
         self.arm = arm
@@ -118,7 +122,7 @@ class LocalSystem:
         for kind in ("daemon", "emulator"):
             log = (self.dir / f"{self.arm}-{kind}.log").open("wb")
             self.procs[kind] = subprocess.Popen(
-                [sys.executable, "-m", "wamrt", kind, "--config", str(self.config_path)],
+                [*self.command, kind, "--config", str(self.config_path)],
                 stdout=log,
                 stderr=subprocess.STDOUT,
                 env=env,
