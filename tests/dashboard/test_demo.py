@@ -94,9 +94,8 @@ def test_demo_does_not_offer_the_in_process_bus(tmp_path: Path) -> None:
     assert "invalid choice: 'virtual' (choose from 'auto', 'socketcan', 'udp_multicast')" in r.stderr
     f = tmp_path / "c.toml"
     f.write_text('[bus]\ninterface = "virtual"\n')
-    r = subprocess.run(
-        [sys.executable, "-m", "wamrt", "demo", "--config", str(f)], capture_output=True, text=True, timeout=60
-    )
+    cmd = [sys.executable, "-m", "wamrt", "demo", "--config", str(f)]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     assert "the virtual bus lives inside one process" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 

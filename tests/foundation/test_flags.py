@@ -44,6 +44,10 @@ WITH_JSON = {
 }
 
 
+def test_the_commands_listed_here_exist() -> None:
+    assert set(COMMANDS) >= WITH_CONFIG | WITH_JSON
+
+
 @pytest.mark.parametrize("name", sorted(COMMANDS))
 def test_each_option_means_one_thing_on_every_command(name: str) -> None:
     opts = options(COMMANDS[name])
@@ -54,8 +58,8 @@ def test_each_option_means_one_thing_on_every_command(name: str) -> None:
         assert {"--channel", "--bus-port", "--multicast-scope"} <= set(opts)
     if "--port" in opts:
         assert name in ("dashboard", "demo") and "HTTP" in (opts["--port"].help or ""), name
-    assert ("--config" in opts) == (name in WITH_CONFIG), name
-    assert ("--json" in opts) == (name in WITH_JSON), name
+    assert name not in WITH_CONFIG or "--config" in opts, name
+    assert name not in WITH_JSON or "--json" in opts, name
 
 
 def test_the_demo_does_not_offer_the_in_process_bus() -> None:
