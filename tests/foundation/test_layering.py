@@ -13,14 +13,15 @@ PACKAGES = ("wamrt", "sim_backend", "dashboard")
 
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("wamrt.native",),
-    ("wamrt", "wamrt.values", "wamrt.stats", "wamrt.cli_args", "wamrt.settings", "wamrt.impedance_rules"),
+    ("wamrt", "wamrt.values", "wamrt.stats", "wamrt.settings", "wamrt.impedance_rules"),
     ("wamrt.trajectory_settings",),
     ("wamrt.config",),
+    ("wamrt.cli_args",),
     ("wamrt.model", "wamrt.protocol"),
     ("wamrt.trajectory",),
     ("wamrt.estimation", "wamrt.control"),
     ("wamrt.compensator",),
-    ("wamrt.wire",),
+    ("wamrt.validate", "wamrt.wire"),
     ("wamrt.rt",),
     ("wamrt.api",),
     ("sim_backend",),
