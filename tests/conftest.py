@@ -18,6 +18,7 @@ PROCESS_MODULES = frozenset(
         "api/test_fuzz.py",
         "api/test_payloads.py",
         "api/test_publisher.py",
+        "api/test_replay.py",
         "api/test_system.py",
         "api/test_two_arms.py",
         "dashboard/test_bench_budget.py",

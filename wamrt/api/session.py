@@ -12,6 +12,10 @@ to the daemon's ``listen`` endpoints, then ``[zenoh] connect``:
 - with ``mode = "client"`` (other machines, see docs/telemetry.md) it listens nowhere and the daemon (or a
   ``zenohd``) routes for it; a client needs its peer or router up when it starts.
 
+``wamrt replay`` stands in for the daemon (and the emulator) it recorded: its session listens on ``[zenoh]
+listen`` and connects to ``[zenoh] connect`` as the daemon's does, so a dashboard started with the same
+configuration reaches it.
+
 Multicast scouting is off unless ``[zenoh] multicast_scouting`` is set, so by default nothing listens
 beyond loopback. ``username``/``password`` (Zenoh usrpwd authentication) and ``tls_root_ca`` (for ``tls/``
 endpoints) are passed through.
@@ -28,7 +32,9 @@ from typing import Any
 from wamrt.config import ConfigError, ProcessConfig
 
 LOCAL_PEER_ENDPOINT = "tcp/127.0.0.1:0"
-ROLES = ("daemon", "emulator", "dashboard", "record", "client")
+ROLES = ("daemon", "emulator", "dashboard", "record", "replay", "client")
+LISTENING_ROLES = ("daemon", "replay")
+"""Roles whose session listens on ``[zenoh] listen`` (``replay`` takes the daemon's place on the network)."""
 _ARM_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-")
 
 
@@ -82,7 +88,7 @@ def arm_keys(cfg: ProcessConfig) -> ArmKeys:
 
 
 def session_config(cfg: ProcessConfig, role: str, dictionary_file: str | None = None) -> Any:
-    """The ``zenoh.Config`` for ``role`` (daemon | emulator | dashboard | record | client).
+    """The ``zenoh.Config`` for ``role`` (daemon | emulator | dashboard | record | replay | client).
     ``dictionary_file``: the usrpwd dictionary the daemon checks connecting peers against."""
     import zenoh
 
@@ -91,7 +97,7 @@ def session_config(cfg: ProcessConfig, role: str, dictionary_file: str | None = 
     z = cfg.zenoh
     if z.mode not in ("peer", "client", "router"):
         raise ConfigError(f"zenoh.mode: expected peer, client or router, got {z.mode!r}")
-    if role == "daemon":
+    if role in LISTENING_ROLES:
         listen = list(z.listen)
         connect = list(z.connect)
     else:
@@ -123,7 +129,7 @@ def open_session(cfg: ProcessConfig, role: str) -> Any:
 
     z = cfg.zenoh
     dictionary = None
-    if role == "daemon" and z.username and z.password:
+    if role in LISTENING_ROLES and z.username and z.password:
         # The listening side checks connecting peers against a dictionary holding the same credentials;
         # Zenoh reads it at open, so it lives (mode 0600) only while the session opens.
         fd, dictionary = tempfile.mkstemp(prefix="wamrt-zenoh-users-", text=True)
