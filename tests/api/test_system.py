@@ -1,5 +1,5 @@
 """The daemon and emulator as processes on a private Zenoh port: telemetry rate and seq accounting,
-payloads against the schemas, the token, sockets, MCAP recording."""
+payloads against the schemas, the token, sockets, MCAP recording and its replay."""
 
 from __future__ import annotations
 
@@ -9,7 +9,9 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
+import pytest
 from mcap_reader import read_mcap
 
 from tests.api.conftest import Collector, validator
@@ -194,8 +196,10 @@ def test_liveliness_tokens(client_a: Client) -> None:
     assert {"wam/wam0/alive", "wam/wam0/sim/alive"} <= alive
 
 
-def test_record_writes_mcap_that_reads_back(arm_a: LocalSystem, client_a: Client, tmp_path: Path) -> None:
-    out = tmp_path / "run.mcap"
+@pytest.fixture(scope="module")
+def recording_a(arm_a: LocalSystem, client_a: Client, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """3 s of arm A's telemetry, recorded by ``wamrt record`` as a process."""
+    out = tmp_path_factory.mktemp("record") / "run.mcap"
     r = subprocess.run(
         [
             sys.executable,
@@ -215,24 +219,75 @@ def test_record_writes_mcap_that_reads_back(arm_a: LocalSystem, client_a: Client
     )
     assert r.returncode == 0, r.stderr
     assert "messages" in r.stdout
-    msgs = read_mcap(out)
-    topics = {t for t, _, _ in msgs}
-    assert {"wam/wam0/state", "wam/wam0/sim/truth"} <= topics
-    schemas = {"wam/wam0/state": "state", "wam/wam0/sim/truth": "sim_truth", "wam/wam0/events": "events"}
-    n_state = 0
-    for topic, schema, data in msgs:
-        if topic in schemas:
-            assert schema == schemas[topic]
-            validator(schema).validate(json.loads(data))
-            n_state += topic.endswith("/state")
-    assert n_state >= 150
+    return out
+
+
+def test_record_writes_mcap_that_reads_back(recording_a: Path) -> None:
     from mcap.reader import make_reader
 
-    with out.open("rb") as f:
-        summary = make_reader(f).get_summary()
+    msgs = read_mcap(recording_a)
+    topics = {t for t, _, _ in msgs}
+    assert {"wam/wam0/state", "wam/wam0/sim/truth", "wam/wam0/sim/cycles"} <= topics
+    schemas = {
+        "wam/wam0/state": "state",
+        "wam/wam0/sim/truth": "sim_truth",
+        "wam/wam0/events": "events",
+        "wam/wam0/sim/cycles": "sim_cycles",
+    }
+    n = {t: 0 for t in schemas}
+    for topic, schema, data in msgs:
+        assert schema == schemas[topic], topic  # nothing else is published under wam/wam0/
+        validator(schema).validate(json.loads(data))
+        n[topic] += 1
+    assert n["wam/wam0/state"] >= 150
+    # one row per GET P: at 500 Hz, about 5 rows per state sample (100 Hz)
+    assert n["wam/wam0/sim/cycles"] >= 3 * n["wam/wam0/state"], n
+    with recording_a.open("rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
     assert summary is not None
+    assert all(c.schema_id != 0 and c.message_encoding == "json" for c in summary.channels.values())
     assert all(s.encoding == "jsonschema" for s in summary.schemas.values())
-    assert all(c.message_encoding == "json" for c in summary.channels.values())
+    assert {"wamrt", "config", "daemon_status"} <= set(meta)
+    assert "record" in meta["wamrt"]["command"] and meta["wamrt"]["version"]
+    status = json.loads(meta["daemon_status"]["wam/wam0/rpc/get"])
+    assert status["ok"] and status["arm"] == "wam0" and status["rate_hz"] == 500.0
+
+
+def test_replay_of_a_recording_gives_a_subscriber_the_recorded_telemetry(recording_a: Path) -> None:
+    """The dashboard's keys and sim/cycles, as recorded, to a subscriber of a replay on another port."""
+    import threading
+
+    from wamrt.api import payloads
+    from wamrt.api.replay import replay
+    from wamrt.api.session import open_session
+    from wamrt.bench.system import free_tcp_port
+    from wamrt.config import ProcessConfig, ZenohSettings
+
+    cfg = ProcessConfig(zenoh=ZenohSettings(listen=(f"tcp/127.0.0.1:{free_tcp_port()}",)))
+    got: list[tuple[str, bytes]] = []
+    lock = threading.Lock()
+
+    def on(s: Any) -> None:
+        with lock:
+            got.append((str(s.key_expr), s.payload.to_bytes()))
+
+    session = open_session(cfg, "record")
+    sub = session.declare_subscriber("wam/**", on)
+    try:
+        result = replay(cfg, recording_a, rate=2.0, wait_s=30)
+        time.sleep(0.3)
+    finally:
+        sub.undeclare()
+        session.close()
+    recorded = read_mcap(recording_a)
+    for key in ("wam/wam0/state", "wam/wam0/sim/truth", "wam/wam0/events"):
+        assert [p for k, p in got if k == key] == [d for t, _, d in recorded if t == key], key
+    rows = [r for k, p in got if k == "wam/wam0/sim/cycles" for r in payloads.parse_cycles(p)]
+    want = [json.loads(d) for t, _, d in recorded if t == "wam/wam0/sim/cycles"]
+    assert len(rows) == len(want) and [r[0] for r in rows] == [w["t_mono"] for w in want]
+    assert result["messages"] == len(got)
 
 
 def test_record_rejects_a_bad_out_name(tmp_path: Path) -> None:
