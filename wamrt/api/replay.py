@@ -242,7 +242,7 @@ def _open(cfg: ProcessConfig) -> Any:
     except ConfigError as e:
         listen = ", ".join(cfg.zenoh.listen)
         raise ConfigError(
-            f"{e} (a replay listens on [zenoh] listen = {listen}, as the daemon does: is one running?)"
+            f"cannot take the daemon's place on {listen} (is a daemon or another replay running?): {e}"
         ) from None
 
 
