@@ -147,3 +147,18 @@ def test_a_cut_off_recording_replays_its_complete_chunks(tmp_path: Path) -> None
     want = [p for _, _, p in publications(open_recording(full))]
     assert 0 < len(got) < len(want) and got == want[: len(got)]
     assert json.loads(want[-1])["seq"] == 400
+
+
+def test_a_recording_without_telemetry_messages_is_nothing_to_replay(tmp_path: Path) -> None:
+    from mcap.writer import Writer
+
+    path = tmp_path / "channels-only.mcap"
+    with path.open("wb") as f:
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema("state", "jsonschema", b"{}")
+        w.register_channel("wam/a/state", "json", sid)
+        w.add_message(w.register_channel("wam/a/rpc/get", "json", sid), T0_NS, b"{}", T0_NS)
+        w.finish()
+    with pytest.raises(ValueError, match="nothing to replay"):
+        open_recording(path)

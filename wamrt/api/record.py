@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from wamrt.api import recording
+from wamrt.api.payloads import parse_cycles
 from wamrt.api.provenance import provenance
 from wamrt.api.session import open_session
 from wamrt.config import ProcessConfig
@@ -83,7 +84,7 @@ class McapRecorder:
             return
         if recording.is_cycles_key(key):
             try:
-                rows = recording.cycle_rows(data)
+                rows = parse_cycles(data)
             except ValueError:
                 self._skip(key)
                 return

@@ -12,7 +12,7 @@
 - RPC keys (a ``rpc`` segment) are neither recorded nor replayed: they are requests, not telemetry;
 - metadata records ``wamrt`` (``provenance``), ``config`` (the recorder's effective configuration as
   TOML, credentials redacted) and, when the daemon answered ``rpc/get`` during the recording,
-  ``daemon_status`` (its reply as JSON).
+  ``daemon_status`` (each daemon's reply, JSON text by its key).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, NamedTuple
 
-from wamrt.api.payloads import CYCLE_COLUMNS, cycles_payload, dumps, parse_cycles
+from wamrt.api.payloads import CYCLE_COLUMNS, cycles_payload, dumps
 from wamrt.api.schemas import schema_for_key, schema_text
 
 JSON = "json"
@@ -78,11 +78,6 @@ def schema_name(key: str) -> str:
 
 def schema_data(name: str) -> bytes:
     return (ANY_JSON_TEXT if name == ANY_JSON_SCHEMA else schema_text(name)).encode()
-
-
-def cycle_rows(payload: bytes) -> list[tuple[float, ...]]:
-    """The rows of a ``sim/cycles`` payload (``payloads.parse_cycles``; ValueError if it is not one)."""
-    return parse_cycles(payload)
 
 
 def _fields(row: Sequence[float]) -> dict[str, Any]:

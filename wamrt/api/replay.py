@@ -63,7 +63,8 @@ def parse_wait(value: str | float) -> float:
 @dataclass
 class Recording:
     """What a replay of ``path`` sends: its topics and how (``json`` | ``cycles``), the topics it leaves
-    out and why, and whether the file was cut off (no summary: the recorder was killed)."""
+    out and why, the recorded messages on its topics (``sim/cycles``: rows) and their time span, and
+    whether the file was cut off (no summary: the recorder was killed)."""
 
     path: Path
     topics: dict[str, str] = field(default_factory=dict)
@@ -114,7 +115,8 @@ def open_recording(path: str | Path) -> Recording:
     if not p.is_file():
         raise ValueError(f"{p}: not a file")
     rec = Recording(p)
-    channels: list[tuple[str, str, str | None]] = []
+    channels: list[tuple[str, str, str | None, int | None]] = []
+    """(topic, message encoding, schema name, messages: None when the file does not say)."""
     try:
         with p.open("rb") as f:
             reader = _reader(f, p)
@@ -122,39 +124,43 @@ def open_recording(path: str | Path) -> Recording:
                 summary = reader.get_summary()
             except (McapError, OSError, ValueError, EOFError, struct.error):
                 summary = None
-                rec.truncated = True
             if summary is not None:
+                stats = summary.statistics
                 for ch in summary.channels.values():
                     schema = summary.schemas.get(ch.schema_id)
-                    channels.append((ch.topic, ch.message_encoding, schema.name if schema else None))
-                stats = summary.statistics
+                    n = stats.channel_message_counts.get(ch.id, 0) if stats is not None else None
+                    channels.append((ch.topic, ch.message_encoding, schema.name if schema else None, n))
                 if stats is not None:
-                    rec.messages = stats.message_count
                     rec.duration_s = max(0, stats.message_end_time - stats.message_start_time) / 1e9
             else:
                 rec.truncated = True
                 f.seek(0)
-                seen: dict[str, tuple[str, str | None]] = {}
+                seen: dict[str, list[Any]] = {}
                 t_min = t_max = None
                 with contextlib.suppress(McapError, OSError, ValueError, EOFError, struct.error):
                     for schema, ch, msg in NonSeekingReader(f).iter_messages(log_time_order=False):
-                        seen.setdefault(ch.topic, (ch.message_encoding, schema.name if schema else None))
-                        rec.messages += 1
+                        entry = seen.setdefault(
+                            ch.topic, [ch.message_encoding, schema.name if schema else None, 0]
+                        )
+                        entry[2] += 1
                         t_min = msg.log_time if t_min is None else min(t_min, msg.log_time)
                         t_max = msg.log_time if t_max is None else max(t_max, msg.log_time)
-                channels = [(t, enc, name) for t, (enc, name) in seen.items()]
+                channels = [(t, enc, name, n) for t, (enc, name, n) in seen.items()]
                 if t_min is not None and t_max is not None:
                     rec.duration_s = (t_max - t_min) / 1e9
     except OSError as e:
         raise ValueError(f"{p}: cannot read: {e.strerror or e}") from None
-    for topic, enc, name in channels:
+    for topic, enc, name, n in channels:
+        if n == 0:
+            continue
         kind, why = _kind(topic, enc, name)
         if kind is None:
             rec.left_out[topic] = why
         else:
             rec.topics[topic] = kind
+            rec.messages += n or 0
     if not rec.topics:
-        raise ValueError(f"{p}: nothing to replay (no telemetry channel in the recording)")
+        raise ValueError(f"{p}: nothing to replay (no telemetry message in the recording)")
     return rec
 
 
@@ -292,9 +298,10 @@ def replay(
         guard.check()
         t_start = time.monotonic()
         while not stop.is_set():
-            sent += _play(rec, pubs, rate_f, stop, guard)
+            n = _play(rec, pubs, rate_f, stop, guard)
+            sent += n
             passes += 1
-            if not loop:
+            if not loop or n == 0:
                 break
     finally:
         for p in pubs.values():
