@@ -6,3 +6,7 @@ OBSERVER_KINDS = ("hosm", "gmo", "fd", "truth", "truth-velocity", "truth-force")
 PAIRINGS = ("equal", "paper")
 """What ``wamrt experiment --compare --pairing`` accepts: which models the controllers are given
 (``wamrt.experiment.compare``)."""
+STARTS = ("task", "home")
+"""Where a lock-step run starts: ``task``, at rest at the paper's start pose, the paper's motion at once (the
+paper's figures); ``home``, at the WAM's power-on pose with the daemon's approach first (what ``make run``
+does)."""

@@ -16,7 +16,7 @@ from typing import Any
 from wamrt.cli_args import Renamed, number_in, positive, positive_int
 from wamrt.config import Scenario
 from wamrt.control.factory import CONTROLLER_NAMES
-from wamrt.experiment import OBSERVER_KINDS, PAIRINGS
+from wamrt.experiment import OBSERVER_KINDS, PAIRINGS, STARTS
 from wamrt.settings import replace
 from wamrt.validate import load_scenario
 
@@ -41,6 +41,8 @@ def _check_modes(args: argparse.Namespace) -> None:
         raise ValueError("--small-ensemble-for-tests needs --robustness")
     if args.ensemble is not None and not (args.compare or args.robustness):
         raise ValueError("--ensemble needs --compare or --robustness")
+    if args.start != "task" and (args.compare or args.robustness):
+        raise ValueError("--start home is for a single run (the comparison and the map start on the task)")
     if args.robustness:
         # The map sets these itself: both controllers, the HOSM observer in process, and its model-kind
         # axis for the nominal model and the compensator.
@@ -185,6 +187,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         bus=PLANTS[args.plant],
         nominal=args.nominal,
         compensator=compensator,
+        start=args.start,
     )
     keys = (
         "controller",
@@ -320,6 +323,14 @@ def register(sub: Any) -> None:
     c.add_argument("--rate", type=RATE, default=500.0, help="control rate, Hz (default 500)")
     c.add_argument("--out", default="out/experiment", help="output directory")
     c.add_argument("--seed", type=int, default=0)
+    c.add_argument(
+        "--start",
+        choices=STARTS,
+        default="task",
+        help="task: at rest at the paper's start pose, the paper's motion at once (the paper's figures); "
+        "home: at the WAM's power-on pose, the daemon's approach first, then its looping task (what make run "
+        "does; wamrt fidelity's lock-step run) (default task)",
+    )
     c.add_argument(
         "--plant",
         choices=tuple(PLANTS),

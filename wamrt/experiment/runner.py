@@ -31,7 +31,7 @@ from wamrt.config import ConfigError, ProcessConfig, Scenario
 from wamrt.control.base import Controller, TorqueCompensator
 from wamrt.control.impedance import ImpedanceParams
 from wamrt.estimation.base import Observer
-from wamrt.experiment import OBSERVER_KINDS
+from wamrt.experiment import OBSERVER_KINDS, STARTS
 from wamrt.experiment.metrics import compute_metrics
 from wamrt.experiment.plant import LockstepPlant, make_plant
 from wamrt.experiment.truth_observer import PartialTruthObserver, TruthObserver
@@ -89,10 +89,6 @@ TRACE_FIELDS = (
 the nominal forward kinematics of the measured (quantised) q, the position the controllers see; i_e_hat the
 daemon's own impedance error from its estimates (what its telemetry publishes)."""
 
-STARTS = ("task", "home")
-"""Where a lock-step run starts: ``task``, at rest at the paper's start pose, the paper's motion at once (the
-paper's figures); ``home``, at the WAM's power-on pose with the daemon's approach first (what ``make run``
-does)."""
 HOME_Q = (HOST_HOME[1], HOST_HOME[3])
 """The emulated WAM's power-on pose (libbarrett's home), planar joints (rad)."""
 
