@@ -24,12 +24,13 @@ import logging
 import math
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
 
-from dashboard.link import DashboardLink, RpcResult
+from dashboard.client import DaemonClient, RpcResult
 from dashboard.store import TelemetryStore, column
 from wamrt.config import ProcessConfig
 from wamrt.control.factory import CONTROLLER_NAMES
@@ -135,7 +136,7 @@ class Dashboard:
         host: str = "127.0.0.1",
         port: int = 8080,
         token: str | None = None,
-        link: DashboardLink | None = None,
+        client: DaemonClient | None = None,
         plot_hz: float = 10.0,
         scene_hz: float = 20.0,
         verbose: bool = False,
@@ -143,9 +144,9 @@ class Dashboard:
         import viser
 
         self.cfg = cfg
-        self.store = link.store if link is not None else TelemetryStore()
-        self.link = link if link is not None else DashboardLink(cfg, self.store, token)
-        self.read_only = self.link.read_only
+        self.store = client.store if client is not None else TelemetryStore()
+        self.client = client if client is not None else DaemonClient(cfg, self.store, token)
+        self.read_only = self.client.read_only
         self.plot_hz = plot_hz
         self.scene_hz = scene_hz
         self.server = viser.ViserServer(host=host, port=port, label="wamrt", verbose=verbose)
@@ -218,14 +219,37 @@ class Dashboard:
         self.banner = gui.add_html(self._banner_html(None))
         self.estimate = gui.add_html(self._estimate_html(None))
         with gui.add_folder("Arm", expand_by_default=True):
-            self.btn_activate = gui.add_button("Activate", color="green", hint="pendant: activate the arm")
-            self.btn_idle = gui.add_button("Idle", color="gray", hint="pendant: idle (zero torque)")
-            self.btn_estop = gui.add_button("E-stop", color="red", hint="pendant: emergency stop")
+            self.btn_estop = gui.add_button(
+                "E-stop", color="red", hint="the daemon stops the arm: zero torque, the safety puck to E-stop"
+            )
+            self.btn_idle = gui.add_button(
+                "Idle",
+                color="gray",
+                hint="the daemon stops its controller (holding torque), the safety puck idles",
+            )
+            self.btn_activate = gui.add_button(
+                "Activate",
+                color="green",
+                hint="resume the controller (a WAM's safety module activates only from its pendant)",
+            )
             self.btn_reset = gui.add_button(
-                "Reset fault", color="yellow", hint="release the E-stop and clear the daemon's fault"
+                "Reset fault",
+                color="yellow",
+                hint="clear the daemon's fault (an E-stop must be released first)",
             )
             self.arm_status = gui.add_markdown("")
             self.events_md = gui.add_markdown("")
+        self.pendant_folder = gui.add_folder("Emulated pendant", expand_by_default=True, visible=False)
+        with self.pendant_folder:
+            pendant = gui.add_button
+            self.pendant_buttons = {
+                "activate": pendant(
+                    "Pendant: activate", color="green", hint="the emulated pendant's Shift-Activate"
+                ),
+                "idle": pendant("Pendant: idle", color="gray", hint="the emulated pendant's Shift-Idle"),
+                "estop": pendant("Pendant: E-stop", color="red", hint="the emulated pendant's E-stop button"),
+                "release": pendant("Pendant: release", color="yellow", hint="release the emulated E-stop"),
+            }
         with gui.add_folder("Controller", expand_by_default=True):
             self.ctrl: Any = gui.add_dropdown("Controller", CONTROLLERS, initial_value="smc")
             self.ctrl_status = gui.add_markdown("")
@@ -274,10 +298,12 @@ class Dashboard:
         self.plots = [plots[i] for i in range(len(PLOTS))]  # in PLOTS order, whatever the tabs
         self.plot_panel.dock_left()
         self.plot_panel.set_width(620)
-        self.btn_activate.on_click(lambda e: self._pendant("activate"))
-        self.btn_idle.on_click(lambda e: self._pendant("idle"))
-        self.btn_estop.on_click(lambda e: self._pendant("estop"))
-        self.btn_reset.on_click(lambda e: self._reset_fault())
+        self.btn_estop.on_click(lambda e: self._estop())
+        self.btn_idle.on_click(lambda e: self._arm_request("idle", self.client.idle))
+        self.btn_activate.on_click(lambda e: self._arm_request("activate", self.client.activate))
+        self.btn_reset.on_click(lambda e: self._arm_request("reset fault", self.client.reset_fault))
+        for button, handle in self.pendant_buttons.items():
+            handle.on_click(self._pendant_handler(button))
         self.ctrl.on_update(self._on_controller)
         self.btn_apply.on_click(lambda e: self._apply_impedance())
         self.btn_csv.on_click(self._export_csv)
@@ -288,6 +314,7 @@ class Dashboard:
                 self.btn_idle,
                 self.btn_estop,
                 self.btn_reset,
+                *self.pendant_buttons.values(),
                 self.ctrl,
                 self.btn_apply,
             ):
@@ -298,7 +325,7 @@ class Dashboard:
 
     def _seed_from_daemon(self) -> None:
         """Bounds and the current target from ``rpc/get`` (best effort: the daemon may not be up yet)."""
-        r = self.link.get()
+        r = self.client.get()
         if not r.ok:
             return
         bounds = r.get("impedance_bounds")
@@ -329,26 +356,25 @@ class Dashboard:
     def _show(self, r: RpcResult, what: str) -> str:
         return f"**{what}**: ok" if r.ok else f"**{what} rejected**: {r.error}"
 
-    def _pendant(self, button: str) -> None:
-        r = self.link.pendant(button)
-        self._arm_message = self._show(r, f"pendant {button}")
+    def _arm_request(self, what: str, call: Callable[[], RpcResult]) -> None:
+        self._arm_message = self._show(call(), what)
         self.arm_status.content = self._arm_message
 
-    def _reset_fault(self) -> None:
-        rel = self.link.pendant("release")
-        r = self.link.reset_fault()
-        msg = self._show(r, "reset fault")
-        if not rel.ok:
-            msg += f" (pendant release: {rel.error})"
-        self._arm_message = msg
-        self.arm_status.content = msg
+    def _estop(self) -> None:
+        self._arm_request("E-stop", self.client.estop)
+
+    def _pendant_handler(self, button: str) -> Callable[[Any], None]:
+        return lambda event: self._pendant(button)
+
+    def _pendant(self, button: str) -> None:
+        self._arm_request(f"pendant {button}", lambda: self.client.pendant(button))
 
     def _on_controller(self, event: Any) -> None:
         if event.client is None:  # set by the server (sync from state), not by an operator
             return
         name = str(self.ctrl.value)
         self._pending_ctrl_until = time.monotonic() + CTRL_HOLD_S
-        r = self.link.set_controller(name)
+        r = self.client.set_controller(name)
         self._pending_ctrl_until = time.monotonic() + 0.5
         self._ctrl_message = self._show(r, f"controller {name}")
         self.ctrl_status.content = self._ctrl_message
@@ -361,7 +387,7 @@ class Dashboard:
         req = self.impedance_request()
         with self._lock:
             self._requested = {k: (v[0], v[1]) for k, v in req.items()}
-        r = self.link.set_impedance(req)
+        r = self.client.set_impedance(req)
         if r.ok:
             self._imp_message = "**impedance**: accepted (ramping to the target)"
         else:
@@ -467,6 +493,9 @@ class Dashboard:
 
     def _update_status(self) -> None:
         st = self.store.latest_state
+        present = self.client.emulator_present
+        if self.pendant_folder.visible != present:
+            self.pendant_folder.visible = present  # the emulated pendant only where an emulator answers
         self.banner.content = self._banner_html(st)
         marker = self._estimate_html(st)
         if marker != self.estimate.content:
@@ -482,7 +511,7 @@ class Dashboard:
             and time.time() - self.ctrl.update_timestamp > CTRL_HOLD_S  # viser's clock is time.time()
         ):
             self.ctrl.value = ctrl  # another operator (or the daemon's fallback) changed it
-        evs = list(self.link.events)[-5:]
+        evs = list(self.client.events)[-5:]
         if evs:
             lines = ["**events** (newest last)"]
             for ev in evs:
@@ -578,4 +607,4 @@ class Dashboard:
             self._thread.join(timeout=2.0)
         with contextlib.suppress(Exception):
             self.server.stop()
-        self.link.close()
+        self.client.close()

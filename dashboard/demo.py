@@ -225,7 +225,7 @@ class DemoStack:
         self._spawn("emulator", [], cc)
         if self.with_dashboard:
             self._spawn("dashboard", ["--host", self.host, "--port", str(self.port)], cc)
-        from dashboard.link import open_session
+        from dashboard.client import open_session
 
         self.session = open_session(self.cfg_client, "client")
 

@@ -245,6 +245,15 @@ class SafetySettings(Settings, frozen=True):
     """Per planar joint, rad/s."""
     workspace_x: tuple[float, float] = (-0.95, 0.95)
     workspace_z: tuple[float, float] = (-0.3, 0.95)
+    task_speed_fraction: float = 0.9
+    """The paper's motion keeps the elbow and the tool at most this fraction of the safety puck's velocity
+    fault limit VL2 (read at start-up): at a constant, slower pace where its own timing would be faster.
+    0: the paper's own timing whatever VL2 (within (0, 1] otherwise)."""
+
+    def __post_init__(self) -> None:
+        f = self.task_speed_fraction
+        if not (math.isfinite(f) and 0.0 <= f <= 1.0):
+            raise ConfigError(f"safety.task_speed_fraction: must be within [0, 1], got {f!r}")
 
 
 class DaemonSettings(Settings, frozen=True):

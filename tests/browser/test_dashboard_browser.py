@@ -158,9 +158,12 @@ def test_estop_reset_activate_and_screenshot(stack: Any, page: Any, tmp_path: Pa
     _banner_mode(page, "fault")
     # the banner shows the daemon's reason (estop, unless a loaded machine faulted it first)
     assert str(st.get("fault")) in page.locator("#wamrt-banner").inner_text()
+    # The daemon's E-stop latched the safety puck: released on the (emulated) pendant, then the fault reset;
+    # the arm is activated on the pendant, as on a WAM (its safety module ignores a host's activate).
+    page.get_by_role("button", name="Pendant: release").click()
     page.get_by_role("button", name="Reset fault").click()
     _banner_mode(page, "idle")
-    page.get_by_role("button", name="Activate").click()
+    page.get_by_role("button", name="Pendant: activate").click()
     _banner_mode(page, "active")
     assert stack.watch.wait_for(lambda s: s.get("mode") == "active", 20.0) is not None
     # the estimate marker under the banner: the phase of the loop's reference, OK or DEGRADED

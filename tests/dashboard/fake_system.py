@@ -44,7 +44,12 @@ class FakeSystem:
             self.session.declare_queryable(f"{p}/rpc/set_impedance", self._set_impedance),
             self.session.declare_queryable(f"{p}/rpc/reset_fault", self._reset),
             self.session.declare_queryable(f"{p}/sim/rpc/pendant", self._pendant),
+            self.session.declare_queryable(f"{p}/rpc/estop", self._estop),
+            self.session.declare_queryable(f"{p}/rpc/idle", self._idle),
+            self.session.declare_queryable(f"{p}/rpc/activate", self._activate),
         ]
+        self._emulator: Any = None
+        self.set_emulator(True)
         self._pub = self.session.declare_publisher(f"{p}/state")
         self._truth = self.session.declare_publisher(f"{p}/sim/truth")
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -119,6 +124,40 @@ class FakeSystem:
             return
         self.mode, self.fault = "idle", ""
         self._reply(query, True, {"mode": self.mode})
+
+    def set_emulator(self, present: bool) -> None:
+        """The emulator's liveliness token up (an emulated pendant to offer) or down (a real arm)."""
+        if present and self._emulator is None:
+            self._emulator = self.session.liveliness().declare_token(f"wam/{self.arm}/sim/alive")
+        elif not present and self._emulator is not None:
+            self._emulator.undeclare()
+            self._emulator = None
+
+    def _estop(self, query: Any) -> None:
+        if self._req(query, "estop") is None:
+            return
+        self.mode, self.fault = "fault", "estop (host)"
+        self._reply(query, True, {"mode": self.mode, "fault": self.fault})
+
+    def _idle(self, query: Any) -> None:
+        if self._req(query, "idle") is None:
+            return
+        if self.mode == "fault":
+            self._reply(query, False, {"error": f"fault active ({self.fault}): reset the fault first"})
+            return
+        self.mode = "idle"
+        self._reply(query, True, {"mode": self.mode})
+
+    def _activate(self, query: Any) -> None:
+        """As a WAM's safety module: a host cannot activate an idle arm."""
+        if self._req(query, "activate") is None:
+            return
+        if self.mode != "active":
+            self._reply(
+                query, False, {"error": f"the arm stays {self.mode}: press Shift-Activate on the pendant"}
+            )
+            return
+        self._reply(query, True, {"mode": self.mode, "safety": "active"})
 
     def _pendant(self, query: Any) -> None:
         req = self._req(query, "pendant")

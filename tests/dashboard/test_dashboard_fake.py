@@ -48,7 +48,7 @@ def test_dashboard_receives_telemetry_and_sends_requests(fake: FakeSystem) -> No
         assert d.store.truth_received > 0
         # seeded from rpc/get
         assert d.imp_inputs["K_d"][0].value == 200.0
-        r = d.link.set_controller("id")
+        r = d.client.set_controller("id")
         assert r.ok and fake.controller == "id"
         assert fake.requests[-1][1]["token"] == "secret-token"
         d.imp_inputs["K_d"][0].value = 321.0
@@ -60,11 +60,20 @@ def test_dashboard_receives_telemetry_and_sends_requests(fake: FakeSystem) -> No
         assert fake.imp["K_d"] == [321.0, 200.0]
         assert "rejected" in d._imp_message and "K_d" in d._imp_message
         # banner follows the mode
-        d._pendant("estop")
+        # the daemon's E-stop, reset and activate (the emulated pendant only while an emulator answers)
+        assert _wait(lambda: d.pendant_folder.visible)
+        d._estop()
+        assert fake.requests[-1][0] == "estop"
         assert _wait(lambda: 'data-mode="fault"' in d.banner.content)
         assert "estop" in d.banner.content
-        d._reset_fault()
+        d._arm_request("reset fault", d.client.reset_fault)
         assert _wait(lambda: 'data-mode="idle"' in d.banner.content)
+        d._arm_request("activate", d.client.activate)
+        assert "rejected" in d._arm_message and "pendant" in d._arm_message  # a host cannot activate
+        d._pendant("activate")
+        assert _wait(lambda: 'data-mode="active"' in d.banner.content)
+        fake.set_emulator(False)  # a real arm: no emulated pendant to offer
+        assert _wait(lambda: not d.pendant_folder.visible)
         # the share tunnel cannot be requested
         from viser import _messages
 
@@ -113,7 +122,7 @@ def test_read_only_dashboard_sends_nothing(fake: FakeSystem) -> None:
         assert d.read_only and d.btn_apply.disabled and d.ctrl.disabled
         assert _wait(lambda: d.store.total > 10)
         n = len(fake.requests)
-        r = d.link.set_controller("id")
+        r = d.client.set_controller("id")
         assert not r.ok and "read-only" in r.error
         d._apply_impedance()
         assert len(fake.requests) == n and fake.controller == "smc"
@@ -122,13 +131,13 @@ def test_read_only_dashboard_sends_nothing(fake: FakeSystem) -> None:
         d.stop()
 
 
-def test_link_reports_a_missing_daemon() -> None:
-    from dashboard.link import DashboardLink
+def test_the_client_reports_a_missing_daemon() -> None:
+    from dashboard.client import DaemonClient
     from dashboard.store import TelemetryStore
 
     cfg = ProcessConfig()
     cfg = replace(cfg, zenoh=replace(cfg.zenoh, listen=(), connect=(f"tcp/127.0.0.1:{free_port()}",)))
-    link = DashboardLink(cfg, TelemetryStore(), "t")
+    link = DaemonClient(cfg, TelemetryStore(), "t")
     try:
         r = link.query("wam/wam0/rpc/get", timeout=0.5)
         assert not r.ok and r.error

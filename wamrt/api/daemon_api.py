@@ -12,7 +12,8 @@
 
 - ``wam/<arm>/events``: the daemon's events (a thread of this process, both publishers).
 - ``wam/<arm>/alive``: a liveliness token while the daemon runs.
-- ``wam/<arm>/rpc/{get,set_controller,set_impedance,reset_fault}``: queryables (``wamrt.api.rpc``).
+- ``wam/<arm>/rpc/{get,set_controller,set_impedance,reset_fault,estop,idle,activate}``: queryables
+  (``wamrt.api.rpc``); all but ``get`` need the control token.
 
 Nothing here waits for the loop thread, and the only code of this package the loop runs is
 ``RingWriter.put`` (struct packing into shared memory, never blocking): the publishers only read the
@@ -49,6 +50,9 @@ log = logging.getLogger(__name__)
 P99_WINDOW_S = 2.0
 """The state's ``loop.period_error_us_p99`` covers the last this many seconds of cycles."""
 P99_EVERY_S = 0.25
+ACTIVATE_WAIT_S = 0.3
+"""How long ``rpc/activate`` waits for the daemon to become active after asking the safety puck, s (its MODE
+is read every 50 ms)."""
 PUBLISHERS = ("process", "thread")
 DEFAULT_PUBLISHER = "process"
 PUBLISHER_START_S = 30.0
@@ -126,6 +130,9 @@ class DaemonApi:
                 keys.rpc("set_controller"): self._set_controller,
                 keys.rpc("set_impedance"): self._set_impedance,
                 keys.rpc("reset_fault"): self._reset_fault,
+                keys.rpc("estop"): self._estop,
+                keys.rpc("idle"): self._idle,
+                keys.rpc("activate"): self._activate,
             },
         )
         self.publisher = publisher_kind(cfg, publisher)
@@ -303,6 +310,29 @@ class DaemonApi:
     def _reset_fault(self, payload: bytes | None) -> Mapping[str, Any]:
         payloads.parse_request(payload, (), self.token)
         return self._stamp(_call(self.daemon.reset_fault))
+
+    def _estop(self, payload: bytes | None) -> Mapping[str, Any]:
+        payloads.parse_request(payload, (), self.token)
+        return self._stamp(_call(self.daemon.estop))
+
+    def _idle(self, payload: bytes | None) -> Mapping[str, Any]:
+        payloads.parse_request(payload, (), self.token)
+        return self._stamp(_call(self.daemon.idle))
+
+    def _activate(self, payload: bytes | None) -> Mapping[str, Any]:
+        """Activate; when the safety puck has to be asked, wait (in this RPC worker, not the loop) for the
+        daemon to become active, and say so when the safety module ignored the host."""
+        payloads.parse_request(payload, (), self.token)
+        result = _call(self.daemon.activate)
+        deadline = time.monotonic() + ACTIVATE_WAIT_S
+        while self.daemon.mode != "active" and time.monotonic() < deadline:
+            time.sleep(0.01)
+        if self.daemon.mode != "active":
+            raise RpcError(
+                f"the arm stays {self.daemon.mode}: the safety module ignores a host's activate from idle "
+                "(libbarrett's SafetyModule); press Shift-Activate on the pendant"
+            )
+        return self._stamp({**result, "mode": "active"})
 
     def close(self) -> None:
         self._stop.set()

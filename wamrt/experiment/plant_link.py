@@ -22,7 +22,7 @@ from sim_backend.world import ArmWorld, Truth
 from wamrt.model.linalg2 import Vec2
 from wamrt.protocol import codec, units
 from wamrt.protocol.host_driver import JointReading, LinkState
-from wamrt.protocol.properties import SafetyMode
+from wamrt.protocol.properties import DEFAULT_VL2, VELOCITY_SCALE, SafetyMode
 
 _MT = (units.DEFAULT_MT[0], units.DEFAULT_MT[1], units.DEFAULT_MT[2], units.DEFAULT_MT[3])
 _IPNM: units.Vec4 = (units.DEFAULT_IPNM,) * 4
@@ -55,6 +55,8 @@ class PlantLink:
         if self.period < world.dt * 0.999:
             raise ValueError(f"control period {self.period} s is shorter than the physics step {world.dt} s")
         self.safety_mode: SafetyMode | None = SafetyMode.ACTIVE
+        self.vl2_m_s = DEFAULT_VL2 / VELOCITY_SCALE
+        """The emulated safety puck's VL2 (its firmware default), m/s."""
         self._motors_on = True
         self._cycle = 0
 

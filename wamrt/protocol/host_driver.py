@@ -53,6 +53,7 @@ from wamrt.protocol.properties import (
     SAFETY_TABLE,
     STAT_READY,
     STAT_RESET,
+    VELOCITY_SCALE,
     BootProp,
     MotorMode,
     MotorProp,
@@ -284,6 +285,9 @@ class HostDriver:
         self.n_frames_sent = 0
         self.n_frames_received = 0
         self.safety_mode: SafetyMode | None = None
+        self.vl2_m_s = 0.0
+        """The safety puck's velocity fault limit VL2 (m/s, elbow and tool; 0: none or unknown), read at
+        start-up."""
         self.pen: PenState | None = None
         self.estop = False
         self._replies: dict[tuple[int, int], int] = {}
@@ -676,6 +680,12 @@ class HostDriver:
             raise StartupError(f"pucks {silent} do not answer GET P after start-up")
         self.safety_mode = self._read_safety_mode()
         self.estop = self.safety_mode == SafetyMode.ESTOP
+        # Beyond libbarrett's start-up (after it, so its frame-for-frame trace is unchanged): the velocity
+        # fault limit now in force, which the daemon's task keeps below.
+        vl2 = self.try_get(ids.SAFETY, int(SafetyProp.VL2), self.cfg.property_timeout_s)
+        self.vl2_m_s = vl2 / VELOCITY_SCALE if vl2 is not None and vl2 > 0 else 0.0
+        if vl2 is None:
+            log.warning("host: the safety puck did not report VL2; the task's speed is not bounded by it")
         self._silent = 0  # a new session: the silent-cycle count (and its REPLIES_LOST event) starts over
         return StartupInfo(
             nodes=tuple(sorted(found)),

@@ -75,7 +75,7 @@ def build_cycle(
     tank = EnergyTank(lim.tank_initial_j, lim.tank_max_j) if lim.energy_tank else None
     ramp = ImpedanceRamp(ImpedanceParams(*cfg.impedance.matrices()), lim.ramp_time_s, tank)
     estimator = Estimator(model, observer if observer is not None else configured_observer(cfg, model))
-    sequencer = TaskSequencer(model, cfg.daemon.reference, trajectory, approach)
+    sequencer = TaskSequencer(model, cfg.daemon.reference, trajectory, approach, sl.task_speed_fraction)
     return Cycle(
         model,
         driver,

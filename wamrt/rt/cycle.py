@@ -52,6 +52,11 @@ class ArmDriver(Protocol):
     def set_idle(self) -> None:
         """Motor pucks to MODE idle (a fault's safe state)."""
 
+    @property
+    def vl2_m_s(self) -> float:
+        """The safety puck's velocity fault limit for the elbow and the tool, m/s (0: none or unknown)."""
+        ...
+
 
 class Cycle:
     """The cycle of one arm and what its last period computed (world x-z; rad, rad/s, N m, N)."""
@@ -157,7 +162,7 @@ class Cycle:
         self.terms = terms
         if verdict is Verdict.ACTIVATE:
             self.t_active = t
-            self.sequencer.start(q, terms.x)
+            self.sequencer.start(q, terms.x, self.driver.vl2_m_s if self.driver is not None else 0.0)
         task = self.sequencer.next(t - self.t_active, q, mgr.tracking, self.estimator.observer.stuck)
         if task.handover:
             self.estimator.reset(q, est.qd_hat)

@@ -95,7 +95,7 @@ class ReferenceSample(Value):
     ref: CartesianRef
     """The tool point reference (world x-z; m, m/s, m/s^2)."""
     paper_t: float
-    """The paper's own time, s (-1 outside the paper's motion)."""
+    """The paper's own time, s (-1 outside the paper's motion; slower than t when the motion is scaled)."""
     phase: Phase
     """The segment (approach, paper, stop, return)."""
     joint: tuple[Vec2, Vec2, Vec2] | None
@@ -127,16 +127,23 @@ class LoopingReference:
         t_paper: float = 10.0,
         speed: float = JOINT_SPEED,
         approach: bool = True,
+        time_scale: float = 1.0,
     ) -> None:
+        if not 0.0 < time_scale <= 1.0:
+            raise ValueError(f"time_scale must be within (0, 1], got {time_scale}")
         self.model = model
         self.speed = speed
         self.traj = trajectory or PaperTrajectory()
         self.sampler = self.traj.sampler()
-        self.t_paper = t_paper
+        self.k = time_scale
+        """The paper's motion runs at this fraction of its own speed (its t_paper s last t_paper / k)."""
+        self.t_paper = t_paper / time_scale
+        """How long the paper's motion lasts here, s."""
+        self._t_paper_own = t_paper
         start = self.sampler.sample(0.0)
         self.q_start = inverse_kinematics(model, start.x, elbow_positive=True)
         self.approach = _JointSegment(model, q_now, self.q_start, speed)
-        end = self.sampler.sample(t_paper)
+        end = self._paper(self.t_paper)
         # Rest after STOP_S where a constant deceleration from the end velocity would stop (half the
         # distance the end velocity alone would cover); the quintic also absorbs the end acceleration.
         rest = la.add(end.x, la.scale(0.5 * STOP_S, end.xd))
@@ -148,13 +155,21 @@ class LoopingReference:
         self.back: _JointSegment | None = None
         """The current return move (built when it begins)."""
 
+    def _paper(self, u: float) -> CartesianRef:
+        """The paper's motion u s into its (scaled) run."""
+        k = self.k
+        if k == 1.0:
+            return self.sampler.sample(u)
+        r = self.sampler.sample(u * k)
+        return CartesianRef(r.x, la.scale(k, r.xd), la.scale(k * k, r.xdd))
+
     def sample(self, t: float, q_now: Vec2) -> ReferenceSample:
         """The reference at time t (s since activation, never decreasing), the arm at ``q_now`` (rad)."""
         if self._approach and t < self.approach.duration:
             return ReferenceSample(self.approach.sample(t), -1.0, Phase.APPROACH, self.approach.joints(t))
         u = t - self._cycle0
         if u < self.t_paper:
-            return ReferenceSample(self.sampler.sample(u), u, Phase.PAPER, None)
+            return ReferenceSample(self._paper(u), u * self.k, Phase.PAPER, None)
         u -= self.t_paper
         if u < STOP_S:
             return ReferenceSample(self.stop.sample(u), -1.0, Phase.STOP, None)
@@ -167,3 +182,20 @@ class LoopingReference:
             self.back = None
             return self.sample(t, q_now)
         return ReferenceSample(back.sample(u), -1.0, Phase.RETURN, back.joints(u))
+
+
+def peak_speeds(
+    model: PlanarWamModel, trajectory: PaperTrajectory, t_paper: float, dt: float = 0.002
+) -> Vec2:
+    """The highest elbow and tool speeds (m/s) along the paper's motion at its own timing: what the safety
+    puck watches (the elbow axis at l1 |qd1|, the tool point), with the joints of the elbow-positive inverse
+    kinematics. Sampled every ``dt`` s; evaluate once, not in the loop."""
+    sampler = trajectory.sampler()
+    elbow = tool = 0.0
+    for i in range(round(t_paper / dt) + 1):
+        r = sampler.sample(i * dt)
+        q = inverse_kinematics(model, r.x, elbow_positive=True)
+        qd = la.solve(jacobian(model, q), r.xd)
+        elbow = max(elbow, model.l1 * abs(qd[0]))
+        tool = max(tool, la.norm(r.xd))
+    return elbow, tool

@@ -11,6 +11,11 @@ The task (``[daemon] reference``):
 Two options serve the lock-step experiments without a second loop: ``approach=False`` starts on the paper's
 motion at once (the arm placed at its start pose), and ``trajectory`` gives the scenario's own reference.
 
+The safety puck idles the arm when the elbow or the tool moves faster than its VL2 (1 m/s by default); the
+paper's motion brings the elbow to 0.985 m/s at its own timing. So the paper's motion runs at most at
+``speed_fraction`` of VL2 (elbow and tool, by the reference): slower, by a constant factor over the whole
+run, when it would go faster (``[safety] task_speed_fraction``; 0: always at the paper's timing).
+
 Free space is known in two places, and the sequencer says so (:attr:`TaskSequencer.free_motion`, which the
 loop hands to the observer before each update): during a joint-space move, and at a task's start from rest
 until the arm has moved (``START_FREE_S``): a joint creeping out of stiction is held by friction, not by the
@@ -22,7 +27,7 @@ from __future__ import annotations
 
 from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
-from wamrt.rt.reference import LoopingReference
+from wamrt.rt.reference import LoopingReference, peak_speeds
 from wamrt.trajectory import CartesianRef, PaperTrajectory
 from wamrt.trajectory_settings import TrajectorySettings
 from wamrt.values import Value
@@ -31,6 +36,8 @@ from wamrt.wire.modes import Phase
 START_FREE_S = (0.2, 0.5)
 """After a start at rest in free space, the observer keeps its free-motion friction treatment for the first
 of these (s), then until no joint is stuck, for at most the second."""
+T_PAPER = 10.0
+"""The paper's motion, s (at its own timing), in each pass of the loop."""
 TASKS = ("paper-loop", "hold")
 """The tasks ``[daemon] reference`` names."""
 _AT_REST = CartesianRef((0.0, 0.0), (0.0, 0.0), (0.0, 0.0))
@@ -81,6 +88,7 @@ class TaskSequencer:
         task: str = "paper-loop",
         trajectory: TrajectorySettings | None = None,
         approach: bool = True,
+        speed_fraction: float = 0.0,
     ) -> None:
         if task not in TASKS:
             raise ValueError(f"unknown task {task!r} (known: {', '.join(TASKS)})")
@@ -88,6 +96,13 @@ class TaskSequencer:
         self.task = task
         self.trajectory = trajectory
         self.approach = approach
+        self.speed_fraction = speed_fraction
+        self._peak: Vec2 = (0.0, 0.0)
+        if task == "paper-loop" and speed_fraction > 0.0:
+            traj = PaperTrajectory(trajectory) if trajectory is not None else PaperTrajectory()
+            self._peak = peak_speeds(model, traj, T_PAPER)
+        self.time_scale = 1.0
+        """The paper's motion runs at this fraction of its own speed (the last ``start``)."""
         self._ref: LoopingReference | None = None
         self._pose = _AT_REST
         self.moving = False
@@ -99,13 +114,25 @@ class TaskSequencer:
         self.last = Task(_AT_REST, Phase.NONE, None, False, False, False)
         """The task of the last cycle."""
 
-    def start(self, q: Vec2, x: Vec2) -> None:
-        """Activation with the arm at rest at joint angles q (rad), tool point x (m)."""
+    def speed_scale(self, vl2: float) -> float:
+        """The fraction of its own speed the paper's motion may run at under a safety puck with VL2 = ``vl2``
+        (m/s; 0: no velocity limit)."""
+        peak = max(self._peak)
+        if vl2 <= 0.0 or peak <= 0.0:
+            return 1.0
+        return min(1.0, self.speed_fraction * vl2 / peak)
+
+    def start(self, q: Vec2, x: Vec2, vl2: float = 0.0) -> None:
+        """Activation with the arm at rest at joint angles q (rad), tool point x (m); the safety puck's VL2
+        (m/s; 0: none) bounds the task's speed."""
         self._pose = CartesianRef(x, (0.0, 0.0), (0.0, 0.0))
         self._ref = None
         if self.task == "paper-loop":
             traj = PaperTrajectory(self.trajectory) if self.trajectory is not None else None
-            self._ref = LoopingReference(self.model, q, traj, approach=self.approach)
+            self.time_scale = self.speed_scale(vl2)
+            self._ref = LoopingReference(
+                self.model, q, traj, T_PAPER, approach=self.approach, time_scale=self.time_scale
+            )
         self.end_move()
         if self._ref is not None and not self.approach:
             self._open_start_window(0.0)

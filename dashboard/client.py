@@ -1,5 +1,6 @@
 """The dashboard's only connection to the system: a Zenoh session subscribed to ``wam/<arm>/state``,
-``wam/<arm>/events`` and ``wam/<arm>/sim/truth``, and the RPC queries of ``interfaces.md``.
+``wam/<arm>/events`` and ``wam/<arm>/sim/truth``, the daemon's RPCs (docs/telemetry.md), and, where an
+emulator answers (its liveliness token ``wam/<arm>/sim/alive``), its pendant.
 
 The session comes from the project's helper (``wamrt.api.session.open_session(cfg, role)``) when it is
 installed; until then a client-side session is opened here from ``[zenoh]`` (connect to the daemon's listen
@@ -65,7 +66,7 @@ class RpcResult(dict[str, Any]):
         return str(self.get("error", ""))
 
 
-class DashboardLink:
+class DaemonClient:
     """Subscriptions into a TelemetryStore plus the RPCs; ``token`` None: read-only (no RPC that changes
     anything is sent)."""
 
@@ -86,10 +87,15 @@ class DashboardLink:
         self.events: deque[dict[str, Any]] = deque(maxlen=200)
         self._on_event = on_event
         self._lock = threading.Lock()
+        self.emulator_present = False
+        """An emulator of this arm is on the network (its liveliness token is up): its pendant is offered."""
         self._subs = [
             self.session.declare_subscriber(f"wam/{self.arm}/state", self._on_state),
             self.session.declare_subscriber(f"wam/{self.arm}/sim/truth", self._on_truth),
             self.session.declare_subscriber(f"wam/{self.arm}/events", self._on_events),
+            self.session.liveliness().declare_subscriber(
+                f"wam/{self.arm}/sim/alive", self._on_emulator, history=True
+            ),
         ]
 
     @property
@@ -113,6 +119,11 @@ class DashboardLink:
             return
         if isinstance(tr, dict):
             self.store.add_truth(tr)
+
+    def _on_emulator(self, sample: Any) -> None:
+        import zenoh
+
+        self.emulator_present = sample.kind == zenoh.SampleKind.PUT
 
     def _on_events(self, sample: Any) -> None:
         try:
@@ -161,7 +172,18 @@ class DashboardLink:
     def reset_fault(self) -> RpcResult:
         return self._control(f"wam/{self.arm}/rpc/reset_fault", {})
 
+    def estop(self) -> RpcResult:
+        """The daemon's host E-stop (the safety puck to E-stop, zero torque)."""
+        return self._control(f"wam/{self.arm}/rpc/estop", {})
+
+    def idle(self) -> RpcResult:
+        return self._control(f"wam/{self.arm}/rpc/idle", {})
+
+    def activate(self) -> RpcResult:
+        return self._control(f"wam/{self.arm}/rpc/activate", {})
+
     def pendant(self, button: str) -> RpcResult:
+        """The emulator's pendant (only where an emulator answers: ``emulator_present``)."""
         return self._control(f"wam/{self.arm}/sim/rpc/pendant", {"button": button})
 
     def close(self) -> None:
