@@ -51,6 +51,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
         cfg = load_config(args.config, artifacts=True)
         result = run_failover_bench(rate_hz=args.rate, repeats=args.repeats, config=cfg)
+    elif args.target == "estop":
+        from wamrt.bench.estop import run_estop_bench
+        from wamrt.validate import load_config
+
+        cfg = load_config(args.config, artifacts=True)
+        result = run_estop_bench(rate_hz=args.rate, repeats=args.repeats, config=cfg)
     elif args.target == "emulator":
         from wamrt.bench.emulator import lockstep_cost
 
@@ -119,11 +125,13 @@ def register(sub: Any) -> None:
         "period; bus: host driver against the emulated pucks between processes; estimation: "
         "differentiator and adaptation figures.",
     )
-    c.add_argument("--target", choices=("loop", "failover", "emulator", "bus", "estimation"), default="loop")
+    c.add_argument(
+        "--target", choices=("loop", "failover", "estop", "emulator", "bus", "estimation"), default="loop"
+    )
     c.add_argument("--rate", type=positive, default=500.0, help="control rate, Hz (default 500)")
     c.add_argument("--duration", type=positive, default=10.0, help="seconds (default 10)")
     c.add_argument(
-        "--repeats", type=positive_int, default=3, help="failover target: emulator kills (default 3)"
+        "--repeats", type=positive_int, default=3, help="failover: emulator kills; estop: E-stops (default 3)"
     )
     c.add_argument("--json", action="store_true", help="print JSON")
     c.add_argument(

@@ -422,7 +422,7 @@ def loop_settings_for(rate_hz: float) -> LoopSettings:
     return LoopSettings(rate_hz=rate_hz)
 
 
-def _wait_until(cond: Any, timeout: float) -> bool:
+def wait_until(cond: Any, timeout: float) -> bool:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if cond():
@@ -431,7 +431,7 @@ def _wait_until(cond: Any, timeout: float) -> bool:
     return bool(cond())
 
 
-def _activate(daemon: Any, emu: FakeArmProcess, timeout: float = 20.0) -> bool:
+def activate_arm(daemon: Any, emu: FakeArmProcess, timeout: float = 20.0) -> bool:
     """Press activate until the daemon runs active; a fault on the way (a stall of this VM can trip the
     emulated safety puck's 50 ms heartbeat) is reset and activation retried."""
     end = time.monotonic() + timeout
@@ -441,7 +441,7 @@ def _activate(daemon: Any, emu: FakeArmProcess, timeout: float = 20.0) -> bool:
                 daemon.reset_fault()
         if daemon.mode == "idle":
             emu.press("activate")
-        if _wait_until(lambda: daemon.mode in ("active", "fault"), 2.0) and daemon.mode == "active":
+        if wait_until(lambda: daemon.mode in ("active", "fault"), 2.0) and daemon.mode == "active":
             return True
     return False
 
@@ -478,7 +478,7 @@ def run_failover_bench(
     }
     try:
         daemon.start()
-        if not _wait_until(lambda: daemon.mode == "idle", 20.0) or not _activate(daemon, emu):
+        if not wait_until(lambda: daemon.mode == "idle", 20.0) or not activate_arm(daemon, emu):
             raise RuntimeError(f"the daemon did not come up: {daemon.mode} {daemon.fault}")
         for _ in range(repeats):
             time.sleep(1.0)
@@ -486,7 +486,7 @@ def run_failover_bench(
             emu.proc.kill()
             t_kill = time.monotonic()
             emu.proc.wait(5)
-            if not _wait_until(lambda: daemon.mode == "fault", 5.0):
+            if not wait_until(lambda: daemon.mode == "fault", 5.0):
                 raise RuntimeError(f"no fault within 5 s of killing the emulator (mode {daemon.mode})")
             faults = [e for e in daemon.events.get_all(0.1) if e["kind"] == "fault"]
             t_fault = float(faults[0]["t"]) if faults else daemon.fault_at
@@ -500,7 +500,7 @@ def run_failover_bench(
             emu = bench_emulator(other_cpu, port=emu.port)
             t0 = time.monotonic()
             daemon.reset_fault()
-            up = _wait_until(lambda: daemon.mode == "idle", 20.0) and _activate(daemon, emu)
+            up = wait_until(lambda: daemon.mode == "idle", 20.0) and activate_arm(daemon, emu)
             out["recovery_s"].append(round(time.monotonic() - t0, 2) if up else None)
             if not up:
                 break
