@@ -1,6 +1,6 @@
 """A stand-in for the daemon and the emulator on Zenoh, for the dashboard's unit tests only: publishes
-``state`` and ``sim/truth`` at 100 Hz and answers the RPCs of ``interfaces.md`` (token checked, impedance
-bounds checked, a rejected request changes nothing)."""
+``state`` and ``sim/truth`` at 100 Hz and answers the daemon's RPCs (docs/telemetry.md; token checked,
+impedance bounds checked, a rejected request changes nothing)."""
 
 from __future__ import annotations
 

@@ -175,7 +175,7 @@ def test_inverse_kinematics_round_trips_on_the_elbow_positive_branch():
 
 
 def test_paper_reference_poses():
-    """paper-notes: q about (-2.087, 2.304) at t = 0 and (-0.526, 1.932) at t = 2 s."""
+    """The paper's start and phase switch: q about (-2.087, 2.304) at t = 0 and (-0.526, 1.932) at t = 2 s."""
     model = PlanarWamModel.from_params(TRUE_PARAMS)
     q0 = inverse_kinematics(model, (-0.4691, 0.1193))
     q2 = inverse_kinematics(model, (0.1, 0.6))

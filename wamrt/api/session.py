@@ -1,6 +1,6 @@
 """Zenoh sessions for every wamrt process (``open_session``) and the key expressions of one arm.
 
-Topology (interfaces.md): the daemon opens a session in ``[zenoh] mode`` (default ``peer``) that *listens*
+Topology (docs/telemetry.md): the daemon opens a session in ``[zenoh] mode`` (default ``peer``) that *listens*
 on ``[zenoh] listen`` (default ``tcp/127.0.0.1:7447``) and connects to ``[zenoh] connect`` (other daemons,
 ``zenohd`` routers). Every other process (emulator, dashboard, ``wamrt record``, user subscribers) connects
 to the daemon's ``listen`` endpoints, then ``[zenoh] connect``:

@@ -178,10 +178,9 @@ class NeuralCompensator:
 
 
 VELOCITY_SCALE = 0.1
-"""rad/s: the default input scale of qd1, qd2 (instead of their standard deviation, ~0.6 rad/s). The
-residual is the Stribeck excess, a bump of width v_s = 0.05 rad/s at each side of qd = 0 and nothing
-at speed; on this scale the initial sigmoids already resolve it (with the standard deviation the fit
-stays at the flat mean and learns nothing: measured, issue 3)."""
+"""rad/s: the default input scale of qd1, qd2, instead of their standard deviation (~0.6 rad/s): the
+residual is a bump of width v_s = 0.05 rad/s at each side of qd = 0, which sigmoids on this scale resolve
+from the start (why: docs/design.md, "The compensator's input scale")."""
 DEFAULT_IN_SCALE: tuple[float | None, ...] = (None, None, VELOCITY_SCALE, VELOCITY_SCALE, None, None)
 
 

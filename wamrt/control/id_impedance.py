@@ -1,4 +1,4 @@
-"""Inverse-dynamics impedance control (paper Sec. 5.1, Eq. 40 in the consistent form of paper-notes 6).
+"""Inverse-dynamics impedance control (paper Sec. 5.1, Eq. 40 in its consistent form: docs/design.md).
 
     a   = X_dd_d - M_d^-1 (B_d (X_d_hat - X_d_d) + K_d (X - X_d) - F_ext_hat)          (m/s^2, world x-z)
     tau = M J^-1 (a - J_d q_d) + C q_d + F_v q_d + F_c sgn(q_d) + G - J^T F_ext_hat + dtau   (N m)

@@ -1,4 +1,4 @@
-"""Sliding-mode impedance control (paper Sec. 4.3, Eqs. 24-31; paper-notes section 6).
+"""Sliding-mode impedance control (paper Sec. 4.3, Eqs. 24-31; the typos resolved as docs/design.md says).
 
 Frames and units: world x-z; X m, X_d m/s, accelerations m/s^2, forces N (F_ext = force of the environment
 on the tool), joint torques N m.

@@ -1,4 +1,5 @@
-"""Adaptive high-order sliding-mode observer of joint rates and external force (paper-notes section 3).
+"""Adaptive high-order sliding-mode observer of joint rates and external force (the paper's Eqs. 3-16,
+resolved as docs/design.md says).
 
 Per joint i, with e = q_i - x1hat_i (rad), the observer is Levant's second-order differentiator of q_i with
 the nominal model acceleration as a known input (non-recursive form, see ``differentiators``):

@@ -1,4 +1,4 @@
-"""Experiment metrics from a recorded trace (numpy, after the loop). Keys follow interfaces.md,
+"""Experiment metrics from a recorded trace (numpy, after the loop). Keys follow docs/telemetry.md,
 "Experiment outputs"; every 2-list is over world (x, z), or over joints (q1, q2) where named.
 
 Ground-truth tool acceleration is the central difference of the true tool velocity (the emulator's joint

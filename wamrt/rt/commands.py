@@ -156,4 +156,9 @@ def status(
         "rate_hz": cfg.loop.rate_hz,
         "energy_tank": ramp.tank is not None,
         "safety": safety_name(driver.safety_mode if driver is not None else None),
+        "task": {
+            "reference": cfg.daemon.reference,
+            "time_scale": cycle.sequencer.time_scale,
+            "vl2_m_s": driver.vl2_m_s if driver is not None else 0.0,
+        },
     }

@@ -125,9 +125,9 @@ def prepare_loop_thread(priority: int, cpu: int) -> list[str]:
 
 def freeze_heap() -> None:
     """Move everything allocated so far (modules, models, the bus) out of the collector's reach and stop
-    automatic collections: a full collection stalls every thread for tens of milliseconds (seen as a lost
-    heartbeat ~100 s into a run). What the loop allocates is acyclic tuples freed by reference counting;
-    resident memory is watched by ``wamrt bench --soak``."""
+    automatic collections: a full collection stalls every thread for tens of milliseconds. What the loop
+    allocates is acyclic tuples freed by reference counting (docs/design.md, "The loop and the garbage
+    collector")."""
     import gc
 
     gc.collect()
