@@ -63,15 +63,3 @@ class Observer(Protocol):
     def gains(self) -> dict[str, list[float]]:
         """Current (adaptive) gains for telemetry."""
         ...
-
-
-class NeutralMembers:
-    """``Observer``'s members for an observer with no notion of stuck joints, free motion or cached terms:
-    inherit it."""
-
-    stuck: tuple[bool, bool] = (False, False)
-    free_motion: bool = False
-
-    def cached_terms(self, model: PlanarWamModel, q: Vec2, qd: Vec2) -> DynamicsTerms | None:
-        """None: this observer keeps no terms."""
-        return None

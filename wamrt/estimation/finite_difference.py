@@ -9,7 +9,8 @@ It estimates no force (``f_ext_hat`` and ``tau_ext_hat`` are zero).
 
 from __future__ import annotations
 
-from wamrt.estimation.base import NeutralMembers, ObserverOutput
+from wamrt.estimation.base import ObserverOutput
+from wamrt.estimation.neutral import NeutralMembers
 from wamrt.estimation.settings import FdSettings
 from wamrt.model.linalg2 import Vec2
 

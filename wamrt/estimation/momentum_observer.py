@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import math
 
-from wamrt.estimation.base import NeutralMembers, Observer, ObserverOutput
+from wamrt.estimation.base import Observer, ObserverOutput
+from wamrt.estimation.neutral import NeutralMembers
 from wamrt.estimation.settings import GmoSettings
 from wamrt.model.cartesian import adaptive_damping, damped_inverse
 from wamrt.model.dynamics import compute_all_terms, coriolis_matrix

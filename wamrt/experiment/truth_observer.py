@@ -10,7 +10,8 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from sim_backend.world import Truth
-from wamrt.estimation.base import NeutralMembers, Observer, ObserverOutput
+from wamrt.estimation.base import Observer, ObserverOutput
+from wamrt.estimation.neutral import NeutralMembers
 from wamrt.model import linalg2 as la
 from wamrt.model.dynamics import DynamicsTerms
 from wamrt.model.kinematics import jacobian
