@@ -56,9 +56,12 @@ MODULES: tuple[str, ...] = (
     "wamrt.rt.cycle",
     "wamrt.rt.recorder",
     "wamrt.rt.daemon",
+    "wamrt.experiment.plant_link",
+    "wamrt.experiment.cycle_run",
 )
-"""Compiled, in dependency order. What stays interpreted: the rarely used controllers and observers (they
-still run, interpreted, when selected), the hand-offs and everything off the loop."""
+"""Compiled, in dependency order: the loop's, and the lock-step experiments' own per-cycle code (the
+in-process plant link, the trace recorder). What stays interpreted: the rarely used controllers and
+observers (they still run, interpreted, when selected), the hand-offs and everything off the loop."""
 
 PURE_ENV = "WAMRT_PURE"
 """Set to 1 to import every module of the group from its source."""

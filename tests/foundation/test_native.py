@@ -89,6 +89,8 @@ from wamrt import native
 
 class Plant:
     # The nominal model integrated with explicit Euler, positions on a 5e-6 rad grid; pushed from cycle 200.
+    vl2_m_s = 1.0
+
     def __init__(self, model):
         self.model, self.q, self.qd, self.tau, self.k = model, (0.3, 1.2), (0.0, 0.0), (0.0, 0.0), 0
 

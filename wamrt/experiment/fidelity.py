@@ -145,9 +145,10 @@ def lockstep_trace(
 ) -> FidelityTrace:
     """The daemon's cycle lock-step against the emulated arm from its power-on pose (moved by
     ``start_offset`` rad on both joints: members of an ensemble), ``duration_s`` s: the experiments' runner
-    (``wamrt.experiment.runner.run_cycle``) with the daemon's own task (the approach first)."""
+    (``wamrt.experiment.cycle_run.run_cycle``) with the daemon's own task (the approach first)."""
+    from wamrt.experiment.cycle_run import TraceRecorder, run_cycle
     from wamrt.experiment.plant import make_plant
-    from wamrt.experiment.runner import HOME_Q, TraceRecorder, run_cycle
+    from wamrt.experiment.runner import HOME_Q
     from wamrt.rt.build import build_cycle
     from wamrt.rt.service import load_compensator, nominal_model
 
@@ -174,7 +175,7 @@ def trace_of_run(
     every: int,
     counters: dict[str, float],
 ) -> FidelityTrace:
-    """A lock-step run's trace (``wamrt.experiment.runner.TRACE_FIELDS``) as the live run is seen: every
+    """A lock-step run's trace (``wamrt.experiment.cycle_run.TRACE_FIELDS``) as the live run is seen: every
     ``every``-th cycle (the daemon's telemetry samples), each with the ground truth of its own cycle; the
     tool's true acceleration is the central difference over every cycle."""
     trace = FidelityTrace()

@@ -6,8 +6,8 @@ emulated pucks and applies what the pucks would apply, with the same arithmetic:
 
 - positions: the motor encoders' counts mapped back to joint angles (``sim_backend.encoders.quantise``, the
   host's p2jp of the pucks' counts);
-- torques: the host's j2mt x IPNM, floored and saturated to the 14-bit packed frame, clamped to each puck's
-  MT, then the pucks' torque / IPNM mapped to the joints (``wamrt.protocol.units``);
+- torques: the host's j2mt x IPNM, floored, clamped to each puck's MT (within the 14-bit packed frame's
+  +-8191), then the pucks' torque / IPNM mapped to the joints (``units.applied_joint_torques``);
 - the safety puck's state: active from the start; a host E-stop or idle is honoured, a host activate from
   idle ignored (as the safety module does); motor pucks set idle apply no torque.
 
@@ -17,10 +17,10 @@ What it does not do: the safety puck's velocity, torque and heartbeat checks, lo
 
 from __future__ import annotations
 
-from sim_backend.encoders import planar_counts, quantise
+from sim_backend.encoders import planar_counts, planar_from_counts
 from sim_backend.world import ArmWorld, Truth
 from wamrt.model.linalg2 import Vec2
-from wamrt.protocol import codec, units
+from wamrt.protocol import units
 from wamrt.protocol.host_driver import JointReading, LinkState
 from wamrt.protocol.properties import DEFAULT_VL2, VELOCITY_SCALE, SafetyMode
 
@@ -30,19 +30,8 @@ _IPNM: units.Vec4 = (units.DEFAULT_IPNM,) * 4
 
 def puck_torques(tau: Vec2) -> Vec2:
     """The planar joint torques (N m) the pucks apply for a host command ``tau`` (N m)."""
-    pt = units.joint_torque_to_puck((0.0, tau[0], 0.0, tau[1]), _IPNM)
-    applied = (
-        _clamp(codec.saturate_torque(pt[0]), _MT[0]),
-        _clamp(codec.saturate_torque(pt[1]), _MT[1]),
-        _clamp(codec.saturate_torque(pt[2]), _MT[2]),
-        _clamp(codec.saturate_torque(pt[3]), _MT[3]),
-    )
-    j = units.puck_to_joint_torque(applied, _IPNM)
+    j = units.applied_joint_torques((0.0, tau[0], 0.0, tau[1]), _IPNM, _MT)
     return (j[1], j[3])
-
-
-def _clamp(v: int, mt: int) -> int:
-    return max(-mt, min(mt, v))
 
 
 class PlantLink:
@@ -63,8 +52,8 @@ class PlantLink:
     def read(self) -> JointReading:
         w = self.world
         self._cycle += 1
-        q = quantise(w.q)
         counts = planar_counts(w.q)
+        q = planar_from_counts(counts)
         return JointReading(
             self._cycle,
             w.time(),

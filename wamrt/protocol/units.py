@@ -137,3 +137,17 @@ def puck_to_joint_torque(units: Int4, ipnm: Vec4 = (DEFAULT_IPNM,) * 4) -> Vec4:
     """Puck torque units -> joint torques (N m)."""
     tm = (units[0] / ipnm[0], units[1] / ipnm[1], units[2] / ipnm[2], units[3] / ipnm[3])
     return motor_torque_to_joint(tm)
+
+
+def applied_joint_torques(tau_j: Vec4, ipnm: Vec4, mt: Int4) -> Vec4:
+    """The joint torques (N m) the motor pucks apply for a host's command ``tau_j`` (N m): j2mt x IPNM
+    floored to puck units (``joint_torque_to_puck``), clamped to each puck's MT (which lies within the packed
+    frame's +-8191), then the pucks' units / IPNM through j2mp^T (``puck_to_joint_torque``)."""
+    u = joint_torque_to_puck(tau_j, ipnm)
+    a = (
+        max(-mt[0], min(mt[0], u[0])),
+        max(-mt[1], min(mt[1], u[1])),
+        max(-mt[2], min(mt[2], u[2])),
+        max(-mt[3], min(mt[3], u[3])),
+    )
+    return puck_to_joint_torque(a, ipnm)
