@@ -76,6 +76,7 @@ class EmulatorNode:
             self.world,
             drop_probability=opts.drop_probability,
             variant=ArmVariant(dof=em.dof, joint_encoders=em.joint_encoders),
+            vl2_m_s=em.safety_vl2_m_s,
         )
         self.cycles: collections.deque[tuple[float, Truth]] = collections.deque(maxlen=CYCLE_RECORDS)
         """(CLOCK_MONOTONIC s, ground truth) at every GET P the pucks answered, newest last (``sim/cycles``:

@@ -78,6 +78,9 @@ class EmulatorSettings(Settings, frozen=True):
     """Model error: the joints' Coulomb, static and viscous friction times this (>= 0)."""
     payload_kg: float = 0.0
     """Model error: a point mass at the tool point, kg (>= 0)."""
+    safety_vl2_m_s: float = 1.0
+    """The emulated safety puck's stored velocity fault limit VL2 (elbow and tool), m/s: its firmware
+    default, 1.0 (0: never fault; at most 7.99, Q4.12)."""
 
     def __post_init__(self) -> None:
         if self.dof not in (4, 7):
@@ -87,6 +90,7 @@ class EmulatorSettings(Settings, frozen=True):
             ("inertia_scale", 0.0, True),
             ("friction_scale", 0.0, False),
             ("payload_kg", 0.0, False),
+            ("safety_vl2_m_s", 0.0, False),
         ):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int | float):
@@ -95,6 +99,10 @@ class EmulatorSettings(Settings, frozen=True):
             if bad:
                 rule = f"> {low:g}" if strict else f">= {low:g}"
                 raise ConfigError(f"emulator.{key}: must be a finite number {rule}, got {v!r}")
+        if self.safety_vl2_m_s >= 8.0:
+            raise ConfigError(
+                f"emulator.safety_vl2_m_s: must be below 8 m/s (Q4.12), got {self.safety_vl2_m_s!r}"
+            )
 
 
 class ImpedanceSettings(Settings, frozen=True):

@@ -32,7 +32,16 @@ from sim_backend.pucks.safety_puck import SafetyPuck
 from wamrt.protocol import ids, units
 from wamrt.protocol.bus import FramePort
 from wamrt.protocol.errors import ProtocolError
-from wamrt.protocol.properties import MOTOR_VERS, SAFETY_VERS, MotorMode, MotorProp, SafetyMode
+from wamrt.protocol.properties import (
+    DEFAULT_VL2,
+    MOTOR_VERS,
+    SAFETY_VERS,
+    VELOCITY_SCALE,
+    MotorMode,
+    MotorProp,
+    SafetyMode,
+    SafetyProp,
+)
 
 _GET_P = bytes((int(MotorProp.P),))
 """The per-cycle position request's payload (GET P)."""
@@ -82,6 +91,7 @@ class EmulatedArm:
         seed: int = 0,
         boot_offsets: units.Int4 = DEFAULT_BOOT_OFFSETS,
         variant: ArmVariant | None = None,
+        vl2_m_s: float = DEFAULT_VL2 / VELOCITY_SCALE,
     ) -> None:
         self.port = port
         self.plant = plant
@@ -130,6 +140,8 @@ class EmulatedArm:
             boot_firmware=v.safety_boot_firmware,
             motor_nodes=motor_nodes,
         )
+        # The safety board's stored VL2 (m/s, Q4.12): what a host's start-up loads from EEPROM.
+        self.safety.eeprom[int(SafetyProp.VL2)] = round(vl2_m_s * VELOCITY_SCALE)
         self.pucks = (*self.motors, *self.wrist, self.safety)
         self._applied: units.Int4 = (0, 0, 0, 0)
         self.plant.set_joint_torques((0.0, 0.0, 0.0, 0.0))

@@ -38,7 +38,11 @@ class BusPlant:
         self._host_bus = open_bus("virtual", channel)
         self._arm_bus = open_bus("virtual", channel)
         self.arm = EmulatedArm(
-            FramePort(self._arm_bus), self.world, drop_probability=drop_probability, seed=seed
+            FramePort(self._arm_bus),
+            self.world,
+            drop_probability=drop_probability,
+            seed=seed,
+            vl2_m_s=scenario.emulator.safety_vl2_m_s,
         )
         self._debt = 0.0
         self.clock = LockStepClock(self.arm, self._advance, max_step_s=self.world.dt)

@@ -58,7 +58,7 @@ class InprocessPlant:
 
     def __init__(self, scenario: Scenario, rate_hz: float) -> None:
         self.world = ArmWorld(world_config(scenario.emulator))
-        self.link = PlantLink(self.world, rate_hz)
+        self.link = PlantLink(self.world, rate_hz, scenario.emulator.safety_vl2_m_s)
 
     @property
     def driver(self) -> ArmDriver:

@@ -37,15 +37,17 @@ def puck_torques(tau: Vec2) -> Vec2:
 class PlantLink:
     """An ``ArmWorld`` behind the cycle, stepped one control period at a time by :meth:`advance`."""
 
-    def __init__(self, world: ArmWorld, rate_hz: float) -> None:
+    def __init__(
+        self, world: ArmWorld, rate_hz: float, vl2_m_s: float = DEFAULT_VL2 / VELOCITY_SCALE
+    ) -> None:
         self.world = world
         self.period = 1.0 / rate_hz
         self.substeps = max(1, round(self.period / world.dt))
         if self.period < world.dt * 0.999:
             raise ValueError(f"control period {self.period} s is shorter than the physics step {world.dt} s")
         self.safety_mode: SafetyMode | None = SafetyMode.ACTIVE
-        self.vl2_m_s = DEFAULT_VL2 / VELOCITY_SCALE
-        """The emulated safety puck's VL2 (its firmware default), m/s."""
+        self.vl2_m_s = vl2_m_s
+        """The emulated safety puck's VL2 (``[emulator] safety_vl2_m_s``), m/s: what the host would read."""
         self._motors_on = True
         self._cycle = 0
 

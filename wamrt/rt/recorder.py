@@ -117,7 +117,6 @@ def snapshot(
     reading = cycle.reading
     if sup.mode is Mode.DISCONNECTED or reading is None:
         q = qd = tau = x = xd_hat = f_hat = i_e = s = _ZERO
-        task_ref = cycle.task.ref
         x_d = xd_d = xdd_d = _ZERO
         stuck = (False, False)
         tank_j = math.nan
