@@ -34,14 +34,17 @@ from dashboard.client import DaemonClient, RpcResult
 from dashboard.store import TelemetryStore, column
 from wamrt.config import ProcessConfig
 from wamrt.control.factory import CONTROLLER_NAMES
+from wamrt.impedance_rules import NAMES, UNITS, ImpedanceBounds
 
 log = logging.getLogger(__name__)
 
 CONTROLLERS = CONTROLLER_NAMES
 """The controller selector's choices: the control package's registry."""
-IMPEDANCE_NAMES = ("M_d", "B_d", "K_d")
-IMPEDANCE_UNITS = {"M_d": "kg", "B_d": "N s/m", "K_d": "N/m"}
-DEFAULT_BOUNDS = {"M_d": (0.1, 50.0), "B_d": (0.0, 2000.0), "K_d": (0.0, 5000.0)}
+IMPEDANCE_NAMES = NAMES
+IMPEDANCE_UNITS = UNITS
+DEFAULT_BOUNDS = {name: ImpedanceBounds().range(name) for name in NAMES}
+"""The input ranges until the daemon's own bounds arrive (``rpc/get``): the rules' defaults
+(``wamrt.impedance_rules``)."""
 FORCE_SCALE_M_PER_N = 0.02
 """Arrow length per newton."""
 STALE_S = 1.0
