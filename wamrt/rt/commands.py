@@ -101,9 +101,9 @@ def execute(
         sup.reset(link_lost)
         return {"mode": sup.mode.value}
     if isinstance(c, EStop):
+        sup.fail(FaultKind.ESTOP, "estop (host)", cycle.t)  # zero torque this cycle, whatever the bus does
         if driver is not None:
             driver.request_estop()
-        sup.fail(FaultKind.ESTOP, "estop (host)", cycle.t)
         return {"mode": sup.mode.value, "fault": sup.reason}
     if mode is Mode.FAULT:
         raise RequestRejectedError(f"fault active ({sup.reason}): reset the fault first")
@@ -125,8 +125,8 @@ def execute(
         raise RequestRejectedError("the bus session is not up")
     if isinstance(c, Idle):
         if mode is Mode.ACTIVE:
+            sup.request_idle()  # the daemon's idle first: the holding torque from this cycle
             driver.request_idle()
-            sup.request_idle()
         return {"mode": sup.mode.value}
     sup.resume()
     if driver.safety_mode != SafetyMode.ACTIVE:

@@ -173,7 +173,7 @@ class ControlDaemon:
             self._snapshot_due = True
         except RequestRejectedError as e:
             req.error = str(e)
-        except OSError as e:  # the bus
+        except OSError as e:  # the bus; what the daemon itself does (an E-stop's zero torque) is done
             req.error = f"the bus refused the request: {e}"
         finally:
             req.done.set()
