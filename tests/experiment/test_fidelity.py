@@ -188,3 +188,34 @@ def test_run_fidelity_with_out_dir_writes_the_plot_beside_the_traces(tmp_path, m
     plain = run_fidelity(cfg, Scenario(emulator=cfg.emulator), 1.6, ensemble=2)
     assert len(plotted) == 1 and "plot" not in plain
     assert json.dumps(plain["live"]) == json.dumps(res["live"])
+
+
+def test_repeated_live_runs_are_compared_as_a_distribution() -> None:
+    """``--repeat``: the live runs' figures against the lock-step range widened by 25 %; the report names
+    every fault of every run."""
+    from wamrt.experiment.fidelity import WIDEN, _outside, format_report
+
+    spread = {"force_error_contact_rms": [[0.30, 0.40], [0.50, 0.80]], "contact_force_peak": [8.0, 9.0]}
+    runs = [
+        {"force_error_contact_rms": [0.35, 0.70], "contact_force_peak": 8.5},  # inside
+        {"force_error_contact_rms": [0.40 * WIDEN + 0.01, 0.70], "contact_force_peak": 8.5},  # x outside
+        {"force_error_contact_rms": [0.35, 0.50 / WIDEN - 0.01], "contact_force_peak": 9.0 * WIDEN + 0.1},  # both
+    ]
+    assert _outside(runs, spread) == {"force_error_contact_rms": 2, "contact_force_peak": 1}
+    res = {
+        "duration_s": 40.0,
+        "rate_hz": 500.0,
+        "scenario": "paper",
+        "lockstep_members": 8,
+        "live": runs[0] | {"faults": []},
+        "lockstep": runs[0],
+        "lockstep_range": spread,
+        "ratio": {},
+        "live_runs": 3,
+        "live_range": {"force_error_contact_rms": [[0.35, 0.51], [0.39, 0.70]]},
+        "live_faults": [[], ["33.25 s: no position replies for 20 cycles"], []],
+        "live_outside": _outside(runs, spread),
+    }
+    text = format_report(res)
+    assert "live: median of 3 runs" in text and "2 of 3 outside" in text
+    assert "live run 2: faults ['33.25 s: no position replies for 20 cycles']" in text

@@ -298,6 +298,7 @@ def cmd_fidelity(args: argparse.Namespace) -> int:
         out_dir=Path(args.out) if args.out else None,
         ensemble=args.ensemble,
         bar=functools.partial(Progress, json_output=args.json),
+        repeat=args.repeat,
     )
     if args.json:
         print(json.dumps(res, indent=2, allow_nan=True))
@@ -405,6 +406,13 @@ def register(sub: Any) -> None:
         type=positive_int,
         default=1,
         help="repeat the lock-step run N times from start poses 1e-9 rad apart: medians and ranges",
+    )
+    c.add_argument(
+        "--repeat",
+        type=positive_int,
+        default=1,
+        help="N live runs one after another against the one lock-step ensemble: the live medians and ranges, "
+        "every fault, and how many live runs fall outside the lock-step range widened by 25 %% (default 1)",
     )
     c.set_defaults(func=cmd_fidelity)
 

@@ -318,6 +318,7 @@ def run_fidelity(
     out_dir: Path | None = None,
     ensemble: int = 1,
     bar: ProgressBar = no_bar,
+    repeat: int = 1,
 ) -> dict[str, Any]:
     """Both runs and their figures: {"live": {...}, "lockstep": {...}, "ratio": {...}}; with ``out_dir``,
     also each run's paired cycles and events there (live.npz, lockstep.npz, *.events.json) and the
@@ -328,13 +329,25 @@ def run_fidelity(
     contact runs are chaotic (a joint reversing in stiction sticks or slips on a difference that small), so
     one run's contact figures are one sample. The lock-step figures are then the members' medians, and
     ``lockstep_range`` holds each figure's [min, max]: the live run's figures are as comparable to that
-    spread as to the median."""
+    spread as to the median.
+
+    ``repeat`` > 1: that many live runs, one after another, against the one lock-step ensemble: "live" then
+    holds the live runs' medians, ``live_range`` their [min, max], ``live_faults`` every run's faults, and
+    ``live_outside`` per figure the live runs outside the lock-step range widened by ``WIDEN`` (a comparison
+    of distributions, where one live run is one more sample of a chaotic contact)."""
     from wamrt.experiment.fidelity_plots import plot_fidelity
     from wamrt.rt.service import nominal_model
 
     cfg = replace(cfg, emulator=scenario.emulator)
     model = nominal_model("true")  # figures use the true kinematics (the reference's joint rates)
-    live_tr = live_trace(cfg, duration_s, progress, bar)
+    live_runs: list[dict[str, Any]] = []
+    live_tr = FidelityTrace()
+    for run in range(repeat):
+        if repeat > 1:
+            progress(f"live run {run + 1} of {repeat}")
+        tr_live = live_trace(cfg, duration_s, progress, bar)
+        live_tr = tr_live if run == 0 else live_tr
+        live_runs.append(fidelity_metrics(tr_live, model))
     progress("lock-step: the same daemon, the same scenario")
     members = []
     plot: Path | None = None
@@ -349,7 +362,7 @@ def run_fidelity(
         members.append(fidelity_metrics(tr, model))
         shown.update(member + 1)
     shown.close()
-    live = fidelity_metrics(live_tr, model)
+    live, live_spread = _median_of(live_runs)
     lock, spread = _median_of(members)
     ratio: dict[str, Any] = {}
     for k in RATIO_KEYS:
@@ -368,9 +381,40 @@ def run_fidelity(
         "lockstep_range": spread,
         "ratio": ratio,
     }
+    if repeat > 1:
+        res["live_runs"] = repeat
+        res["live_range"] = live_spread
+        res["live_faults"] = [m.get("faults", []) for m in live_runs]
+        res["live_outside"] = _outside(live_runs, spread)
     if plot is not None:
         res["plot"] = str(plot)
     return res
+
+
+WIDEN = 1.25
+"""A live run counts as inside the lock-step spread when within [min / WIDEN, max x WIDEN]."""
+
+
+def _outside(runs: list[dict[str, Any]], spread: dict[str, Any]) -> dict[str, int]:
+    """Per ratio figure: how many of ``runs`` fall outside the lock-step range widened by ``WIDEN`` (on any
+    element); figures without a range (one lock-step member) are left out."""
+    out: dict[str, int] = {}
+    for k in RATIO_KEYS:
+        rng = spread.get(k)
+        if rng is None:
+            continue
+        pairs = rng if isinstance(rng[0], list) else [rng]
+        n = 0
+        for m in runs:
+            v = m.get(k)
+            vals = v if isinstance(v, list) else [v]
+            if any(
+                isinstance(x, float | int) and not (lo / WIDEN <= x <= hi * WIDEN)
+                for x, (lo, hi) in zip(vals, pairs, strict=False)
+            ):
+                n += 1
+        out[k] = n
+    return out
 
 
 def _median_of(members: list[dict[str, Any]]) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -429,10 +473,12 @@ def format_report(res: dict[str, Any]) -> str:
         return str(v)
 
     n = res.get("lockstep_members", 1)
+    reps = res.get("live_runs", 1)
     lines = [
         f"wamrt fidelity: {res['duration_s']:.0f} s at {res['rate_hz']:.0f} Hz, "
         f"scenario {res['scenario']!r}; pairs are x / z or q1 / q2"
-        + (f"; lock-step: median of {n} runs from start poses 1e-9 rad apart, range below" if n > 1 else ""),
+        + (f"; lock-step: median of {n} runs from start poses 1e-9 rad apart, range below" if n > 1 else "")
+        + (f"; live: median of {reps} runs, range below" if reps > 1 else ""),
         f"{'figure':58s} {'live':>17s} {'lock-step':>17s} {'live/lock-step':>15s}",
     ]
     for key, label in ROWS:
@@ -442,8 +488,16 @@ def format_report(res: dict[str, Any]) -> str:
             f"{label:58s} {fmt(live):>17s} {fmt(lock):>17s} {fmt(ratio) if ratio is not None else '':>15s}"
         )
         spread = res.get("lockstep_range", {}).get(key)
-        if spread is not None and key in RATIO_KEYS:
-            lines.append(f"{'':58s} {'':>17s} {'(' + fmt(spread) + ')':>17s}")
+        live_spread = res.get("live_range", {}).get(key)
+        if key in RATIO_KEYS and (spread is not None or live_spread is not None):
+            a = "(" + fmt(live_spread) + ")" if live_spread is not None else ""
+            b = "(" + fmt(spread) + ")" if spread is not None else ""
+            outside = res.get("live_outside", {}).get(key)
+            note = f"{outside} of {reps} outside" if outside is not None else ""
+            lines.append(f"{'':58s} {a:>17s} {b:>17s} {note:>15s}")
+    for i, faults in enumerate(res.get("live_faults", [])):
+        if faults:
+            lines.append(f"live run {i + 1}: faults {faults}")
     if res.get("plot"):
         lines.append(f"plot: {res['plot']}")
     return "\n".join(lines)
