@@ -199,7 +199,8 @@ def test_repeated_live_runs_are_compared_as_a_distribution() -> None:
     runs = [
         {"force_error_contact_rms": [0.35, 0.70], "contact_force_peak": 8.5},  # inside
         {"force_error_contact_rms": [0.40 * WIDEN + 0.01, 0.70], "contact_force_peak": 8.5},  # x outside
-        {"force_error_contact_rms": [0.35, 0.50 / WIDEN - 0.01], "contact_force_peak": 9.0 * WIDEN + 0.1},  # both
+        # both figures outside
+        {"force_error_contact_rms": [0.35, 0.50 / WIDEN - 0.01], "contact_force_peak": 9.0 * WIDEN + 0.1},
     ]
     assert _outside(runs, spread) == {"force_error_contact_rms": 2, "contact_force_peak": 1}
     res = {

@@ -134,7 +134,8 @@ def test_an_operator_switch_during_a_move_takes_over_when_the_move_ends() -> Non
         assert d.cycle.manager.controller.name == "id"
         # gravity compensation leaves the arm to the operator: no move, even in a joint segment
         d.set_controller("gravity")
-        ld.step(round((10.0 + STOP_S + 0.5) * d.rate_hz))
+        paper_s = 10.0 / d.cycle.sequencer.time_scale  # the paper's motion, at the pace VL2 allows
+        ld.step(round((paper_s + STOP_S + 0.5) * d.rate_hz))
         assert d.cycle.task.phase == "return" and d.cycle.manager.controller.name == "gravity"
     finally:
         ld.close()

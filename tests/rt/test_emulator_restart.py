@@ -73,8 +73,8 @@ def test_emulator_killed_then_restarted_without_restarting_the_daemon() -> None:
         assert daemon.mode == "active", daemon.fault
         _drain_events(daemon)
         # The release times the bench reads: whole periods apart (more than one where releases were skipped).
-        i1 = daemon.timing_recorded
-        rel = [daemon.release_ns[i & (daemon._ring_n - 1)] for i in range(i1 - 200, i1)]
+        i1 = daemon.rings.recorded
+        rel = [daemon.rings.release_ns[i & (daemon.rings.capacity - 1)] for i in range(i1 - 200, i1)]
         assert all(b > a and (b - a) % 2_000_000 == 0 for a, b in itertools.pairwise(rel)), rel
 
         # Kill the emulator (SIGKILL: no goodbye on the bus).
@@ -92,9 +92,9 @@ def test_emulator_killed_then_restarted_without_restarting_the_daemon() -> None:
         assert "position repl" in faults[0]["detail"]["reason"]
 
         # The loop keeps running in fault (zero torque, still polling the bus).
-        c0 = daemon.cycle
+        c0 = daemon.cycles
         time.sleep(0.3)
-        assert daemon.cycle > c0 + 10
+        assert daemon.cycles > c0 + 10
         assert daemon._loop_thread is not None and daemon._loop_thread.is_alive()
 
         # A new emulator on the same bus; reset the fault: start-up runs again, then activate.
@@ -103,12 +103,12 @@ def test_emulator_killed_then_restarted_without_restarting_the_daemon() -> None:
         assert result["mode"] == "disconnected"  # the link was lost: re-initialise
         up = _wait(lambda: daemon.mode == "idle", 20.0)
         events = _drain_events(daemon)
-        link_stats = dict(getattr(daemon.link, "stats", {}))
-        port = getattr(daemon.link, "port", None)
+        link_stats = dict(getattr(daemon.driver, "stats", {}))
+        port = getattr(daemon.driver, "port", None)
         port_stats = {
             k: getattr(port, k, None) for k in ("sent", "received", "echoes", "malformed", "send_errors")
         }
-        host_errors = dict(getattr(daemon.link, "errors", {}))
+        host_errors = dict(getattr(daemon.driver, "errors", {}))
         assert up, (daemon.mode, daemon.fault, link_stats, port_stats, host_errors, emu2.stats())
         assert any(e["kind"] == "bus" and e["detail"].get("startup") == "ok" for e in events), events
         _activate(daemon, emu2)
@@ -117,8 +117,8 @@ def test_emulator_killed_then_restarted_without_restarting_the_daemon() -> None:
         assert daemon.set_controller("position")["controller"] == "position"
     finally:
         daemon.stop()
-        if daemon.link is not None:
-            daemon.link.port.close()  # type: ignore[attr-defined]
+        if daemon.driver is not None:
+            daemon.driver.port.close()  # type: ignore[attr-defined]
         emu.close()
         if emu2 is not None:
             emu2.close()
