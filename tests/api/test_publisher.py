@@ -198,7 +198,7 @@ def test_daemon_api_publishes_the_reference_bytes(publisher: str, sub_mode: str,
     cfg = replace(cfg, telemetry=replace(cfg.telemetry, rate_hz=100.0))
     d = FakeDaemon()
     api = DaemonApi(d, cfg, publisher=publisher)
-    d.timing_recorded += 1024  # a second of cycles, 1.5 us period error each: loop.period_error_us_p99 = 1.5
+    d.rings.recorded += 1024  # a second of cycles, 1.5 us period error each: loop.period_error_us_p99 = 1.5
     got: list[bytes] = []
     lock = threading.Lock()
     sub_session = open_session(replace(cfg, zenoh=replace(cfg.zenoh, mode=sub_mode)), "client")
