@@ -22,7 +22,8 @@ from __future__ import annotations
 import logging
 import math
 import threading
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -57,6 +58,9 @@ ELEVATION = math.radians(10.0)
 """How far the camera looks down (rad)."""
 POSE_TOLERANCE_M = 1e-3
 """A reported camera within this of the one set (m) has not been moved by the operator."""
+SETTLE_S = 1.0
+"""For this long after a client is framed (s), a report of another pose is the browser still applying it,
+not the operator's move."""
 
 
 @dataclass(frozen=True)
@@ -181,8 +185,11 @@ a client's first camera message."""
 class ArmFraming:
     """Frames the arm for every client of a viser server (see the module docstring)."""
 
-    def __init__(self, server: Any, surface_face_x: float) -> None:
+    def __init__(
+        self, server: Any, surface_face_x: float, clock: Callable[[], float] = time.monotonic
+    ) -> None:
         self.points = subject_points(surface_face_x)
+        self._clock = clock
         self._lock = threading.Lock()
         self._aspect: dict[int, float] = {}
         """Client id -> the canvas aspect it was last framed for."""
@@ -190,6 +197,8 @@ class ArmFraming:
         """Client id -> the poses it was given, newest last (a report in flight may show an older one)."""
         self._released: set[int] = set()
         """Clients whose camera the operator has moved."""
+        self._framed_at: dict[int, float] = {}
+        """Client id -> when it was last framed (time.monotonic, s)."""
         self.initial = frame(self.points, ASSUMED_ASPECT)
         cam = server.initial_camera
         cam.fov = self.initial.fov
@@ -207,6 +216,7 @@ class ArmFraming:
             self._aspect.pop(cid, None)
             self._poses.pop(cid, None)
             self._released.discard(cid)
+            self._framed_at.pop(cid, None)
 
     def _on_camera(self, camera: Any) -> None:
         cid = int(camera.client.client_id)
@@ -218,12 +228,17 @@ class ArmFraming:
                 return
             given = self._poses.setdefault(cid, [self.initial])
             if cid in self._aspect and not any(_same_pose(camera, p) for p in given):
+                # A browser still applying the last framing (a slow one reports the camera on its way)
+                # has not been moved by the operator.
+                if self._clock() - self._framed_at.get(cid, -math.inf) < SETTLE_S:
+                    return
                 self._released.add(cid)
                 return
             if cid in self._aspect and abs(self._aspect[cid] - aspect) < 1e-3:
                 return
             pose = frame(self.points, aspect)
             self._aspect[cid] = aspect
+            self._framed_at[cid] = self._clock()
             given.append(pose)
             del given[:-3]
         with camera.client.atomic():

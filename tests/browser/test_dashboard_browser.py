@@ -152,7 +152,7 @@ def test_csv_export_of_the_plotted_window(stack: Any, page: Any) -> None:
 def test_estop_reset_activate_and_screenshot(stack: Any, page: Any, tmp_path: Path) -> None:
     _ensure_active(stack)
     _banner_mode(page, "active")
-    page.get_by_role("button", name="E-stop").click()
+    page.get_by_role("button", name="E-stop", exact=True).click()
     st = stack.watch.wait_for(lambda s: s.get("mode") == "fault", 20.0)
     assert st is not None, "E-stop did not fault the daemon"
     _banner_mode(page, "fault")
@@ -161,7 +161,7 @@ def test_estop_reset_activate_and_screenshot(stack: Any, page: Any, tmp_path: Pa
     # The daemon's E-stop latched the safety puck: released on the (emulated) pendant, then the fault reset;
     # the arm is activated on the pendant, as on a WAM (its safety module ignores a host's activate).
     page.get_by_role("button", name="Pendant: release").click()
-    page.get_by_role("button", name="Reset fault").click()
+    page.get_by_role("button", name="Reset fault", exact=True).click()
     _banner_mode(page, "idle")
     page.get_by_role("button", name="Pendant: activate").click()
     _banner_mode(page, "active")
