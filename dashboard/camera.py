@@ -22,8 +22,7 @@ from __future__ import annotations
 import logging
 import math
 import threading
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -58,9 +57,6 @@ ELEVATION = math.radians(10.0)
 """How far the camera looks down (rad)."""
 POSE_TOLERANCE_M = 1e-3
 """A reported camera within this of the one set (m) has not been moved by the operator."""
-SETTLE_S = 1.0
-"""For this long after a client is framed (s), a report of another pose is the browser still applying it,
-not the operator's move."""
 
 
 @dataclass(frozen=True)
@@ -185,11 +181,8 @@ a client's first camera message."""
 class ArmFraming:
     """Frames the arm for every client of a viser server (see the module docstring)."""
 
-    def __init__(
-        self, server: Any, surface_face_x: float, clock: Callable[[], float] = time.monotonic
-    ) -> None:
+    def __init__(self, server: Any, surface_face_x: float) -> None:
         self.points = subject_points(surface_face_x)
-        self._clock = clock
         self._lock = threading.Lock()
         self._aspect: dict[int, float] = {}
         """Client id -> the canvas aspect it was last framed for."""
@@ -197,8 +190,9 @@ class ArmFraming:
         """Client id -> the poses it was given, newest last (a report in flight may show an older one)."""
         self._released: set[int] = set()
         """Clients whose camera the operator has moved."""
-        self._framed_at: dict[int, float] = {}
-        """Client id -> when it was last framed (time.monotonic, s)."""
+        self._confirmed: set[int] = set()
+        """Clients that have reported the pose they were last framed with (until then a report of another
+        pose is the browser still applying it, not the operator's move)."""
         self.initial = frame(self.points, ASSUMED_ASPECT)
         cam = server.initial_camera
         cam.fov = self.initial.fov
@@ -216,7 +210,7 @@ class ArmFraming:
             self._aspect.pop(cid, None)
             self._poses.pop(cid, None)
             self._released.discard(cid)
-            self._framed_at.pop(cid, None)
+            self._confirmed.discard(cid)
 
     def _on_camera(self, camera: Any) -> None:
         cid = int(camera.client.client_id)
@@ -227,18 +221,18 @@ class ArmFraming:
             if cid in self._released:
                 return
             given = self._poses.setdefault(cid, [self.initial])
-            if cid in self._aspect and not any(_same_pose(camera, p) for p in given):
-                # A browser still applying the last framing (a slow one reports the camera on its way)
-                # has not been moved by the operator.
-                if self._clock() - self._framed_at.get(cid, -math.inf) < SETTLE_S:
+            if cid in self._aspect:
+                if _same_pose(camera, given[-1]):
+                    self._confirmed.add(cid)
+                elif not any(_same_pose(camera, p) for p in given):
+                    if cid in self._confirmed:  # it had the framing, and now it has moved: the operator
+                        self._released.add(cid)
                     return
-                self._released.add(cid)
-                return
             if cid in self._aspect and abs(self._aspect[cid] - aspect) < 1e-3:
                 return
             pose = frame(self.points, aspect)
             self._aspect[cid] = aspect
-            self._framed_at[cid] = self._clock()
+            self._confirmed.discard(cid)
             given.append(pose)
             del given[:-3]
         with camera.client.atomic():

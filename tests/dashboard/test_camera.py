@@ -160,8 +160,7 @@ def _client(server: FakeServer, framing: ArmFraming, aspect: float) -> FakeCamer
 
 def test_a_client_is_framed_for_its_canvas_until_the_operator_moves_the_camera() -> None:
     server = FakeServer()
-    now = [100.0]
-    framing = ArmFraming(server, FACE_X, clock=lambda: now[0])
+    framing = ArmFraming(server, FACE_X)
     assert server.initial_camera.position == framing.initial.position
     cam = _client(server, framing, aspect=1.7)  # first report: the plot panel not docked yet
     cam.report()
@@ -174,12 +173,13 @@ def test_a_client_is_framed_for_its_canvas_until_the_operator_moves_the_camera()
     cam.report()
     second = framing.framed_pose(7)
     assert cam.sets == 2 and second != first and second == frame(subject_points(FACE_X), 0.86)
-    moved = cam.position + np.array([0.3, 0.0, 0.0])
-    cam.position = moved  # within SETTLE_S of the framing: the browser on its way there, not the operator
+    framed = cam.position
+    cam.position = framed + np.array([0.3, 0.0, 0.0])  # a report from before the framing arrived: not a move
     cam.report()
     assert framing.framed_pose(7) == second
-    now[0] += 2.0
-    cam.position = moved  # the operator orbits / pans
+    cam.position = framed
+    cam.report()  # the browser has the framing
+    cam.position = framed + np.array([0.3, 0.0, 0.0])  # the operator orbits / pans
     cam.report()
     cam.aspect = 1.2  # and then resizes the window: the view stays theirs
     cam.report()
