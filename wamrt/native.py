@@ -24,6 +24,7 @@ GROUP = "wamrt.hotpath"
 
 MODULES: tuple[str, ...] = (
     "wamrt.values",
+    "wamrt.wire.modes",
     "wamrt.model.linalg2",
     "wamrt.model.model",
     "wamrt.model.kinematics",

@@ -163,7 +163,8 @@ class Cycle:
         if verdict is Verdict.ACTIVATE:
             self.t_active = t
             self.sequencer.start(q, terms.x, self.driver.vl2_m_s if self.driver is not None else 0.0)
-        task = self.sequencer.next(t - self.t_active, q, mgr.tracking, self.estimator.observer.stuck)
+        stuck = self.estimator.observer.stuck
+        task = self.sequencer.next(t - self.t_active, q, mgr.tracking, stuck)
         if task.handover:
             self.estimator.reset(q, est.qd_hat)
         mgr.follow(task)
@@ -172,7 +173,7 @@ class Cycle:
         self.imp = imp
         if not sup.check_motion(est.qd_hat, terms.x, t):
             return mgr.stop()
-        tau = self._control(dt, q, est, terms, task, imp)
+        tau = self._control(dt, q, est, terms, task, imp, stuck)
         if tau is None or not sup.check_output(tau, est.f_ext_hat, t):
             return mgr.stop()
         self._impedance_error(imp, terms.x, xd_hat, est.f_ext_hat, task, dt)
@@ -187,13 +188,19 @@ class Cycle:
         return self.dt_used
 
     def _control(
-        self, dt: float, q: Vec2, est: ObserverOutput, terms: DynamicsTerms, task: Task, imp: ImpedanceParams
+        self,
+        dt: float,
+        q: Vec2,
+        est: ObserverOutput,
+        terms: DynamicsTerms,
+        task: Task,
+        imp: ImpedanceParams,
+        stuck: tuple[bool, bool],
     ) -> Vec2 | None:
         """The manager's torque; on a controller's exception, the gravity compensation's (None: that one
         failed, a fault)."""
         mgr = self.manager
         t = self.t - self.t_active
-        stuck = self.estimator.observer.stuck
         try:
             return mgr.control(t, dt, q, est, terms, task, imp, stuck)
         except Exception as e:

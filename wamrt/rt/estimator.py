@@ -19,6 +19,7 @@ class Estimator:
         self.observer = observer
         self.est = ObserverOutput(_ZERO, _ZERO, _ZERO, _ZERO)
         """The last estimates (zero while the arm is not active)."""
+        self._free_motion = observer.free_motion
 
     def reset(self, q: Vec2, qd: Vec2 = _ZERO) -> None:
         """Restart the observer at q (rad), qd (rad/s), with no disturbance."""
@@ -35,7 +36,9 @@ class Estimator:
         """Advance by dt (s) with the measurement q (rad) and the torque tau (N m) applied over the last
         period (``dtau``: the compensator's part); ``free_motion``: the arm is known to be in free space."""
         obs = self.observer
-        obs.free_motion = free_motion
+        if free_motion != self._free_motion:  # told when it changes: an attribute set through the protocol
+            obs.free_motion = free_motion
+            self._free_motion = free_motion
         est = obs.update(q, tau, dt, dtau)
         self.est = est
         terms = obs.cached_terms(self.model, q, est.qd_hat)

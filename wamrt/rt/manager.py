@@ -68,6 +68,8 @@ class ControllerManager:
         self.mover = mover
         self.selected = selected
         """The operator's choice (the mover drives instead during the task's joint-space moves)."""
+        self.tracking = selected in tracking
+        """The selected controller follows the reference."""
         self.limit = limit
         self.compensator = compensator
         self.blend_s = blend_s
@@ -87,11 +89,6 @@ class ControllerManager:
         """The torque sent last (N m, after the limit), or the one assumed applied at a start."""
         self.dtau: Vec2 = (0.0, 0.0)
         """The compensator's part of it (N m), which the observer adds to the nominal model."""
-
-    @property
-    def tracking(self) -> bool:
-        """The selected controller follows the reference."""
-        return self.selected in self.tracking_names
 
     @property
     def s(self) -> Vec2:
@@ -139,6 +136,7 @@ class ControllerManager:
     def select(self, name: str, now: bool = True) -> None:
         """The operator's choice; ``now``: switch at the next cycle (else when the task's move ends)."""
         self.selected = name
+        self.tracking = name in self.tracking_names
         if now:
             self.switch(self.controllers[name])
 
