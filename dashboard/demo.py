@@ -70,8 +70,9 @@ def resolve_bus(bus: str) -> str:
 
 
 EMULATOR_FIFO_PRIORITY = 70
-"""The emulated arm stands in for hardware that a browser or a build cannot starve: SCHED_FIFO below the
-daemon's loop (``[loop] priority``, 80) when permitted, as ``wamrt bench`` places it."""
+"""The emulated arm stands in for hardware that a browser or a build cannot starve: its answering thread at
+SCHED_FIFO below the daemon's loop (``[loop] priority``, 80) when permitted, as ``wamrt bench`` places it
+(``wamrt emulator --priority``: that thread only, not Zenoh's)."""
 
 
 def _die_with_parent() -> None:  # runs in the child between fork and exec
@@ -84,11 +85,8 @@ def _die_with_parent() -> None:  # runs in the child between fork and exec
 
 def _emulator_priority() -> None:  # runs in the child between fork and exec
     _die_with_parent()
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(EMULATOR_FIFO_PRIORITY))
-    except (OSError, AttributeError):
-        with contextlib.suppress(OSError):
-            os.nice(-5)
+    with contextlib.suppress(OSError):
+        os.nice(-5)  # where SCHED_FIFO is not permitted the whole emulator still goes before a browser
 
 
 def _write_config(cfg: ProcessConfig, path: Path) -> None:
@@ -132,8 +130,10 @@ class DemoStack:
         dashboard: bool = True,
         rt_emulator: bool = True,
         bus_port: int | None = None,
+        emulator_args: tuple[str, ...] = (),
     ) -> None:
-        """``bus_port``: the udp_multicast port (None: a fresh random one)."""
+        """``bus_port``: the udp_multicast port (None: a fresh random one); ``emulator_args``: more options
+        of ``wamrt emulator`` (e.g. ``--reply-log``)."""
         interface = resolve_bus(bus)
         if not port_free(port, host):
             raise ConfigError(f"dashboard port {port} is in use (choose another with --port)")
@@ -163,6 +163,7 @@ class DemoStack:
         self.host, self.port = host, port
         self.with_dashboard = dashboard
         self.rt_emulator = rt_emulator
+        self.emulator_args = emulator_args
         self._tmp = None if workdir is not None else tempfile.TemporaryDirectory(prefix="wamrt-demo-")
         self.workdir = workdir if workdir is not None else Path(self._tmp.name)  # type: ignore[union-attr]
         self.workdir.mkdir(parents=True, exist_ok=True)
@@ -222,7 +223,8 @@ class DemoStack:
             raise RuntimeError(
                 f"the daemon does not listen on {self.zenoh_endpoint}:\n{self.log_tail('daemon')}"
             )
-        self._spawn("emulator", [], cc)
+        rt = ["--priority", str(EMULATOR_FIFO_PRIORITY)] if self.rt_emulator else []
+        self._spawn("emulator", [*rt, *self.emulator_args], cc)
         if self.with_dashboard:
             self._spawn("dashboard", ["--host", self.host, "--port", str(self.port)], cc)
         from dashboard.client import open_session

@@ -1,6 +1,6 @@
 """The emulator's one entry point: ``wamrt emulator`` and ``python -m sim_backend`` are this parser.
 
-    wamrt emulator [--config F] [--scenario F] [--bus-log F.log]
+    wamrt emulator [--config F] [--scenario F] [--bus-log F.log] [--reply-log F.npz]
                    [--bus I] [--channel C] [--bus-port N] [--multicast-scope host|network]
                    [--drop P] [--cpu N] [--priority N] [--stdin] [--log-level L]
 
@@ -34,14 +34,27 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
         help="scenario file (TOML): surface, friction, parameter set, start pose, dof, joint encoders",
     )
     ap.add_argument("--bus-log", metavar="FILE", help=BUS_LOG_HELP)
+    ap.add_argument(
+        "--reply-log",
+        metavar="FILE.npz",
+        help="on stop, write each position request's arrival, read and answer times and what the emulator "
+        "did meanwhile (wamrt bench --target replies reads it)",
+    )
     add_bus_arguments(ap)
     ap.add_argument("--interface", action=Renamed, new="--bus")
     ap.add_argument("--port", action=Renamed, new="--bus-port (--port is the dashboard's HTTP port)")
     ap.add_argument(
         "--drop", type=number_in(0.0, 1.0), default=0.0, help="probability of dropping a received frame"
     )
-    ap.add_argument("--cpu", type=int, default=-1, help="pin to this CPU (-1: no affinity)")
-    ap.add_argument("--priority", type=int, default=0, help="SCHED_FIFO priority (0: none)")
+    ap.add_argument(
+        "--cpu", type=int, default=-1, help="pin the thread answering the bus to this CPU (-1: no affinity)"
+    )
+    ap.add_argument(
+        "--priority",
+        type=int,
+        default=0,
+        help="SCHED_FIFO priority of the thread answering the bus (0: none; Zenoh and the API stay ordinary)",
+    )
     ap.add_argument("--stdin", action="store_true", help="commands on stdin, no Zenoh API (tests, benches)")
 
 
@@ -52,11 +65,12 @@ def run(args: argparse.Namespace) -> int:
     from wamrt.rt.realtime import apply_realtime, set_gil_switch_interval
     from wamrt.validate import load_config, load_scenario
 
+    # --priority and --cpu apply to the thread answering the bus only (EmulatorNode.run); it gets the
+    # interpreter back within 0.1 ms of a frame, not CPython's 5 ms. Memory is locked for the whole
+    # process, from here on.
     if args.priority > 0 or args.cpu >= 0:
-        for w in apply_realtime(args.priority, args.cpu):
+        for w in apply_realtime(0, -1, lock_memory=True):
             logging.warning("%s", w)
-    # The thread answering the bus gets the interpreter back within 0.1 ms of a frame, not CPython's 5 ms,
-    # while the API's publishers run Python code (held cycles on the daemon's side otherwise).
     set_gil_switch_interval(1e-4)
     cfg = load_config(args.config)
     bus = replace(cfg.bus, **bus_overrides(args))
@@ -70,6 +84,9 @@ def run(args: argparse.Namespace) -> int:
         multicast_scope=bus.multicast_scope,
         drop_probability=args.drop,
         bus_log=args.bus_log,
+        reply_log=args.reply_log,
+        priority=args.priority,
+        cpu=args.cpu,
     )
     node = EmulatorNode(scenario, options)
     if args.stdin:

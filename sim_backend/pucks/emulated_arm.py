@@ -28,7 +28,9 @@ from sim_backend.encoders import joint_encoder_counts, motor_counts
 from sim_backend.pucks.bus_node import ErrorCounter
 from sim_backend.pucks.motor_puck import MotorPuck
 from sim_backend.pucks.plant_port import PlantPort
+from sim_backend.pucks.request_schedule import MAX_DEFER_S, MISS_S, RequestSchedule
 from sim_backend.pucks.safety_puck import SafetyPuck
+from sim_backend.reply_timing import ReplyTiming
 from wamrt.protocol import ids, units
 from wamrt.protocol.bus import FramePort
 from wamrt.protocol.errors import ProtocolError
@@ -36,6 +38,7 @@ from wamrt.protocol.properties import (
     DEFAULT_VL2,
     MOTOR_VERS,
     SAFETY_VERS,
+    STAT_READY,
     VELOCITY_SCALE,
     MotorMode,
     MotorProp,
@@ -144,12 +147,26 @@ class EmulatedArm:
         self.safety.eeprom[int(SafetyProp.VL2)] = round(vl2_m_s * VELOCITY_SCALE)
         self.pucks = (*self.motors, *self.wrist, self.safety)
         self._applied: units.Int4 = (0, 0, 0, 0)
+        self._batching = False
+        """Within a frame's dispatch: sent frames reach the local pucks after the dispatch (``_heard``),
+        and the encoders are read once (``_counts``)."""
+        self._heard: list[tuple[int, int, bytes]] = []
+        self._counts: units.Int4 | None = None
+        self._reply_ids = tuple(ids.position_reply_id(m.node) for m in self.motors)
+        self.schedule = RequestSchedule()
+        """The host's request period and phase (real time: :meth:`run_forever`)."""
+
         self.plant.set_joint_torques((0.0, 0.0, 0.0, 0.0))
 
     # --- wiring ----------------------------------------------------------------------------------------
 
     def _raw_counts(self) -> units.Int4:
-        return motor_counts(self.plant.joint_positions())
+        counts = self._counts
+        if counts is None:
+            counts = motor_counts(self.plant.joint_positions())
+            if self._batching:
+                self._counts = counts
+        return counts
 
     def _raw_counter(self, i: int) -> Callable[[], int]:
         def counts() -> int:
@@ -167,13 +184,20 @@ class EmulatedArm:
         def emit(arb_id: int, data: bytes) -> None:
             self.frames_out += 1
             self.port.send(arb_id, data)
-            parsed = ids.parse_id(arb_id)
-            now = self.plant.time()
-            for puck in self.pucks:
-                if puck.node != node and puck.accepts(parsed):
-                    puck.handle_safely(parsed, data, now)
+            if self._batching:
+                self._heard.append((node, arb_id, data))
+            else:
+                self._hear(node, arb_id, data)
 
         return emit
+
+    def _hear(self, node: int, arb_id: int, data: bytes) -> None:
+        """The other local pucks hear a frame that puck ``node`` sent."""
+        parsed = ids.parse_id(arb_id)
+        now = self.plant.time()
+        for puck in self.pucks:
+            if puck.node != node and puck.accepts(parsed):
+                puck.handle_safely(parsed, data, now)
 
     def _on_safety_mode(self, old: SafetyMode, new: SafetyMode) -> None:
         for m in (*self.motors, *self.wrist):
@@ -206,6 +230,12 @@ class EmulatedArm:
             if self.drop_probability > 0.0 and self._rng.random() < self.drop_probability:
                 self.dropped += 1
                 return
+            if arb_id == ids.ID_GET_P_GROUP4 and data == _GET_P and self._answers_plainly():
+                self._answer_positions()
+                hook = self.on_position_request
+                if hook is not None:
+                    hook()
+                return
             try:
                 parsed = ids.parse_id(arb_id)
             except ProtocolError as exc:
@@ -216,13 +246,46 @@ class EmulatedArm:
                     self.errors.count("foreign_arm_frame", f"{arb_id:#x}")
                 return  # another node's traffic: not addressed to us
             now = self.plant.time()
-            for puck in self.pucks:
-                if puck.accepts(parsed):
-                    puck.handle_safely(parsed, data, now)
+            # Every addressed puck answers before any hears another's answer: on a real bus the four
+            # position replies follow the request within microseconds, whatever the safety puck makes of
+            # them. One encoder reading serves the four (the same instant: no physics in between).
+            self._batching = True
+            try:
+                for puck in self.pucks:
+                    if puck.accepts(parsed):
+                        puck.handle_safely(parsed, data, now)
+            finally:
+                self._batching = False
+                self._counts = None
+            heard = self._heard
+            while heard:
+                self._hear(*heard.pop(0))
             self._apply_torques()
             hook = self.on_position_request
             if hook is not None and parsed.group and parsed.to == ids.GROUP_WAM and data == _GET_P:
                 hook()
+
+    def _answers_plainly(self) -> bool:
+        """Every motor puck would answer a GET P with its 3-byte position and nothing else: powered, in its
+        main firmware, not waking (a 4-DOF arm with motor encoders only)."""
+        if self.wrist or self.variant.joint_encoders:
+            return False
+        return all(m.powered and m.wake_at is None and m.stat == STAT_READY for m in self.motors)
+
+    def _answer_positions(self) -> None:
+        """The four position replies of a GET P to group 4 (what :meth:`MotorPuck.handle` sends, from one
+        encoder reading), back to back; then the other pucks hear them."""
+        counts = motor_counts(self.plant.joint_positions())
+        port = self.port
+        sent = []
+        for i, m in enumerate(self.motors):
+            payload = m.position_reply(counts[i])
+            if payload is not None:
+                self.frames_out += 1
+                port.send(self._reply_ids[i], payload)
+                sent.append((m.node, self._reply_ids[i], payload))
+        for node, arb_id, payload in sent:
+            self._hear(node, arb_id, payload)
 
     def tick(self) -> None:
         """Time-driven behaviour: wake timers, safety velocity/heartbeat checks, torque output."""
@@ -270,40 +333,85 @@ class EmulatedArm:
         on_step: Callable[[float], None] | None = None,
         period_s: float = 0.001,
         on_frame: Callable[[float], None] | None = None,
+        timing: ReplyTiming | None = None,
+        on_quiet: Callable[[bool], None] | None = None,
     ) -> None:
         """Serve the bus until ``stop_event`` is set: frames are answered as they arrive; every ``period_s``
         ``on_step(dt)`` (e.g. advance the plant by the wall-clock time elapsed) and :meth:`tick` run.
 
         ``on_frame(elapsed)`` runs before each frame is handled, with the time since the last ``on_step``
         (s): the plant can then answer for the frame's arrival instant (``ArmWorld.lead``) without stepping
-        its physics between a request and its reply."""
+        its physics between a request and its reply. The steps keep clear of the host's next position
+        request (:class:`RequestSchedule`: none starts just before one is due, the thread polls for it);
+        ``on_quiet(True)`` runs when work off the answering path may start (after a step in the cycle's
+        quiet part), ``on_quiet(False)`` when it must not (a request is near). ``timing``: where each GET
+        P's arrival, read and answer, and each step's interval, are recorded."""
         # Frames that queued on our socket before we served (a host polling while this process started)
         # were sent to pucks that were not powered yet: a real puck never sees them. Answering them all now
         # would burst hundreds of stale replies onto the bus.
-        while self.port.recv(0.0) is not None:
+        port = self.port
+        while port.recv(0.0) is not None:
             self.before_power_up += 1
+        sched = self.schedule
+        quiet_signalled = False
         last = time.monotonic()
         next_tick = last + period_s
         while not stop_event.is_set():
-            frame = self.port.recv(max(0.0, next_tick - time.monotonic()))
+            now = time.monotonic()
+            # Wait for a frame until the step may run (its time, in the cycle's quiet part) or, when a
+            # request is near, poll for it.
+            t_step = (
+                next_tick
+                if sched.quiet(next_tick)
+                else min(sched.quiet_from(next_tick), next_tick + MAX_DEFER_S)
+            )
+            if sched.spinning(now):
+                if quiet_signalled and on_quiet is not None:
+                    on_quiet(False)
+                    quiet_signalled = False
+                port.spin_s = 1.0
+                timeout = min(t_step, sched.next_at + MISS_S) - now
+            else:
+                port.spin_s = 0.0
+                timeout = min(t_step, sched.spin_from()) - now
+            frame = port.recv(max(0.0, timeout))
             now = time.monotonic()
             if frame is not None:
                 if on_frame is not None:
                     with self.lock:
                         on_frame(now - last)
-                self.handle_frame(frame[0], frame[1])
-            if now >= next_tick:
+                self._serve(frame, now, timing)
+            if now >= next_tick and (sched.quiet(now) or now >= next_tick + MAX_DEFER_S):
+                t_step = time.monotonic()
                 if on_step is not None:
                     with self.lock:
                         on_step(now - last)
+                if timing is not None:
+                    timing.interval("physics", t_step, time.monotonic())
+                    timing.resync()
                 last = now
                 next_tick = max(next_tick + period_s, now)
                 # Frames that queued up while this process was not scheduled arrived in time: handle them
                 # before the safety puck's timers run, or a stall of the emulator itself would look like a
                 # lost heartbeat from the host.
-                while (pending := self.port.recv(0.0)) is not None:
-                    self.handle_frame(pending[0], pending[1])
+                while (pending := port.recv(0.0)) is not None:
+                    self._serve(pending, time.monotonic(), timing)
                 self.tick()
+                if on_quiet is not None and sched.quiet(time.monotonic()):
+                    on_quiet(True)
+                    quiet_signalled = True
+        port.spin_s = 0.0
+
+    def _serve(self, frame: tuple[int, bytes, float], t_read: float, timing: ReplyTiming | None) -> None:
+        """Handle one received frame (real time), noting the host's cycle for the schedule."""
+        arb_id, data = frame[0], frame[1]
+        self.handle_frame(arb_id, data)
+        if arb_id == ids.ID_GET_P_GROUP4 and data == _GET_P:
+            self.schedule.request(t_read)
+            if timing is not None:
+                timing.request(frame[2], t_read, self.port.sent_at)
+        elif arb_id == ids.ID_TORQUES:
+            self.schedule.torques()
 
 
 def _constant(value: int) -> Callable[[], int]:

@@ -171,9 +171,12 @@ class MotorPuck(BusNode):
             return self.position()
         return self.props.get(prop, 0)
 
-    def position_reply(self) -> bytes:
-        """The payload answering GET P: 3 bytes, or 6 with the joint encoder's counts appended."""
-        data = codec.encode_position(codec.wrap_position(self.position()))
+    def position_reply(self, counts: int | None = None) -> bytes | None:
+        """The payload answering GET P: 3 bytes, or 6 with the joint encoder's counts appended; None: this
+        puck does not answer. ``counts``: the raw motor counts already read for this instant (None: read
+        them)."""
+        p = self.position() if counts is None else counts + self.offset
+        data = codec.encode_position(codec.wrap_position(p))
         if self.joint_counts is not None:
             data += codec.encode_position(codec.wrap_position(self.joint_counts()))
         return data
@@ -195,7 +198,9 @@ class MotorPuck(BusNode):
             self.note_set_length(data)
             self._handle_set(frame.prop, frame.value, now)
         elif frame.prop == MotorProp.P and self.stat == STAT_READY:
-            self.emit(ids.position_reply_id(self.node), self.position_reply())
+            reply = self.position_reply()
+            if reply is not None:
+                self.emit(ids.position_reply_id(self.node), reply)
         else:
             self.reply_property(frame.prop)
 

@@ -46,7 +46,7 @@ def test_one_network_two_arms_each_commanded_by_its_own_keys(
     assert a1["impedance"]["target"] == a0["impedance"]["target"]
     # ... and the other way round.
     ok, r = client_a.call("set_impedance", {"K_d": [210, 210]})
-    assert ok and r["arm"] == "wam0"
+    assert ok and r["arm"] == "wam0", r
     _, b2 = client_b.call("get")
     assert b2["impedance"]["target"] == b1["impedance"]["target"]
     client_a.call("set_impedance", {"K_d": a0["impedance"]["target"]["K_d"]})

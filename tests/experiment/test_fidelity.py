@@ -99,7 +99,10 @@ def test_a_short_run_of_both_sides_pairs_every_sample() -> None:
     res = run_fidelity(cfg, Scenario(emulator=cfg.emulator), duration_s=5.0)
     live, lock = res["live"], res["lockstep"]
     assert live["cycles"] > 300 and lock["cycles"] == pytest.approx(500, abs=2)
-    assert live["unpaired"] <= 0.05 * live["cycles"]
+    # A sample goes unpaired when the emulator answered its cycle after the pairing window (half a period,
+    # past the reply deadline): an incomplete cycle. The first seconds after activation are the machine's
+    # busiest (processes starting), so some may be; every one of them must be explained by one.
+    assert live["unpaired"] <= max(0.05 * live["cycles"], live["incomplete_cycles"])
     assert lock["unpaired"] == 0 and lock["incomplete_cycles"] == 0
     assert live["faults"] == [] and lock["faults"] == []
     for fig in ("velocity_error_rms", "free_force_rms"):

@@ -367,16 +367,10 @@ def test_startup_fails_when_a_ready_puck_does_not_answer_get_p(lockstep: LockSte
     """STAT says ready but GET P goes unanswered: start-up fails (the caller retries) instead of
     succeeding into an arm that faults at once."""
     puck = lockstep.arm.motors[1]
-    handle = puck.handle
-
-    def no_position(parsed: ids.ParsedId, data: bytes, now: float) -> None:
-        if parsed.group and parsed.to == ids.GROUP_WAM and data == codec.GET_P_PAYLOAD:
-            return
-        handle(parsed, data, now)
-
-    puck.handle = no_position  # type: ignore[method-assign]
+    reply = puck.position_reply
+    puck.position_reply = lambda counts=None: None  # type: ignore[method-assign]
     with pytest.raises(StartupError, match=r"pucks \[2\] do not answer GET P"):
         lockstep.host.startup()
-    puck.handle = handle  # type: ignore[method-assign]
+    puck.position_reply = reply  # type: ignore[method-assign]
     lockstep.host.startup()
     assert lockstep.host.cycle().link is LinkState.OK

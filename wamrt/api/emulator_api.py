@@ -6,12 +6,19 @@
   the clock of the daemon's ``state.t_cycle``: a state sample and the truth of its cycle pair exactly);
 - ``wam/<arm>/sim/rpc/pendant``: ``{"button": "activate"|"idle"|"estop"|"release", "token": T}``;
 - ``wam/<arm>/sim/alive``: a liveliness token while the emulator runs.
+
+``sim/truth`` and ``sim/cycles`` go out from a process of their own (:mod:`wamrt.api.emulator_publisher`,
+fed by the answering thread through :mod:`wamrt.api.truth_ring`): the emulator process runs no Zenoh put.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
+import os
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Mapping
@@ -27,10 +34,16 @@ log = logging.getLogger(__name__)
 
 CYCLES_EVERY_S = 0.05
 """How often the ``sim/cycles`` batch goes out, s."""
+PUBLISHER_START_S = 30.0
+"""How long the publisher process may take to declare its publishers, s."""
 
 
 class EmulatorApi:
-    def __init__(self, node: Any, cfg: ProcessConfig, session: Any = None) -> None:
+    def __init__(
+        self, node: Any, cfg: ProcessConfig, session: Any = None, publisher_process: bool = True
+    ) -> None:
+        """``publisher_process``: publish from a process of its own when the node writes a truth ring
+        (False, or a node without one: from a thread of this process)."""
         import zenoh
 
         self.node = node
@@ -55,10 +68,50 @@ class EmulatorApi:
         self._alive = self.session.liveliness().declare_token(keys.sim_alive)
         self.rpc = RpcServer(self.session, {keys.pendant: self._pendant})
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._publish_loop, name="wamrt-sim-truth", daemon=True)
-        self._thread.start()
+        self._ring: Any = None
+        self._proc: subprocess.Popen[str] | None = None
+        self._thread: threading.Thread | None = None
+        if publisher_process and hasattr(node, "attach_truth_ring"):
+            self._start_process(cfg)
+        else:
+            self._thread = threading.Thread(target=self._publish_loop, name="wamrt-sim-truth", daemon=True)
+            self._thread.start()
+
+    def _start_process(self, cfg: ProcessConfig) -> None:
+        """``sim/truth`` and ``sim/cycles`` from a process of their own (:mod:`wamrt.api.emulator_publisher`):
+        a Zenoh put holds this process's interpreter for milliseconds at times, and with it the answers."""
+        from wamrt.api.truth_ring import TruthRing
+        from wamrt.settings import to_table
+
+        self._ring = ring = TruthRing()
+        opts = {"zenoh": to_table(cfg.zenoh), "rate_hz": 1.0 / self.period, "cycles_every_s": CYCLES_EVERY_S}
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "wamrt.api.emulator_publisher", ring.name],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        self._proc = proc
+        assert proc.stdin is not None and proc.stdout is not None
+        proc.stdin.write(json.dumps(opts) + "\n")
+        proc.stdin.close()
+        ready: list[str] = []
+        t = threading.Thread(target=lambda: ready.append(proc.stdout.readline()), daemon=True)  # type: ignore[union-attr]
+        t.start()
+        t.join(PUBLISHER_START_S)
+        if not ready or ready[0].strip() != "ready":
+            proc.kill()
+            raise RuntimeError(f"the emulator's publisher is not ready after {PUBLISHER_START_S} s")
+        self.node.attach_truth_ring(ring)
 
     def _publish_loop(self) -> None:
+        # Below the answering thread, above everything else: a publisher that the scheduler puts aside
+        # while it holds the interpreter lock holds up the answers with it.
+        prio = getattr(getattr(self.node, "options", None), "priority", 0)
+        if prio > 1:
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio - 1))
+        timing = getattr(self.node, "timing", None)
         next_t = time.monotonic()
         while not self._stop.is_set():
             next_t += self.period
@@ -67,6 +120,11 @@ class EmulatorApi:
                 next_t = time.monotonic()
             elif delay > 0 and self._stop.wait(delay):
                 return
+            # Off the answering path: in the cycle's quiet part (at most a period late).
+            wait_quiet = getattr(self.node, "wait_quiet", None)
+            if wait_quiet is not None:
+                wait_quiet(self.period)
+            t0 = time.monotonic()
             try:
                 self._pub.put(payloads.dumps(payloads.truth_message(self.node.truth())))
                 self.published += 1
@@ -76,6 +134,8 @@ class EmulatorApi:
                     if batch:
                         self._cycles_pub.put(payloads.cycles_payload(batch))
                         self.cycles_published += 1
+                if timing is not None:
+                    timing.interval("publication", t0, time.monotonic())
             except Exception:
                 if self._stop.is_set():
                     return
@@ -91,7 +151,18 @@ class EmulatorApi:
 
     def close(self) -> None:
         self._stop.set()
-        self._thread.join(timeout=2.0)
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        if self._ring is not None:
+            self.node.attach_truth_ring(None)
+            self._ring.stop()
+            if self._proc is not None:
+                try:
+                    self._proc.wait(2.0)
+                except subprocess.TimeoutExpired:
+                    self._proc.kill()
+                    self._proc.wait(2.0)
+            self._ring.close()
         self.rpc.close()
         for ent in (self._alive, self._pub, self._cycles_pub):
             with contextlib.suppress(Exception):

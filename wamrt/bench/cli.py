@@ -57,6 +57,21 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
         cfg = load_config(args.config, artifacts=True)
         result = run_estop_bench(rate_hz=args.rate, repeats=args.repeats, config=cfg)
+    elif args.target == "replies":
+        import sys
+
+        from wamrt.bench.replies import format_result, run_replies_bench
+        from wamrt.validate import load_config
+
+        result = run_replies_bench(
+            rate_hz=args.rate,
+            duration_s=args.duration,
+            config=load_config(args.config, artifacts=True),
+            dashboard=args.dashboard,
+            progress=lambda line: print(line, file=sys.stderr, flush=True),
+        )
+        print(json.dumps(result, indent=2) if args.json else format_result(result))
+        return 0
     elif args.target == "emulator":
         from wamrt.bench.emulator import lockstep_cost
 
@@ -121,12 +136,16 @@ def register(sub: Any) -> None:
         help="benchmarks: loop timing (vs cyclictest), emulator cost, bus round trips, estimator figures",
         description="loop: the daemon's period error and compute time against the emulator over "
         "udp_multicast, with cyclictest in the same run; failover: kill the emulator mid-run, time the "
-        "daemon's fault and the recovery with a new emulator; emulator: lock-step cost of one control "
+        "daemon's fault and the recovery with a new emulator; replies: the emulator's position-reply latency "
+        "in the live stack (make run's processes) and the slow replies' causes, with cyclictest; "
+        "emulator: lock-step cost of one control "
         "period; bus: host driver against the emulated pucks between processes; estimation: "
         "differentiator and adaptation figures.",
     )
     c.add_argument(
-        "--target", choices=("loop", "failover", "estop", "emulator", "bus", "estimation"), default="loop"
+        "--target",
+        choices=("loop", "failover", "estop", "replies", "emulator", "bus", "estimation"),
+        default="loop",
     )
     c.add_argument("--rate", type=positive, default=500.0, help="control rate, Hz (default 500)")
     c.add_argument("--duration", type=positive, default=10.0, help="seconds (default 10)")
@@ -150,6 +169,11 @@ def register(sub: Any) -> None:
         default=None,
         help="loop target: daemon configuration (TOML) to run with, e.g. [loop] warm_up = false "
         "(the bench sets rate, CPU, bus and compensator itself)",
+    )
+    c.add_argument(
+        "--dashboard",
+        action="store_true",
+        help="replies target: the dashboard runs too, shown by a headless Chromium",
     )
     c.set_defaults(func=cmd_bench)
 

@@ -60,8 +60,8 @@ class CyclictestRun:
 
 
 def run_cyclictest(duration_s: float, interval_us: int, cpu: int, priority: int = 80) -> CyclictestRun | None:
-    """cyclictest on ``cpu`` for ``duration_s``: a histogram (``-h``) and every sample (``-v``); None when
-    it is not installed.
+    """cyclictest on ``cpu`` (-1: wherever the scheduler puts it) for ``duration_s``: a histogram (``-h``)
+    and every sample (``-v``); None when it is not installed.
 
     Its output goes to a file, not a pipe: with ``-v`` its printer blocks on a full pipe that nobody reads
     during the run, falls more than its 16384-sample ring behind, and prints overwritten values (measured:
@@ -69,7 +69,12 @@ def run_cyclictest(duration_s: float, interval_us: int, cpu: int, priority: int 
     exe = shutil.which("cyclictest")
     if exe is None:
         return None
-    timing = [f"-p{priority}", f"-i{interval_us}", f"-a{cpu}", f"-D{int(duration_s)}"]
+    timing = [
+        f"-p{priority}",
+        f"-i{interval_us}",
+        *([f"-a{cpu}"] if cpu >= 0 else []),
+        f"-D{int(duration_s)}",
+    ]
     return CyclictestRun([exe, "-q", "-m", *timing, "-h2000", "-v"])
 
 

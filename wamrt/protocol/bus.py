@@ -26,6 +26,7 @@ import errno
 import os
 import select
 import socket
+import struct
 import time
 from collections import deque
 
@@ -47,6 +48,9 @@ UDP_INTERFACE = "wamrt_udp"
 """The python-can interface ``udp_multicast`` opens (registered by this package's ``can.interface`` entry
 point)."""
 UDP_DATAGRAM_MAX = DATAGRAM_MAX
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
+"""Linux: the kernel stamps each datagram with its arrival time (CLOCK_REALTIME, struct timespec)."""
+_TIMESPEC = struct.Struct("@ll")
 """Bytes the udp fast path reads per datagram (a longer one arrives truncated and is counted malformed)."""
 MULTICAST_SCOPES = ("host", "network")
 
@@ -191,6 +195,10 @@ class FramePort:
         """True when our own echoes are dropped by the kernel (``echoes`` then stays 0)."""
         self.bus_log: BusLog | None = None
         """Where every frame sent and received is traced (``--bus-log``); None: no trace."""
+        self._kernel_stamps = False
+        self.sent_at = 0.0
+        """CLOCK_MONOTONIC time (s) the last frame left (was handed to the kernel)."""
+        self._anc_size = 0
         if (fast is None or fast) and udp is not None:
             self._setup_fast(udp)
 
@@ -226,6 +234,7 @@ class FramePort:
         try:
             raw = self._pack(arb_id, data)
             sock.sendto(raw, self._dest)
+            self.sent_at = time.monotonic()
         except (OSError, ValueError):  # ValueError: not a classic standard-id frame (udp_wire.pack_frame)
             self.send_errors += 1
             return False
@@ -261,9 +270,13 @@ class FramePort:
             if timeout <= 0.0 or not self._wait_readable(timeout):
                 return None
             waited = True
+        stamped = self._kernel_stamps
         while True:
             try:
-                raw = sock.recv(UDP_DATAGRAM_MAX)
+                if stamped:
+                    raw, anc, _, _ = sock.recvmsg(UDP_DATAGRAM_MAX, self._anc_size)
+                else:
+                    raw = sock.recv(UDP_DATAGRAM_MAX)
             except BlockingIOError:
                 # After an echo (or a poll that raced with another reader) the caller re-waits what is left.
                 if waited or timeout <= 0.0 or not self._wait_readable(timeout):
@@ -283,11 +296,30 @@ class FramePort:
             if frame is None:
                 continue
             self.received += 1
-            t = time.time()
+            if stamped and anc and anc[0][1] == SO_TIMESTAMPNS:
+                sec, nsec = _TIMESPEC.unpack_from(anc[0][2])
+                t = sec + nsec * 1e-9
+            else:
+                t = time.time()
             bl = self.bus_log
             if bl is not None:
                 bl.received(frame[0], frame[1], t)
             return frame[0], frame[1], t
+
+    def enable_kernel_stamps(self) -> bool:
+        """Time-stamp received frames with the kernel's arrival time (udp fast path: ``SO_TIMESTAMPNS``;
+        socketcan and python-can's udp_multicast always do). The timestamp stays CLOCK_REALTIME seconds, as
+        ``time.time()``. True when the frames' timestamps are the kernel's."""
+        sock = self._sock
+        if sock is None:
+            return type(self.bus).__name__ in ("SocketcanBus", "UdpMulticastBus")
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+        except OSError:
+            return False
+        self._anc_size = socket.CMSG_SPACE(_TIMESPEC.size)
+        self._kernel_stamps = True
+        return True
 
     # --- public API ---------------------------------------------------------------------------------------
 
@@ -302,6 +334,7 @@ class FramePort:
         except can.CanError:
             self.send_errors += 1
             return False
+        self.sent_at = time.monotonic()
         self.sent += 1
         if self._echo is not None:
             self._echo.append((arb_id, data))

@@ -1,0 +1,168 @@
+"""The emulator's answering path: the host's request schedule, the four replies back to back, kernel receive
+stamps, the truth ring to the publisher process, and the reply-latency attribution of ``wamrt bench``."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+from lockstep_support import LockStep
+
+from sim_backend.pucks.request_schedule import GUARD_S, MISS_S, SPIN_S, RequestSchedule
+from wamrt.api.emulator_publisher import row_truth
+from wamrt.api.truth_ring import COLUMNS, CYCLE, MARGIN, TICK, TruthRing
+from wamrt.bench.replies import attribute
+from wamrt.protocol import codec, ids
+from wamrt.protocol.bus import FramePort, open_bus
+
+PERIOD = 0.002
+
+
+def _locked(n: int = 5, t0: float = 10.0) -> RequestSchedule:
+    s = RequestSchedule()
+    for k in range(n):
+        s.request(t0 + k * PERIOD)
+        s.torques()
+    return s
+
+
+def test_the_schedule_learns_the_period_and_keeps_the_guard_clear() -> None:
+    s = _locked()
+    last = 10.0 + 4 * PERIOD
+    assert s.period == pytest.approx(PERIOD)
+    assert s.next_at == pytest.approx(last + PERIOD)
+    assert s.quiet(last + 0.5 * PERIOD)
+    assert not s.quiet(s.next_at - 0.5 * GUARD_S)  # a step would still run when the request comes
+    assert s.spinning(s.next_at - 0.5 * SPIN_S) and not s.spinning(s.next_at - 2 * SPIN_S)
+    # a request that does not come stops holding work back
+    assert s.quiet(s.next_at + 2 * MISS_S) and not s.spinning(s.next_at + 2 * MISS_S)
+    assert s.quiet_from(s.next_at - 0.5 * GUARD_S) == pytest.approx(s.next_at + MISS_S)
+
+
+def test_between_a_request_and_its_torque_frame_is_not_quiet() -> None:
+    s = _locked()
+    t = s.next_at
+    s.request(t)
+    assert not s.quiet(t + 0.1 * PERIOD)  # waiting for the cycle's torque frame
+    assert s.quiet(t + 0.6 * PERIOD)  # at most half a period
+    s.torques()
+    assert s.quiet(t + 0.1 * PERIOD)
+
+
+def test_the_schedule_follows_a_new_rate_and_ignores_one_odd_interval() -> None:
+    s = _locked()
+    t = s.next_at + 0.0007  # one late request
+    s.request(t)
+    assert s.period == pytest.approx(PERIOD, rel=0.01)
+    for k in range(1, 5):  # the host switched to 1 kHz
+        s.request(t + k * 0.001)
+    assert s.period == pytest.approx(0.001)
+    fresh = RequestSchedule()
+    assert fresh.period is None and fresh.next_at == math.inf and fresh.quiet(0.0)
+
+
+def test_the_truth_ring_carries_every_record_and_counts_what_a_slow_reader_lost() -> None:
+    w = TruthRing(slots=256)
+    r = TruthRing(name=w.name)
+    try:
+        tr = row_truth(np.arange(len(COLUMNS), dtype=float))
+        for k in range(10):
+            w.write(CYCLE if k % 2 else TICK, 100.0 + k, tr)
+        rows, lost = r.read_new()
+        assert lost == 0 and rows.shape == (10, len(COLUMNS))
+        assert list(rows[:, 1]) == [100.0 + k for k in range(10)]
+        back = row_truth(rows[3])
+        assert back.q == tr.q and back.f_contact == tr.f_contact and back.penetration == tr.penetration
+        assert r.read_new()[0].shape[0] == 0
+        for k in range(300):
+            w.write(CYCLE, 200.0 + k, tr)
+        rows, lost = r.read_new()
+        assert rows.shape[0] == 256 - MARGIN and lost == 300 - (256 - MARGIN)
+        assert rows[-1, 1] == 499.0  # the newest are kept
+        assert not r.stopped
+        w.stop()
+        assert r.stopped
+    finally:
+        r.close()
+        w.close()
+
+
+def test_udp_frames_carry_the_kernels_receive_time() -> None:
+    port = 40000 + int(time.time() * 1000) % 20000
+    a = FramePort(open_bus("udp_multicast", None, port, "host"))
+    b = FramePort(open_bus("udp_multicast", None, port, "host"))
+    try:
+        assert b.enable_kernel_stamps()
+        before = time.time()
+        a.send(ids.ID_GET_P_GROUP4, b"\x30")
+        time.sleep(0.05)  # the frame waits in the socket: its stamp is its arrival, not this read
+        got = b.recv(1.0)
+        after = time.time()
+        assert got is not None and got[:2] == (ids.ID_GET_P_GROUP4, b"\x30")
+        assert before <= got[2] <= before + 0.03 < after
+        assert a.sent_at > 0.0
+    finally:
+        a.close()
+        b.close()
+
+
+def test_slow_replies_are_attributed_to_what_overlapped_them() -> None:
+    # five requests: in, read, out (s); latencies 50 us, then four of 500 us
+    req = np.array(
+        [
+            [1.000, 1.00001, 1.00005],
+            [1.002, 1.0024, 1.0025],  # during a physics step
+            [1.004, 1.0044, 1.0045],  # during a collection
+            [1.106, 1.1064, 1.1065],  # near a cyclictest stall
+            [1.208, 1.2084, 1.2085],  # nothing recorded
+        ]
+    )
+    iv = {
+        "physics": np.array([[1.0019, 1.0023], [1.5, 1.6]]),
+        "collection": np.array([[1.0041, 1.0042]]),
+        "publication": np.zeros((0, 2)),
+    }
+    r = attribute(req, iv, stalls=np.array([1.11]))
+    assert r["replies"] == 5 and r["slow"] == 4
+    assert r["slow_by_cause"] == {"machine": 1, "collection": 1, "physics": 1, "publication": 0, "other": 1}
+    assert r["latency_us"]["p50"] == pytest.approx(500.0)
+    assert r["latency_outside_stalls_us"]["max"] == pytest.approx(500.0)
+    assert r["latency_us"]["max"] == pytest.approx(500.0)
+    assert r["wake_us"]["p50"] == pytest.approx(400.0)
+    none = attribute(req, iv, stalls=None)
+    assert none["slow_by_cause"]["machine"] == 0 and none["slow_by_cause"]["other"] == 2
+
+
+def test_a_group_get_p_gets_four_replies_before_any_puck_hears_one(lockstep: LockStep) -> None:
+    lockstep.host.startup()
+    arm = lockstep.arm
+    lockstep.frames()
+    events: list[tuple[str, int]] = []
+    heard = arm.safety._position_heard
+
+    class Sending:
+        def __init__(self, port: FramePort) -> None:
+            self.port = port
+
+        def send(self, arb_id: int, data: bytes) -> bool:
+            events.append(("sent", arb_id))
+            return self.port.send(arb_id, data)
+
+        def __getattr__(self, name: str) -> object:
+            return getattr(self.port, name)
+
+    def hearing(node: int, now: float) -> None:
+        events.append(("heard", node))
+        heard(node, now)
+
+    arm.port = Sending(arm.port)  # type: ignore[assignment]
+    arm.safety._position_heard = hearing  # type: ignore[method-assign]
+    arm.handle_frame(ids.ID_GET_P_GROUP4, codec.GET_P_PAYLOAD)
+    assert events == [("sent", ids.position_reply_id(n)) for n in ids.MOTOR_NODES] + [
+        ("heard", n) for n in ids.MOTOR_NODES
+    ]
+    # the same replies as each puck's own answer to GET P
+    replies = [f for f in lockstep.frames() if f[0] != ids.ID_GET_P_GROUP4]
+    assert replies == [(ids.position_reply_id(m.node), m.position_reply()) for m in arm.motors]

@@ -1,0 +1,302 @@
+"""``wamrt bench --target replies``: how fast the emulator answers a position request in the live stack, and
+what made the slow answers slow.
+
+The whole system runs as ``make run`` runs it (:class:`dashboard.demo.DemoStack`: daemon, emulator with its
+Zenoh API, and with ``--dashboard`` the dashboard with a headless Chromium showing it), cyclictest beside it
+as the machine's floor. The emulator records every GET P (:mod:`sim_backend.reply_timing`, ``--reply-log``):
+
+- latency = reply out - request in (the kernel's receive stamp), us: what a real puck does in microseconds;
+- each reply slower than ``SLOW_US`` is attributed to what overlapped its wait, in this order: the
+  ``machine`` (cyclictest woke late within ``STALL_WINDOW_S``: nothing ran), a ``collection``, a
+  ``physics`` step, the API's ``publication``; ``other`` when none did (another thread of the process,
+  Zenoh's own threads, the kernel).
+
+The daemon's own counters over the same window (its ``state`` telemetry): incomplete cycles (a reply missed
+the deadline) and late cycles (the loop woke late), as a fraction of cycles.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import shutil
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wamrt.config import ProcessConfig, load_config
+from wamrt.settings import replace
+
+SLOW_US = 200.0
+"""A reply slower than this (request in -> reply out, us) is attributed to a cause (the issue's p99.9)."""
+STALL_WINDOW_S = 0.02
+"""A late cyclictest wake-up this close to a slow reply makes it the machine's (cyclictest's samples are
+placed from its start, known to a few ms)."""
+STALL_US = 100.0
+"""A cyclictest wake-up later than this is a stall of the machine."""
+CAUSES = ("machine", "collection", "physics", "publication", "other")
+
+
+def _overlaps(iv: np.ndarray, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
+    """For each [t0, t1]: does any interval [start, end] of ``iv`` (sorted by start) overlap it."""
+    if iv.size == 0:
+        return np.zeros(t0.shape, dtype=bool)
+    starts, ends = iv[:, 0], np.maximum.accumulate(iv[:, 1])
+    # the last interval starting before t1: with the running max of ends, any overlap shows there
+    i = np.searchsorted(starts, t1, side="right") - 1
+    ok = i >= 0
+    out = np.zeros(t0.shape, dtype=bool)
+    out[ok] = ends[i[ok]] >= t0[ok]
+    return out
+
+
+def attribute(
+    requests: np.ndarray,
+    intervals: dict[str, np.ndarray],
+    stalls: np.ndarray | None,
+    slow_us: float = SLOW_US,
+) -> dict[str, Any]:
+    """The latency distribution of ``requests`` ((n, 3): t_in, t_read, t_out, s) and the slow replies'
+    causes (module docstring). ``intervals``: kind -> (m, 2) [start, end] s; ``stalls``: times (s, same
+    clock) of cyclictest's late wake-ups, None without cyclictest.
+
+    Keys: ``replies``; ``latency_us``, ``wake_us`` (in -> read), ``answer_us`` (read -> out) {p50, p99,
+    p999, max}; ``latency_outside_stalls_us`` (the replies not attributed to the machine); ``slow`` (count
+    over ``slow_us``) and ``slow_by_cause`` {cause: count}."""
+    r = requests[np.isfinite(requests).all(axis=1)] if requests.size else np.zeros((0, 3))
+    lat = (r[:, 2] - r[:, 0]) * 1e6
+    slow = lat > slow_us
+    t0, t1 = r[slow, 0], r[slow, 2]
+    cause = np.full(t0.shape, "other", dtype=object)
+    unassigned = np.ones(t0.shape, dtype=bool)
+    machine = np.zeros(r.shape[0], dtype=bool)
+    if stalls is not None and stalls.size:
+        s = np.sort(stalls)
+        lo = np.searchsorted(s, t0 - STALL_WINDOW_S)
+        hi = np.searchsorted(s, t1 + STALL_WINDOW_S)
+        hit = hi > lo
+        cause[hit] = "machine"
+        unassigned &= ~hit
+        machine[np.flatnonzero(slow)[hit]] = True
+    for kind in ("collection", "physics", "publication"):
+        iv = intervals.get(kind, np.zeros((0, 2)))
+        iv = iv[np.isfinite(iv).all(axis=1)] if iv.size else np.zeros((0, 2))
+        iv = iv[np.argsort(iv[:, 0], kind="stable")]
+        hit = unassigned & _overlaps(iv, t0, t1)
+        cause[hit] = kind
+        unassigned &= ~hit
+
+    def pcts(v: np.ndarray) -> dict[str, float]:
+        if v.size == 0:
+            return {k: float("nan") for k in ("p50", "p99", "p999", "max")}
+        q = np.percentile(v, [50, 99, 99.9, 100])
+        return {k: round(float(x), 1) for k, x in zip(("p50", "p99", "p999", "max"), q, strict=True)}
+
+    return {
+        "replies": int(r.shape[0]),
+        "latency_us": pcts(lat),
+        "latency_outside_stalls_us": pcts(lat[~machine]),
+        "wake_us": pcts((r[:, 1] - r[:, 0]) * 1e6),
+        "answer_us": pcts((r[:, 2] - r[:, 1]) * 1e6),
+        "slow_us": slow_us,
+        "slow": int(slow.sum()),
+        "slow_by_cause": {c: int((cause == c).sum()) for c in CAUSES},
+    }
+
+
+def load_reply_log(path: str | Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The emulator's ``--reply-log`` file: (requests, intervals by kind)."""
+    with np.load(path) as z:
+        return z["requests"], {k: z[k] for k in z.files if k != "requests"}
+
+
+class _StateCounters:
+    """The daemon's loop counters from its ``state`` telemetry: the first and last sample while recording."""
+
+    def __init__(self, session: Any, arm: str) -> None:
+        self.first: dict[str, Any] | None = None
+        self.last: dict[str, Any] | None = None
+        self.recording = False
+        self.samples = 0
+        self._sub = session.declare_subscriber(f"wam/{arm}/state", self._on)
+
+    def _on(self, sample: Any) -> None:
+        if not self.recording:
+            return
+        try:
+            m = json.loads(sample.payload.to_bytes())
+        except ValueError:
+            return
+        if m.get("mode") != "active":
+            return
+        self.samples += 1
+        if self.first is None:
+            self.first = m
+        self.last = m
+
+    def delta(self, rate_hz: float) -> dict[str, float]:
+        """Counter increments between the first and the last active sample; ``cycles``: the cycles between
+        them (their ``t_cycle`` times the rate)."""
+        if self.first is None or self.last is None:
+            return {}
+        a, b = self.first["loop"], self.last["loop"]
+        out = {k: float(b[k] - a[k]) for k in ("incomplete_cycles", "late_cycles", "overruns")}
+        out["cycles"] = round((float(self.last["t_cycle"]) - float(self.first["t_cycle"])) * rate_hz)
+        return out
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self._sub.undeclare()
+
+
+def _open_browser(url: str, stop: threading.Event, ready: threading.Event) -> None:
+    """A headless Chromium showing the dashboard until ``stop`` (the thread's body)."""
+    from playwright.sync_api import sync_playwright
+
+    from wamrt.bench.dashboard import CHROMIUM_ARGS, chromium_executable
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=chromium_executable(), args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page()
+            page.goto(url)
+            ready.set()
+            while not stop.is_set():
+                page.wait_for_timeout(200)
+        finally:
+            browser.close()
+
+
+def run_replies_bench(
+    rate_hz: float = 500.0,
+    duration_s: float = 40.0,
+    config: ProcessConfig | None = None,
+    dashboard: bool = False,
+    with_cyclictest: bool = True,
+    progress: Any = None,
+    keep: str | Path | None = None,
+    settle_s: float = 1.0,
+) -> dict[str, Any]:
+    """The live stack for ``duration_s`` s after activation at ``rate_hz``; see the module docstring.
+    ``keep``: copy the emulator's reply log there (``.npz``, :func:`load_reply_log`); ``settle_s``: the
+    recording begins this long after activation."""
+    from dashboard.demo import DemoStack, free_port
+    from wamrt.bench.loop import parse_cyclictest_histogram, parse_cyclictest_samples, run_cyclictest
+
+    say = progress or (lambda s: None)
+    cfg = config or load_config(None)
+    result: dict[str, Any] = {"rate_hz": rate_hz, "duration_s": duration_s, "dashboard": dashboard}
+    with tempfile.TemporaryDirectory(prefix="wamrt-replies-") as tmp:
+        log_path = Path(tmp) / "replies.npz"
+        cfg = replace(cfg, auth=replace(cfg.auth, token_file=str(Path(tmp) / "token")))
+        stack = DemoStack(
+            cfg,
+            bus="udp_multicast",
+            rate_hz=rate_hz,
+            port=free_port(),
+            zenoh_port=free_port(),
+            workdir=Path(tmp),
+            dashboard=dashboard,
+            emulator_args=("--reply-log", str(log_path)),
+        )
+        stop_browser, browser_ready = threading.Event(), threading.Event()
+        browser: threading.Thread | None = None
+        counters: _StateCounters | None = None
+        cyc_out: str | None = None
+        try:
+            stack.start()
+            counters = _StateCounters(stack.session, stack.cfg_client.zenoh.arm)
+            if dashboard:
+                if not stack.wait_dashboard(60.0):
+                    raise RuntimeError(f"the dashboard did not come up:\n{stack.log_tail('dashboard')}")
+                browser = threading.Thread(
+                    target=_open_browser, args=(stack.url, stop_browser, browser_ready), daemon=True
+                )
+                browser.start()
+                browser_ready.wait(60.0)
+            say("waiting for the daemon, then the pendant's activate")
+            mode = stack.activate(90.0)
+            if mode != "active":
+                raise RuntimeError(f"the arm did not become active: {mode}\n{stack.log_tail('daemon')}")
+            time.sleep(settle_s)
+            t0 = time.monotonic()
+            counters.recording = True
+            cyc = run_cyclictest(duration_s, round(1e6 / rate_hz), -1) if with_cyclictest else None
+            say(f"recording {duration_s:.0f} s")
+            t_end = t0 + duration_s
+            while time.monotonic() < t_end:
+                dead = stack.dead()
+                if dead is not None:
+                    raise RuntimeError(f"the {dead} exited:\n{stack.log_tail(dead)}")
+                time.sleep(0.2)
+            counters.recording = False
+            t1 = time.monotonic()
+            if cyc is not None:
+                cyc_out = cyc.finish(timeout=30.0)
+            st = stack.status()
+            result["mode_at_end"] = st.get("mode")
+            result["fault"] = st.get("fault")
+        finally:
+            stop_browser.set()
+            if browser is not None:
+                browser.join(10.0)
+            if counters is not None:
+                counters.close()
+            stack.stop()
+        if not log_path.exists():
+            raise RuntimeError(f"the emulator wrote no reply log:\n{stack.log_tail('emulator')}")
+        requests, intervals = load_reply_log(log_path)
+        if keep is not None:
+            shutil.copyfile(log_path, keep)
+    inside = (requests[:, 0] >= t0) & (requests[:, 0] <= t1)
+    stalls = None
+    if cyc_out is not None:
+        interval_s = 1.0 / rate_hz
+        stalls = np.array(
+            [t0 + c * interval_s for c, us in parse_cyclictest_samples(cyc_out) if us > STALL_US]
+        )
+        result["cyclictest_us"] = parse_cyclictest_histogram(cyc_out)
+        result["cyclictest_stalls"] = int(stalls.size)
+    result.update(attribute(requests[inside], intervals, stalls))
+    d = counters.delta(rate_hz) if counters is not None else {}
+    cycles = d.get("cycles") or result["replies"]
+    result["daemon"] = d
+    held_late = d.get("incomplete_cycles", 0.0) + d.get("late_cycles", 0.0)
+    result["held_plus_late_fraction"] = held_late / max(1.0, cycles)
+    return result
+
+
+def format_result(r: dict[str, Any]) -> str:
+    """The bench's report, one figure per line."""
+
+    def row(name: str, p: dict[str, float]) -> str:
+        q = "  ".join(f"{k} {p[k]:7.1f}" for k in ("p50", "p99", "p999"))
+        return f"{name:<34} {q}  max {p['max']:8.1f}"
+
+    d = r.get("daemon", {})
+    lines = [
+        f"wamrt bench --target replies: {r['duration_s']:.0f} s at {r['rate_hz']:.0f} Hz, "
+        f"dashboard {'open' if r['dashboard'] else 'closed'}, {r['replies']} position requests",
+        row("request in -> reply out (us)", r["latency_us"]),
+        row("  outside the machine's stalls", r["latency_outside_stalls_us"]),
+        row("  in -> read (us)", r["wake_us"]),
+        row("  read -> out (us)", r["answer_us"]),
+        f"slower than {r['slow_us']:.0f} us: {r['slow']}  by cause: "
+        + ", ".join(f"{k} {v}" for k, v in r["slow_by_cause"].items()),
+        f"daemon: {d.get('cycles', float('nan')):.0f} cycles, "
+        f"{d.get('incomplete_cycles', 0):.0f} incomplete, "
+        f"{d.get('late_cycles', 0):.0f} late: {100 * r['held_plus_late_fraction']:.3f} % "
+        f"(mode at end {r.get('mode_at_end')}, fault {r.get('fault')})",
+    ]
+    cyc = r.get("cyclictest_us")
+    if cyc:
+        lines.append(
+            f"cyclictest (the machine's floor): p50 {cyc['p50']:.0f} p99 {cyc['p99']:.0f} "
+            f"max {cyc['max']:.0f} us, "
+            f"{r.get('cyclictest_stalls', 0)} wake-ups later than {STALL_US:.0f} us"
+        )
+    return "\n".join(lines)
