@@ -34,7 +34,7 @@ log = logging.getLogger(__name__)
 
 CYCLES_EVERY_S = 0.05
 """How often the ``sim/cycles`` batch goes out, s."""
-PUBLISHER_START_S = 30.0
+PUBLISHER_START_S = 20.0
 """How long the publisher process may take to declare its publishers, s."""
 
 
@@ -71,13 +71,11 @@ class EmulatorApi:
         self._ring: Any = None
         self._proc: subprocess.Popen[str] | None = None
         self._thread: threading.Thread | None = None
-        if publisher_process and hasattr(node, "attach_truth_ring"):
-            self._start_process(cfg)
-        else:
+        if not (publisher_process and hasattr(node, "attach_truth_ring") and self._start_process(cfg)):
             self._thread = threading.Thread(target=self._publish_loop, name="wamrt-sim-truth", daemon=True)
             self._thread.start()
 
-    def _start_process(self, cfg: ProcessConfig) -> None:
+    def _start_process(self, cfg: ProcessConfig) -> bool:
         """``sim/truth`` and ``sim/cycles`` from a process of their own (:mod:`wamrt.api.emulator_publisher`):
         a Zenoh put holds this process's interpreter for milliseconds at times, and with it the answers."""
         from wamrt.api.truth_ring import TruthRing
@@ -101,8 +99,17 @@ class EmulatorApi:
         t.join(PUBLISHER_START_S)
         if not ready or ready[0].strip() != "ready":
             proc.kill()
-            raise RuntimeError(f"the emulator's publisher is not ready after {PUBLISHER_START_S} s")
+            proc.wait(2.0)
+            ring.close()
+            self._ring = self._proc = None
+            log.warning(
+                "the publisher process is not ready after %.0f s: sim/truth and sim/cycles from this process "
+                "(replies may be late while it publishes)",
+                PUBLISHER_START_S,
+            )
+            return False
         self.node.attach_truth_ring(ring)
+        return True
 
     def _publish_loop(self) -> None:
         # Below the answering thread, above everything else: a publisher that the scheduler puts aside

@@ -2,11 +2,12 @@
 emulator's shared-memory truth ring (:mod:`wamrt.api.truth_ring`), so that no Zenoh call runs in the process
 that answers the bus.
 
-``python -m wamrt.api.emulator_publisher RING_NAME`` with ``{"zenoh": {...ZenohSettings...}, "rate_hz": R,
-"cycles_every_s": S}`` on stdin: opens a Zenoh *client* session as the daemon's other clients do, publishes
-the newest record as ``sim/truth`` at ``R`` Hz and the GET P records as a ``sim/cycles`` batch every ``S`` s.
-Ends when the emulator sets the ring's stop flag, when the emulator ends (PR_SET_PDEATHSIG, parent check) or
-on SIGTERM. Prints ``ready`` on stdout once its publishers are declared.
+``python -m wamrt.api.emulator_publisher RING_NAME`` with ``{"zenoh": {...ZenohSettings...},
+"rate_hz": R, "cycles_every_s": S}`` on stdin: opens a Zenoh session as the emulator's own (its settings,
+its role), publishes the newest record as ``sim/truth`` at ``R`` Hz and the GET P records as a
+``sim/cycles`` batch every ``S`` s. Ends when the emulator sets the ring's stop flag, when the emulator ends
+(PR_SET_PDEATHSIG, parent check) or on SIGTERM. Prints ``ready`` on stdout once its publishers are
+declared.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import numpy as np
 
 from wamrt.api import payloads
 from wamrt.api.truth_ring import COLUMNS, CYCLE, TruthRing
-from wamrt.settings import load, replace
+from wamrt.settings import load
 
 _C = {name: i for i, name in enumerate(COLUMNS)}
 
@@ -64,13 +65,13 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__("now", True))
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the emulator, which stops us
     opts: dict[str, Any] = json.loads(sys.stdin.readline())
-    zs = load(opts["zenoh"], ZenohSettings, "zenoh")
-    cfg = ProcessConfig(zenoh=replace(zs, mode="client"))
+    # The emulator's own Zenoh settings and role: this process reaches the network as the emulator does.
+    cfg = ProcessConfig(zenoh=load(opts["zenoh"], ZenohSettings, "zenoh"))
     period = 1.0 / float(opts.get("rate_hz", 100.0))
     cycles_every = float(opts.get("cycles_every_s", 0.05))
     ring = TruthRing(name=args[0])
     keys = arm_keys(cfg)
-    session = open_session(cfg, "client")
+    session = open_session(cfg, "emulator")
     truth_pub = session.declare_publisher(
         keys.sim_truth,
         encoding=zenoh.Encoding.APPLICATION_JSON,
