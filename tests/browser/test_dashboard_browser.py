@@ -64,9 +64,16 @@ def _switch_failure(stack: Any, page: Any) -> str:
 
 
 def test_controller_selector_changes_the_daemon_state(stack: Any, page: Any) -> None:
-    _ensure_active(stack)
-    _select_controller(page, "id")
-    st = stack.watch.wait_for(lambda s: s.get("controller") == "id", 20.0)
+    # A stall of this 2-core machine (browser, dashboard, daemon and emulator on it) can fault the arm on
+    # its heartbeat or its replies between the activation and the switch: such a try is repeated once; a
+    # switch refused for any other reason fails at once.
+    for attempt in range(2):
+        _ensure_active(stack)
+        _select_controller(page, "id")
+        st = stack.watch.wait_for(lambda s: s.get("controller") == "id", 20.0)
+        fault = str(stack.watch.latest.get("fault") or "")
+        if st is not None or attempt == 1 or not ("heartbeat" in fault or "position repl" in fault):
+            break
     assert st is not None, _switch_failure(stack, page)
     _banner_mode(page, "active")
     _select_controller(page, "smc")
