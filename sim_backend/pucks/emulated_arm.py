@@ -373,7 +373,11 @@ class EmulatedArm:
                 timeout = min(t_step, sched.next_at + MISS_S) - now
             else:
                 port.spin_s = 0.0
-                timeout = min(t_step, sched.spin_from()) - now
+                # Sleep until the step or the start of polling; a request already missed is not waited
+                # for by polling (the thread would spin at its priority until the host's next frame, and
+                # take the CPU a late host needs).
+                spin_from = sched.spin_from()
+                timeout = (min(t_step, spin_from) if spin_from > now else t_step) - now
             frame = port.recv(max(0.0, timeout))
             now = time.monotonic()
             if frame is not None:

@@ -4,6 +4,7 @@ stamps, the truth ring to the publisher process, and the reply-latency attributi
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 import numpy as np
@@ -166,3 +167,35 @@ def test_a_group_get_p_gets_four_replies_before_any_puck_hears_one(lockstep: Loc
     # the same replies as each puck's own answer to GET P
     replies = [f for f in lockstep.frames() if f[0] != ids.ID_GET_P_GROUP4]
     assert replies == [(ids.position_reply_id(m.node), m.position_reply()) for m in arm.motors]
+
+
+def test_a_missed_request_is_waited_for_asleep_not_polled(lockstep: LockStep) -> None:
+    """Once the host's period is learned, a request that does not come must not keep the answering thread
+    polling (at its real-time priority it would take the CPU a late host needs)."""
+    import can
+
+    arm = lockstep.arm
+    stop = threading.Event()
+    cpu: list[float] = []
+
+    def serve() -> None:
+        t0 = time.thread_time()
+        arm.run_forever(stop, None, 0.001)
+        cpu.append(time.thread_time() - t0)
+
+    th = threading.Thread(target=serve)
+    th.start()
+    try:
+        for _ in range(8):  # a 500 Hz host, then silence
+            lockstep.sniffer.send(
+                can.Message(
+                    arbitration_id=ids.ID_GET_P_GROUP4, data=codec.GET_P_PAYLOAD, is_extended_id=False
+                )
+            )
+            time.sleep(PERIOD)
+        assert arm.schedule.period is not None
+        time.sleep(0.5)
+    finally:
+        stop.set()
+        th.join(5.0)
+    assert cpu and cpu[0] < 0.25, f"the answering thread used {cpu[0]:.2f} s of CPU in ~0.52 s"
