@@ -91,17 +91,23 @@ def test_the_truth_ring_carries_every_record_and_counts_what_a_slow_reader_lost(
 
 
 def test_udp_frames_carry_the_kernels_receive_time() -> None:
-    port = 40000 + int(time.time() * 1000) % 20000
+    from wamrt.bench.system import free_udp_port
+
+    port = free_udp_port()
     a = FramePort(open_bus("udp_multicast", None, port, "host"))
     b = FramePort(open_bus("udp_multicast", None, port, "host"))
+    frame = (0x5A3, b"\x12\x34\x56")  # not a frame any wamrt node sends: only ours can match
     try:
         assert b.enable_kernel_stamps()
         before = time.time()
-        a.send(ids.ID_GET_P_GROUP4, b"\x30")
+        a.send(*frame)
         time.sleep(0.05)  # the frame waits in the socket: its stamp is its arrival, not this read
-        got = b.recv(1.0)
+        got = None
+        t_end = time.monotonic() + 2.0
+        while time.monotonic() < t_end and (got is None or got[:2] != frame):
+            got = b.recv(0.5)
         after = time.time()
-        assert got is not None and got[:2] == (ids.ID_GET_P_GROUP4, b"\x30")
+        assert got is not None and got[:2] == frame
         assert before <= got[2] <= before + 0.03 < after
         assert a.sent_at > 0.0
     finally:
