@@ -26,10 +26,8 @@ from __future__ import annotations
 
 import collections
 import contextlib
-import json
 import logging
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Mapping
@@ -37,6 +35,7 @@ from typing import Any
 
 from wamrt.api import payloads
 from wamrt.api.auth import read_or_create_token
+from wamrt.api.child_process import spawn_ready
 from wamrt.api.payloads import IMPEDANCE_FIELDS, RpcError
 from wamrt.api.rpc import RpcServer
 from wamrt.api.session import arm_keys, open_session
@@ -172,21 +171,9 @@ class DaemonApi:
             "rate_hz": float(self.cfg.telemetry.rate_hz),
             "avoid_cpu": self.cfg.loop.cpu if self.cfg.loop.cpu >= 0 else None,
         }
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "wamrt.api.publisher_proc", self._ring.name],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            text=True,
-        )
+        proc, ok = spawn_ready("wamrt.api.publisher_proc", self._ring.name, opts, PUBLISHER_START_S)
         self._proc = proc
-        assert proc.stdin is not None and proc.stdout is not None
-        proc.stdin.write(json.dumps(opts) + "\n")
-        proc.stdin.close()
-        ready: list[str] = []
-        t = threading.Thread(target=lambda: ready.append(proc.stdout.readline()), daemon=True)  # type: ignore[union-attr]
-        t.start()
-        t.join(PUBLISHER_START_S)
-        if not ready or ready[0].strip() != "ready":
+        if not ok:
             raise RuntimeError(f"not ready after {PUBLISHER_START_S} s (exit code {proc.poll()})")
 
     def _side_loop(self) -> None:

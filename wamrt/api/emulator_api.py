@@ -14,11 +14,9 @@ fed by the answering thread through :mod:`wamrt.api.truth_ring`): the emulator p
 from __future__ import annotations
 
 import contextlib
-import json
 import logging
 import os
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Mapping
@@ -78,26 +76,15 @@ class EmulatorApi:
     def _start_process(self, cfg: ProcessConfig) -> bool:
         """``sim/truth`` and ``sim/cycles`` from a process of their own (:mod:`wamrt.api.emulator_publisher`):
         a Zenoh put holds this process's interpreter for milliseconds at times, and with it the answers."""
+        from wamrt.api.child_process import spawn_ready
         from wamrt.api.truth_ring import TruthRing
         from wamrt.settings import to_table
 
         self._ring = ring = TruthRing()
         opts = {"zenoh": to_table(cfg.zenoh), "rate_hz": 1.0 / self.period, "cycles_every_s": CYCLES_EVERY_S}
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "wamrt.api.emulator_publisher", ring.name],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            text=True,
-        )
+        proc, ok = spawn_ready("wamrt.api.emulator_publisher", ring.name, opts, PUBLISHER_START_S)
         self._proc = proc
-        assert proc.stdin is not None and proc.stdout is not None
-        proc.stdin.write(json.dumps(opts) + "\n")
-        proc.stdin.close()
-        ready: list[str] = []
-        t = threading.Thread(target=lambda: ready.append(proc.stdout.readline()), daemon=True)  # type: ignore[union-attr]
-        t.start()
-        t.join(PUBLISHER_START_S)
-        if not ready or ready[0].strip() != "ready":
+        if not ok:
             proc.kill()
             proc.wait(2.0)
             ring.close()
