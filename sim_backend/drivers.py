@@ -14,6 +14,7 @@ import threading
 import time
 from typing import NamedTuple
 
+from sim_backend.drive_train import DriveTrain
 from sim_backend.encoders import quantise
 from sim_backend.plant_errors import PlantErrors
 from sim_backend.world import ArmWorld, JointFriction, SurfaceConfig, Truth, WorldConfig
@@ -21,6 +22,7 @@ from wamrt.config import EmulatorSettings
 from wamrt.model.linalg2 import Vec2
 from wamrt.model.params import PARAMETER_SETS
 from wamrt.model.params import PlanarWamParams as PlanarWamParams  # re-export for type users
+from wamrt.protocol import bus_timing
 
 
 def world_config(settings: EmulatorSettings) -> WorldConfig:
@@ -49,6 +51,18 @@ def world_config(settings: EmulatorSettings) -> WorldConfig:
             inertia_scale=settings.inertia_scale,
             friction_scale=settings.friction_scale,
             payload_kg=settings.payload_kg,
+            upper_arm_moment_scale=settings.upper_arm_moment_scale,
+            forearm_moment_scale=settings.forearm_moment_scale,
+            forearm_moment_rotation_deg=settings.forearm_moment_rotation_deg,
+        ),
+        drive=DriveTrain(
+            cable=settings.cable,
+            rotor_inertia=settings.rotor_inertia,
+            cable_stiffness=settings.cable_stiffness,
+            cable_damping=settings.cable_damping,
+            kt_error=settings.kt_error,
+            cogging_nm=settings.cogging_nm,
+            load_friction=settings.load_friction,
         ),
     )
 
@@ -61,27 +75,31 @@ class Measurement(NamedTuple):
 
 
 class LockstepDriver:
-    """Advance the world exactly one control period per command."""
+    """Advance the world exactly one control period per command; ``bus_timed``: with a CAN bus's own timing
+    (:mod:`wamrt.protocol.bus_timing`: the encoders latched a request frame into the cycle, the torque
+    acting a cycle's bus time into it)."""
 
-    def __init__(self, world: ArmWorld, period: float) -> None:
+    def __init__(self, world: ArmWorld, period: float, bus_timed: bool = False) -> None:
         if period < world.dt * 0.999:
             raise ValueError(f"control period {period} s is shorter than the physics step {world.dt} s")
         self.world = world
         self.period = period
         self.substeps = max(1, round(period / world.dt))
         """Physics steps per control period."""
+        self.latch_s = bus_timing.LATCH_S if bus_timed else 0.0
+        self.torque_delay_s = bus_timing.CYCLE_S if bus_timed else 0.0
 
     def measure(self) -> Measurement:
         w = self.world
-        return Measurement(w.time(), quantise(w.q))
+        return Measurement(w.time(), quantise(w.motor_q_now(self.latch_s)))
 
     def apply(self, tau: Vec2) -> Measurement:
         """Hold tau (N m) for one control period, then measure."""
         w = self.world
-        w.set_torque(tau)
+        w.set_torque(tau, self.torque_delay_s)
         for _ in range(self.substeps):
             w.substep()
-        return Measurement(w.time(), quantise(w.q))
+        return Measurement(w.time(), quantise(w.motor_q_now(self.latch_s)))
 
     def truth(self) -> Truth:
         return self.world.truth()
@@ -113,7 +131,7 @@ class RealtimeDriver:
 
     def measure(self) -> Measurement:
         with self._lock:
-            return Measurement(self.world.time(), quantise(self.world.q))
+            return Measurement(self.world.time(), quantise(self.world.q_motor))
 
     def truth(self) -> Truth:
         with self._lock:

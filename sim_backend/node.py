@@ -16,7 +16,7 @@ import time
 from dataclasses import dataclass
 
 from sim_backend.drivers import world_config
-from sim_backend.pucks.emulated_arm import ArmVariant, EmulatedArm
+from sim_backend.pucks.emulated_arm import LIVE_PACING, NO_PACING, ArmVariant, EmulatedArm
 from sim_backend.reply_timing import ReplyTiming
 from sim_backend.world import ArmWorld, Truth
 from wamrt.api.truth_ring import CYCLE, TICK, TruthRing
@@ -96,6 +96,7 @@ class EmulatorNode:
             drop_probability=opts.drop_probability,
             variant=ArmVariant(dof=em.dof, joint_encoders=em.joint_encoders),
             vl2_m_s=em.safety_vl2_m_s,
+            pacing=LIVE_PACING if em.bus_timing else NO_PACING,
         )
         self.cycles: collections.deque[tuple[float, Truth]] = collections.deque(maxlen=CYCLE_RECORDS)
         """(CLOCK_MONOTONIC s, ground truth) at every GET P the pucks answered, newest last (``sim/cycles``:

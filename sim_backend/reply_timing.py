@@ -2,10 +2,12 @@
 
 Per GET P the pucks answered, three CLOCK_MONOTONIC instants (s): ``t_in``, the request's arrival in the
 kernel (the socket's receive time stamp); ``t_read``, when the answering thread had it; ``t_out``, when the
-last of the four replies had gone. Beside them, what the emulator's parts were doing, as intervals on the
-same clock: ``physics`` (a tick stepping the world), ``collection`` (the garbage collector, in whichever
-thread), ``publication`` (the Zenoh API reading the world and publishing). ``wamrt bench --target replies``
-reads the file and attributes each slow reply to what overlapped its wait.
+last of the four replies had gone, less the emulated bus's own reply time when the emulator paces its answers
+as a CAN bus would (``[emulator] bus_timing``): the latency is then the emulator's own. Beside them, what the
+emulator's parts were doing, as intervals on the same clock: ``physics`` (a tick stepping the world),
+``collection`` (the garbage collector, in whichever thread), ``publication`` (the Zenoh API reading the world
+and publishing). ``wamrt bench --target replies`` reads the file and attributes each slow reply to what
+overlapped its wait.
 
 Fixed-size rings of float64, written by one thread each (the collector's callback may run in any thread, so
 its ring is written under the GIL by a callback that does not allocate).

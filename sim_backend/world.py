@@ -26,6 +26,14 @@ from typing import NamedTuple
 import pybullet as pb
 from pybullet_utils.bullet_client import BulletClient
 
+from sim_backend.drive_train import (
+    DriveState,
+    DriveTrain,
+    applied_torque,
+    cable_torque,
+    motor_step,
+    ripple_torque,
+)
 from sim_backend.plant_errors import NO_ERRORS, PlantErrors, apply_errors
 from sim_backend.urdf import TOOL_RADIUS, URDF_PATH, render_urdf
 from wamrt.model.kinematics import elbow_position, forward_kinematics, jacobian
@@ -125,6 +133,9 @@ class WorldConfig:
     errors: PlantErrors = NO_ERRORS
     """Model errors applied to ``params`` and ``friction`` (link masses and inertias, joint friction, a
     tool payload): the plant the world simulates is ``plant_params`` with ``plant_friction``."""
+    drive: DriveTrain = field(default_factory=DriveTrain)
+    """The drive train between pucks and links (``sim_backend.drive_train``): the WAM's cable drive, torque
+    constants, ripple and load-dependent friction; ``RIGID_DRIVE`` is the ideal one."""
 
     @property
     def plant_params(self) -> PlanarWamParams:
@@ -191,6 +202,12 @@ class ArmWorld:
         self.config = cfg = config or WorldConfig()
         cfg.surface.validate()
         cfg.errors.validate()
+        cfg.drive.validate()
+        self.drive = cfg.drive
+        self._cable = cfg.drive.cable
+        self._motor = DriveState()
+        """The motor side (joint-equivalent): what the motor encoders measure."""
+        self._tau_cable: Vec2 = (0.0, 0.0)
         self.friction = cfg.plant_friction
         """The joint friction applied (the configured one with the model errors' scale)."""
         plant = cfg.plant_params
@@ -273,20 +290,25 @@ class ArmWorld:
         for i, j in enumerate(self.joints):
             self._c.resetJointState(self.arm, j, q[i], qd[i])
         self._read_state()
+        self._motor.theta, self._motor.omega = self._q, self._qd
+        self._tau_cable = (0.0, 0.0)
 
     # -- stepping -----------------------------------------------------------------------------------------
-    def set_torque(self, tau: Vec2) -> None:
-        """Actuator torques on the planar joints (N m), held until the next call; from :attr:`lead` into the
-        step in progress."""
-        new = (float(tau[0]), float(tau[1]))
-        rest = 1.0 - min(max(self.lead / self.dt, 0.0), 1.0)
+    def set_torque(self, tau: Vec2, delay: float = 0.0) -> None:
+        """Commanded actuator torques on the planar joints (N m), held until the next call; from
+        :attr:`lead` into the step in progress (``delay`` s later still: a frame's time on the bus). The
+        motors produce them through their torque-constant errors. A torque due past the step in progress
+        acts from the next step's start."""
+        new = applied_torque(self.drive, (float(tau[0]), float(tau[1])))
+        rest = 1.0 - min(max((self.lead + delay) / self.dt, 0.0), 1.0)
         old, step = self._tau, self._tau_step
         self._tau_step = (step[0] + (new[0] - old[0]) * rest, step[1] + (new[1] - old[1]) * rest)
         self._tau = new
 
-    def set_joint_torques(self, tau: Vec4) -> None:
-        """WAM J1..J4 torques (N m); J1 and J3 are held by the fixture, so only J2 and J4 act."""
-        self.set_torque((tau[1], tau[3]))
+    def set_joint_torques(self, tau: Vec4, delay: float = 0.0) -> None:
+        """WAM J1..J4 torques (N m), ``delay`` s after the present instant; J1 and J3 are held by the
+        fixture, so only J2 and J4 act."""
+        self.set_torque((tau[1], tau[3]), delay)
 
     def step(self, duration: float) -> None:
         """Advance by ``round(duration / dt)`` physics steps (at least one)."""
@@ -306,7 +328,11 @@ class ArmWorld:
         rest where it is and only the clock advances, as the emulated motors brake."""
         if braked:
             if not self._braked:
+                theta = self._motor.theta
                 self.reset(self._q)
+                self._motor.theta = (
+                    theta  # the brakes hold the motors where they are: the cable keeps its stretch
+                )
                 self._braked = True
             self.hold_for(steps * self.dt)
             return
@@ -322,6 +348,7 @@ class ArmWorld:
         c = self._c
         cfg = self.config
         fr = self.friction
+        drive = self.drive
         qd = self._qd
         tau = self._tau_step
         self._tau_step = self._tau
@@ -330,23 +357,34 @@ class ArmWorld:
             g = self._rng.gauss
             tau = (tau[0] + g(0.0, cfg.torque_noise), tau[1] + g(0.0, cfg.torque_noise))
         self._tau_applied = tau
+        if self._cable:
+            m = self._motor
+            rip = ripple_torque(drive, m.theta)
+            link = self._tau_cable = cable_torque(drive, m, self._q, qd)
+            motor_step(drive, m, (tau[0] + rip[0], tau[1] + rip[1]), link, self.dt)
+        else:
+            rip = ripple_torque(drive, self._q)
+            link = self._tau_cable = (tau[0] + rip[0], tau[1] + rip[1])
+        mu = drive.load_friction
         c.setJointMotorControlArray(
             self.arm,
             self.joints,
             pb.VELOCITY_CONTROL,
             targetVelocities=(0.0, 0.0),
-            forces=(fr.bound(0, qd[0]), fr.bound(1, qd[1])),
+            forces=(fr.bound(0, qd[0]) + mu * abs(link[0]), fr.bound(1, qd[1]) + mu * abs(link[1])),
         )
         c.setJointMotorControlArray(
             self.arm,
             self.joints,
             pb.TORQUE_CONTROL,
-            forces=(tau[0] - fr.viscous[0] * qd[0], tau[1] - fr.viscous[1] * qd[1]),
+            forces=(link[0] - fr.viscous[0] * qd[0], link[1] - fr.viscous[1] * qd[1]),
         )
         c.stepSimulation()
         self._steps += 1
         self._t = self._steps * self.dt
         self._read_state()
+        if not self._cable:
+            self._motor.theta, self._motor.omega = self._q, self._qd
 
     def _read_state(self) -> None:
         s = self._c.getJointStates(self.arm, self.joints)
@@ -366,13 +404,37 @@ class ArmWorld:
     def qd(self) -> Vec2:
         return self._qd
 
+    @property
+    def q_motor(self) -> Vec2:
+        """The motor side's joint-equivalent angles (rad): what the motor encoders measure (``q`` with a
+        rigid drive)."""
+        return self._motor.theta
+
+    @property
+    def tau_cable(self) -> Vec2:
+        """The torque the drive transmitted to the links in the last step, N m (ripple included)."""
+        return self._tau_cable
+
     def q_now(self) -> Vec2:
-        """Joint angles (rad) at the present instant: the last step's, moved on by :attr:`lead`."""
+        """Link angles (rad) at the present instant: the last step's, moved on by :attr:`lead`."""
         q, qd, h = self._q, self._qd, self.lead
         return (q[0] + qd[0] * h, q[1] + qd[1] * h)
 
-    def joint_positions(self) -> Vec4:
-        """WAM J1..J4 angles (rad) at the present instant; J1 = J3 = 0 (fixture)."""
+    def motor_q_now(self, ahead: float = 0.0) -> Vec2:
+        """The motor side's joint-equivalent angles (rad) ``ahead`` s past the present instant
+        (:attr:`q_motor` moved on by :attr:`lead` + ``ahead``)."""
+        m = self._motor
+        q, qd, h = m.theta, m.omega, self.lead + ahead
+        return (q[0] + qd[0] * h, q[1] + qd[1] * h)
+
+    def joint_positions(self, ahead: float = 0.0) -> Vec4:
+        """WAM J1..J4 angles (rad) as the motor encoders measure them (the motor side of the cable drive),
+        ``ahead`` s past the present instant (an encoder latched a frame's time later); J1 = J3 = 0."""
+        q = self.motor_q_now(ahead)
+        return (0.0, q[0], 0.0, q[1])
+
+    def link_positions(self) -> Vec4:
+        """WAM J1..J4 link angles (rad) at the present instant, as joint encoders measure them."""
         q = self.q_now()
         return (0.0, q[0], 0.0, q[1])
 

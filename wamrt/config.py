@@ -78,6 +78,31 @@ class EmulatorSettings(Settings, frozen=True):
     """Model error: the joints' Coulomb, static and viscous friction times this (>= 0)."""
     payload_kg: float = 0.0
     """Model error: a point mass at the tool point, kg (>= 0)."""
+    upper_arm_moment_scale: float = 0.99
+    """Gravity error: the upper arm's first moment times this (> 0), as the arm's tolerances give it."""
+    forearm_moment_scale: float = 1.16
+    """Gravity error: the forearm's first moment times this (> 0)."""
+    forearm_moment_rotation_deg: float = 8.0
+    """Gravity error: the forearm's first moment turned by this (degrees, from the link axis toward u)."""
+    cable: bool = True
+    """The cable drive: rotors of ``rotor_inertia`` joined to the links by cables of ``cable_stiffness``
+    and ``cable_damping``; the pucks' encoders measure the motor side. false: rigid and rotorless."""
+    rotor_inertia: tuple[float, float] = (0.189, 0.035)
+    """Reflected rotor inertia of J2 (motors 2 + 3) and J4, kg m^2 (> 0 with the cable on)."""
+    cable_stiffness: tuple[float, float] = (6700.0, 2200.0)
+    """Cable stiffness at J2 and J4, N m/rad (> 0 with the cable on)."""
+    cable_damping: tuple[float, float] = (7.1, 1.8)
+    """Cable damping at J2 and J4, N m s/rad (>= 0)."""
+    kt_error: tuple[float, float, float, float] = (0.02, -0.05, -0.01, -0.039)
+    """Torque-constant error per motor puck 1..4 (applied = commanded x (1 + error); > -1)."""
+    cogging_nm: float = 0.008
+    """Torque ripple per motor, N m at the motor (6 cycles per motor revolution; >= 0)."""
+    load_friction: float = 0.04
+    """Dry friction added per N m the cable transmits (>= 0)."""
+    bus_timing: bool = True
+    """Pace the emulator's answers as a 1 Mbit/s CAN bus would (a cycle's frames take about 0.5 ms), and
+    apply the same transport delay in lock-step runs. false: answers at once (the udp / virtual bus's own
+    timing), lock-step without delay."""
     safety_vl2_m_s: float = 1.0
     """The emulated safety puck's stored velocity fault limit VL2 (elbow and tool), m/s: its firmware
     default, 1.0 (0: never fault; at most 7.99, Q4.12)."""
@@ -91,6 +116,11 @@ class EmulatorSettings(Settings, frozen=True):
             ("friction_scale", 0.0, False),
             ("payload_kg", 0.0, False),
             ("safety_vl2_m_s", 0.0, False),
+            ("upper_arm_moment_scale", 0.0, True),
+            ("forearm_moment_scale", 0.0, True),
+            ("forearm_moment_rotation_deg", -math.inf, False),
+            ("cogging_nm", 0.0, False),
+            ("load_friction", 0.0, False),
         ):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int | float):
@@ -99,10 +129,36 @@ class EmulatorSettings(Settings, frozen=True):
             if bad:
                 rule = f"> {low:g}" if strict else f">= {low:g}"
                 raise ConfigError(f"emulator.{key}: must be a finite number {rule}, got {v!r}")
+        for key, low, strict in (
+            ("rotor_inertia", 0.0, self.cable),
+            ("cable_stiffness", 0.0, self.cable),
+            ("cable_damping", 0.0, False),
+            ("kt_error", -1.0, True),
+        ):
+            for v in getattr(self, key):
+                bad = not math.isfinite(v) or (v <= low if strict else v < low)
+                if bad:
+                    rule = f"> {low:g}" if strict else f">= {low:g}"
+                    raise ConfigError(f"emulator.{key}: each must be a finite number {rule}, got {v!r}")
         if self.safety_vl2_m_s >= 8.0:
             raise ConfigError(
                 f"emulator.safety_vl2_m_s: must be below 8 m/s (Q4.12), got {self.safety_vl2_m_s!r}"
             )
+
+
+IDEAL_PLANT: dict[str, Any] = {
+    "cable": False,
+    "kt_error": (0.0, 0.0, 0.0, 0.0),
+    "cogging_nm": 0.0,
+    "load_friction": 0.0,
+    "upper_arm_moment_scale": 1.0,
+    "forearm_moment_scale": 1.0,
+    "forearm_moment_rotation_deg": 0.0,
+    "bus_timing": False,
+}
+"""The ``[emulator]`` keys that make the plant ideal (the shipped ``ideal_plant`` scenario): rigid and
+rotorless, exact torque constants, no ripple, load-independent friction, the parameter set's gravity, no bus
+timing."""
 
 
 class ImpedanceSettings(Settings, frozen=True):
@@ -198,8 +254,10 @@ class LoopSettings(Settings, frozen=True):
     it (udp_multicast, host scope; nothing on other buses): the cycle's first system calls then find the
     kernel's send path warm (``FramePort.warm_up``). The spin always does the driver's between-cycles work
     (``HostDriver.spin_poll``: the safety poll, frames that arrived)."""
-    reply_timeout_us: float = 600.0
-    """How long a cycle waits for the four position replies, us."""
+    reply_timeout_us: float = 800.0
+    """How long a cycle waits for the four position replies, us. A real WAM's 1 Mbit/s bus delivers the
+    fourth 375 us after the request (``wamrt.protocol.bus_timing``; the emulator paces its answers so with
+    ``[emulator] bus_timing``)."""
     hold_cycles: int = 20
     """Cycles the last command is held on lost replies before faulting."""
     safety_poll_ms: float = 50.0

@@ -31,7 +31,7 @@ from sim_backend.pucks.plant_port import PlantPort
 from sim_backend.pucks.request_schedule import MAX_DEFER_S, MISS_S, RequestSchedule
 from sim_backend.pucks.safety_puck import SafetyPuck
 from sim_backend.reply_timing import ReplyTiming
-from wamrt.protocol import ids, units
+from wamrt.protocol import bus_timing, ids, units
 from wamrt.protocol.bus import FramePort
 from wamrt.protocol.errors import ProtocolError
 from wamrt.protocol.properties import (
@@ -56,6 +56,40 @@ WRIST_BOOT_COUNTS = (2345, -3456, 4567)
 WRIST_IPNM = (6500, 6500, 17474)
 """IPNM of wrist pucks 5-7 (btutil's defaults)."""
 DOFS = (4, 7)
+SLEEP_MARGIN_S = 120e-6
+"""A paced reply's wait sleeps until this long before the reply is due, then polls the clock (a sleeping
+thread wakes tens of microseconds late)."""
+
+
+@dataclass(frozen=True, slots=True)
+class BusPacing:
+    """The emulated CAN bus's own timing (:mod:`wamrt.protocol.bus_timing`), as the pucks apply it. Seconds
+    from a frame's arrival at the emulator."""
+
+    latch_s: float = 0.0
+    """A position request -> the encoders latched (the positions the replies carry)."""
+    replies_s: float = 0.0
+    """A position request -> the replies sent (real time only: a lock-step run does not wait)."""
+    torque_s: float = 0.0
+    """A torque frame -> the torque applied."""
+
+
+NO_PACING = BusPacing()
+"""Answers at once, torques at once (the udp or virtual bus's own timing)."""
+LIVE_PACING = BusPacing(bus_timing.LATCH_S, bus_timing.REPLIES_S, bus_timing.TORQUE_S)
+"""A 1 Mbit/s bus, the host on the other side of real time."""
+LOCKSTEP_PACING = BusPacing(bus_timing.LATCH_S, 0.0, bus_timing.CYCLE_S)
+"""A 1 Mbit/s bus in a lock-step run: the cycle's exchange takes no emulator time, so the torque acts the
+whole cycle's bus time after the request."""
+
+
+def _wait_until(t: float) -> None:
+    """Return at CLOCK_MONOTONIC ``t`` (s): sleep, then poll the clock for the last ``SLEEP_MARGIN_S``."""
+    d = t - time.monotonic() - SLEEP_MARGIN_S
+    if d > 0.0:
+        time.sleep(d)
+    while time.monotonic() < t:
+        pass
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,8 +129,13 @@ class EmulatedArm:
         boot_offsets: units.Int4 = DEFAULT_BOOT_OFFSETS,
         variant: ArmVariant | None = None,
         vl2_m_s: float = DEFAULT_VL2 / VELOCITY_SCALE,
+        pacing: BusPacing = NO_PACING,
     ) -> None:
         self.port = port
+        self.pacing = pacing
+        """The emulated bus's timing: when the encoders latch, the replies leave, a torque acts."""
+        self._arrived: float | None = None
+        """CLOCK_MONOTONIC s at which the frame being handled arrived (real time), None in lock-step."""
         self.plant = plant
         self.on_position_request: Callable[[], None] | None = None
         """Called (under ``lock``) after the pucks answered a GET P to the arm's group: the instant the
@@ -163,7 +202,7 @@ class EmulatedArm:
     def _raw_counts(self) -> units.Int4:
         counts = self._counts
         if counts is None:
-            counts = motor_counts(self.plant.joint_positions())
+            counts = motor_counts(self.plant.joint_positions(self.pacing.latch_s))
             if self._batching:
                 self._counts = counts
         return counts
@@ -176,7 +215,7 @@ class EmulatedArm:
 
     def _joint_counter(self, i: int) -> Callable[[], int]:
         def counts() -> int:
-            return joint_encoder_counts(self.plant.joint_positions())[i]
+            return joint_encoder_counts(self.plant.link_positions())[i]
 
         return counts
 
@@ -208,7 +247,8 @@ class EmulatedArm:
                 m.force_mode(MotorMode.TORQUE if new == SafetyMode.ACTIVE else MotorMode.IDLE)
         self._apply_torques()
 
-    def _apply_torques(self) -> None:
+    def _apply_torques(self, delay: float = 0.0) -> None:
+        """The motor pucks' torques to the plant, ``delay`` s from now (a torque frame's time on the bus)."""
         applied = (self.motors[0].torque, self.motors[1].torque, self.motors[2].torque, self.motors[3].torque)
         if applied == self._applied:
             return
@@ -219,7 +259,7 @@ class EmulatedArm:
             applied[2] / self.motors[2].props[int(MotorProp.IPNM)],
             applied[3] / self.motors[3].props[int(MotorProp.IPNM)],
         )
-        self.plant.set_joint_torques(units.motor_torque_to_joint(tau_m))
+        self.plant.set_joint_torques(units.motor_torque_to_joint(tau_m), delay)
 
     # --- frames ----------------------------------------------------------------------------------------
 
@@ -260,7 +300,7 @@ class EmulatedArm:
             heard = self._heard
             while heard:
                 self._hear(*heard.pop(0))
-            self._apply_torques()
+            self._apply_torques(self.pacing.torque_s)
             hook = self.on_position_request
             if hook is not None and parsed.group and parsed.to == ids.GROUP_WAM and data == _GET_P:
                 hook()
@@ -274,10 +314,15 @@ class EmulatedArm:
 
     def _answer_positions(self) -> None:
         """The four position replies of a GET P to group 4 (what :meth:`MotorPuck.handle` sends, from one
-        encoder reading), back to back; then the other pucks hear them."""
-        counts = motor_counts(self.plant.joint_positions())
+        encoder reading, latched ``pacing.latch_s`` after the request), back to back when the last would have
+        left the bus (``pacing.replies_s`` after the request arrived, real time); then the other pucks hear
+        them."""
+        counts = motor_counts(self.plant.joint_positions(self.pacing.latch_s))
         port = self.port
         sent = []
+        arrived = self._arrived
+        if arrived is not None and self.pacing.replies_s > 0.0:
+            _wait_until(arrived + self.pacing.replies_s)
         for i, m in enumerate(self.motors):
             payload = m.position_reply(counts[i])
             if payload is not None:
@@ -409,11 +454,16 @@ class EmulatedArm:
     def _serve(self, frame: tuple[int, bytes, float], t_read: float, timing: ReplyTiming | None) -> None:
         """Handle one received frame (real time), noting the host's cycle for the schedule."""
         arb_id, data = frame[0], frame[1]
-        self.handle_frame(arb_id, data)
+        self._arrived = t_read
+        try:
+            self.handle_frame(arb_id, data)
+        finally:
+            self._arrived = None
         if arb_id == ids.ID_GET_P_GROUP4 and data == _GET_P:
             self.schedule.request(t_read)
             if timing is not None:
-                timing.request(frame[2], t_read, self.port.sent_at)
+                # The emulator's own latency: the paced wait for the bus is not the emulator being slow.
+                timing.request(frame[2], t_read, self.port.sent_at - self.pacing.replies_s)
         elif arb_id == ids.ID_TORQUES:
             self.schedule.torques()
 

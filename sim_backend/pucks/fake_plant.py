@@ -35,12 +35,18 @@ class FakePlant:
         self.l2 = l2
         self.t = 0.0
 
-    def joint_positions(self) -> Vec4:
-        """True joint angles J1..J4 (rad)."""
-        return (self.q[0], self.q[1], self.q[2], self.q[3])
+    def joint_positions(self, ahead: float = 0.0) -> Vec4:
+        """True joint angles J1..J4 (rad), moved on by their rates for ``ahead`` s."""
+        q, qd = self.q, self.qd
+        return (q[0] + qd[0] * ahead, q[1] + qd[1] * ahead, q[2] + qd[2] * ahead, q[3] + qd[3] * ahead)
 
-    def set_joint_torques(self, tau: Vec4) -> None:
-        """Joint torques J1..J4 (N m), held until the next call."""
+    def link_positions(self) -> Vec4:
+        """The same angles: the fake's drive is rigid."""
+        return self.joint_positions()
+
+    def set_joint_torques(self, tau: Vec4, delay: float = 0.0) -> None:
+        """Joint torques J1..J4 (N m), held until the next call (at once: the fake has no physics steps to
+        weigh a ``delay`` over)."""
         self.tau = tau
 
     def elbow_and_tool_speed(self) -> tuple[float, float]:

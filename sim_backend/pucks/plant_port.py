@@ -13,12 +13,17 @@ from typing import Protocol
 class PlantPort(Protocol):
     """What the pucks need from the physics."""
 
-    def joint_positions(self) -> tuple[float, float, float, float]:
-        """True joint angles J1..J4 (rad)."""
+    def joint_positions(self, ahead: float = 0.0) -> tuple[float, float, float, float]:
+        """True joint angles J1..J4 (rad) as the motor encoders see them (the motor side of a cable drive),
+        ``ahead`` s past the present instant."""
         ...
 
-    def set_joint_torques(self, tau: tuple[float, float, float, float]) -> None:
-        """Joint torques J1..J4 (N m), held until the next call."""
+    def link_positions(self) -> tuple[float, float, float, float]:
+        """True link angles J1..J4 (rad), as joint encoders see them."""
+        ...
+
+    def set_joint_torques(self, tau: tuple[float, float, float, float], delay: float = 0.0) -> None:
+        """Joint torques J1..J4 (N m) from ``delay`` s past the present instant, held until the next call."""
         ...
 
     def elbow_and_tool_speed(self) -> tuple[float, float]:

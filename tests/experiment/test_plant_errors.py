@@ -10,7 +10,7 @@ import pytest
 
 from sim_backend.drivers import world_config
 from sim_backend.world import ArmWorld
-from wamrt.config import ConfigError, EmulatorSettings, Scenario, scenario_from_table
+from wamrt.config import IDEAL_PLANT, ConfigError, EmulatorSettings, Scenario, scenario_from_table
 from wamrt.experiment.runner import load_trace, run_experiment
 from wamrt.model import TRUE_PARAMS, PlanarWamModel, gravity_torque, jacobian, mass_matrix
 from wamrt.model import linalg2 as la
@@ -20,7 +20,7 @@ Q = (-1.0, 1.2)
 
 
 def _world(**errors) -> ArmWorld:
-    return ArmWorld(world_config(EmulatorSettings(surface=False, **errors)))
+    return ArmWorld(world_config(EmulatorSettings(surface=False, **{**IDEAL_PLANT, **errors})))
 
 
 def _rate_after_one_step(w: ArmWorld, tau) -> tuple[float, float]:

@@ -7,6 +7,7 @@ import time
 
 import pytest
 
+from sim_backend.drive_train import RIGID_DRIVE
 from sim_backend.drivers import LockstepDriver, RealtimeDriver, world_config
 from sim_backend.encoders import planar_counts, quantise
 from sim_backend.world import NO_FRICTION, ArmWorld, SurfaceConfig, WorldConfig
@@ -31,7 +32,9 @@ def _cartesian_pd(w: ArmWorld, target, vt=(0.0, 0.0), kp=(3e4, 3e4), kd=(300.0, 
 
 @pytest.mark.parametrize("stiffness", [1000.0, 2000.0, 5000.0])
 def test_static_push_gives_the_configured_stiffness(stiffness):
-    w = ArmWorld(WorldConfig(friction=NO_FRICTION, surface=SurfaceConfig(stiffness=stiffness)))
+    w = ArmWorld(
+        WorldConfig(drive=RIGID_DRIVE, friction=NO_FRICTION, surface=SurfaceConfig(stiffness=stiffness))
+    )
     for depth in (0.005, 0.01, 0.02):
         w.reset(inverse_kinematics(w.model, (0.07, 0.5)))
         for _ in range(1500):
@@ -45,7 +48,7 @@ def test_static_push_gives_the_configured_stiffness(stiffness):
 
 @pytest.mark.parametrize("mu", [0.1, 0.2, 0.4])
 def test_sliding_friction_is_mu_times_normal_force(mu):
-    w = ArmWorld(WorldConfig(friction=NO_FRICTION, surface=SurfaceConfig(friction=mu)))
+    w = ArmWorld(WorldConfig(drive=RIGID_DRIVE, friction=NO_FRICTION, surface=SurfaceConfig(friction=mu)))
     w.reset(inverse_kinematics(w.model, (0.07, 0.45)))
     for _ in range(500):
         _cartesian_pd(w, (0.1, 0.45), kp=(1500.0, 3e4))
@@ -65,7 +68,7 @@ def test_sliding_friction_is_mu_times_normal_force(mu):
 
 @pytest.mark.parametrize("friction", [True, False])
 def test_gravity_compensated_arm_stays_and_zero_torque_falls(friction):
-    cfg = WorldConfig() if friction else WorldConfig(friction=NO_FRICTION)
+    cfg = WorldConfig(drive=RIGID_DRIVE) if friction else WorldConfig(drive=RIGID_DRIVE, friction=NO_FRICTION)
     w = ArmWorld(cfg)
     q0 = inverse_kinematics(w.model, (-0.3, 0.55))
     w.reset(q0)
@@ -86,7 +89,7 @@ def test_gravity_compensation_with_the_wrong_model_drifts():
     """Only the true gravity holds the frictionless arm: the emulator is the plant, not the nominal model."""
     from wamrt.model import DATASHEET_PARAMS, PlanarWamModel
 
-    w = ArmWorld(WorldConfig(friction=NO_FRICTION))
+    w = ArmWorld(WorldConfig(drive=RIGID_DRIVE, friction=NO_FRICTION))
     wrong = PlanarWamModel.from_params(DATASHEET_PARAMS)
     w.reset(inverse_kinematics(w.model, (-0.3, 0.55)))
     x0 = w.truth().x
@@ -157,7 +160,7 @@ def test_bad_emulator_settings_are_rejected():
 
 
 def test_a_reading_part_way_through_a_step_is_the_joints_at_that_instant():
-    w = ArmWorld(WorldConfig(friction=NO_FRICTION))
+    w = ArmWorld(WorldConfig(drive=RIGID_DRIVE, friction=NO_FRICTION))
     w.reset(inverse_kinematics(w.model, (0.07, 0.45)))
     for _ in range(200):
         w.set_torque((0.0, 0.0))  # falling under gravity: the joints move
@@ -176,7 +179,7 @@ def test_a_torque_arriving_part_way_through_a_step_acts_for_the_rest_of_it():
     step applies it whole."""
 
     def next_rate(frac: float, tau: tuple[float, float]) -> tuple[float, float]:
-        w = ArmWorld(WorldConfig(friction=NO_FRICTION))
+        w = ArmWorld(WorldConfig(drive=RIGID_DRIVE, friction=NO_FRICTION))
         w.reset(inverse_kinematics(w.model, (0.07, 0.45)))
         g = gravity_torque(w.model, w.q)
         w.set_torque(g)

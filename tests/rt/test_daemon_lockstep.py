@@ -21,10 +21,14 @@ MODEL = PlanarWamModel.from_params(TRUE_PARAMS)
 Q_START = inverse_kinematics(MODEL, PaperTrajectory().sample(0.0).x)
 
 
-def make(rate: float = 500.0, tank: bool = False, controller: str = "smc") -> LockstepDaemon:
-    # A small tank, so that random stiffness increases really exhaust it.
+def make(
+    rate: float = 500.0, tank: bool = False, controller: str = "smc", tank_j: tuple[float, float] = (0.05, 0.2)
+) -> LockstepDaemon:
+    # A small tank (initial, max J), so that random stiffness increases really exhaust it.
     limits = (
-        ImpedanceLimits(energy_tank=True, tank_initial_j=0.05, tank_max_j=0.2) if tank else ImpedanceLimits()
+        ImpedanceLimits(energy_tank=True, tank_initial_j=tank_j[0], tank_max_j=tank_j[1])
+        if tank
+        else ImpedanceLimits()
     )
     cfg = ProcessConfig(
         loop=LoopSettings(rate_hz=rate),
@@ -37,9 +41,14 @@ def make(rate: float = 500.0, tank: bool = False, controller: str = "smc") -> Lo
 
 
 def run_into_contact(ld: LockstepDaemon) -> None:
-    """Approach (0.5 s) + phase 1 (2 s) + 0.5 s of sliding on the surface."""
-    n = round(3.0 * ld.daemon.rate_hz)
-    ld.step(n)
+    """Approach (0.5 s) + phase 1 (2 s) + about 0.5 s of sliding on the surface: until the tool is 1 mm into
+    it, within 3.6 s (the cable drive's stretch leaves the WAM-like arm a few tenths of a second later
+    than the ideal one)."""
+    ld.step(round(3.0 * ld.daemon.rate_hz))
+    for _ in range(round(0.6 * ld.daemon.rate_hz)):
+        if ld.plant.truth().penetration > 0.001:
+            break
+        ld.step()
     assert ld.daemon.mode == "active", ld.daemon.fault
     assert ld.plant.truth().penetration > 0.001
 
@@ -243,7 +252,7 @@ def test_lost_replies_hold_then_fault_and_recover_after_reset():
 
 @pytest.mark.slow
 def test_energy_tank_never_goes_negative_under_random_operator_changes():
-    ld = make(rate=250.0, tank=True)
+    ld = make(rate=250.0, tank=True, tank_j=(0.02, 0.08))
     try:
         # Random stiffness changes whip the tool past the safety board's 1 m/s now and then; this test is
         # about the tank: the emulated board never velocity-faults here (VL2 = 0, as setVelocityLimit(0)).

@@ -46,14 +46,16 @@ RATES = [(1e-3 * (-1) ** k, -1e-3 * (-1) ** k) for k in range(20)] + [
 def test_the_dry_friction_flips_over_two_cycles_at_500_hz() -> None:
     fs = max(MODEL.params.fs1, MODEL.params.fs2)
     steps = _max_step(_run(FrictionFeedforward(MODEL, FRICTION_SLEW_S), RATES))
-    assert steps <= 2.0 * fs * DT / FRICTION_SLEW_S + 1e-3
-    assert steps < 1.5  # the daemon's bumpless-switch bound is 2 N m per cycle, for everything together
+    # the slewed dry part, plus the viscous part's own step at RATES' largest change of rate (0.01 rad/s)
+    viscous = max(MODEL.params.fv1, MODEL.params.fv2) * 0.01
+    assert steps <= 2.0 * fs * DT / FRICTION_SLEW_S + viscous + 1e-3
+    assert steps < 1.75  # the daemon's bumpless-switch bound is 2 N m per cycle, for everything together
 
 
 def test_without_the_slew_it_steps_by_twice_the_static_friction() -> None:
-    """What the slew fixes: sgn(qd_hat) flips the feed-forward by 2 F_s in one cycle (2.6 N m on q2)."""
+    """What the slew fixes: sgn(qd_hat) flips the feed-forward by 2 F_s in one cycle (about 3 N m)."""
     assert _max_step(_run(FrictionFeedforward(MODEL, 0.0), RATES)) == pytest.approx(
-        2.0 * MODEL.params.fs2, rel=0.02
+        2.0 * max(MODEL.params.fs1, MODEL.params.fs2), rel=0.02
     )
 
 

@@ -54,7 +54,7 @@ port = {bus_port}
 [loop]
 rate_hz = {loop_rate_hz}
 hold_cycles = {max(50, int(loop_rate_hz))}
-reply_timeout_us = {min(2000.0, 0.5e6 / loop_rate_hz)}
+reply_timeout_us = {min(2000.0, max(800.0, 0.5e6 / loop_rate_hz))}
 
 [zenoh]
 arm = "{arm}"

@@ -15,7 +15,7 @@ from __future__ import annotations
 import itertools
 
 from sim_backend.drivers import world_config
-from sim_backend.pucks.emulated_arm import EmulatedArm, LockStepClock
+from sim_backend.pucks.emulated_arm import LOCKSTEP_PACING, NO_PACING, EmulatedArm, LockStepClock
 from sim_backend.world import ArmWorld, Truth
 from wamrt.config import Scenario
 from wamrt.model.linalg2 import Vec2
@@ -43,6 +43,7 @@ class BusPlant:
             drop_probability=drop_probability,
             seed=seed,
             vl2_m_s=scenario.emulator.safety_vl2_m_s,
+            pacing=LOCKSTEP_PACING if scenario.emulator.bus_timing else NO_PACING,
         )
         self._debt = 0.0
         self.clock = LockStepClock(self.arm, self._advance, max_step_s=self.world.dt)

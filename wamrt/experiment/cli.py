@@ -25,6 +25,10 @@ RATE = number_in(50.0, 2000.0, "Hz")
 PLANTS = {"inprocess": "inprocess", "bus": "virtual"}
 """``--plant``: the emulated arm called directly, or through the CAN codec and the emulated pucks on
 python-can's virtual bus (``run_experiment(bus=...)``)."""
+SCENARIO_PLANT_HELP = (
+    "scenario file whose [emulator] is the plant to run the excitation on (default: the default plant; "
+    "the shipped ideal_plant scenario is the rigid-body one)"
+)
 IDENTIFY_OUT = Path("out/identify/identified.json")
 TRAIN_OUT = Path("out/train/network.json")
 
@@ -250,7 +254,10 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from wamrt.experiment.identify import identify
 
     out = output_path(args.out, args.install, IDENTIFY_OUT, DEFAULT_IDENTIFIED_PATH)
-    result = identify(out_path=out, duration=args.duration, seed=args.seed, verbose=not args.json)
+    em = load_scenario(args.scenario).emulator if args.scenario else None
+    result = identify(
+        out_path=out, duration=args.duration, seed=args.seed, verbose=not args.json, emulator=em
+    )
     if args.json:
         print(json.dumps(result, indent=2, allow_nan=True))
     print(_written("identified set", out, args.install, "[daemon] model"), file=_text_out(args))
@@ -271,6 +278,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         seed=args.seed,
         lr=args.lr or TRAIN_LR,
         verbose=not args.json,
+        emulator=load_scenario(args.scenario).emulator if args.scenario else None,
     )
     if args.json:
         print(json.dumps(report, indent=2, allow_nan=True))
@@ -423,6 +431,7 @@ def register(sub: Any) -> None:
     )
     c.add_argument("--duration", type=DURATION, default=60.0, help="excitation run, s (default 60)")
     c.add_argument("--seed", type=int, default=1)
+    c.add_argument("--scenario", help=SCENARIO_PLANT_HELP)
     c.add_argument("--json", action="store_true", help="print the result as JSON")
     c.set_defaults(func=cmd_identify)
 
@@ -439,5 +448,6 @@ def register(sub: Any) -> None:
     c.add_argument("--epochs", type=positive_int, help="default 4000 (identify.TRAIN_EPOCHS)")
     c.add_argument("--lr", type=positive, help="Adam learning rate, default 0.05 (identify.TRAIN_LR)")
     c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--scenario", help=SCENARIO_PLANT_HELP)
     c.add_argument("--json", action="store_true", help="print the report as JSON")
     c.set_defaults(func=cmd_train)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+import msgspec
 import numpy as np
 
 from sim_backend.drivers import LockstepDriver, world_config
@@ -32,13 +33,16 @@ def excitation_run(
     st: ExcitationSettings | None = None,
     seed: int = 0,
     progress: Callable[[int, int], None] | None = None,
+    emulator: EmulatorSettings | None = None,
 ) -> ExcitationData:
-    """Track the excitation on the emulator in free space; return the recorded data."""
+    """Track the excitation on the emulator in free space (``emulator``'s plant, default the default
+    plant; its surface is removed and its seed is ``seed``); return the recorded data."""
     st = st or ExcitationSettings()
     ref = excitation_reference(st, seed)
-    world = ArmWorld(world_config(EmulatorSettings(surface=False, seed=seed)))
+    em = msgspec.structs.replace(emulator or EmulatorSettings(), surface=False, seed=seed)
+    world = ArmWorld(world_config(em))
     h = 1.0 / st.rate_hz
-    drv = LockstepDriver(world, h)
+    drv = LockstepDriver(world, h, bus_timed=em.bus_timing)
     nominal = PlanarWamModel.from_params(DATASHEET_PARAMS)
     dp = DATASHEET_PARAMS
 
@@ -84,7 +88,9 @@ def excitation_run(
             Q[k] = q
             QDT[k] = world.qd
             meas = drv.apply(tau)
-            TAU[k] = world.truth().tau_applied
+            # The torque a real arm knows is the one it commanded: what the motors made of it (their
+            # torque constants) is part of what the fit and the network must learn.
+            TAU[k] = tau
             if progress is not None and (k % 500 == 0 or k == n - 1):
                 progress(k + 1, n)
     finally:

@@ -40,6 +40,7 @@ from wamrt.compensator.identification import (
     stribeck_least_squares,
 )
 from wamrt.compensator.network import N_HIDDEN, NeuralCompensator, train_network
+from wamrt.config import EmulatorSettings
 from wamrt.experiment.excitation import excitation_run
 from wamrt.experiment.progress import Progress
 from wamrt.model.model import PlanarWamModel
@@ -71,10 +72,17 @@ def torch_threads(n: int) -> None:
     torch.set_num_threads(n)
 
 
-def _run(label: str, st: ExcitationSettings, seed: int, show: bool = True) -> ExcitationData:
-    """An excitation run, its progress on stderr (``show``)."""
+def _run(
+    label: str,
+    st: ExcitationSettings,
+    seed: int,
+    show: bool = True,
+    emulator: EmulatorSettings | None = None,
+) -> ExcitationData:
+    """An excitation run on ``emulator``'s plant (default: the default plant), its progress on stderr
+    (``show``)."""
     with Progress(round(st.duration * st.rate_hz), label, "cycles", enabled=show, leave=False) as bar:
-        return excitation_run(st, seed, bar).trimmed(1.0)
+        return excitation_run(st, seed, bar, emulator).trimmed(1.0)
 
 
 def _rms_masked(residual: np.ndarray, mask: np.ndarray) -> list[float]:
@@ -167,13 +175,16 @@ def identify(
     duration: float = 60.0,
     seed: int = TRAIN_SEED,
     verbose: bool = True,
+    emulator: EmulatorSettings | None = None,
 ) -> dict[str, Any]:
     """Excitation run, least squares; write {base, stribeck, params, condition_number, coulomb (the paper's
     Eq. (1) fit of the same run: the ``identified_coulomb`` nominal model), held_out_rms_torque_residual,
-    excitation} JSON to ``out_path``."""
+    excitation} JSON to ``out_path``. ``emulator``: the plant to identify (a scenario's ``[emulator]``;
+    default: the default plant)."""
     st = ExcitationSettings(duration=duration)
-    data = _run("excitation", st, seed, verbose)
-    held = _run("held-out", ExcitationSettings(duration=max(20.0, duration / 2)), HELD_OUT_SEED, verbose)
+    data = _run("excitation", st, seed, verbose, emulator)
+    held_st = ExcitationSettings(duration=max(20.0, duration / 2))
+    held = _run("held-out", held_st, HELD_OUT_SEED, verbose, emulator)
     theta, fit, cond = stribeck_least_squares(
         data.q, data.qd, data.qdd, data.tau, data.qd_dry, data.smoothing
     )
@@ -273,6 +284,7 @@ def train(
     verbose: bool = True,
     hidden: int = N_HIDDEN,
     lr: float = TRAIN_LR,
+    emulator: EmulatorSettings | None = None,
 ) -> dict[str, Any]:
     """Train the 6-8-2 network on tau - tau_identified from a fresh excitation run (the identification's
     run, seed ``TRAIN_SEED``), leaving each joint's stiction samples out of its loss, and write it to
@@ -281,8 +293,9 @@ def train(
     held-out RMS residual per joint of every model, with the ``compensation`` summary."""
     require_torch()
     model = load_identified(identified_path)
-    data = _run("excitation", ExcitationSettings(duration=duration), TRAIN_SEED, verbose)
-    held = _run("held-out", ExcitationSettings(duration=max(20.0, duration / 2)), HELD_OUT_SEED, verbose)
+    data = _run("excitation", ExcitationSettings(duration=duration), TRAIN_SEED, verbose, emulator)
+    held_st = ExcitationSettings(duration=max(20.0, duration / 2))
+    held = _run("held-out", held_st, HELD_OUT_SEED, verbose, emulator)
     torch_threads(2)
     net = _fit_network("training", data, model, epochs, lr, seed, hidden, verbose)
     eq1 = coulomb_model(data)

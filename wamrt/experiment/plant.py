@@ -58,7 +58,8 @@ class InprocessPlant:
 
     def __init__(self, scenario: Scenario, rate_hz: float) -> None:
         self.world = ArmWorld(world_config(scenario.emulator))
-        self.link = PlantLink(self.world, rate_hz, scenario.emulator.safety_vl2_m_s)
+        em = scenario.emulator
+        self.link = PlantLink(self.world, rate_hz, em.safety_vl2_m_s, bus_timed=em.bus_timing)
 
     @property
     def driver(self) -> ArmDriver:

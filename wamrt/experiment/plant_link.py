@@ -8,6 +8,8 @@ emulated pucks and applies what the pucks would apply, with the same arithmetic:
   host's p2jp of the pucks' counts);
 - torques: the host's j2mt x IPNM, floored, clamped to each puck's MT (within the 14-bit packed frame's
   +-8191), then the pucks' torque / IPNM mapped to the joints (``units.applied_joint_torques``);
+- the bus's own timing (``[emulator] bus_timing``, :mod:`wamrt.protocol.bus_timing`): the encoders read
+  one request frame after the cycle began, the torque acts a whole cycle's bus time after it;
 - the safety puck's state: active from the start; a host E-stop or idle is honoured, a host activate from
   idle ignored (as the safety module does); motor pucks set idle apply no torque.
 
@@ -20,7 +22,7 @@ from __future__ import annotations
 from sim_backend.encoders import planar_counts, planar_from_counts
 from sim_backend.world import ArmWorld, Truth
 from wamrt.model.linalg2 import Vec2
-from wamrt.protocol import units
+from wamrt.protocol import bus_timing, units
 from wamrt.protocol.host_driver import JointReading, LinkState
 from wamrt.protocol.properties import DEFAULT_VL2, VELOCITY_SCALE, SafetyMode
 
@@ -38,9 +40,17 @@ class PlantLink:
     """An ``ArmWorld`` behind the cycle, stepped one control period at a time by :meth:`advance`."""
 
     def __init__(
-        self, world: ArmWorld, rate_hz: float, vl2_m_s: float = DEFAULT_VL2 / VELOCITY_SCALE
+        self,
+        world: ArmWorld,
+        rate_hz: float,
+        vl2_m_s: float = DEFAULT_VL2 / VELOCITY_SCALE,
+        bus_timed: bool = False,
     ) -> None:
         self.world = world
+        self.latch_s = bus_timing.LATCH_S if bus_timed else 0.0
+        """Cycle start -> the encoders latched, s."""
+        self.torque_delay_s = bus_timing.CYCLE_S if bus_timed else 0.0
+        """Cycle start -> the torque applied, s."""
         self.period = 1.0 / rate_hz
         self.substeps = max(1, round(self.period / world.dt))
         if self.period < world.dt * 0.999:
@@ -54,7 +64,8 @@ class PlantLink:
     def read(self) -> JointReading:
         w = self.world
         self._cycle += 1
-        counts = planar_counts(w.q)
+        q4 = w.joint_positions(self.latch_s)
+        counts = planar_counts((q4[1], q4[3]))
         q = planar_from_counts(counts)
         return JointReading(
             self._cycle,
@@ -74,7 +85,7 @@ class PlantLink:
 
     def send_torques(self, tau: tuple[float, float]) -> None:
         on = self._motors_on and self.safety_mode == SafetyMode.ACTIVE
-        self.world.set_torque(puck_torques(tau) if on else (0.0, 0.0))
+        self.world.set_torque(puck_torques(tau) if on else (0.0, 0.0), self.torque_delay_s)
 
     def set_idle(self) -> None:
         self._motors_on = False
