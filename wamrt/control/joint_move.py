@@ -41,7 +41,8 @@ class JointMoveController:
         # The settings as native attributes: the law reads them every cycle.
         self._k_p: Vec2 = st.K_p
         self._k_d: Vec2 = st.K_d
-        self._friction: bool = st.friction
+        self.friction_on: bool = st.friction
+        """Compensate the friction this cycle (the settings' ``friction``, unless the caller turns it off)."""
         self._band: float = st.friction_band
         self._lambda: float = st.friction_lambda
         self.target: tuple[Vec2, Vec2, Vec2] | None = None
@@ -66,7 +67,7 @@ class JointMoveController:
         ma = la.matvec(t.M, qdd_r)
         tau0 = ma[0] + t.Cqd[0] + t.G[0] + inp.dtau[0] + k_p[0] * e[0] + k_d[0] * ev[0]
         tau1 = ma[1] + t.Cqd[1] + t.G[1] + inp.dtau[1] + k_p[1] * e[1] + k_d[1] * ev[1]
-        if self._friction:
+        if self.friction_on:
             lam = self._lambda
             w = (qd_r[0] + lam * e[0], qd_r[1] + lam * e[1])
             fr = friction_along(self.model, inp.qd, w, self._band)

@@ -8,6 +8,7 @@ A rejected request raises :class:`RequestRejectedError` (its message is the reas
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -17,9 +18,12 @@ from wamrt.config import ProcessConfig
 from wamrt.control.factory import CONTROLLER_NAMES, CONTROLLERS
 from wamrt.control.impedance import ImpedanceParams
 from wamrt.impedance_rules import NAMES, ImpedanceBounds
+from wamrt.model.kinematics import forward_kinematics
+from wamrt.model.linalg2 import Vec2
 from wamrt.protocol.host_driver import HostDriver
 from wamrt.protocol.properties import SafetyMode
 from wamrt.rt.cycle import Cycle
+from wamrt.rt.reference import JOINT_SPEED
 from wamrt.rt.supervisor import FaultKind
 from wamrt.wire.modes import Mode
 
@@ -62,7 +66,48 @@ class Activate:
     """Resume the controller: at once if the safety puck is active, else ask it (SET MODE = 2)."""
 
 
-Command = SetController | SetImpedance | ResetFault | EStop | Idle | Activate
+@dataclass(frozen=True, slots=True)
+class MoveTo:
+    """A joint-space move to ``q`` (rad) peaking at ``speed`` (rad/s), then the hold of q in position control
+    (``TaskSequencer.move_to``), already checked by :func:`move_request`."""
+
+    q: Vec2
+    speed: float
+
+
+@dataclass(frozen=True, slots=True)
+class ResumeTask:
+    """End an operator's pose: the task starts again from where the arm rests."""
+
+
+Command = SetController | SetImpedance | ResetFault | EStop | Idle | Activate | MoveTo | ResumeTask
+
+POSE_LIMITS: tuple[tuple[float, float], tuple[float, float]] = ((-2.0, 2.0), (-0.9, 3.1))
+"""The joint ranges an operator's pose must lie within, rad: the WAM's J2 and J4 stops."""
+
+
+def move_request(q: object, speed: object, cfg: ProcessConfig, cycle: Cycle) -> MoveTo:
+    """A checked :class:`MoveTo`: q two finite angles within ``POSE_LIMITS``, the tool inside the safety
+    workspace there, speed within (0, ``JOINT_SPEED``] rad/s. Raises RequestRejectedError."""
+    ok = (
+        isinstance(q, list | tuple)
+        and len(q) == 2
+        and all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in q)
+    )
+    if not ok:
+        raise RequestRejectedError(f"q: expected two finite joint angles [q1, q2] (rad), got {q!r}")
+    assert isinstance(q, list | tuple)
+    target = (float(q[0]), float(q[1]))
+    for i, (v, (lo, hi)) in enumerate(zip(target, POSE_LIMITS, strict=True)):
+        if not lo <= v <= hi:
+            raise RequestRejectedError(f"q[{i}] = {v} rad is outside the joint's range [{lo}, {hi}] rad")
+    x = forward_kinematics(cycle.model, target)
+    sl = cfg.safety
+    if not (sl.workspace_x[0] < x[0] < sl.workspace_x[1] and sl.workspace_z[0] < x[1] < sl.workspace_z[1]):
+        raise RequestRejectedError(f"the tool at q = {list(target)} would be outside the safety workspace")
+    if isinstance(speed, bool) or not isinstance(speed, int | float) or not 0.0 < speed <= JOINT_SPEED:
+        raise RequestRejectedError(f"speed: expected a number within (0, {JOINT_SPEED}] rad/s, got {speed!r}")
+    return MoveTo(target, float(speed))
 
 
 class Pending:
@@ -121,6 +166,15 @@ def execute(
             ramp.snap()
         report("params", {"impedance_target": imp_table(c.target)})
         return {"target": imp_table(ramp.target), "effective": imp_table(ramp.effective)}
+    if isinstance(c, MoveTo | ResumeTask):
+        if mode is not Mode.ACTIVE:
+            raise RequestRejectedError(f"the arm is not active (mode {mode.value})")
+        if isinstance(c, ResumeTask):
+            seq.resume()
+            return {"phase": seq.last.phase.value}
+        duration = seq.move_to(cycle.q, c.q, c.speed)
+        report("pose", {"q": list(c.q), "speed": c.speed, "duration_s": duration})
+        return {"q": list(c.q), "duration_s": duration}
     if driver is None or mode is Mode.DISCONNECTED:
         raise RequestRejectedError("the bus session is not up")
     if isinstance(c, Idle):

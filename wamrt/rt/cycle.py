@@ -160,7 +160,7 @@ class Cycle:
         self.q, self.tau_in, self.dtau_in = q, mgr.tau, mgr.dtau
         est, terms = self.estimator.update(q, mgr.tau, dt, mgr.dtau, self.sequencer.free_motion)
         self.terms = terms
-        if verdict is Verdict.ACTIVATE:
+        if verdict is Verdict.ACTIVATE or self.sequencer.restart_requested:
             self.t_active = t
             self.sequencer.start(q, terms.x, self.driver.vl2_m_s if self.driver is not None else 0.0)
         stuck = self.estimator.observer.stuck

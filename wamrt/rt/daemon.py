@@ -164,6 +164,15 @@ class ControlDaemon:
         """Resume the controller (the safety puck active), or ask the safety puck to activate."""
         return self._submit(cmd.Activate())
 
+    def move_to(self, q: object, speed: object) -> dict[str, Any]:
+        """A joint-space move to q (rad) at ``speed`` (rad/s), then its hold in position control, from the
+        next cycle (``wamrt calibrate``). Raises RequestRejectedError."""
+        return self._submit(cmd.move_request(q, speed, self.cfg, self.cycle))
+
+    def resume_task(self) -> dict[str, Any]:
+        """End an operator's pose (``move_to``): the task starts again from there."""
+        return self._submit(cmd.ResumeTask())
+
     def _apply(self, req: Pending) -> None:
         """At a cycle boundary, in the loop thread (or synchronously when no loop runs)."""
         try:

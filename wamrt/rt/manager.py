@@ -37,6 +37,7 @@ from wamrt.model.model import PlanarWamModel
 from wamrt.rt.friction_feedforward import FrictionFeedforward
 from wamrt.rt.sequencer import Task
 from wamrt.rt.supervisor import TorqueLimit
+from wamrt.wire.modes import Phase
 
 log = logging.getLogger(__name__)
 
@@ -150,7 +151,12 @@ class ControllerManager:
     def follow(self, task: Task) -> None:
         """The task's joint-space move: the mover's target, and the switches at the move's start and end."""
         if task.move:
-            self.mover.target = task.joint
+            mover = self.mover
+            mover.target = task.joint
+            # An operator's pose is held as libbarrett's joint position control holds it, without friction
+            # compensation: the arm rests held by its stiction from the side it came from (which a gravity
+            # calibration cancels by coming from both sides), not at a point the compensation dithered to.
+            mover.friction_on = mover.settings.friction and task.phase is not Phase.POSE
             upcoming = self._pending if self._pending is not None else self.controller
             if upcoming is not self.mover:
                 self.switch(self.mover)

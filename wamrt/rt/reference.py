@@ -61,7 +61,7 @@ class _CartesianSegment:
         return CartesianRef((px, pz), (vx, vz), (ax, az))
 
 
-class _JointSegment:
+class JointSegment:
     """A rest-to-rest quintic per joint from ``q0`` to ``q1`` (rad), sampled as a Cartesian reference."""
 
     def __init__(self, model: PlanarWamModel, q0: Vec2, q1: Vec2, speed: float) -> None:
@@ -142,7 +142,7 @@ class LoopingReference:
         self._t_paper_own = t_paper
         start = self.sampler.sample(0.0)
         self.q_start = inverse_kinematics(model, start.x, elbow_positive=True)
-        self.approach = _JointSegment(model, q_now, self.q_start, speed)
+        self.approach = JointSegment(model, q_now, self.q_start, speed)
         end = self._paper(self.t_paper)
         # Rest after STOP_S where a constant deceleration from the end velocity would stop (half the
         # distance the end velocity alone would cover); the quintic also absorbs the end acceleration.
@@ -152,7 +152,7 @@ class LoopingReference:
         """False: the arm starts at the paper's start pose, the paper's motion at t = 0 (no approach)."""
         self._cycle0 = self.approach.duration if approach else 0.0
         """Start of the current paper run, s since activation."""
-        self.back: _JointSegment | None = None
+        self.back: JointSegment | None = None
         """The current return move (built when it begins)."""
 
     def _paper(self, u: float) -> CartesianRef:
@@ -175,7 +175,7 @@ class LoopingReference:
             return ReferenceSample(self.stop.sample(u), -1.0, Phase.STOP, None)
         u -= STOP_S
         if self.back is None:
-            self.back = _JointSegment(self.model, q_now, self.q_start, self.speed)
+            self.back = JointSegment(self.model, q_now, self.q_start, self.speed)
         back = self.back
         if u >= back.duration:  # the next paper run
             self._cycle0 += self.t_paper + STOP_S + back.duration

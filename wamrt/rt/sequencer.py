@@ -8,6 +8,11 @@ The task (``[daemon] reference``):
   (``[controller.move]``) drives the arm there, and the selected controller takes over when the move ends;
 - ``hold``: hold the tool where the arm was activated.
 
+Between two activations the operator may take the arm to a pose instead (:meth:`TaskSequencer.move_to`,
+``rpc/move_to``, what ``wamrt calibrate`` drives): a rest-to-rest joint-space move there, then the hold of
+that pose, both by the joint-space move's law in position control whatever controller is selected (phase
+``pose``, free space), until :meth:`TaskSequencer.resume` restarts the task from where the arm rests.
+
 Two options serve the lock-step experiments without a second loop: ``approach=False`` starts on the paper's
 motion at once (the arm placed at its start pose), and ``trajectory`` gives the scenario's own reference.
 
@@ -27,7 +32,7 @@ from __future__ import annotations
 
 from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
-from wamrt.rt.reference import LoopingReference, peak_speeds
+from wamrt.rt.reference import JointSegment, LoopingReference, peak_speeds
 from wamrt.trajectory import CartesianRef, PaperTrajectory
 from wamrt.trajectory_settings import TrajectorySettings
 from wamrt.values import Value
@@ -113,6 +118,33 @@ class TaskSequencer:
         """When the task started from rest (t, s), while the start window is open; < 0: closed."""
         self.last = Task(_AT_REST, Phase.NONE, None, False, False, False)
         """The task of the last cycle."""
+        self._t = 0.0
+        """t of the last ``next``, s since activation."""
+        self._pose_move: JointSegment | None = None
+        """The operator's pose move and hold (``move_to``), while it lasts; it started at ``_pose_t0``."""
+        self._pose_t0 = 0.0
+        self.restart_requested = False
+        """``resume`` was asked: the cycle restarts the task (``start``) at its next update."""
+
+    @property
+    def posing(self) -> bool:
+        """The arm is on its way to, or holds, an operator's pose (``move_to``)."""
+        return self._pose_move is not None
+
+    def move_to(self, q_now: Vec2, q: Vec2, speed: float) -> float:
+        """From the arm's pose ``q_now`` to ``q`` (rad), a rest-to-rest joint-space move peaking at ``speed``
+        (rad/s), then the hold of q, from the next cycle on. Returns the move's duration, s."""
+        seg = JointSegment(self.model, q_now, q, speed)
+        self._pose_move = seg
+        self._pose_t0 = self._t
+        self.restart_requested = False
+        self._start_free_at = -1.0
+        return seg.duration
+
+    def resume(self) -> None:
+        """End the operator's pose: the task starts again from where the arm rests (``restart_requested``)."""
+        if self._pose_move is not None:
+            self.restart_requested = True
 
     def speed_scale(self, vl2: float) -> float:
         """The fraction of its own speed the paper's motion may run at under a safety puck with VL2 = ``vl2``
@@ -127,19 +159,30 @@ class TaskSequencer:
         (m/s; 0: none) bounds the task's speed."""
         self._pose = CartesianRef(x, (0.0, 0.0), (0.0, 0.0))
         self._ref = None
+        from_pose = self._pose_move is not None and self.restart_requested
+        self._pose_move = None
+        self.restart_requested = False
         if self.task == "paper-loop":
             traj = PaperTrajectory(self.trajectory) if self.trajectory is not None else None
             self.time_scale = self.speed_scale(vl2)
             self._ref = LoopingReference(
                 self.model, q, traj, T_PAPER, approach=self.approach, time_scale=self.time_scale
             )
-        self.end_move()
+        if from_pose:
+            # The move's law holds the arm: the task's first cycle hands over from it (or keeps it moving).
+            self._start_free_at = -1.0
+            self.moving = True
+            self.free_motion = True
+        else:
+            self.end_move()
         if self._ref is not None and not self.approach:
             self._open_start_window(0.0)
 
     def stop(self) -> None:
         """No task (idle, fault)."""
         self._ref = None
+        self._pose_move = None
+        self.restart_requested = False
         self.last = Task(self.last.ref, Phase.NONE, None, False, False, False)
 
     def end_move(self) -> None:
@@ -159,9 +202,20 @@ class TaskSequencer:
     def next(self, t: float, q: Vec2, tracking: bool, stuck: tuple[bool, bool]) -> Task:
         """The task at t (s since activation, never decreasing), the arm at q (rad); ``tracking``: the
         selected controller follows the reference; ``stuck``: the observer's stuck joints (last update)."""
+        self._t = t
+        pose = self._pose_move
+        if pose is not None:
+            u = t - self._pose_t0
+            self.moving = True
+            self.free_motion = True
+            self.last = Task(pose.sample(u), Phase.POSE, pose.joints(u), True, False, False)
+            return self.last
         ref = self._ref
         if ref is None:
-            self.last = Task(self._pose, Phase.NONE, None, False, False, False)
+            handover = self.moving  # after an operator's pose: the selected controller holds from here
+            self.moving = False
+            self.free_motion = False
+            self.last = Task(self._pose, Phase.NONE, None, False, handover, False)
             return self.last
         sample = ref.sample(t, q)
         move = sample.joint is not None and tracking

@@ -36,6 +36,9 @@ class Phase(StrEnum):
     """The short Cartesian stop after it."""
     RETURN = "return"
     """The joint-space move back to the task's start."""
+    POSE = "pose"
+    """A joint-space move to a pose the operator asked for (``rpc/move_to``, ``wamrt calibrate``) and the
+    hold there in joint position control, until the task is resumed (``rpc/resume_task``)."""
 
 
 MODES = tuple(m.value for m in Mode)
