@@ -66,8 +66,21 @@ PHASE_LABELS = {
     "paper": "the paper's motion",
     "stop": "stop",
     "return": "return (joint-space move)",
+    "pose": "operator's pose (position control)",
     "none": "no task",
 }
+
+
+def payload_warning(st: dict[str, Any]) -> str:
+    """The state's payload flag (``payload_change_n``: a persistent free-space force along z) as the
+    operator's warning, or "" when none."""
+    v = st.get("payload_change_n")
+    if not isinstance(v, int | float) or isinstance(v, bool) or not math.isfinite(v):
+        return ""
+    return (
+        f"PAYLOAD CHANGED? f_z {v:+.1f} N in free space (about {abs(v) / 9.81:.1f} kg): "
+        "re-run wamrt calibrate"
+    )
 
 
 def urdf_path() -> Path:
@@ -482,6 +495,9 @@ class Dashboard:
             warnings.append("incomplete cycles (position replies missing)")
         if "late" in recent:
             warnings.append("late cycles")
+        payload = payload_warning(st)
+        if payload:
+            warnings.insert(0, payload)
         phase = str(st.get("phase", ""))
         label = PHASE_LABELS.get(phase, phase)
         colour = "#e67700" if warnings else "#2b8a3e"
@@ -489,6 +505,7 @@ class Dashboard:
         body = " &middot; ".join([f"phase: {label}", *warnings])
         return (
             f'<div id="wamrt-estimate" data-degraded="{1 if warnings else 0}" '
+            f'data-payload="{1 if payload else 0}" '
             f'style="border:2px solid {colour};color:{colour};padding:4px 10px;border-radius:6px;'
             "font-family:sans-serif;font-size:0.85em;line-height:1.3em;box-sizing:border-box;height:3.4em;"
             f'overflow:hidden"><b>{head}</b> &middot; {body}</div>'

@@ -282,6 +282,9 @@ class DaemonSettings(Settings, frozen=True):
     """paper-loop: the paper scenario in a loop, joined to the arm's pose; hold: hold the pose."""
     switch_blend_s: float = 0.2
     """Time constant of the bumpless torque blend at a controller switch, s."""
+    gravity_calibration: str = ""
+    """A gravity calibration file (JSON, written by ``wamrt calibrate``) whose first moments replace the
+    nominal model's gravity for the controllers and the observer; empty: none (the model's own)."""
 
     def __post_init__(self) -> None:
         if self.model not in NOMINAL_MODELS and not _is_path(self.model):

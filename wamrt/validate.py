@@ -72,6 +72,13 @@ def artifact_problems(cfg: ProcessConfig) -> list[str]:
             NeuralCompensator.from_json(path)
         except (OSError, ValueError, KeyError, TypeError) as e:
             found.append(f"daemon.compensator: cannot load {cfg.daemon.compensator!r}: {e}")
+    if cfg.daemon.gravity_calibration:
+        from wamrt.gravity.calfile import load_calibration
+
+        try:
+            load_calibration(cfg.daemon.gravity_calibration)
+        except ConfigError as e:
+            found.append(str(e))
     return found
 
 

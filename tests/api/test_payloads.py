@@ -46,7 +46,7 @@ def _snapshot(**kw: object) -> Snapshot:
         s=(0.0, 0.0), gains={"L": [1.0, 2.0]}, imp_effective=p, imp_target=p, tank_j=float("nan"),
         period_error_us=3.0, compute_us=40.0, overruns=0, fault="", t_cycle=1.0, phase="paper",
         xd_d=(0.0, 0.1), xdd_d=(0.0, 0.0), stuck=(False, True), incomplete_cycles=0, late_cycles=0,
-        t_irregular=-math.inf,
+        t_irregular=-math.inf, dtau=(0.1, -0.1), payload_change_n=math.nan,
     )  # fmt: skip
     base.update(kw)
     return Snapshot(**base)  # type: ignore[arg-type]

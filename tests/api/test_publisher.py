@@ -35,6 +35,7 @@ def _snap(seq: int, v: float = 0.5, **kw: Any) -> Snapshot:
         period_error_us=3.0, compute_us=40.0 + v, overruns=seq // 7, fault="", t_cycle=seq * 2e-3,
         phase="paper", xd_d=(v, 0.0), xdd_d=(0.0, -v), stuck=(seq % 2 == 0, False),
         incomplete_cycles=seq // 3, late_cycles=seq // 5, t_irregular=-math.inf,
+        dtau=(0.1, -0.1), payload_change_n=math.nan,
     )  # fmt: skip
     base.update(kw)
     return Snapshot(**base)

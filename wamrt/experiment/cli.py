@@ -188,6 +188,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         nominal=args.nominal,
         compensator=compensator,
         start=args.start,
+        gravity_calibration=args.gravity_calibration or "",
     )
     keys = (
         "controller",
@@ -350,6 +351,13 @@ def register(sub: Any) -> None:
         help="datasheet | true | identified | identified_coulomb (the Eq. (1) fit) | PATH",
     )
     c.add_argument("--compensator", default="default", help="none | default | PATH (network weights)")
+    c.add_argument(
+        "--gravity-calibration",
+        metavar="F",
+        default=None,
+        help="a gravity calibration file (wamrt calibrate) whose gravity replaces the nominal model's, as "
+        "[daemon] gravity_calibration does (single runs; default: none)",
+    )
     c.add_argument("--compare", action="store_true", help="run smc, id, position (+ sign SMC) and compare")
     c.add_argument(
         "--ensemble",

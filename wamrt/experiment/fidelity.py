@@ -150,16 +150,14 @@ def lockstep_trace(
     from wamrt.experiment.plant import make_plant
     from wamrt.experiment.runner import HOME_Q
     from wamrt.rt.build import build_cycle
-    from wamrt.rt.service import load_compensator, nominal_model
+    from wamrt.rt.service import daemon_model, load_compensator
 
     rate = cfg.loop.rate_hz
     n = round(duration_s * rate)
     rec = TraceRecorder(n, ())
     plant = make_plant(scenario, rate, "inprocess")
     try:
-        cycle = build_cycle(
-            cfg, nominal_model(cfg.daemon.model), None, load_compensator(cfg.daemon.compensator)
-        )
+        cycle = build_cycle(cfg, daemon_model(cfg), None, load_compensator(cfg.daemon.compensator))
         run_cycle(cycle, plant, (HOME_Q[0] + start_offset, HOME_Q[1] + start_offset), n, rec)
         counts = {"incomplete_cycles": float(cycle.supervisor.incomplete_cycles)}
     finally:

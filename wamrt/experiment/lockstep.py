@@ -11,7 +11,7 @@ from wamrt.control.base import TorqueCompensator
 from wamrt.experiment.bus_plant import BusPlant
 from wamrt.model.model import PlanarWamModel
 from wamrt.rt.daemon import ControlDaemon
-from wamrt.rt.service import load_compensator, nominal_model
+from wamrt.rt.service import daemon_model, load_compensator
 from wamrt.wire.modes import Mode
 
 
@@ -33,7 +33,7 @@ class LockstepDaemon:
         self.config = cfg = config or ProcessConfig()
         self.scenario = scenario or Scenario(emulator=cfg.emulator)
         self.plant = BusPlant(self.scenario, cfg.loop.rate_hz)
-        model = model if model is not None else nominal_model(cfg.daemon.model)
+        model = model if model is not None else daemon_model(cfg)
         comp = load_compensator(cfg.daemon.compensator) if isinstance(compensator, str) else compensator
         traj = None if approach else self.scenario.trajectory
         self.daemon = ControlDaemon(

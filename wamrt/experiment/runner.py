@@ -183,6 +183,7 @@ def run_experiment(
     label: str | None = None,
     start_offset: Vec2 = (0.0, 0.0),
     start: str = "task",
+    gravity_calibration: str = "",
 ) -> dict[str, Any]:
     """Run one deterministic lock-step experiment; return its metrics and, if ``out_dir`` is given, write
     ``metrics.json``, ``trace.npz`` and the plots there.
@@ -191,7 +192,9 @@ def run_experiment(
     ``observer``: hosm|gmo|fd|truth (settings from ``scenario.observer``); None: ``default_observer()``.
     ``nominal``: the model the controller and observers use; ``compensator``: the torque compensator.
     ``shadow_observers``: baselines run on the same data (default: gmo and fd when available, minus the
-    main one). ``seed`` seeds the emulator's noise. ``start``: ``STARTS``; ``start_offset`` (rad) moves the
+    main one). ``gravity_calibration``: a calibration file (``wamrt calibrate``) whose gravity replaces the
+    nominal model's, as ``[daemon] gravity_calibration`` does for the daemon. ``seed`` seeds the emulator's
+    noise. ``start``: ``STARTS``; ``start_offset`` (rad) moves the
     start pose on both joints (the members of an ensemble).
     """
     from wamrt.settings import replace
@@ -203,6 +206,11 @@ def run_experiment(
     scenario = replace(scenario, emulator=replace(scenario.emulator, seed=seed))
     imp = ImpedanceParams(*scenario.impedance.matrices())
     model, model_label = resolve_nominal(nominal)
+    if gravity_calibration:
+        from wamrt.gravity.calfile import calibrated_model, load_calibration
+
+        model = calibrated_model(model, load_calibration(gravity_calibration).moments)
+        model_label = f"{model_label} + gravity calibration {gravity_calibration}"
     comp, comp_label = resolve_compensator(compensator)
     name = controller if isinstance(controller, str) else controller.name
     obs_kind = observer or default_observer()

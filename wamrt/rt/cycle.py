@@ -30,6 +30,7 @@ from wamrt.model.model import PlanarWamModel
 from wamrt.protocol.host_driver import JointReading
 from wamrt.rt.estimator import Estimator
 from wamrt.rt.manager import ControllerManager
+from wamrt.rt.payload_watch import PayloadWatch
 from wamrt.rt.sequencer import Task, TaskSequencer
 from wamrt.rt.supervisor import FaultKind, Supervisor, Verdict
 from wamrt.wire.modes import Mode
@@ -109,6 +110,8 @@ class Cycle:
         """``time.perf_counter`` when the last reading was in (the benches split a cycle's compute time)."""
         self.decided_s = 0.0
         """``time.perf_counter`` when the last torque was decided."""
+        self.payload = PayloadWatch()
+        """A persistent free-space force (a payload changed since the gravity calibration?)."""
 
     @property
     def est(self) -> ObserverOutput:
@@ -156,6 +159,7 @@ class Cycle:
             return mgr.idle(q)
         if verdict is Verdict.ACTIVATE:
             self.estimator.reset(q)
+            self.payload.reset()
             mgr.start(q)
         self.q, self.tau_in, self.dtau_in = q, mgr.tau, mgr.dtau
         est, terms = self.estimator.update(q, mgr.tau, dt, mgr.dtau, self.sequencer.free_motion)
@@ -168,6 +172,7 @@ class Cycle:
         if task.handover:
             self.estimator.reset(q, est.qd_hat)
         mgr.follow(task)
+        self.payload.update(t, est.f_ext_hat[1], task.move)
         xd_hat = la.matvec(terms.J, est.qd_hat)
         imp = self.ramp.update(dt, la.sub(terms.x, task.ref.x), la.sub(xd_hat, task.ref.xd))
         self.imp = imp

@@ -116,7 +116,7 @@ def snapshot(
     sup = cycle.supervisor
     reading = cycle.reading
     if sup.mode is Mode.DISCONNECTED or reading is None:
-        q = qd = tau = x = xd_hat = f_hat = i_e = s = _ZERO
+        q = qd = tau = dtau = x = xd_hat = f_hat = i_e = s = _ZERO
         x_d = xd_d = xdd_d = _ZERO
         stuck = (False, False)
         tank_j = math.nan
@@ -124,6 +124,7 @@ def snapshot(
         est = cycle.est
         q = reading.q_planar
         qd, f_hat, tau, i_e, s = est.qd_hat, est.f_ext_hat, cycle.manager.tau, cycle.i_e, cycle.s
+        dtau = cycle.manager.dtau
         x = forward_kinematics(cycle.model, q)
         xd_hat = la.matvec(jacobian(cycle.model, q), qd)
         task_ref = cycle.task.ref
@@ -138,6 +139,8 @@ def snapshot(
         q=q,
         qd_hat=qd,
         tau=tau,
+        dtau=dtau,
+        payload_change_n=cycle.payload.change_n,
         x=x,
         x_d=x_d,
         xd_hat=xd_hat,

@@ -20,6 +20,17 @@ def nominal_model(spec: str) -> PlanarWamModel:
         raise ConfigError(f"daemon.model: cannot load {spec!r}: {e}") from e
 
 
+def daemon_model(cfg: ProcessConfig) -> PlanarWamModel:
+    """The daemon's model: ``[daemon] model``, with the gravity of ``[daemon] gravity_calibration`` when one
+    is named. ConfigError naming the key and the file when either does not load (nothing is applied)."""
+    model = nominal_model(cfg.daemon.model)
+    if not cfg.daemon.gravity_calibration:
+        return model
+    from wamrt.gravity.calfile import calibrated_model, load_calibration
+
+    return calibrated_model(model, load_calibration(cfg.daemon.gravity_calibration).moments)
+
+
 def load_compensator(spec: str) -> TorqueCompensator | None:
     if not spec:
         return None
@@ -76,5 +87,5 @@ def make_daemon(
             port.spin_s = 2.0 * cfg.loop.reply_timeout_us * 1e-6
         return HostDriver(port, host_config(cfg))
 
-    model = nominal_model(cfg.daemon.model)
+    model = daemon_model(cfg)
     return ControlDaemon(cfg, link, model, load_compensator(cfg.daemon.compensator))

@@ -97,6 +97,9 @@ class Snapshot(NamedTuple):
     q: Annotated[Vec2, F("measured joint angles (WAM J2, J4)", "rad", JOINT)]
     qd_hat: Annotated[Vec2, F("estimated joint rates", "rad/s", JOINT)]
     tau: Annotated[Vec2, F("commanded joint torques", "N m", JOINT)]
+    dtau: Annotated[
+        Vec2, F("the compensator's part of tau (the model adds it to its own terms)", "N m", JOINT)
+    ]
     x: Annotated[Vec2, F("tool point", "m", WORLD)]
     x_d: Annotated[Vec2, F("reference tool point", "m", WORLD)]
     xd_hat: Annotated[Vec2, F("estimated tool velocity", "m/s", WORLD)]
@@ -111,6 +114,15 @@ class Snapshot(NamedTuple):
             "per joint: the observer found it stuck in friction (its share of f_hat is ambiguous by the "
             "joint's stiction)",
             frame=JOINT,
+        ),
+    ]
+    payload_change_n: Annotated[
+        float,
+        F(
+            "a force estimate along z that persisted where no contact is expected (joint-space moves; "
+            "wamrt.rt.payload_watch): a payload changed since the gravity calibration? null: none",
+            "N",
+            nullable=True,
         ),
     ]
     gains: Annotated[
