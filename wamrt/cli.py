@@ -98,6 +98,7 @@ def _register_optional(sub: Any) -> None:
     """Commands whose modules register themselves (experiment, identify, train, daemon, ...)."""
     for module in (
         "wamrt.experiment.cli",
+        "wamrt.calibration.cli",
         "wamrt.rt.cli",
         "sim_backend.cli",
         "wamrt.api.cli",

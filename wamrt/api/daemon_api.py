@@ -12,7 +12,8 @@
 
 - ``wam/<arm>/events``: the daemon's events (a thread of this process, both publishers).
 - ``wam/<arm>/alive``: a liveliness token while the daemon runs.
-- ``wam/<arm>/rpc/{get,set_controller,set_impedance,reset_fault,estop,idle,activate}``: queryables
+- ``wam/<arm>/rpc/{get,set_controller,set_impedance,reset_fault,estop,idle,activate,move_to,resume_task}``:
+  queryables
   (``wamrt.api.rpc``); all but ``get`` need the control token.
 
 Nothing here waits for the loop thread, and the only code of this package the loop runs is
@@ -132,6 +133,8 @@ class DaemonApi:
                 keys.rpc("estop"): self._estop,
                 keys.rpc("idle"): self._idle,
                 keys.rpc("activate"): self._activate,
+                keys.rpc("move_to"): self._move_to,
+                keys.rpc("resume_task"): self._resume_task,
             },
         )
         self.publisher = publisher_kind(cfg, publisher)
@@ -305,6 +308,15 @@ class DaemonApi:
     def _idle(self, payload: bytes | None) -> Mapping[str, Any]:
         payloads.parse_request(payload, (), self.token)
         return self._stamp(_call(self.daemon.idle))
+
+    def _move_to(self, payload: bytes | None) -> Mapping[str, Any]:
+        """A joint-space move to ``q`` at ``speed``, then its hold in position control (the arm active)."""
+        req = payloads.parse_request(payload, ("q", "speed"), self.token)
+        return self._stamp(_call(self.daemon.move_to, req.get("q"), req.get("speed", 0.5)))
+
+    def _resume_task(self, payload: bytes | None) -> Mapping[str, Any]:
+        payloads.parse_request(payload, (), self.token)
+        return self._stamp(_call(self.daemon.resume_task))
 
     def _activate(self, payload: bytes | None) -> Mapping[str, Any]:
         """Activate; when the safety puck has to be asked, wait (in this RPC worker, not the loop) for the

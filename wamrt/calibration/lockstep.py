@@ -94,25 +94,35 @@ def calibrate_lockstep(
     settings: ProcedureSettings | None = None,
     rate_hz: float = 500.0,
     progress: Callable[[str], None] = lambda line: None,
+    passes: int = 2,
 ) -> GravityCalibration:
     """The calibration procedure lock-step against ``scenario``'s emulated arm (its ``[emulator]``: a
-    ``payload_kg`` the controllers do not know), the daemon's cycle on ``model``."""
-    cfg = lockstep_config(scenario, rate_hz)
-    plant = make_plant(scenario, rate_hz)
-    try:
-        cycle = build_cycle(cfg, model, None, compensator)
-        session = LockstepSession(cfg, cycle, plant)
-        return run_procedure(
-            session,
-            poses,
-            settings,
-            arm="lockstep",
-            mode="lockstep",
-            model=model.params.name,
-            progress=progress,
-        )
-    finally:
-        plant.close()
+    ``payload_kg`` the controllers do not know), the daemon's cycle on ``model``.
+
+    ``passes``: each pass after the first holds the arm with the previous pass's gravity (as a live daemon
+    does once the file is loaded): a heavy unknown tool leaves the first pass's holds far from their poses
+    (the move's PD error is the gravity error over its gain, 0.1 rad on the elbow for 2 kg), where the
+    approaches from below and above are no longer symmetric."""
+    from wamrt.gravity.calfile import calibrated_model
+
+    held = model
+    cal: GravityCalibration | None = None
+    for _ in range(passes):
+        cfg = lockstep_config(scenario, rate_hz)
+        plant = make_plant(scenario, rate_hz)
+        try:
+            cycle = build_cycle(cfg, held, None, compensator)
+            session = LockstepSession(cfg, cycle, plant)
+            name = model.params.name
+            cal = run_procedure(
+                session, poses, settings, arm="lockstep", mode="lockstep", model=name, progress=progress
+            )
+        finally:
+            plant.close()
+        held = calibrated_model(model, cal.moments)
+    if cal is None:
+        raise CalibrationError(f"passes must be >= 1, got {passes}")
+    return cal
 
 
 def free_space_scenario(scenario: Scenario) -> Scenario:
