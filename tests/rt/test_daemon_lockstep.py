@@ -22,7 +22,10 @@ Q_START = inverse_kinematics(MODEL, PaperTrajectory().sample(0.0).x)
 
 
 def make(
-    rate: float = 500.0, tank: bool = False, controller: str = "smc", tank_j: tuple[float, float] = (0.05, 0.2)
+    rate: float = 500.0,
+    tank: bool = False,
+    controller: str = "smc",
+    tank_j: tuple[float, float] = (0.05, 0.2),
 ) -> LockstepDaemon:
     # A small tank (initial, max J), so that random stiffness increases really exhaust it.
     limits = (

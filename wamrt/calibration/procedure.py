@@ -29,17 +29,20 @@ from wamrt.model.linalg2 import Vec2
 from wamrt.rt.reference import JOINT_SPEED
 
 POSES: tuple[Vec2, ...] = (
-    (-0.3, -0.6),
-    (-0.3, 0.7),
-    (-0.7, 1.6),
-    (-0.7, 0.3),
     (-1.1, 2.5),
     (-1.0, 1.3),
+    (-0.7, 1.6),
+    (-0.5, 0.3),
+    (-0.3, 0.7),
+    (-0.3, -0.6),
 )
 """The planar poses (rad), in the order visited: q1 over [-1.1, -0.3] and q1 + q2 over [-0.9, 1.4] (both
 vectors observable), the tool behind the surface (x <= -0.07 m) and within 0.5 m of the shoulder's
 vertical, so that a 2 kg tool is held within the torque limit; the joint-space moves between them stay
-behind the surface too."""
+behind the surface too. The folded pose nearest the power-on pose comes first, and the upper arm stays
+near upright where the forearm reaches out (a 2 kg tool sags the first pass's holds by up to 0.17 rad): a
+move straight from the power-on pose to an extended pose swings the tool 0.9 m out behind the shoulder,
+where a 2 kg tool the model does not know yet needs more than J2's 25 N m limit and the arm falls."""
 APPROACH_RAD: Vec2 = (0.03, 0.1)
 """Each pose is approached from this far below and above, per joint, rad: libbarrett's 0.03 rad on the
 shoulder; the elbow is held by the move's softer gain (``[controller.move] K_p``, 60 N m/rad against
