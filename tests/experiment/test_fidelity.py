@@ -107,8 +107,9 @@ def test_a_short_run_of_both_sides_pairs_every_sample() -> None:
     assert live["faults"] == [] and lock["faults"] == []
     for fig in ("velocity_error_rms", "free_force_rms"):
         assert all(math.isfinite(v) for v in live[fig] + lock[fig]), fig
-    # the first 5 s are the approach (a joint-space move) and the paper's free start: no phantom force
-    assert max(lock["free_force_rms"]) < 0.5
+    # the first 5 s are the approach (a joint-space move) and the paper's free start: no phantom force (the
+    # WAM-like plant's floor, its ripple and cable ringing, is about 0.7 N; 0.5 N on the ideal plant)
+    assert max(lock["free_force_rms"]) < 1.0
     assert "live/lock-step" in format_report(res)
 
 

@@ -8,7 +8,8 @@ import math
 
 import pytest
 
-from wamrt.config import ProcessConfig
+from wamrt.compensator.artifacts import IDEAL_PLANT_IDENTIFIED_PATH, IDEAL_PLANT_NETWORK_PATH
+from wamrt.config import IDEAL_PLANT, DaemonSettings, EmulatorSettings, ProcessConfig
 from wamrt.experiment.lockstep import LockstepDaemon
 from wamrt.model import linalg2 as la
 from wamrt.model.kinematics import jacobian
@@ -74,11 +75,14 @@ def test_the_loop_runs_its_phases_and_moves_in_joint_space(loop_rows: list[dict[
 
 
 def test_free_space_shows_no_phantom_force(loop_rows: list[dict[str, object]]) -> None:
+    """No systematic force in free space (a 1 kg tool unknown to the model would show 9.8 N along z). The
+    WAM-like plant's own floor is 0.64 / 0.6 N RMS: the ripple and the cable's ringing, which no model of
+    (q, qd, qdd) represents (0.5 N on the ideal plant)."""
     free = _free(loop_rows)
     assert len(free) > 0.4 * len(loop_rows)
     for axis in (0, 1):
         rms = math.sqrt(sum(r["f_hat"][axis] ** 2 for r in free) / len(free))  # type: ignore[index]
-        assert rms < 0.5, f"free-space force estimate RMS along {'xz'[axis]}: {rms:.2f} N"
+        assert rms < 1.0, f"free-space force estimate RMS along {'xz'[axis]}: {rms:.2f} N"
 
 
 def test_no_joint_breaks_away_faster_than_its_reference(loop_rows: list[dict[str, object]]) -> None:
@@ -95,7 +99,16 @@ def test_no_joint_breaks_away_faster_than_its_reference(loop_rows: list[dict[str
 
 
 def test_idle_publishes_no_force_and_activation_starts_the_observer_at_rest() -> None:
-    ld = LockstepDaemon(ProcessConfig())
+    """On the ideal plant, with its identified set and network: this is about the daemon's observer reset
+    at activation, not the WAM-like arm's own settling on its cables after the brakes release."""
+    ld = LockstepDaemon(
+        ProcessConfig(
+            emulator=EmulatorSettings(**IDEAL_PLANT),
+            daemon=DaemonSettings(
+                model=str(IDEAL_PLANT_IDENTIFIED_PATH), compensator=str(IDEAL_PLANT_NETWORK_PATH)
+            ),
+        )
+    )
     try:
         ld.bring_up(HOME)
         ld.plant.arm.press("idle")

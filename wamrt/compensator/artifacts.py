@@ -16,6 +16,10 @@ from wamrt.model.params import PARAMETER_SETS, PlanarWamParams
 DATA_DIR = Path(__file__).resolve().parent / "data"
 DEFAULT_IDENTIFIED_PATH = DATA_DIR / "identified_params.json"
 DEFAULT_NETWORK_PATH = DATA_DIR / "compensator.json"
+IDEAL_PLANT_IDENTIFIED_PATH = DATA_DIR / "ideal_plant" / "identified_params.json"
+"""The identified set of the ideal plant (``wamrt/scenarios/ideal_plant.toml``), for comparison runs."""
+IDEAL_PLANT_NETWORK_PATH = DATA_DIR / "ideal_plant" / "compensator.json"
+"""The network trained on the ideal plant."""
 
 
 def load_params(path: str | Path) -> PlanarWamParams:

@@ -127,8 +127,7 @@ def snapshot(
         dtau = cycle.manager.dtau
         x = forward_kinematics(cycle.model, q)
         xd_hat = la.matvec(jacobian(cycle.model, q), qd)
-        task_ref = cycle.task.ref
-        x_d, xd_d, xdd_d = task_ref.x, task_ref.xd, task_ref.xdd
+        x_d, xd_d, xdd_d = cycle.task.ref.x, cycle.task.ref.xd, cycle.task.ref.xdd
         stuck = cycle.estimator.observer.stuck
     phase = cycle.task.phase if sup.mode is Mode.ACTIVE else Phase.NONE
     return Snapshot(
