@@ -175,6 +175,48 @@ def test_a_group_get_p_gets_four_replies_before_any_puck_hears_one(lockstep: Loc
     assert replies == [(ids.position_reply_id(m.node), m.position_reply()) for m in arm.motors]
 
 
+def test_bus_pacing_latches_the_encoders_and_holds_the_replies_as_a_can_bus_would(lockstep: LockStep) -> None:
+    """Live pacing (``[emulator] bus_timing``): the replies leave no earlier than the 375 us a 1 Mbit/s bus
+    takes for the request and four replies, and carry the encoders 75 us after the request; lock-step
+    pacing never waits."""
+    from sim_backend.pucks.emulated_arm import LIVE_PACING, LOCKSTEP_PACING
+    from wamrt.protocol import bus_timing
+
+    lockstep.host.startup()
+    arm = lockstep.arm
+    lockstep.frames()
+    arm.plant.qd[3] = 10.0  # J4 turning at 10 rad/s: the latch instant shows in the counts
+    counts_now = arm.motors[3].position_reply()
+    arm.pacing = LIVE_PACING
+    sent: list[float] = []
+
+    class Stamping:
+        def __init__(self, port: FramePort) -> None:
+            self.port = port
+
+        def send(self, arb_id: int, data: bytes) -> bool:
+            sent.append(time.monotonic())
+            return self.port.send(arb_id, data)
+
+        def __getattr__(self, name: str) -> object:
+            return getattr(self.port, name)
+
+    arm.port = Stamping(arm.port)  # type: ignore[assignment]
+    for _ in range(5):
+        sent.clear()
+        t_in = time.monotonic()
+        arm._serve((ids.ID_GET_P_GROUP4, codec.GET_P_PAYLOAD, time.time()), t_in, None)
+        assert len(sent) == 4 and min(sent) >= t_in + bus_timing.REPLIES_S
+    replies = [f for f in lockstep.frames() if f[0] == ids.position_reply_id(4)]
+    # 75 us at 10 rad/s through J4's 18:1 is 13.5e-3 motor rad, 8.8 counts: the latched reading is ahead
+    assert replies and replies[-1][1] != counts_now
+    arm.port = arm.port.port  # type: ignore[attr-defined]
+    arm.pacing = LOCKSTEP_PACING
+    t0 = time.monotonic()
+    arm.handle_frame(ids.ID_GET_P_GROUP4, codec.GET_P_PAYLOAD)
+    assert time.monotonic() - t0 < bus_timing.REPLIES_S  # lock-step: no wall-clock wait
+
+
 def test_a_missed_request_is_waited_for_asleep_not_polled(lockstep: LockStep) -> None:
     """Once the host's period is learned, a request that does not come must not keep the answering thread
     polling (at its real-time priority it would take the CPU a late host needs)."""

@@ -280,6 +280,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         lr=args.lr or TRAIN_LR,
         verbose=not args.json,
         emulator=load_scenario(args.scenario).emulator if args.scenario else None,
+        plots=args.plots,
     )
     if args.json:
         print(json.dumps(report, indent=2, allow_nan=True))
@@ -457,5 +458,10 @@ def register(sub: Any) -> None:
     c.add_argument("--lr", type=positive, help="Adam learning rate, default 0.05 (identify.TRAIN_LR)")
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--scenario", help=SCENARIO_PLANT_HELP)
+    c.add_argument(
+        "--plots",
+        help="folder for the paper's Figs. 4-5 over the held-out run (fig04_torque_q1.png, "
+        "fig05_torque_q2.png; the results page shows them from docs/results)",
+    )
     c.add_argument("--json", action="store_true", help="print the report as JSON")
     c.set_defaults(func=cmd_train)

@@ -285,12 +285,14 @@ def train(
     hidden: int = N_HIDDEN,
     lr: float = TRAIN_LR,
     emulator: EmulatorSettings | None = None,
+    plots: str | Path | None = None,
 ) -> dict[str, Any]:
     """Train the 6-8-2 network on tau - tau_identified from a fresh excitation run (the identification's
     run, seed ``TRAIN_SEED``), leaving each joint's stiction samples out of its loss, and write it to
     ``out_path``. For the report, a second network of the same settings is trained on the residual of the
     paper's Eq. (1) least squares of the same run (the paper's pairing; not written). Print and return the
-    held-out RMS residual per joint of every model, with the ``compensation`` summary."""
+    held-out RMS residual per joint of every model, with the ``compensation`` summary. ``plots``: a folder for
+    the paper's Figs. 4-5 over the held-out run (:mod:`wamrt.experiment.compensation_plots`)."""
     require_torch()
     model = load_identified(identified_path)
     data = _run("excitation", ExcitationSettings(duration=duration), TRAIN_SEED, verbose, emulator)
@@ -315,6 +317,19 @@ def train(
         },
     )
     report["compensation"] = compensation_summary(report)
+    if plots is not None:
+        from wamrt.experiment.compensation_plots import plot_compensation
+
+        plot_compensation(
+            Path(plots),
+            held.t,
+            held.tau,
+            {
+                "datasheet": predict_torque(ds, held),
+                "identified": tau_id,
+                "identified + network": tau_id + network_torque(net, held),
+            },
+        )
     net.to_json(
         out_path,
         {

@@ -41,8 +41,9 @@ COMPENSATION_MODELS = (
 )
 
 
-def _compensation(rep: dict[str, Any]) -> list[str]:
-    """The held-out torque-residual table of ``wamrt train`` and its per-pairing reductions."""
+def _compensation(rep: dict[str, Any], fig_dir: str = "", figures: tuple[str, ...] = ()) -> list[str]:
+    """The held-out torque-residual table of ``wamrt train`` and its per-pairing reductions, and the Figs.
+    4-5 traces when ``figures`` (file names in ``fig_dir``) exist."""
     sf = rep.get("stiction_fraction", [0.0, 0.0])
     lines = [
         "",
@@ -68,11 +69,20 @@ def _compensation(rep: dict[str, Any]) -> list[str]:
         for base, c in comp.items():
             red = " / ".join(f"{100 * v:.1f} %" for v in c["reduction"])
             lines.append(f"| {base} | {red} | {_fmt(c['datasheet_ratio'])} |")
+    if figures:
+        lines += [
+            "",
+            "Figs. 4-5 (the paper's), held-out run: measured torque and each model's prediction, with the "
+            "residuals (`wamrt train --plots docs/results`).",
+            "",
+        ]
+        lines += [f"![{name}]({fig_dir}/{name})" for name in figures]
     return lines
 
 
-def render(summary: dict[str, Any], fig_dir: str) -> str:
-    """The Markdown text for a summary whose figures live in ``fig_dir`` (relative to the document)."""
+def render(summary: dict[str, Any], fig_dir: str, compensation_figures: tuple[str, ...] = ()) -> str:
+    """The Markdown text for a summary whose figures live in ``fig_dir`` (relative to the document);
+    ``compensation_figures``: the Figs. 4-5 files present there."""
     runs = [k for k, v in summary.items() if isinstance(v, dict) and "controller" in v]
     ens = summary.get("ensemble")
     command = f"{COMMAND} --ensemble {ens['members']}" if isinstance(ens, dict) else COMMAND
@@ -137,7 +147,7 @@ def render(summary: dict[str, Any], fig_dir: str) -> str:
                 f"| {k} | {_fmt(v['force_estimate_rms_error'])} | {_fmt(v['velocity_estimate_rms_error'])} |"
             )
     if isinstance(summary.get("compensation"), dict):
-        lines += _compensation(summary["compensation"])
+        lines += _compensation(summary["compensation"], fig_dir, compensation_figures)
     lines += ["", "## Figures", ""]
     for fig_id, f in summary.get("plots", {}).items():
         lines.append(f"- {fig_id}: ![{fig_id}]({fig_dir}/{f})")
@@ -156,7 +166,10 @@ def write_results_doc(summary_path: str | Path, out_md: str | Path) -> Path:
     summary = json.loads(summary_path.read_text())
     out = Path(out_md)
     rel = os.path.relpath(summary_path.parent, out.parent)
-    text = render(summary, rel)
+    from wamrt.experiment.compensation_plots import FIGURES
+
+    present = tuple(f for f in FIGURES if (summary_path.parent / f).exists())
+    text = render(summary, rel, present)
     paper_path = summary_path.parent / "paper" / "summary.json"
     paper = json.loads(paper_path.read_text()) if paper_path.exists() else None
     extra = pairing_section(summary, paper, f"{rel}/paper")
