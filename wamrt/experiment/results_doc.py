@@ -80,6 +80,28 @@ def _compensation(rep: dict[str, Any], fig_dir: str = "", figures: tuple[str, ..
     return lines
 
 
+def _plant(em: dict[str, Any]) -> str:
+    """One sentence naming the emulated plant of a run's ``[emulator]`` table."""
+    from wamrt.config import IDEAL_PLANT
+
+    if em and all(em.get(k) in (v, list(v) if isinstance(v, tuple) else v) for k, v in IDEAL_PLANT.items()):
+        return "Emulated arm: the ideal plant (rigid, the controllers' own model structure)."
+    parts = []
+    if em.get("cable", True):
+        parts.append("cable drive with rotors (the encoders read the motor side)")
+    if any(em.get("kt_error", ())):
+        parts.append("torque-constant errors")
+    if em.get("cogging_nm", 0.0):
+        parts.append("torque ripple")
+    if em.get("load_friction", 0.0):
+        parts.append("load-dependent friction")
+    if em.get("forearm_moment_scale", 1.0) != 1.0 or em.get("upper_arm_moment_scale", 1.0) != 1.0:
+        parts.append("the arm's own first moments")
+    if em.get("bus_timing", True):
+        parts.append("a 1 Mbit/s CAN bus's timing")
+    return "Emulated arm: the WAM-like plant (" + ", ".join(parts) + ")." if parts else ""
+
+
 def render(summary: dict[str, Any], fig_dir: str, compensation_figures: tuple[str, ...] = ()) -> str:
     """The Markdown text for a summary whose figures live in ``fig_dir`` (relative to the document);
     ``compensation_figures``: the Figs. 4-5 files present there."""
@@ -98,6 +120,8 @@ def render(summary: dict[str, Any], fig_dir: str, compensation_figures: tuple[st
         f"Observer `{first['observer']}`, nominal model `{first['nominal_model']}`, compensator "
         f"`{first['compensator']}`, {first['duration_s']} s at {first['rate_hz']} Hz. Pairs are x / z "
         "(world) or q1 / q2 (joints).",
+        "",
+        _plant(first.get("scenario", {}).get("emulator", {})),
         "",
         "| metric | " + " | ".join(runs) + " |",
         "|---|" + "---|" * len(runs),
