@@ -28,6 +28,7 @@ from typing import Any
 from wamrt.config import Scenario
 from wamrt.control.impedance import ImpedanceParams
 from wamrt.experiment import PAIRINGS
+from wamrt.experiment.provenance import provenance
 from wamrt.experiment.runner import (
     TorqueCompensator,
     compensator_training_report,
@@ -317,5 +318,6 @@ def compare(
                 progress(k + 1, ensemble)
         summary["ensemble"] = ensemble_summary(members)
         summary["ensemble"]["figures"] = figures_summary(figs)
+    summary["provenance"] = provenance()
     (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
     return summary

@@ -43,6 +43,7 @@ from wamrt.compensator.network import N_HIDDEN, NeuralCompensator, train_network
 from wamrt.config import EmulatorSettings
 from wamrt.experiment.excitation import excitation_run
 from wamrt.experiment.progress import Progress
+from wamrt.experiment.provenance import provenance
 from wamrt.model.model import PlanarWamModel
 from wamrt.model.params import DATASHEET_PARAMS, TRUE_PARAMS
 
@@ -207,6 +208,7 @@ def identify(
         "coulomb": coulomb_entry(data),
         "held_out_rms_torque_residual": report,
         "excitation": {"duration_s": duration, "seed": seed, "held_out_seed": HELD_OUT_SEED},
+        "provenance": provenance(),
     }
     Path(out_path).parent.mkdir(parents=True, exist_ok=True)
     Path(out_path).write_text(json.dumps(out, indent=2) + "\n")
@@ -339,6 +341,7 @@ def train(
             "seed": seed,
             "hidden": hidden,
             "excitation": {"duration_s": duration, "seed": TRAIN_SEED, "held_out_seed": HELD_OUT_SEED},
+            "provenance": provenance(),
         },
     )
     if verbose:
