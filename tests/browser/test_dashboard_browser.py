@@ -176,8 +176,10 @@ def test_estop_reset_activate_and_screenshot(stack: Any, page: Any, tmp_path: Pa
     # the estimate marker under the banner: the phase of the loop's reference, OK or DEGRADED
     marker = page.locator("#wamrt-estimate")
     marker.wait_for(timeout=30_000)
-    assert marker.get_attribute("data-degraded") in ("0", "1")
-    assert "phase:" in marker.inner_text()
+    # the attribute and the words agree: DEGRADED shown exactly when the marker says it is degraded
+    text = marker.inner_text()
+    assert marker.get_attribute("data-degraded") == ("1" if "DEGRADED" in text else "0"), text
+    assert "phase:" in text
     time.sleep(6.0)  # let the arm move and the plots fill a window
     for close in page.locator("button.mantine-Notification-closeButton").all():
         close.click()

@@ -105,8 +105,11 @@ def test_a_short_run_of_both_sides_pairs_every_sample() -> None:
     assert live["unpaired"] <= max(0.05 * live["cycles"], live["incomplete_cycles"])
     assert lock["unpaired"] == 0 and lock["incomplete_cycles"] == 0
     assert live["faults"] == [] and lock["faults"] == []
+    # the live run is the lock-step run's twin: its free-space figures within 1.5x of the lock-step's (the
+    # 40 s runs agree within 10 %; 5 s of a live run on a busy machine, more loosely)
     for fig in ("velocity_error_rms", "free_force_rms"):
-        assert all(math.isfinite(v) for v in live[fig] + lock[fig]), fig
+        for v, w in zip(live[fig], lock[fig], strict=True):
+            assert math.isfinite(v) and w / 1.5 <= v <= w * 1.5, (fig, live[fig], lock[fig])
     # the first 5 s are the approach (a joint-space move) and the paper's free start: no phantom force (the
     # WAM-like plant's floor, its ripple and cable ringing, is about 0.7 N; 0.5 N on the ideal plant)
     assert max(lock["free_force_rms"]) < 1.0

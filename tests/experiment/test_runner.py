@@ -59,14 +59,17 @@ def test_metrics_json_has_interface_keys(short_run):
 def test_short_run_values_are_physical(short_run):
     _, m = short_run
     assert m["first_contact_s"] is not None and 1.4 < m["first_contact_s"] < 2.2
-    # The impedance target with K_d = 200 N/m against a 2000 N/m surface, 2 cm past the face: a few N.
-    assert 1.0 < m["force_peak"][0] < 10.0
+    # The impedance target with K_d = 200 N/m against a 2000 N/m surface, 2 cm past the face, holds
+    # 200 x 2000 / 2200 x 0.02 = 3.6 N; the impact on the way in overshoots it (8.9 N measured, lock-step).
+    assert 3.6 < m["force_peak"][0] < 10.0
     assert all(math.isfinite(v) for v in m["impedance_error_rms"])
     # The truth pseudo-observer is exact.
     assert max(m["velocity_estimate_rms_error"]) < 1e-12
     assert max(m["force_estimate_rms_error"]) < 1e-12
-    assert max(m["position_error_rms_free"]) < 0.05
-    assert m["realtime_factor"] > 1.0
+    # Free-space tracking: 1.1 / 1.5 mm measured (the cable's stretch, which the motor encoders cannot see)
+    assert max(m["position_error_rms_free"]) < 0.005
+    # Lock-step in process runs well faster than real time (14x measured; wamrt bench prints the figure)
+    assert m["realtime_factor"] > 3.0
 
 
 def test_trace_and_plots_written(short_run):

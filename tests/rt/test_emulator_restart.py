@@ -88,7 +88,10 @@ def test_emulator_killed_then_restarted_without_restarting_the_daemon() -> None:
         latency_ms = (faults[0]["t"] - t_kill) * 1e3
         assert abs(daemon.fault_at - faults[0]["t"]) < 0.01
         print(f"fault reported {latency_ms:.1f} ms after the kill: {faults[0]['detail']}")
-        assert latency_ms < 1000.0  # the bench figure is ~hold_cycles periods (40 ms at 500 Hz)
+        # The fault comes once hold_cycles periods (40 ms at 500 Hz) have gone without replies, never
+        # before; 400 ms leaves room for this VM's stalls (up to about 115 ms), not for a lost fault.
+        hold_ms = daemon.cfg.loop.hold_cycles * 1e3 / daemon.cfg.loop.rate_hz
+        assert hold_ms - 2.0 <= latency_ms < 400.0, latency_ms
         assert "position repl" in faults[0]["detail"]["reason"]
 
         # The loop keeps running in fault (zero torque, still polling the bus).
@@ -130,9 +133,11 @@ def test_the_failover_bench_times_a_kill_and_the_recovery() -> None:
     r = run_failover_bench(rate_hz=500.0, repeats=1)
     assert r["hold_cycles"] == load_config(None).loop.hold_cycles and r["hold_ms"] == 40.0
     (latency,) = r["fault_latency_ms"]
-    # The fault comes after the held cycles (margin for a loaded machine; the bench prints the figure).
-    assert 0.0 < latency < 1000.0, r
+    # The fault comes after the held cycles, never before (the bench prints the figure; 400 ms: this VM's
+    # stalls).
+    assert r["hold_ms"] - 2.0 <= latency < 400.0, r
     assert r["fault_reasons"] == ["no position replies for 20 cycles"]
     assert r["loop_ran_in_fault"] == [True]
     (rec,) = r["recovery_s"]
-    assert rec is not None and rec < 30.0
+    # a new emulator (PyBullet and the pucks) and the daemon's start-up again: 1.1 s measured
+    assert rec is not None and rec < 6.0, rec

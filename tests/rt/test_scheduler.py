@@ -72,7 +72,9 @@ def test_the_spin_polls_and_warms_up_once_within_the_lead_before_each_release() 
             if kind == "warm":
                 warmed += 1
                 assert t <= rel.release_ns - lead_ns // 2 + 50_000
-    assert warmed >= 1  # on time, a release is warmed (nearly all of them on a quiet machine)
+    # on time, a release is warmed: nearly all of 50 on a quiet machine; a wake-up 350 us late (the spin
+    # starts 400 us early) skips one, which this VM's stalls do now and then, not for half of them
+    assert warmed >= 25, warmed
     assert work.polls > 50
 
 

@@ -102,6 +102,39 @@ def observer_errors(
     return f_err, _rms(qd_hat - qd)
 
 
+def force_yardsticks(
+    f: np.ndarray, f_err: list[float], t: np.ndarray, t_contact: float | None
+) -> dict[str, Any]:
+    """The force-estimate error against the contact force it estimates, over the settled contact (from
+    FORCE_SETTLE_S after the first contact, the window of ``f_err``): ``force_rms_settled`` per world axis
+    (N), ``force_estimate_rms_error_pct_of_axis_force`` = 100 x error / that axis's RMS force, the steady
+    normal force ``force_normal_steady`` = the median of |f_x| there (N; the surface's normal is x) and
+    ``force_estimate_rms_error_pct_of_normal_force`` = 100 x error / it, per axis. None without contact."""
+    keys = (
+        "force_rms_settled",
+        "force_estimate_rms_error_pct_of_axis_force",
+        "force_normal_steady",
+        "force_estimate_rms_error_pct_of_normal_force",
+    )
+    if t_contact is None:
+        return dict.fromkeys(keys)
+    settled = t >= t_contact + FORCE_SETTLE_S
+    if not settled.any():
+        return dict.fromkeys(keys)
+    rms = _rms(f, settled)
+    normal = float(np.median(np.abs(f[settled, 0])))
+    return {
+        "force_rms_settled": rms,
+        "force_estimate_rms_error_pct_of_axis_force": [
+            100.0 * e / r if r > 0.0 else None for e, r in zip(f_err, rms, strict=True)
+        ],
+        "force_normal_steady": normal,
+        "force_estimate_rms_error_pct_of_normal_force": [100.0 * e / normal for e in f_err]
+        if normal > 0.0
+        else None,
+    }
+
+
 def compute_metrics(
     cols: dict[str, list[float]],
     shadow_cols: dict[str, dict[str, list[float]]],
@@ -161,6 +194,7 @@ def compute_metrics(
     out["force_estimate_rms_error_pct_of_peak"] = (
         [100.0 * e / out["force_peak_norm"] for e in f_err] if out["force_peak_norm"] > 0 else None
     )
+    out.update(force_yardsticks(f, f_err, t, t_c))
     baselines: dict[str, Any] = {}
     for name, sc in shadow_cols.items():
         s = arrays(sc)
