@@ -276,6 +276,7 @@ def compare(
     if ensemble < 1:
         raise ValueError(f"ensemble must be >= 1, got {ensemble}")
     run_models(pairing, "id", nominal, compensator)  # refuses an unknown pairing before any run
+    started = provenance()
     from wamrt.experiment.plots import plot_compare
 
     out = Path(out_dir)
@@ -318,6 +319,6 @@ def compare(
                 progress(k + 1, ensemble)
         summary["ensemble"] = ensemble_summary(members)
         summary["ensemble"]["figures"] = figures_summary(figs)
-    summary["provenance"] = provenance()
+    summary["provenance"] = started
     (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
     return summary

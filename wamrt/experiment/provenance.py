@@ -16,6 +16,8 @@ from pathlib import Path
 from typing import Any
 
 _ROOT = Path(__file__).resolve().parents[2]
+CODE = ("wamrt", "sim_backend", "dashboard", "pyproject.toml")
+"""What "dirty" looks at: the code, not the results a regeneration is rewriting."""
 
 
 def _git(*args: str) -> str:
@@ -36,13 +38,13 @@ def _version() -> str:
 
 
 def provenance() -> dict[str, Any]:
-    """{commit (the checkout's HEAD, "" outside a git checkout), dirty (uncommitted changes to tracked
-    files), version, date (UTC, ISO 8601), command (this process's argv), machine {host, platform, cpus,
+    """{commit (the checkout's HEAD, "" outside a git checkout), dirty (uncommitted changes to the tracked
+    code, :data:`CODE`), version, date (UTC, ISO 8601), command (this process's argv), machine {host, platform, cpus,
     python}}."""
     commit = _git("rev-parse", "HEAD")
     return {
         "commit": commit,
-        "dirty": bool(commit) and bool(_git("status", "--porcelain", "--untracked-files=no")),
+        "dirty": bool(commit) and bool(_git("status", "--porcelain", "--untracked-files=no", "--", *CODE)),
         "version": _version(),
         "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "command": shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]]),
