@@ -39,8 +39,8 @@ def _version() -> str:
 
 def provenance() -> dict[str, Any]:
     """{commit (the checkout's HEAD, "" outside a git checkout), dirty (uncommitted changes to the tracked
-    code, :data:`CODE`), version, date (UTC, ISO 8601), command (this process's argv), machine {host, platform, cpus,
-    python}}."""
+    code, :data:`CODE`), version, date (UTC, ISO 8601), command (this process's argv), machine {host,
+    platform, cpus, python}}."""
     commit = _git("rev-parse", "HEAD")
     return {
         "commit": commit,
