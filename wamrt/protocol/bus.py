@@ -183,6 +183,9 @@ class FramePort:
         self.received = 0
         self.echoes = 0
         self.malformed = 0
+        self.unstamped = 0
+        """Frames received without the kernel's time stamp though it was asked for (their time is the
+        read's)."""
         self.wait_s = 0.0
         """Total time spent blocked waiting for a frame (s)."""
         self.spin_s = 0.0
@@ -300,6 +303,8 @@ class FramePort:
                 sec, nsec = _TIMESPEC.unpack_from(anc[0][2])
                 t = sec + nsec * 1e-9
             else:
+                if stamped:
+                    self.unstamped += 1
                 t = time.time()
             bl = self.bus_log
             if bl is not None:
