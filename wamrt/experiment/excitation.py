@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-import msgspec
 import numpy as np
 
 from sim_backend.drivers import LockstepDriver, world_config
@@ -27,6 +26,7 @@ from wamrt.model.dynamics import compute_all_terms
 from wamrt.model.linalg2 import Vec2
 from wamrt.model.model import PlanarWamModel
 from wamrt.model.params import DATASHEET_PARAMS
+from wamrt.settings import replace
 
 
 def excitation_run(
@@ -39,7 +39,7 @@ def excitation_run(
     plant; its surface is removed and its seed is ``seed``); return the recorded data."""
     st = st or ExcitationSettings()
     ref = excitation_reference(st, seed)
-    em = msgspec.structs.replace(emulator or EmulatorSettings(), surface=False, seed=seed)
+    em = replace(emulator or EmulatorSettings(), surface=False, seed=seed)
     world = ArmWorld(world_config(em))
     h = 1.0 / st.rate_hz
     drv = LockstepDriver(world, h, bus_timed=em.bus_timing)
