@@ -74,6 +74,25 @@ def test_pairing_is_by_cycle_not_by_nearest_time() -> None:
     assert tr.counters["unpaired"] == 1 and len(tr) == 0
 
 
+def test_the_regular_figures_leave_out_the_cycles_after_an_irregular_one() -> None:
+    """Samples within 50 ms of a held or late cycle count in the whole-run figures, not in the regular
+    ones: a velocity error there shows in ``velocity_error_rms`` only."""
+    tr = FidelityTrace()
+    imp = ((2.0, 0.0, 0.0, 2.0), (40.0, 0.0, 0.0, 40.0), (200.0, 0.0, 0.0, 200.0))
+    for k in range(1000):
+        after = 400 <= k < 420
+        row = {c: 0.0 for c in COLUMNS}
+        row.update(t=k * PERIOD, since_irregular=0.01 if after else math.inf, qd_1=1.0)
+        row["qd_hat_1"] = 1.0 + (0.5 if after else 0.01)
+        row["f_hat_2"] = 3.0 if after else 0.1
+        tr.add(row, imp)
+    m = fidelity_metrics(tr, MODEL)
+    assert m["velocity_error_regular_rms"][0] == pytest.approx(0.01)
+    assert m["velocity_error_rms"][0] == pytest.approx(math.sqrt((980 * 0.01**2 + 20 * 0.5**2) / 1000))
+    assert m["free_force_regular_rms"][1] == pytest.approx(0.1)
+    assert m["free_force_rms"][1] > 0.4
+
+
 def test_figures_of_a_known_trace() -> None:
     t0 = 10.0
     n = 2000
@@ -105,11 +124,20 @@ def test_a_short_run_of_both_sides_pairs_every_sample() -> None:
     assert live["unpaired"] <= max(0.05 * live["cycles"], live["incomplete_cycles"])
     assert lock["unpaired"] == 0 and lock["incomplete_cycles"] == 0
     assert live["faults"] == [] and lock["faults"] == []
-    # the live run is the lock-step run's twin: its free-space figures within 1.5x of the lock-step's (the
-    # 40 s runs agree within 10 %; 5 s of a live run on a busy machine, more loosely)
-    for fig in ("velocity_error_rms", "free_force_rms"):
+    # the live run is the lock-step run's twin: away from its irregular cycles (50 ms after a held or late
+    # one) its free-space figures are within 1.5x of the lock-step's (the 40 s runs agree within 10 %; 5 s
+    # of a live run on a busy machine, more loosely). Over every cycle, within 3x: in a bad hour of this VM
+    # (cyclictest alone late by over 100 us at 2 % of its wake-ups) the irregular cycles alone took the
+    # live q2 velocity error to 1.8x.
+    for fig, regular in (
+        ("velocity_error_rms", "velocity_error_regular_rms"),
+        ("free_force_rms", "free_force_regular_rms"),
+    ):
+        for v, w in zip(live[regular], lock[fig], strict=True):
+            assert math.isfinite(v) and w / 1.5 <= v <= w * 1.5, (regular, live[regular], lock[fig])
+        assert lock[regular] == lock[fig]
         for v, w in zip(live[fig], lock[fig], strict=True):
-            assert math.isfinite(v) and w / 1.5 <= v <= w * 1.5, (fig, live[fig], lock[fig])
+            assert math.isfinite(v) and w / 3.0 <= v <= w * 3.0, (fig, live[fig], lock[fig])
     # the first 5 s are the approach (a joint-space move) and the paper's free start: no phantom force (the
     # WAM-like plant's floor, its ripple and cable ringing, is about 0.7 N; 0.5 N on the ideal plant)
     assert max(lock["free_force_rms"]) < 1.0

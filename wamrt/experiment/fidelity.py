@@ -448,6 +448,8 @@ ROWS = (
     ("contact_s", "time in contact (s)"),
     ("force_error_after_irregular_rms", "force error, 50 ms after an incomplete or late cycle (N)"),
     ("force_error_regular_rms", "force error, the other contact cycles (N)"),
+    ("velocity_error_regular_rms", "velocity estimate error, the other cycles (rad/s)"),
+    ("free_force_regular_rms", "free-space force, the other free cycles, RMS (N)"),
     ("samples_after_irregular", "contact samples after an incomplete or late cycle"),
     ("cycles", "state samples while active"),
     ("unpaired", "samples without their cycle's truth"),

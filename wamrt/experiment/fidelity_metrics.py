@@ -165,6 +165,8 @@ def fidelity_metrics(trace: FidelityTrace, model: PlanarWamModel) -> dict[str, A
             "contact_force_peak": float(np.max(np.hypot(f[:, 0], f[:, 1]))),
             "force_error_after_irregular_rms": _rms(fh - f, contact & after),
             "force_error_regular_rms": _rms(fh - f, contact & ~after),
+            "velocity_error_regular_rms": _rms(qdh - qd, ~after),
+            "free_force_regular_rms": _rms(fh, free & ~after),
             "samples_after_irregular": int(np.sum(contact & after)),
         }
     )
