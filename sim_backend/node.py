@@ -31,6 +31,12 @@ log = logging.getLogger(__name__)
 LATEST_MAX_AGE_S = 0.005
 """Without position requests the answering thread records the truth at a tick this often (s), for
 ``truth()``'s readers (the API's ``sim/truth`` at 100 Hz)."""
+CATCH_UP_STEPS = 3
+"""At most this many physics steps per tick: after a stall the world catches up over several ticks, each
+short enough to stay out of the next position request's way (a stall of 10 ms once became one 10-step tick
+that held the next answer up)."""
+MAX_DEBT_S = 0.05
+"""Wall-clock time behind the world beyond which it is not caught up (s)."""
 CYCLE_RECORDS = 4096
 """Ground-truth records kept for ``sim/cycles`` (8 s at 500 Hz)."""
 HOME_PLANAR = (HOME[1], HOME[3])
@@ -85,11 +91,12 @@ class EmulatorNode:
         self.port.bus_log = self.bus_log
         self.timing: ReplyTiming | None = None
         """The reply-timing rings (``reply_log``), None when not recording."""
+        em = scenario.emulator
+        stamped = self.port.enable_kernel_stamps() if opts.reply_log or em.bus_timing else False
         if opts.reply_log:
             self.timing = ReplyTiming()
-            if not self.port.enable_kernel_stamps():
-                log.warning("no kernel receive time stamps on this bus: arrivals are read times")
-        em = scenario.emulator
+        if (opts.reply_log or em.bus_timing) and not stamped and opts.interface != "virtual":
+            log.warning("no kernel receive time stamps on this bus: arrivals are read times")
         self.arm = EmulatedArm(
             self.port,
             self.world,
@@ -98,6 +105,7 @@ class EmulatorNode:
             vl2_m_s=em.safety_vl2_m_s,
             pacing=LIVE_PACING if em.bus_timing else NO_PACING,
         )
+        self.arm.kernel_arrivals = stamped
         self.cycles: collections.deque[tuple[float, Truth]] = collections.deque(maxlen=CYCLE_RECORDS)
         """(CLOCK_MONOTONIC s, ground truth) at every GET P the pucks answered, newest last (``sim/cycles``:
         the daemon's state carries the same clock's time of the cycle that sent it)."""
@@ -148,12 +156,10 @@ class EmulatorNode:
         is held where it is (time advances, physics does not)."""
         self._debt += dt
         h = self.world.dt
-        n = int(self._debt / h)
-        if n > 50:  # a long stall (debugger, suspend): do not try to catch up in one burst
-            n = 50
-            self._debt = 0.0
-        else:
-            self._debt -= n * h
+        if self._debt > MAX_DEBT_S:  # a long stall (debugger, suspend): that time is lost, not caught up
+            self._debt = h * CATCH_UP_STEPS
+        n = min(int(self._debt / h), CATCH_UP_STEPS)
+        self._debt -= n * h
         if n:
             self.world.advance(n, braked=self.arm.safety.mode != SafetyMode.ACTIVE)
         self.world.lead = self._debt
@@ -165,9 +171,10 @@ class EmulatorNode:
                 ring.write(TICK, now, truth)
 
     def _at_frame(self, elapsed: float) -> None:
-        """A frame arrived ``elapsed`` s after the last tick: the world answers for that instant (called
-        under the arm lock). No physics steps here: they wait for the tick, after the reply has gone."""
-        self.world.lead = self._debt + elapsed
+        """A frame arrived ``elapsed`` s after the last tick (negative: it arrived during the tick's steps):
+        the world answers for that instant, or for the last step's when that is later (called under the arm
+        lock). No physics steps here: they wait for the tick, after the reply has gone."""
+        self.world.lead = max(0.0, self._debt + elapsed)
 
     def start(self) -> None:
         """Serve the bus in a thread of its own (:meth:`run`)."""

@@ -59,6 +59,9 @@ DOFS = (4, 7)
 SLEEP_MARGIN_S = 120e-6
 """A paced reply's wait sleeps until this long before the reply is due, then polls the clock (a sleeping
 thread wakes tens of microseconds late)."""
+MAX_STAMP_AGE_S = 0.1
+"""A kernel arrival stamp older than this at the read (or later than the read) is not trusted as the frame's
+arrival (the wall clock was stepped): the read's time stands in."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -136,6 +139,12 @@ class EmulatedArm:
         """The emulated bus's timing: when the encoders latch, the replies leave, a torque acts."""
         self._arrived: float | None = None
         """CLOCK_MONOTONIC s at which the frame being handled arrived (real time), None in lock-step."""
+        self.kernel_arrivals = False
+        """Real time: a received frame's time stamp is the kernel's arrival time (``FramePort``'s
+        ``enable_kernel_stamps``). The bus's timing (the latch, the replies) then counts from the frame's
+        arrival on the emulator's socket, as a puck's counts from the frame on the wire, not from when the
+        answering thread read it: a thread that wakes late still answers on the bus's time."""
+        self._wall_minus_mono = time.time() - time.monotonic()
         self.plant = plant
         self.on_position_request: Callable[[], None] | None = None
         """Called (under ``lock``) after the pucks answered a GET P to the arm's group: the instant the
@@ -426,10 +435,11 @@ class EmulatedArm:
             frame = port.recv(max(0.0, timeout))
             now = time.monotonic()
             if frame is not None:
+                arrival = self.arrival(frame[2], now)
                 if on_frame is not None:
                     with self.lock:
-                        on_frame(now - last)
-                self._serve(frame, now, timing)
+                        on_frame(arrival - last)
+                self._serve(frame, now, timing, arrival)
             if now >= next_tick and (sched.quiet(now) or now >= next_tick + MAX_DEFER_S):
                 t_step = time.monotonic()
                 if on_step is not None:
@@ -438,29 +448,48 @@ class EmulatedArm:
                 if timing is not None:
                     timing.interval("physics", t_step, time.monotonic())
                     timing.resync()
+                self._wall_minus_mono = time.time() - time.monotonic()
                 last = now
                 next_tick = max(next_tick + period_s, now)
                 # Frames that queued up while this process was not scheduled arrived in time: handle them
                 # before the safety puck's timers run, or a stall of the emulator itself would look like a
                 # lost heartbeat from the host.
                 while (pending := port.recv(0.0)) is not None:
-                    self._serve(pending, time.monotonic(), timing)
+                    t_read = time.monotonic()
+                    self._serve(pending, t_read, timing, self.arrival(pending[2], t_read))
                 self.tick()
                 if on_quiet is not None and sched.quiet(time.monotonic()):
                     on_quiet(True)
                     quiet_signalled = True
         port.spin_s = 0.0
 
-    def _serve(self, frame: tuple[int, bytes, float], t_read: float, timing: ReplyTiming | None) -> None:
-        """Handle one received frame (real time), noting the host's cycle for the schedule."""
+    def arrival(self, stamp: float, t_read: float) -> float:
+        """When a frame read at ``t_read`` (CLOCK_MONOTONIC s) arrived: its kernel stamp ``stamp``
+        (CLOCK_REALTIME s) on the monotonic clock when :attr:`kernel_arrivals` and the stamp is plausible,
+        else ``t_read``."""
+        if not self.kernel_arrivals:
+            return t_read
+        t = stamp - self._wall_minus_mono
+        return t if t_read - MAX_STAMP_AGE_S <= t <= t_read else t_read
+
+    def _serve(
+        self,
+        frame: tuple[int, bytes, float],
+        t_read: float,
+        timing: ReplyTiming | None,
+        arrival: float | None = None,
+    ) -> None:
+        """Handle one received frame (real time) that arrived at ``arrival`` (default: ``t_read``; CLOCK_MONOTONIC
+        s), noting the host's cycle for the schedule."""
         arb_id, data = frame[0], frame[1]
-        self._arrived = t_read
+        arrived = t_read if arrival is None else arrival
+        self._arrived = arrived
         try:
             self.handle_frame(arb_id, data)
         finally:
             self._arrived = None
         if arb_id == ids.ID_GET_P_GROUP4 and data == _GET_P:
-            self.schedule.request(t_read)
+            self.schedule.request(arrived)
             if timing is not None:
                 # The emulator's own latency: the paced wait for the bus is not the emulator being slow.
                 timing.request(frame[2], t_read, self.port.sent_at - self.pacing.replies_s)

@@ -62,3 +62,32 @@ def test_serving_puts_the_emulator_out_of_the_collectors_reach_whichever_entry_p
         node.stop()
         gc.unfreeze()
     assert not t.is_alive()
+
+
+def test_after_a_stall_the_world_catches_up_a_few_steps_a_tick() -> None:
+    """A 10 ms stall of the emulator becomes several short ticks (each out of the next request's way), not
+    one long one; a stall past ``MAX_DEBT_S`` is not caught up at all."""
+    from sim_backend.node import CATCH_UP_STEPS, MAX_DEBT_S, EmulatorNode, EmulatorOptions
+
+    node = EmulatorNode(Scenario(), EmulatorOptions("virtual", "wamrt-emu-catch-up"))
+    try:
+        h = node.world.dt
+        steps: list[int] = []
+        real_advance = node.world.advance
+
+        def counting(n: int, braked: bool) -> None:
+            steps.append(n)
+            real_advance(n, braked)
+
+        node.world.advance = counting  # type: ignore[method-assign]
+        node._advance(10e-3 + 0.1 * h)
+        assert steps == [CATCH_UP_STEPS] and node.world.lead == pytest.approx(10e-3 + 0.1 * h - 3 * h)
+        while node._debt >= h:
+            node._advance(h)
+        # every step of the stall's time taken, CATCH_UP_STEPS at a time, none lost
+        assert max(steps) == CATCH_UP_STEPS and sum(steps) == round(10e-3 / h) + len(steps) - 1
+        steps.clear()
+        node._advance(MAX_DEBT_S * 2)
+        assert steps == [CATCH_UP_STEPS] and node._debt < h
+    finally:
+        node.stop()

@@ -221,6 +221,25 @@ def test_bus_pacing_latches_the_encoders_and_holds_the_replies_as_a_can_bus_woul
     replies = [f for f in lockstep.frames() if f[0] == ids.position_reply_id(4)]
     # 75 us at 10 rad/s through J4's 18:1 is 13.5e-3 motor rad, 8.8 counts: the latched reading is ahead
     assert replies and replies[-1][1] != counts_now
+    # With the kernel's arrival stamps the bus's time counts from the frame's arrival, not its read: a
+    # request read 200 us after it arrived is answered 175 us after the read (when this machine lets it).
+    arm.kernel_arrivals = True
+    early = 0
+    for _ in range(5):
+        sent.clear()
+        stamp, t_read = time.time() - 200e-6, time.monotonic()
+        arrival = arm.arrival(stamp, t_read)
+        assert arrival == pytest.approx(t_read - 200e-6, abs=50e-6)
+        arm._serve((ids.ID_GET_P_GROUP4, codec.GET_P_PAYLOAD, stamp), t_read, None, arrival)
+        assert len(sent) == 4 and min(sent) >= arrival + bus_timing.REPLIES_S
+        early += min(sent) < t_read + bus_timing.REPLIES_S - 100e-6
+    assert early >= 3
+    # a stamp from the future or from a stepped wall clock is not an arrival: the read's time stands in
+    t_read = time.monotonic()
+    assert arm.arrival(time.time() + 1.0, t_read) == t_read
+    assert arm.arrival(time.time() - 10.0, t_read) == t_read
+    arm.kernel_arrivals = False
+    assert arm.arrival(time.time() - 200e-6, t_read) == t_read
     arm.port = arm.port.port  # type: ignore[attr-defined]
     arm.pacing = LOCKSTEP_PACING
     t0 = time.monotonic()
