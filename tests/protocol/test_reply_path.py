@@ -133,7 +133,7 @@ def test_slow_replies_are_attributed_to_what_overlapped_them() -> None:
             [1.000, 1.00001, 1.00005],
             [1.002, 1.0024, 1.0025],  # during a physics step
             [1.004, 1.0044, 1.0045],  # during a collection
-            [1.106, 1.1064, 1.1065],  # near a cyclictest stall
+            [1.106, 1.1064, 1.1065],  # just after a stall of the machine
             [1.208, 1.2084, 1.2085],  # nothing recorded
         ]
     )
@@ -142,7 +142,7 @@ def test_slow_replies_are_attributed_to_what_overlapped_them() -> None:
         "collection": np.array([[1.0041, 1.0042]]),
         "publication": np.zeros((0, 2)),
     }
-    r = attribute(req, iv, stalls=np.array([1.11]))
+    r = attribute(req, iv, stalls=np.array([[1.1050, 1.1052], [1.3, 1.31]]))
     assert r["replies"] == 5 and r["slow"] == 4
     assert r["slow_by_cause"] == {"machine": 1, "collection": 1, "physics": 1, "publication": 0, "other": 1}
     assert r["latency_us"]["p50"] == pytest.approx(500.0)

@@ -13,6 +13,7 @@ import pytest
 
 from wamrt.bench.loop import (
     clusters,
+    cyclictest_threads,
     missed_release_events,
     misses_near,
     parse_cyclictest_histogram,
@@ -48,6 +49,21 @@ def test_percentiles_and_late_fraction_count_the_overflows() -> None:
     # Beyond the buckets, a percentile is the maximum: 996th sample and up are 1999 us or overflows.
     heavy = parse_cyclictest_histogram(_histogram({10: 900}, overflows=100, maximum=5000))
     assert heavy is not None and heavy["p99"] == 5000.0 and "late_fraction" not in heavy
+
+
+def test_a_histogram_of_one_thread_per_cpu_sums_the_threads() -> None:
+    """``-S``: a count column per thread, a maximum per thread; the figures are the machine's (all CPUs)."""
+    text = (
+        "# Histogram\n000010 000990 000995\n000600 000010 000000\n"
+        "# Max Latencies: 00700 07000\n# Histogram Overflows: 00000 00005\n"
+    )
+    out = parse_cyclictest_histogram(text, late_us=500.0)
+    assert out is not None and out["max"] == 7000.0 and out["p50"] == 10.0
+    assert out["late_fraction"] == pytest.approx(15 / 2000)
+    lines = "0: 0: 12\n1: 0: 7000\n0: 1: 600\n1: 1: 9\n"
+    assert cyclictest_threads(lines) == [0, 1]
+    assert parse_cyclictest_samples(lines, 1) == [(0, 7000), (1, 9)]
+    assert parse_cyclictest_samples(lines) == [(0, 12), (1, 600)]
 
 
 def test_an_empty_histogram_is_none() -> None:
@@ -129,3 +145,21 @@ def test_the_benchs_emulator_locks_its_memory() -> None:
     status = dict(line.split(":", 1) for line in text.splitlines() if ":" in line)
     locked_kb = int(status["VmLck"].split()[0])
     assert locked_kb > 50_000, status["VmLck"]  # PyBullet, the interpreter and the world: all of it
+
+
+@pytest.mark.skipif(shutil.which("cyclictest") is None, reason="cyclictest (rt-tests) not installed")
+@pytest.mark.skipif(os.geteuid() != 0, reason="cyclictest's SCHED_FIFO and mlockall need root")
+def test_a_real_cyclictest_on_every_cpu_has_a_thread_per_cpu() -> None:
+    run = run_cyclictest(2.0, 1000, -1, priority=99, every_cpu=True)
+    assert run is not None
+    time.sleep(2.5)
+    text = run.finish(timeout=30)
+    threads = cyclictest_threads(text)
+    assert threads == list(range(len(os.sched_getaffinity(0))))
+    # every thread at the one interval: as many samples each (2 s at 1 ms), the last few unprinted at exit
+    for k in threads:
+        assert 1900 <= len(parse_cyclictest_samples(text, k)) <= 2001
+    out = parse_cyclictest_histogram(text)
+    assert out is not None and out["max"] == max(
+        us for k in threads for _, us in parse_cyclictest_samples(text, k)
+    )

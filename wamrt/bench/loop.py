@@ -59,9 +59,12 @@ class CyclictestRun:
             self._path.unlink(missing_ok=True)
 
 
-def run_cyclictest(duration_s: float, interval_us: int, cpu: int, priority: int = 80) -> CyclictestRun | None:
+def run_cyclictest(
+    duration_s: float, interval_us: int, cpu: int, priority: int = 80, every_cpu: bool = False
+) -> CyclictestRun | None:
     """cyclictest on ``cpu`` (-1: wherever the scheduler puts it) for ``duration_s``: a histogram (``-h``)
-    and every sample (``-v``); None when it is not installed.
+    and every sample (``-v``); None when it is not installed. ``every_cpu``: one thread pinned to each CPU
+    instead (``-S``; thread k on CPU k), which sees a stall of either CPU, not only of the one it was on.
 
     Its output goes to a file, not a pipe: with ``-v`` its printer blocks on a full pipe that nobody reads
     during the run, falls more than its 16384-sample ring behind, and prints overwritten values (measured:
@@ -72,18 +75,26 @@ def run_cyclictest(duration_s: float, interval_us: int, cpu: int, priority: int 
     timing = [
         f"-p{priority}",
         f"-i{interval_us}",
-        *([f"-a{cpu}"] if cpu >= 0 else []),
+        # -d0: every thread at the same interval (cyclictest's default spaces them 500 us apart), so that
+        # sample k of any thread is k intervals from the start
+        *(["-S", "-d0"] if every_cpu else [f"-a{cpu}"] if cpu >= 0 else []),
         f"-D{int(duration_s)}",
     ]
     return CyclictestRun([exe, "-q", "-m", *timing, "-h2000", "-v"])
 
 
-def parse_cyclictest_samples(text: str) -> list[tuple[int, int]]:
-    """(sample index, latency us) of thread 0 from cyclictest's ``-v`` lines (``0: <index>: <us>``)."""
+def parse_cyclictest_samples(text: str, thread: int = 0) -> list[tuple[int, int]]:
+    """(sample index, latency us) of ``thread`` from cyclictest's ``-v`` lines (``<thread>: <index>:
+    <us>``)."""
     return [
         (int(m.group(1)), int(m.group(2)))
-        for m in re.finditer(r"^\s*0:\s*(\d+):\s*(\d+)\s*$", text, flags=re.MULTILINE)
+        for m in re.finditer(rf"^\s*{thread}:\s*(\d+):\s*(\d+)\s*$", text, flags=re.MULTILINE)
     ]
+
+
+def cyclictest_threads(text: str) -> list[int]:
+    """The thread numbers that have ``-v`` sample lines in cyclictest's output."""
+    return sorted({int(m.group(1)) for m in re.finditer(r"^\s*(\d+):\s*\d+:\s*\d+\s*$", text, re.MULTILINE)})
 
 
 def missed_release_events(release_ns: list[int], period_ns: int) -> list[tuple[int, int]]:
@@ -129,15 +140,16 @@ def parse_cyclictest_histogram(text: str, late_us: float | None = None) -> dict[
     maximum = None
     overflows = 0
     for line in text.splitlines():
-        m = re.match(r"^(\d+)\s+(\d+)", line)
+        # one count column per thread (``-S``: one per CPU), summed
+        m = re.match(r"^(\d+)((?:\s+\d+)+)\s*$", line)
         if m:
-            counts[int(m.group(1))] = counts.get(int(m.group(1)), 0) + int(m.group(2))
-        m2 = re.match(r"^# Max Latencies:\s+(\d+)", line)
+            counts[int(m.group(1))] = counts.get(int(m.group(1)), 0) + sum(map(int, m.group(2).split()))
+        m2 = re.match(r"^# Max Latencies:((?:\s+\d+)+)", line)
         if m2:
-            maximum = float(m2.group(1))
-        m3 = re.match(r"^# Histogram Overflows:\s+(\d+)", line)
+            maximum = float(max(map(int, m2.group(1).split())))
+        m3 = re.match(r"^# Histogram Overflows:((?:\s+\d+)+)", line)
         if m3:
-            overflows += int(m3.group(1))
+            overflows += sum(map(int, m3.group(1).split()))
     total = sum(counts.values()) + overflows
     if total == 0:
         return None

@@ -3,13 +3,15 @@ what made the slow answers slow.
 
 The whole system runs as ``make run`` runs it (:class:`dashboard.demo.DemoStack`: daemon, emulator with its
 Zenoh API, and with ``--dashboard`` the dashboard with a headless Chromium showing it), cyclictest beside it
-as the machine's floor. The emulator records every GET P (:mod:`sim_backend.reply_timing`, ``--reply-log``):
+on every CPU as the machine's floor, and :mod:`wamrt.bench.stall_monitor` placing the machine's stalls on the
+clock. The emulator records every GET P (:mod:`sim_backend.reply_timing`, ``--reply-log``):
 
-- latency = reply out - request in (the kernel's receive stamp), us: what a real puck does in microseconds;
+- latency = reply out - request in (the kernel's receive stamp), us, less the emulated bus's own 375 us when
+  the emulator paces its replies as a 1 Mbit/s bus would: what a real puck adds in microseconds;
 - each reply slower than ``SLOW_US`` is attributed to what overlapped its wait, in this order: the
-  ``machine`` (cyclictest woke late within ``STALL_WINDOW_S``: nothing ran), a ``collection``, a
-  ``physics`` step, the API's ``publication``; ``other`` when none did (another thread of the process,
-  Zenoh's own threads, the kernel).
+  ``machine`` (a stall monitor's sleeper woke late within ``STALL_MARGIN_S``: nothing ran), a
+  ``collection``, a ``physics`` step, the API's ``publication``; ``other`` when none did (another thread of
+  the process, Zenoh's own threads, the kernel).
 
 The daemon's own counters over the same window (its ``state`` telemetry): incomplete cycles (a reply missed
 the deadline) and late cycles (the loop woke late), as a fraction of cycles.
@@ -28,16 +30,16 @@ from typing import Any
 
 import numpy as np
 
+from wamrt.bench.stall_monitor import STALL_US
 from wamrt.config import ProcessConfig, load_config
 from wamrt.settings import replace
 
 SLOW_US = 200.0
 """A reply slower than this (request in -> reply out, us) is attributed to a cause (the issue's p99.9)."""
-STALL_WINDOW_S = 0.02
-"""A late cyclictest wake-up this close to a slow reply makes it the machine's (cyclictest's samples are
-placed from its start, known to a few ms)."""
-STALL_US = 100.0
-"""A cyclictest wake-up later than this is a stall of the machine."""
+STALL_MARGIN_S = 0.001
+"""A stall of the machine (``wamrt.bench.stall_monitor``: a sleeper on some CPU woke late) within this long
+of a slow reply's wait makes the reply the machine's: the sleeper's lateness is known to its own wake-up
+jitter, and a reply's wait can begin just before the stall that holds it up is seen."""
 CAUSES = ("machine", "collection", "physics", "publication", "other")
 
 
@@ -61,8 +63,8 @@ def attribute(
     slow_us: float = SLOW_US,
 ) -> dict[str, Any]:
     """The latency distribution of ``requests`` ((n, 3): t_in, t_read, t_out, s) and the slow replies'
-    causes (module docstring). ``intervals``: kind -> (m, 2) [start, end] s; ``stalls``: times (s, same
-    clock) of cyclictest's late wake-ups, None without cyclictest.
+    causes (module docstring). ``intervals``: kind -> (m, 2) [start, end] s; ``stalls``: (k, 2) [start,
+    end] s (same clock) of the machine's stalls, None without a stall monitor.
 
     Keys: ``replies``; ``latency_us``, ``wake_us`` (in -> read), ``answer_us`` (read -> out) {p50, p99,
     p999, max}; ``latency_outside_stalls_us`` (the replies not attributed to the machine); ``slow`` (count
@@ -75,10 +77,8 @@ def attribute(
     unassigned = np.ones(t0.shape, dtype=bool)
     machine = np.zeros(r.shape[0], dtype=bool)
     if stalls is not None and stalls.size:
-        s = np.sort(stalls)
-        lo = np.searchsorted(s, t0 - STALL_WINDOW_S)
-        hi = np.searchsorted(s, t1 + STALL_WINDOW_S)
-        hit = hi > lo
+        sv = stalls[np.argsort(stalls[:, 0], kind="stable")]
+        hit = _overlaps(sv, t0 - STALL_MARGIN_S, t1 + STALL_MARGIN_S)
         cause[hit] = "machine"
         unassigned &= ~hit
         machine[np.flatnonzero(slow)[hit]] = True
@@ -185,7 +185,8 @@ def run_replies_bench(
     ``keep``: copy the emulator's reply log there (``.npz``, :func:`load_reply_log`); ``settle_s``: the
     recording begins this long after activation."""
     from dashboard.demo import DemoStack, free_port
-    from wamrt.bench.loop import parse_cyclictest_histogram, parse_cyclictest_samples, run_cyclictest
+    from wamrt.bench.loop import parse_cyclictest_histogram, run_cyclictest
+    from wamrt.bench.stall_monitor import StallMonitor, stall_intervals
 
     say = progress or (lambda s: None)
     cfg = config or load_config(None)
@@ -207,6 +208,8 @@ def run_replies_bench(
         browser: threading.Thread | None = None
         counters: _StateCounters | None = None
         cyc_out: str | None = None
+        stall_log: dict[int, list[tuple[float, float]]] | None = None
+        monitor: StallMonitor | None = None
         try:
             stack.start()
             counters = _StateCounters(stack.session, stack.cfg_client.zenoh.arm)
@@ -225,7 +228,14 @@ def run_replies_bench(
             time.sleep(settle_s)
             t0 = time.monotonic()
             counters.recording = True
-            cyc = run_cyclictest(duration_s, round(1e6 / rate_hz), -1) if with_cyclictest else None
+            # One thread per CPU, above the daemon's loop (a thread at the loop's priority on the loop's CPU
+            # would wait out its busy-polling and count that as the machine's)
+            cyc = (
+                run_cyclictest(duration_s, round(1e6 / rate_hz), -1, priority=99, every_cpu=True)
+                if with_cyclictest
+                else None
+            )
+            monitor = StallMonitor(duration_s + 1.0, 1.0 / rate_hz) if with_cyclictest else None
             say(f"recording {duration_s:.0f} s")
             t_end = t0 + duration_s
             while time.monotonic() < t_end:
@@ -237,6 +247,8 @@ def run_replies_bench(
             t1 = time.monotonic()
             if cyc is not None:
                 cyc_out = cyc.finish(timeout=30.0)
+            if monitor is not None:
+                stall_log = monitor.finish(timeout=30.0)
             st = stack.status()
             result["mode_at_end"] = st.get("mode")
             result["fault"] = st.get("fault")
@@ -254,13 +266,13 @@ def run_replies_bench(
             shutil.copyfile(log_path, keep)
     inside = (requests[:, 0] >= t0) & (requests[:, 0] <= t1)
     stalls = None
+    if stall_log is not None:
+        stalls = np.array(stall_intervals(stall_log), dtype=float).reshape(-1, 2)
+        inside_s = (stalls[:, 0] >= t0) & (stalls[:, 0] <= t1)
+        result["stalls"] = int(inside_s.sum())
+        result["stall_cpus"] = len(stall_log)
     if cyc_out is not None:
-        interval_s = 1.0 / rate_hz
-        stalls = np.array(
-            [t0 + c * interval_s for c, us in parse_cyclictest_samples(cyc_out) if us > STALL_US]
-        )
         result["cyclictest_us"] = parse_cyclictest_histogram(cyc_out)
-        result["cyclictest_stalls"] = int(stalls.size)
     result.update(attribute(requests[inside], intervals, stalls))
     d = counters.delta(rate_hz) if counters is not None else {}
     cycles = d.get("cycles") or result["replies"]
@@ -297,6 +309,7 @@ def format_result(r: dict[str, Any]) -> str:
         lines.append(
             f"cyclictest (the machine's floor): p50 {cyc['p50']:.0f} p99 {cyc['p99']:.0f} "
             f"max {cyc['max']:.0f} us, "
-            f"{r.get('cyclictest_stalls', 0)} wake-ups later than {STALL_US:.0f} us"
+            f"on every CPU; the stall monitor saw {r.get('stalls', 0)} wake-ups later than {STALL_US:.0f} us "
+            f"on {r.get('stall_cpus', 0)} CPUs"
         )
     return "\n".join(lines)
