@@ -479,8 +479,8 @@ class EmulatedArm:
         timing: ReplyTiming | None,
         arrival: float | None = None,
     ) -> None:
-        """Handle one received frame (real time) that arrived at ``arrival`` (default: ``t_read``; CLOCK_MONOTONIC
-        s), noting the host's cycle for the schedule."""
+        """Handle one received frame (real time) that arrived at ``arrival`` (default: ``t_read``;
+        CLOCK_MONOTONIC s), noting the host's cycle for the schedule."""
         arb_id, data = frame[0], frame[1]
         arrived = t_read if arrival is None else arrival
         self._arrived = arrived
