@@ -1,0 +1,101 @@
+"""The README's headline comparison quotes the stored results, not numbers typed in by hand: each figure of
+its table is formatted from ``docs/results/summary.json`` (the default comparison and its ensemble) and
+``docs/results/paper/summary.json`` (the paper's pairing) and must appear in the README as printed. When the
+results are regenerated, this fails until the README says what they say."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+README = (ROOT / "README.md").read_text()
+
+
+def _load(rel: str) -> dict[str, Any]:
+    return json.loads((ROOT / rel).read_text())
+
+
+DEFAULT = _load("docs/results/summary.json")
+PAPER = _load("docs/results/paper/summary.json")
+
+
+def _pair(v: list[float], fmt: str) -> str:
+    return " / ".join(format(x, fmt) for x in v)
+
+
+def _ranged(c: dict[str, Any], fmt: str, members: int, unit: str = "") -> str:
+    """An ensemble figure as the README prints it: median (min-max per axis)[ unit], passed of members."""
+    med = _pair(c["median"], fmt) + unit
+    rng = " / ".join(f"{format(a, fmt)}-{format(b, fmt)}" for a, b in zip(c["min"], c["max"], strict=True))
+    return f"{med} ({rng}), {c['passed']} of {members}"
+
+
+def _quotes() -> list[tuple[str, str]]:
+    """(what, the string the README must contain)."""
+    d, e = DEFAULT["checks"], DEFAULT["ensemble"]["checks"]
+    n = DEFAULT["ensemble"]["members"]
+    p, pe = PAPER["checks"], PAPER["ensemble"]["checks"]
+    pn = PAPER["ensemble"]["members"]
+    ratio = "smc_vs_id_impedance_error_ratio"
+    pos = "position_vs_smc_peak_force_x"
+    pct = "force_estimate_error_pct_of_peak"
+    vel = "velocity_error_vs_fd_ratio"
+    chat = "implicit_vs_sign_chattering_ratio"
+    gmo = "force_estimate_vs_gmo"
+    wall = "wall_time_s"
+    return [
+        ("SMC / ID I_e ratio, default run", f"ratio {_pair(d[ratio]['value'], '.2f')}"),
+        ("SMC / ID I_e ratio, ensemble", _ranged(e[ratio], ".2f", n)),
+        ("SMC / ID, paper pairing, default run", f"ratio {_pair(p[ratio]['value'], '.2f')}"),
+        ("SMC / ID, paper pairing, ensemble", _ranged(pe[ratio], ".2f", pn)),
+        (
+            "initial phase, default run",
+            f"ratio {_pair(d[ratio + '_initial']['value'], '.2f')}, "
+            f"{_pair(d[ratio + '_first_contact']['value'], '.2f')}",
+        ),
+        (
+            "initial phase, ensemble",
+            f"{_pair(e[ratio + '_initial']['median'], '.2f')}, "
+            f"{_pair(e[ratio + '_first_contact']['median'], '.2f')}, "
+            f"{e[ratio + '_initial']['passed']} of {n}",
+        ),
+        ("position / SMC peak force, default run", f"({d[pos]['value']:.1f}x)"),
+        (
+            "position / SMC peak force, ensemble",
+            f"{e[pos]['median'][0]:.1f}x ({e[pos]['min'][0]:.1f}-{e[pos]['max'][0]:.1f}), "
+            f"{e[pos]['passed']} of {n}",
+        ),
+        ("force error % of the peak, default run", f"| {_pair(d[pct]['value'], '.1f')} % |"),
+        ("force error % of the peak, ensemble", _ranged(e[pct], ".1f", n, " %")),
+        ("HOSM / FD velocity error, default run", f"| {_pair(d[vel]['value'], '.2f')} |"),
+        ("HOSM / FD velocity error, ensemble", _ranged(e[vel], ".2f", n)),
+        (
+            "HOSM vs momentum observer, default run",
+            f"{_pair(d[gmo]['value'], '.2f')} N vs {_pair(d[gmo]['baseline'], '.2f')} N",
+        ),
+        ("HOSM vs momentum observer, ensemble", f"| {e[gmo]['passed']} of {n} |"),
+        ("chattering ratio, default run", f"({_pair(d[chat]['value'], '.3f')})"),
+        ("chattering ratio, ensemble", f"{_pair(e[chat]['median'], '.2g')}, {e[chat]['passed']} of {n}"),
+        ("wall time, default run", f"| {d[wall]['value']:.2f} s |"),
+        (
+            "wall time, ensemble",
+            f"{e[wall]['median'][0]:.2f} s ({e[wall]['min'][0]:.2f}-{e[wall]['max'][0]:.2f}), "
+            f"{e[wall]['passed']} of {n}",
+        ),
+    ]
+
+
+@pytest.mark.parametrize(("what", "quoted"), _quotes(), ids=[w for w, _ in _quotes()])
+def test_the_readme_quotes_the_stored_results(what: str, quoted: str) -> None:
+    assert quoted in README, f"{what}: the README does not say {quoted!r} (docs/results says so)"
+
+
+def test_a_figure_the_results_do_not_back_fails() -> None:
+    """The check is not vacuous: the same figure one digit off is not in the README."""
+    d = DEFAULT["checks"]["smc_vs_id_impedance_error_ratio"]["value"]
+    off = f"ratio {d[0] + 0.01:.2f} / {d[1]:.2f}"
+    assert off not in README
