@@ -99,3 +99,36 @@ def test_a_figure_the_results_do_not_back_fails() -> None:
     d = DEFAULT["checks"]["smc_vs_id_impedance_error_ratio"]["value"]
     off = f"ratio {d[0] + 0.01:.2f} / {d[1]:.2f}"
     assert off not in README
+
+
+def test_the_readme_quotes_the_laws_table_as_stored() -> None:
+    """The paper's laws beside the project's (``wamrt.experiment.laws_table``): every variant stored under
+    docs/results is in the README row for row, and in docs/results/laws/README.md."""
+    from wamrt.experiment.laws_table import VARIANTS, load_rows
+
+    rows = load_rows(ROOT / "docs" / "results")
+    assert len(rows) == len(VARIANTS), "a variant's comparison is missing from docs/results/laws"
+    page = (ROOT / "docs" / "results" / "laws" / "README.md").read_text()
+    for r in rows:
+        assert r in README, f"the README's laws table lacks {r!r}"
+        assert r in page
+
+
+def test_a_laws_row_is_the_ensembles_medians() -> None:
+    from wamrt.experiment.laws_table import row
+
+    med = {"median": [1.234, 5.678]}
+    fig = {
+        k: {"impedance_error_rms": med, "force_estimate_rms_error": med} for k in ("smc", "smc_sign", "id")
+    }
+    summary = {
+        "ensemble": {"figures": fig, "members": 8},
+        "smc": {"chattering_index": [0.1234, 0.5], "fault": ""},
+        "smc_sign": {"chattering_index": [12.34, 4.0], "fault": "velocity"},
+        "id": {"fault": ""},
+        "position": {"fault": ""},
+    }
+    assert row("v", summary) == (
+        "| v | 1.23 / 5.68 N | 1.23 / 5.68 N | 1.23 / 5.68 N | 1.23 / 5.68 N "
+        "| 0.123 / 0.5 vs 12.3 / 4 | 8, 1 |"
+    )

@@ -7,7 +7,10 @@ estimated external force cancelled as a disturbance:
     tau = M J^-1 (a - J_d q_d) + C q_d + F + G - J^T F_ext_hat + dtau     (N m)
 
 Against the surface the arm behaves as infinitely stiff and presses toward the reference inside the body, so
-the contact force grows to the surface stiffness times the reference's depth (the paper's Fig. 14).
+the contact force grows to the surface stiffness times the reference's depth, or, on a stiffer surface, until
+the joint torque limit holds it (the paper's Fig. 14 reports the force growing, "the system appears
+unstable"; here it plateaus: 38 N with 19 mm of penetration on the paper's 2000 N/m surface, about 53 N at
+50-200 kN/m with J2's torque at its 25 N m limit in 80 % of the cycles, at 500 Hz as at 100 Hz).
 """
 
 from __future__ import annotations
