@@ -93,6 +93,28 @@ def test_the_regular_figures_leave_out_the_cycles_after_an_irregular_one() -> No
     assert m["free_force_rms"][1] > 0.4
 
 
+def test_a_fault_after_a_stall_of_the_daemon_is_told_apart() -> None:
+    """A fault whose state samples show the daemon's loop skipping releases just before (a stall of the
+    machine) is reported with them and is not unexplained; one without is."""
+    t0 = 100.0
+    t, truth = _truth(400, t0, jitter=50e-6)
+    states = []
+    for k in range(0, 400, 5):
+        m = _state(k, t0 + PERIOD * k, (0.0, 0.0))
+        m["loop"]["overruns"] = 0 if k < 300 else 25  # a 50 ms stall at cycle 300
+        if k >= 310:
+            m["mode"], m["fault"] = "fault", "safety puck fault: heartbeat"
+        states.append(m)
+    tr = build_trace(states, t, truth, PERIOD)
+    m = fidelity_metrics(tr, MODEL)
+    assert m["faults"] == ["0.62 s: safety puck fault: heartbeat (after 25 skipped releases)"]
+    assert m["faults_unexplained"] == []
+    for s in states:
+        s["loop"]["overruns"] = 0
+    m = fidelity_metrics(build_trace(states, t, truth, PERIOD), MODEL)
+    assert m["faults_unexplained"] == ["0.62 s: safety puck fault: heartbeat"]
+
+
 def test_figures_of_a_known_trace() -> None:
     t0 = 10.0
     n = 2000
@@ -123,7 +145,12 @@ def test_a_short_run_of_both_sides_pairs_every_sample() -> None:
     # busiest (processes starting), so some may be; every one of them must be explained by one.
     assert live["unpaired"] <= max(0.05 * live["cycles"], live["incomplete_cycles"])
     assert lock["unpaired"] == 0 and lock["incomplete_cycles"] == 0
-    assert live["faults"] == [] and lock["faults"] == []
+    # No fault, but one that follows a stall of the daemon itself (its loop skipped releases just before:
+    # the machine did not run it; the emulated safety board then faults on the silence, as a real one
+    # would). CI saw one in a stall-heavy hour, 3.3 s into the run.
+    assert live["faults_unexplained"] == [] and lock["faults"] == [], live["faults"]
+    if live["faults"]:
+        return  # the rest compares an uninterrupted run
     # the live run is the lock-step run's twin: away from its irregular cycles (50 ms after a held or late
     # one) its free-space figures are within 1.5x of the lock-step's (the 40 s runs agree within 10 %; 5 s
     # of a live run on a busy machine, more loosely). Over every cycle, within 3x: in a bad hour of this VM

@@ -184,7 +184,10 @@ def _tiny(tmp_path, name, jobs, progress=None):
         seed=3,
         progress=progress,
     )
-    return (tmp_path / name / "robustness.json").read_text()
+    data = json.loads((tmp_path / name / "robustness.json").read_text())
+    prov = data.pop("provenance")
+    assert prov["commit"] is not None and prov["date"] and prov["machine"]["cpus"] >= 1
+    return json.dumps(data, indent=2, allow_nan=True)
 
 
 def test_the_map_is_deterministic_on_a_tiny_grid(tmp_path):

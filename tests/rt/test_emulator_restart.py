@@ -134,8 +134,12 @@ def test_the_failover_bench_times_a_kill_and_the_recovery() -> None:
     assert r["hold_cycles"] == load_config(None).loop.hold_cycles and r["hold_ms"] == 40.0
     (latency,) = r["fault_latency_ms"]
     # The fault comes after the held cycles, never before (the bench prints the figure; 400 ms: this VM's
-    # stalls).
-    assert r["hold_ms"] - 2.0 <= latency < 400.0, r
+    # stalls). The first held cycle may have begun before the kill (the kill landing between its request
+    # and the reply deadline; CI measured 37.6 ms): the earliest fault is then one period and the reply
+    # deadline short of hold_cycles periods.
+    cfg = load_config(None)
+    earliest = r["hold_ms"] - 1e3 / r["rate_hz"] - cfg.loop.reply_timeout_us * 1e-3
+    assert earliest <= latency < 400.0, r
     assert r["fault_reasons"] == ["no position replies for 20 cycles"]
     assert r["loop_ran_in_fault"] == [True]
     (rec,) = r["recovery_s"]

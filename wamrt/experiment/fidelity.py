@@ -115,16 +115,32 @@ def build_trace(
     return trace
 
 
+STALL_WINDOW_S = 0.25
+"""A fault counts as following a stall of the daemon when its loop skipped releases this long before it."""
+
+
 def _mode_changes(states: list[dict[str, Any]], t0: float) -> list[dict[str, Any]]:
-    """Every change of mode, fault or phase (t: s since activation): what a run went through."""
+    """Every change of mode, fault or phase (t: s since activation): what a run went through. A fault also
+    carries ``missed_before``: the releases the daemon's loop skipped in the ``STALL_WINDOW_S`` before it
+    (its own stall: the machine did not run it; a real arm's safety board faults on a host silent that
+    long too)."""
     out: list[dict[str, Any]] = []
     last: tuple[Any, ...] | None = None
+    history: list[tuple[float, float]] = []  # (t_cycle, overruns so far)
     for m in states:
+        tc = m.get("t_cycle")
+        loop = m.get("loop") or {}
+        if tc is not None and "overruns" in loop:
+            history.append((float(tc), float(loop["overruns"])))
         key = (m.get("mode"), m.get("fault"), m.get("phase"))
         if key != last:
-            tc = m.get("t_cycle")
             t = float(tc) - t0 if tc is not None else math.nan
-            out.append({"t": round(t, 3), "mode": key[0], "fault": key[1], "phase": key[2]})
+            ev: dict[str, Any] = {"t": round(t, 3), "mode": key[0], "fault": key[1], "phase": key[2]}
+            if key[0] == "fault" and history and tc is not None:
+                before = [n for tt, n in history if tt <= float(tc) - STALL_WINDOW_S]
+                base = before[-1] if before else history[0][1]
+                ev["missed_before"] = history[-1][1] - base
+            out.append(ev)
             last = key
     return out
 
@@ -383,6 +399,7 @@ def run_fidelity(
         res["live_runs"] = repeat
         res["live_range"] = live_spread
         res["live_faults"] = [m.get("faults", []) for m in live_runs]
+        res["live_faults_unexplained"] = [m.get("faults_unexplained", []) for m in live_runs]
         res["live_outside"] = _outside(live_runs, spread)
     if plot is not None:
         res["plot"] = str(plot)
@@ -457,6 +474,7 @@ ROWS = (
     ("late_cycles", "late cycles"),
     ("overruns", "missed releases"),
     ("faults", "faults (s since activation: reason)"),
+    ("faults_unexplained", "faults without a stall of the daemon just before"),
 )
 
 

@@ -25,6 +25,9 @@ CONTACT_N = 1e-6
 SETTLE_S = 0.2
 """The force estimate is judged from this long after a contact begins; free space is this far from any
 contact (the estimate's settling after the contact begins or ends), s."""
+STALL_RELEASES = 10
+"""A fault after at least this many releases skipped by the daemon's loop just before it (``missed_before``)
+follows a stall of the daemon: at 500 Hz, 20 ms in which the machine did not run it."""
 IRREGULAR_WINDOW_S = 0.05
 """A cycle within this long after an incomplete or late cycle counts as following one, s."""
 
@@ -130,7 +133,16 @@ def fidelity_metrics(trace: FidelityTrace, model: PlanarWamModel) -> dict[str, A
     n = a["t"].size
     out: dict[str, Any] = {"samples": int(n), **trace.counters}
     faults = [e for e in trace.events if e.get("mode") == "fault"]
-    out["faults"] = [f"{e['t']:.2f} s: {e['fault']}" for e in faults]
+
+    def after_stall(e: dict[str, Any]) -> bool:
+        return float(e.get("missed_before", 0.0)) >= STALL_RELEASES
+
+    out["faults"] = [
+        f"{e['t']:.2f} s: {e['fault']}"
+        + (f" (after {e['missed_before']:.0f} skipped releases)" if e.get("missed_before") else "")
+        for e in faults
+    ]
+    out["faults_unexplained"] = [f"{e['t']:.2f} s: {e['fault']}" for e in faults if not after_stall(e)]
     if n == 0:
         return out
     t = a["t"]

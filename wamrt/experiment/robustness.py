@@ -18,8 +18,8 @@ figure and axis, the median, min and max over the members whose figure is finite
 were.
 
 Members run in worker processes (``jobs``), one (cell, member) per task, and are gathered in grid order,
-so ``robustness.json`` is the same for a given grid, duration and seed whatever the number of workers; it
-holds no wall time (the command prints it).
+so ``robustness.json`` is the same for a given grid, duration and seed whatever the number of workers, but
+for its ``provenance`` (commit, date, command, machine); it holds no wall time (the command prints it).
 """
 
 from __future__ import annotations
@@ -288,6 +288,10 @@ def run_map(
         "cells": [cell_summary(c, results[i * ensemble : (i + 1) * ensemble]) for i, c in enumerate(cells)],
     }
     data["findings"] = findings(data)
+    from wamrt.experiment.provenance import provenance
+
+    # Where the map came from (commit, date, command, machine): the one part that differs between runs.
+    data["provenance"] = provenance()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "robustness.json").write_text(json.dumps(data, indent=2, allow_nan=True) + "\n")
