@@ -55,7 +55,7 @@ def test_the_live_calibration_finds_the_tool_the_lockstep_one_finds() -> None:
             stack.stop()
             stack.cleanup()
         live = load_calibration(out)
-    assert report["calibration"]["moments"] == json.loads(out.read_text())["moments"]
+        assert report["calibration"]["moments"] == json.loads(out.read_text())["moments"]
     lock = calibrate_lockstep(
         Scenario(emulator=cfg.emulator),
         daemon_model(cfg),
@@ -65,6 +65,7 @@ def test_the_live_calibration_finds_the_tool_the_lockstep_one_finds() -> None:
     # The forearm's first moment carries the tool (1 kg x 9.81 x its lever, several N m): live and lock-step
     # agree within 5 % of it, the upper arm's within 0.3 N m.
     w2_live, w2_lock = live.moments.w2, lock.moments.w2
+    print(f"live w1 {live.moments.w1} w2 {w2_live}; lock-step w1 {lock.moments.w1} w2 {w2_lock}")
     scale = max(abs(w2_lock[0]), abs(w2_lock[1]))
     assert scale > 2.0
     for a, b in zip(w2_live, w2_lock, strict=True):

@@ -24,7 +24,7 @@ class LiveSession:
     """An ``ArmSession`` on the daemon of ``cfg``'s arm (it must be active)."""
 
     def __init__(self, cfg: ProcessConfig, client: Client | None = None) -> None:
-        self.client = client if client is not None else Client(cfg, "calibrate")
+        self.client = client if client is not None else Client(cfg, "client")
         self._lock = threading.Lock()
         self._last: dict[str, Any] = {}
         self._samples: list[tuple[Vec2, Vec2]] | None = None
