@@ -132,3 +132,51 @@ def test_a_laws_row_is_the_ensembles_medians() -> None:
         "| v | 1.23 / 5.68 N | 1.23 / 5.68 N | 1.23 / 5.68 N | 1.23 / 5.68 N "
         "| 0.123 / 0.5 vs 12.3 / 4 | 8, 1 |"
     )
+
+
+DESIGN = (ROOT / "docs" / "design.md").read_text()
+
+
+def _compensation_quotes() -> list[tuple[str, str, str]]:
+    """(what, page text, the string it must contain) from the shipped network's training report: the
+    held-out RMS torque residuals the README's and the design notes' compensation tables quote."""
+    rep = json.loads((ROOT / "wamrt" / "compensator" / "data" / "compensator.json").read_text())
+    res = rep["training"]["held_out_rms_torque_residual"]
+    mv, al = res["moving"], res["all"]
+
+    def p3(v: list[float]) -> str:
+        return _pair(v, ".3f")
+
+    def lower(a: list[float], b: list[float]) -> str:
+        return " / ".join(f"{100.0 * (1.0 - y / x):.0f}" for x, y in zip(a, b, strict=True))
+
+    shipped = f"{p3(mv['identified'])} -> {p3(mv['identified_plus_network'])} N m"
+    shipped_all = f"{p3(al['identified'])} -> {p3(al['identified_plus_network'])} N m"
+    paper = f"{p3(mv['identified_coulomb'])} -> {p3(mv['identified_coulomb_plus_network'])} N m"
+    paper_all = f"{p3(al['identified_coulomb'])} -> {p3(al['identified_coulomb_plus_network'])} N m"
+    gain = f"{lower(mv['identified'], mv['identified_plus_network'])} % lower on moving samples"
+    gain_all = f"{lower(al['identified'], al['identified_plus_network'])} % on all"
+    datasheet = f"| datasheet | {p3(mv['datasheet'])} N m | {p3(al['datasheet'])} N m |"
+    return [
+        ("README: datasheet row", README, datasheet),
+        ("README: shipped, moving", README, shipped),
+        ("README: shipped, all", README, shipped_all),
+        ("README: paper pairing, moving", README, paper),
+        ("README: paper pairing, all", README, paper_all),
+        ("README: the network's gain", README, gain),
+        (
+            "README: the network's gain, all samples",
+            README,
+            gain_all.replace(" / 0 % on all", " / 0 % on all"),
+        ),
+        ("design: datasheet row", DESIGN, datasheet),
+        ("design: identified", DESIGN, f"| identified (Stribeck) | {p3(mv['identified'])} N m"),
+        ("design: + network", DESIGN, f"| identified + network | {p3(mv['identified_plus_network'])} N m"),
+    ]
+
+
+@pytest.mark.parametrize(
+    ("what", "page", "quoted"), _compensation_quotes(), ids=[w for w, _, _ in _compensation_quotes()]
+)
+def test_the_compensation_tables_quote_the_shipped_network(what: str, page: str, quoted: str) -> None:
+    assert quoted in page, f"{what}: not {quoted!r} (the shipped network's training report says so)"
