@@ -115,6 +115,27 @@ def test_a_fault_after_a_stall_of_the_daemon_is_told_apart() -> None:
     assert m["faults_unexplained"] == ["0.62 s: safety puck fault: heartbeat"]
 
 
+def test_a_fault_after_a_stall_of_the_machine_is_told_apart() -> None:
+    """The live run's stall monitor: a fault with a machine stall of 20 ms or more in the 0.25 s before it
+    follows that stall; a shorter or older stall explains nothing."""
+    from wamrt.experiment.fidelity import mark_machine_stalls
+
+    t0 = 50.0
+    events = [
+        {"t": 1.0, "mode": "fault", "fault": "no position replies for 20 cycles", "phase": "paper"},
+        {"t": 2.0, "mode": "active", "fault": "", "phase": "paper"},
+        {"t": 3.0, "mode": "fault", "fault": "no position replies for 20 cycles", "phase": "paper"},
+    ]
+    mark_machine_stalls(events, t0, [(50.9, 50.945), (52.0, 52.1), (52.99, 52.995)])
+    assert events[0]["stall_before_ms"] == pytest.approx(45.0) and "stall_before_ms" not in events[1]
+    assert events[2]["stall_before_ms"] == pytest.approx(5.0)  # the 100 ms stall was 0.9 s before
+    tr = _synthetic_trace(100, 0.0)
+    tr.events = events
+    m = fidelity_metrics(tr, MODEL)
+    assert m["faults"][0] == "1.00 s: no position replies for 20 cycles (a 45 ms stall of the machine)"
+    assert m["faults_unexplained"] == ["3.00 s: no position replies for 20 cycles"]
+
+
 def test_figures_of_a_known_trace() -> None:
     t0 = 10.0
     n = 2000

@@ -13,7 +13,14 @@ PACKAGES = ("wamrt", "sim_backend", "dashboard")
 
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("wamrt.native",),
-    ("wamrt", "wamrt.values", "wamrt.stats", "wamrt.settings", "wamrt.impedance_rules"),
+    (
+        "wamrt",
+        "wamrt.values",
+        "wamrt.stats",
+        "wamrt.settings",
+        "wamrt.impedance_rules",
+        "wamrt.stall_monitor",
+    ),
     ("wamrt.trajectory_settings",),
     ("wamrt.config",),
     ("wamrt.cli_args",),

@@ -3,7 +3,7 @@ what made the slow answers slow.
 
 The whole system runs as ``make run`` runs it (:class:`dashboard.demo.DemoStack`: daemon, emulator with its
 Zenoh API, and with ``--dashboard`` the dashboard with a headless Chromium showing it), cyclictest beside it
-on every CPU as the machine's floor, and :mod:`wamrt.bench.stall_monitor` placing the machine's stalls on the
+on every CPU as the machine's floor, and :mod:`wamrt.stall_monitor` placing the machine's stalls on the
 clock. The emulator records every GET P (:mod:`sim_backend.reply_timing`, ``--reply-log``):
 
 - latency = reply out - request in (the kernel's receive stamp), us, less the emulated bus's own 375 us when
@@ -30,14 +30,14 @@ from typing import Any
 
 import numpy as np
 
-from wamrt.bench.stall_monitor import STALL_US
 from wamrt.config import ProcessConfig, load_config
 from wamrt.settings import replace
+from wamrt.stall_monitor import STALL_US
 
 SLOW_US = 200.0
 """A reply slower than this (request in -> reply out, us) is attributed to a cause (the issue's p99.9)."""
 STALL_MARGIN_S = 0.001
-"""A stall of the machine (``wamrt.bench.stall_monitor``: a sleeper on some CPU woke late) within this long
+"""A stall of the machine (``wamrt.stall_monitor``: a sleeper on some CPU woke late) within this long
 of a slow reply's wait makes the reply the machine's: the sleeper's lateness is known to its own wake-up
 jitter, and a reply's wait can begin just before the stall that holds it up is seen."""
 CAUSES = ("machine", "collection", "physics", "publication", "other")
@@ -186,7 +186,7 @@ def run_replies_bench(
     recording begins this long after activation."""
     from dashboard.demo import DemoStack, free_port
     from wamrt.bench.loop import parse_cyclictest_histogram, run_cyclictest
-    from wamrt.bench.stall_monitor import StallMonitor, stall_intervals
+    from wamrt.stall_monitor import StallMonitor, stall_intervals
 
     say = progress or (lambda s: None)
     cfg = config or load_config(None)

@@ -34,6 +34,7 @@ from wamrt.config import ProcessConfig, Scenario
 from wamrt.experiment.fidelity_metrics import RATIO_KEYS, FidelityTrace, Impedance, fidelity_metrics
 from wamrt.experiment.progress import Progress
 from wamrt.settings import replace
+from wamrt.stall_monitor import StallMonitor, stall_intervals
 
 HOME = (-2.0, 3.13)
 """The emulated WAM's power-on pose (libbarrett's home), where the daemon activates it in both runs."""
@@ -288,6 +289,7 @@ def live_trace(
             if mode != "active":
                 raise RuntimeError(f"the arm did not become active: {mode}\n{stack.log_tail('daemon')}")
             rec.recording = True
+            monitor = StallMonitor(duration_s + 1.0, 1.0 / cfg.loop.rate_hz)
             progress(f"live: recording {duration_s:.0f} s")
             t_end = time.monotonic() + duration_s
             shown = bar(math.ceil(duration_s), "live run", "s")
@@ -301,6 +303,7 @@ def live_trace(
             shown.close()
             time.sleep(0.2)  # the last cycles' truth batch
             rec.recording = False
+            stalls = stall_intervals(monitor.finish(timeout=10.0))
         finally:
             if rec is not None:
                 rec.close()
@@ -309,7 +312,23 @@ def live_trace(
         # Samples from activation on: the recording may begin a few cycles before the arm is active.
         states = sorted(rec.states, key=lambda m: m["seq"])
         t, arrays = _truth_arrays(list(rec.truth))
-        return build_trace(states, t, arrays, 1.0 / cfg.loop.rate_hz)
+        trace = build_trace(states, t, arrays, 1.0 / cfg.loop.rate_hz)
+        active = [m for m in states if m.get("mode") == "active" and m.get("t_cycle") is not None]
+        if active:
+            mark_machine_stalls(trace.events, float(active[0]["t_cycle"]), stalls)
+        return trace
+
+
+def mark_machine_stalls(events: list[dict[str, Any]], t0: float, stalls: list[tuple[float, float]]) -> None:
+    """Give each fault in ``events`` (t: s since ``t0``, CLOCK_MONOTONIC s) ``stall_before_ms``: the longest
+    stall of the machine (:mod:`wamrt.stall_monitor`, [start, end] s) that overlapped the
+    ``STALL_WINDOW_S`` before it, 0 when none did."""
+    for ev in events:
+        if ev.get("mode") != "fault":
+            continue
+        t = t0 + float(ev["t"])
+        near = [b - a for a, b in stalls if b >= t - STALL_WINDOW_S and a <= t]
+        ev["stall_before_ms"] = round(1e3 * max(near, default=0.0), 1)
 
 
 # -- both -------------------------------------------------------------------------------------------------

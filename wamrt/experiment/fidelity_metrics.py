@@ -28,6 +28,9 @@ contact (the estimate's settling after the contact begins or ends), s."""
 STALL_RELEASES = 10
 """A fault after at least this many releases skipped by the daemon's loop just before it (``missed_before``)
 follows a stall of the daemon: at 500 Hz, 20 ms in which the machine did not run it."""
+MACHINE_STALL_MS = 20.0
+"""A fault with a stall of the machine this long just before it (``stall_before_ms``, the live run's stall
+monitor) follows that stall."""
 IRREGULAR_WINDOW_S = 0.05
 """A cycle within this long after an incomplete or late cycle counts as following one, s."""
 
@@ -135,13 +138,20 @@ def fidelity_metrics(trace: FidelityTrace, model: PlanarWamModel) -> dict[str, A
     faults = [e for e in trace.events if e.get("mode") == "fault"]
 
     def after_stall(e: dict[str, Any]) -> bool:
-        return float(e.get("missed_before", 0.0)) >= STALL_RELEASES
+        return (
+            float(e.get("missed_before", 0.0)) >= STALL_RELEASES
+            or float(e.get("stall_before_ms", 0.0)) >= MACHINE_STALL_MS
+        )
 
-    out["faults"] = [
-        f"{e['t']:.2f} s: {e['fault']}"
-        + (f" (after {e['missed_before']:.0f} skipped releases)" if e.get("missed_before") else "")
-        for e in faults
-    ]
+    def why(e: dict[str, Any]) -> str:
+        parts = []
+        if e.get("missed_before"):
+            parts.append(f"after {e['missed_before']:.0f} skipped releases")
+        if e.get("stall_before_ms"):
+            parts.append(f"a {e['stall_before_ms']:.0f} ms stall of the machine")
+        return f" ({', '.join(parts)})" if parts else ""
+
+    out["faults"] = [f"{e['t']:.2f} s: {e['fault']}{why(e)}" for e in faults]
     out["faults_unexplained"] = [f"{e['t']:.2f} s: {e['fault']}" for e in faults if not after_stall(e)]
     if n == 0:
         return out
