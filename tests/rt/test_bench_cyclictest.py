@@ -13,7 +13,6 @@ import pytest
 
 from wamrt.bench.loop import (
     clusters,
-    cyclictest_threads,
     missed_release_events,
     misses_near,
     parse_cyclictest_histogram,
@@ -21,6 +20,11 @@ from wamrt.bench.loop import (
     run_cyclictest,
     stall_attribution,
 )
+
+
+def cyclictest_threads(text: str) -> list[int]:
+    """The thread numbers that have ``-v`` sample lines in cyclictest's output."""
+    return sorted({int(m.group(1)) for m in re.finditer(r"^\s*(\d+):\s*\d+:\s*\d+\s*$", text, re.MULTILINE)})
 
 
 def _histogram(buckets: dict[int, int], overflows: int, maximum: int) -> str:

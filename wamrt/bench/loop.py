@@ -92,11 +92,6 @@ def parse_cyclictest_samples(text: str, thread: int = 0) -> list[tuple[int, int]
     ]
 
 
-def cyclictest_threads(text: str) -> list[int]:
-    """The thread numbers that have ``-v`` sample lines in cyclictest's output."""
-    return sorted({int(m.group(1)) for m in re.finditer(r"^\s*(\d+):\s*\d+:\s*\d+\s*$", text, re.MULTILINE)})
-
-
 def missed_release_events(release_ns: list[int], period_ns: int) -> list[tuple[int, int]]:
     """(time ns, releases skipped) wherever consecutive executed releases are more than a period apart."""
     out = []

@@ -32,7 +32,7 @@ import numpy as np
 
 from wamrt.config import ProcessConfig, load_config
 from wamrt.settings import replace
-from wamrt.stall_monitor import STALL_US
+from wamrt.stall_monitor import STALL_US, StallMonitor, stall_intervals
 
 SLOW_US = 200.0
 """A reply slower than this (request in -> reply out, us) is attributed to a cause (the issue's p99.9)."""
@@ -186,7 +186,6 @@ def run_replies_bench(
     recording begins this long after activation."""
     from dashboard.demo import DemoStack, free_port
     from wamrt.bench.loop import parse_cyclictest_histogram, run_cyclictest
-    from wamrt.stall_monitor import StallMonitor, stall_intervals
 
     say = progress or (lambda s: None)
     cfg = config or load_config(None)
