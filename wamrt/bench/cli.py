@@ -137,8 +137,8 @@ def register(sub: Any) -> None:
         description="loop: the daemon's period error and compute time against the emulator over "
         "udp_multicast, with cyclictest in the same run; failover: kill the emulator mid-run, time the "
         "daemon's fault and the recovery with a new emulator; replies: the emulator's position-reply latency "
-        "in the live stack (make run's processes) and the slow replies' causes, with cyclictest; "
-        "emulator: lock-step cost of one control "
+        "in the live stack (make run's processes) and the slow replies' causes, with cyclictest and a "
+        "stall monitor on every CPU; emulator: lock-step cost of one control "
         "period; bus: host driver against the emulated pucks between processes; estimation: "
         "differentiator and adaptation figures.",
     )
