@@ -495,8 +495,10 @@ def run_failover_bench(
         for _ in range(repeats):
             time.sleep(1.0)
             daemon.events.get_all(0.0)
-            emu.proc.kill()
+            # Stamped before the kill: a stall of this (ordinary) process between the two would otherwise
+            # shorten the latency measured (CI saw 36.0 ms, under the 37.2 ms the hold allows at the least).
             t_kill = time.monotonic()
+            emu.proc.kill()
             emu.proc.wait(5)
             if not wait_until(lambda: daemon.mode == "fault", 5.0):
                 raise RuntimeError(f"no fault within 5 s of killing the emulator (mode {daemon.mode})")
