@@ -52,17 +52,11 @@ class ReplyTiming:
         self.requests = _Ring(capacity, 3)
         self.intervals = {k: _Ring(capacity, 2) for k in KINDS}
         self._gc_start = 0.0
-        self._wall_minus_mono = time.time() - time.monotonic()
 
-    def resync(self) -> None:
-        """Refresh the offset between the kernel's receive stamps (CLOCK_REALTIME) and CLOCK_MONOTONIC
-        (the answering thread calls it between frames)."""
-        self._wall_minus_mono = time.time() - time.monotonic()
-
-    def request(self, t_in_wall: float, t_read: float, t_out: float) -> None:
-        """A GET P answered: kernel arrival (CLOCK_REALTIME s, as the frame's timestamp), read and replied
-        (CLOCK_MONOTONIC s)."""
-        self.requests.add(t_in_wall - self._wall_minus_mono, t_read, t_out)
+    def request(self, t_in: float, t_read: float, t_out: float) -> None:
+        """A GET P answered: its arrival (the kernel's receive stamp, as the arm places it on the clock:
+        ``EmulatedArm.arrival``), read and replied (CLOCK_MONOTONIC s)."""
+        self.requests.add(t_in, t_read, t_out)
 
     def interval(self, kind: str, t0: float, t1: float) -> None:
         """``kind`` (one of KINDS) ran from ``t0`` to ``t1`` (CLOCK_MONOTONIC s)."""

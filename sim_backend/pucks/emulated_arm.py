@@ -447,7 +447,6 @@ class EmulatedArm:
                         on_step(now - last)
                 if timing is not None:
                     timing.interval("physics", t_step, time.monotonic())
-                    timing.resync()
                 self._wall_minus_mono = time.time() - time.monotonic()
                 last = now
                 next_tick = max(next_tick + period_s, now)
@@ -492,7 +491,7 @@ class EmulatedArm:
             self.schedule.request(arrived)
             if timing is not None:
                 # The emulator's own latency: the paced wait for the bus is not the emulator being slow.
-                timing.request(frame[2], t_read, self.port.sent_at - self.pacing.replies_s)
+                timing.request(arrived, t_read, self.port.sent_at - self.pacing.replies_s)
         elif arb_id == ids.ID_TORQUES:
             self.schedule.torques()
 
