@@ -168,3 +168,22 @@ def timing_shortfalls(got: list[tuple[int, str, float]], slack_s: float = 0.0) -
             wait = f"next after {gap * 1e3:.3f} ms, libbarrett waits {need * 1e3:.0f} ms"
             out.append(f"frame {i} ({a:03X}#{d}): {wait}")
     return out
+
+
+def late_enumeration_answers(frames: list[tuple[int, bytes, float]], wait_s: float) -> list[int]:
+    """The nodes whose answer to the enumeration's GET STAT reached the host more than ``wait_s`` after the
+    request, in a whole trace (sent and received frames, (id, data, time)): the host has moved on to the
+    next id by then, so its frames come in another order than libbarrett's (which would miss the node)."""
+    late = []
+    asked: set[int] = set()
+    for i, (a, d, t) in enumerate(frames):
+        if not (a < 32 and d == b"\x05") or a in asked:
+            continue
+        asked.add(a)
+        reply_id = (1 << 10) | (a << 5) | 6  # to group 6 (wamrt.protocol.ids.property_reply_id)
+        t_reply = next((t2 for a2, _, t2 in frames[i + 1 :] if a2 == reply_id), None)
+        if t_reply is not None and t_reply - t > wait_s:
+            late.append(a)
+        if len(asked) == 31:
+            break
+    return late

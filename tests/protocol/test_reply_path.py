@@ -186,7 +186,9 @@ def test_a_group_get_p_gets_four_replies_before_any_puck_hears_one(lockstep: Loc
     assert replies == [(ids.position_reply_id(m.node), m.position_reply()) for m in arm.motors]
 
 
-def test_bus_pacing_latches_the_encoders_and_holds_the_replies_as_a_can_bus_would(lockstep: LockStep) -> None:
+def test_bus_pacing_latches_the_encoders_and_holds_the_replies_as_a_can_bus_would(
+    lockstep: LockStep, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Live pacing (``[emulator] bus_timing``): the replies leave no earlier than the 375 us a 1 Mbit/s bus
     takes for the request and four replies, and carry the encoders 75 us after the request; lock-step
     pacing never waits."""
@@ -222,18 +224,28 @@ def test_bus_pacing_latches_the_encoders_and_holds_the_replies_as_a_can_bus_woul
     # 75 us at 10 rad/s through J4's 18:1 is 13.5e-3 motor rad, 8.8 counts: the latched reading is ahead
     assert replies and replies[-1][1] != counts_now
     # With the kernel's arrival stamps the bus's time counts from the frame's arrival, not its read: a
-    # request read 200 us after it arrived is answered 175 us after the read (when this machine lets it).
+    # request read 200 us after it arrived is due 175 us after the read. The due time is what the wait is
+    # given (a stall of this machine may still send it later, never earlier).
+    from sim_backend.pucks import emulated_arm
+
+    waits: list[float] = []
+    real_wait = emulated_arm._wait_until
+
+    def recording_wait(t: float) -> None:
+        waits.append(t)
+        real_wait(t)
+
+    monkeypatch.setattr(emulated_arm, "_wait_until", recording_wait)
     arm.kernel_arrivals = True
-    early = 0
     for _ in range(5):
         sent.clear()
-        stamp, t_read = time.time() - 200e-6, time.monotonic()
+        t_read = time.monotonic()
+        stamp = t_read - 200e-6 + arm._wall_minus_mono  # the kernel's wall-clock stamp, 200 us before
         arrival = arm.arrival(stamp, t_read)
-        assert arrival == pytest.approx(t_read - 200e-6, abs=50e-6)
+        assert arrival == pytest.approx(t_read - 200e-6, abs=1e-6)  # a double holds the wall clock to 0.2 us
         arm._serve((ids.ID_GET_P_GROUP4, codec.GET_P_PAYLOAD, stamp), t_read, None, arrival)
         assert len(sent) == 4 and min(sent) >= arrival + bus_timing.REPLIES_S
-        early += min(sent) < t_read + bus_timing.REPLIES_S - 100e-6
-    assert early >= 3
+        assert waits[-1] == pytest.approx(arrival + bus_timing.REPLIES_S, abs=1e-9)
     # a stamp from the future or from a stepped wall clock is not an arrival: the read's time stands in
     t_read = time.monotonic()
     assert arm.arrival(time.time() + 1.0, t_read) == t_read

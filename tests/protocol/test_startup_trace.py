@@ -16,6 +16,7 @@ from libbarrett_startup import (
     MINIMUM_DURATION_S,
     differences,
     host_frames,
+    late_enumeration_answers,
     startup_part,
     timing_shortfalls,
 )
@@ -67,7 +68,10 @@ def _wait(cond: Callable[[], bool], timeout: float) -> bool:
     return cond()
 
 
-def test_daemon_bus_log_of_a_real_time_startup_is_libbarretts(tmp_path: Path) -> None:
+def _live_startup(tmp_path: Path) -> tuple[Path, Path, BusLog, dict[str, int]]:
+    """One daemon start-up against the emulator in another process; the two bus logs' paths, the daemon's
+    log and the emulator's error counts."""
+    tmp_path.mkdir(exist_ok=True)
     host_path, emu_path = tmp_path / "daemon.log", tmp_path / "emulator.log"
     with FakeArmProcess("udp_multicast", extra_args=("--bus-log", str(emu_path))) as emu:
         cfg = load_config(None)
@@ -75,7 +79,9 @@ def test_daemon_bus_log_of_a_real_time_startup_is_libbarretts(tmp_path: Path) ->
             cfg,
             # 5 ms per enumeration id, not libbarrett's 1 ms: the emulator is a Python process on a shared
             # 2-core machine and may answer late (then in another order); the wait stays >= libbarrett's.
-            bus=replace(cfg.bus, interface="udp_multicast", port=emu.port, enumerate_wait_ms=5.0),
+            bus=replace(
+                cfg.bus, interface="udp_multicast", port=emu.port, enumerate_wait_ms=ENUMERATE_WAIT_MS
+            ),
             loop=replace(
                 cfg.loop, rate_hz=250.0, cpu=-1, priority=0, reply_timeout_us=2000.0, hold_cycles=100
             ),
@@ -91,9 +97,24 @@ def test_daemon_bus_log_of_a_real_time_startup_is_libbarretts(tmp_path: Path) ->
             daemon.stop()
             log.close()
         emu_errors = emu.stats()["errors"]
+    return host_path, emu_path, log, emu_errors
+
+
+ENUMERATE_WAIT_MS = 5.0
+
+
+def test_daemon_bus_log_of_a_real_time_startup_is_libbarretts(tmp_path: Path) -> None:
+    # A machine stall longer than the enumeration's wait makes a puck's answer late, and the host then meets
+    # it in another order (libbarrett would miss the puck): the trace shows that, and only then is the
+    # start-up tried again, at most twice.
+    for attempt in range(3):
+        host_path, emu_path, log, emu_errors = _live_startup(tmp_path / str(attempt))
+        got = startup_part(host_frames(_trace(host_path)))
+        late = late_enumeration_answers(_trace(host_path, rx=None), ENUMERATE_WAIT_MS * 1e-3)
+        if not (differences(got) and late):
+            break
     assert log.dropped == 0 and log.written > 200
-    got = startup_part(host_frames(_trace(host_path)))
-    assert differences(got) == []
+    assert differences(got) == [], f"answers later than the wait from nodes {late}"
     assert timing_shortfalls(got, slack_s=1e-4) == []
     assert got[-1][2] - got[0][2] < 3.0  # libbarrett's sleeps alone take 1.27 s; a loaded machine adds
     # the emulator's own trace received the same frames, in the same order

@@ -160,9 +160,13 @@ def test_a_real_cyclictest_on_every_cpu_has_a_thread_per_cpu() -> None:
     text = run.finish(timeout=30)
     threads = cyclictest_threads(text)
     assert threads == list(range(len(os.sched_getaffinity(0))))
-    # every thread at the one interval: as many samples each (2 s at 1 ms), the last few unprinted at exit
+    # every thread at the one interval: 2 s at 1 ms each, the last few unprinted at exit. A wake-up L us
+    # late skips the L // 1000 periods it overran (cyclictest moves its next release past the present), so
+    # a stalled machine prints fewer samples but the periods they cover still add up to the run.
     for k in threads:
-        assert 1900 <= len(parse_cyclictest_samples(text, k)) <= 2001
+        samples = parse_cyclictest_samples(text, k)
+        assert len(samples) <= 2001
+        assert 1900 <= sum(1 + us // 1000 for _, us in samples) <= 2001 + 10
     out = parse_cyclictest_histogram(text)
     assert out is not None and out["max"] == max(
         us for k in threads for _, us in parse_cyclictest_samples(text, k)
