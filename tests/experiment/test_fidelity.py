@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wamrt.experiment.fidelity import build_trace, format_report, run_fidelity
+from wamrt.experiment.fidelity import activation_window, build_trace, format_report, run_fidelity
 from wamrt.experiment.fidelity_metrics import COLUMNS, FidelityTrace, fidelity_metrics
 from wamrt.experiment.progress import Progress
 from wamrt.model import PlanarWamModel
@@ -62,6 +62,25 @@ def test_each_sample_meets_the_truth_of_its_own_cycle() -> None:
     # every paired sample got exactly its own cycle's record: the estimate equals the truth
     assert tr.cols["f_1"] == tr.cols["f_hat_1"] and tr.cols["f_2"] == tr.cols["f_hat_2"]
     assert tr.cols["t"][0] == 0.0 and tr.cols["t"][1] == pytest.approx(5 * PERIOD)
+
+
+def test_the_live_run_counts_from_the_activation_that_lasted() -> None:
+    """A live run's samples start at the activation the status reported (not when it was polled, and not
+    at an earlier activation that faulted) and last the lock-step run's duration."""
+
+    def sample(seq: int, mode: str, t: float | None) -> dict[str, object]:
+        return {**_state(seq, 0.0, (0.0, 0.0)), "mode": mode, "t_cycle": t}
+
+    states = [sample(0, "idle", None), sample(1, "idle", 1.0), sample(2, "active", 1.01)]
+    states += [sample(3, "fault", 1.02), sample(4, "idle", 1.03)]
+    states += [sample(5 + k, "active", 1.04 + 0.01 * k) for k in range(300)]
+    # the status first read active when seq 30 had been received: the run began at seq 5
+    run = activation_window(states, 30, 2.0)
+    assert run[0]["seq"] == 5 and run[-1]["seq"] == 204 and len(run) == 200  # 2 s at 100 Hz
+    # a fault later in the run stays in it
+    states[100]["mode"] = "fault"
+    assert activation_window(states, 30, 2.0)[95]["mode"] == "fault"
+    assert activation_window(states[:5], 4, 2.0) == []
 
 
 def test_pairing_is_by_cycle_not_by_nearest_time() -> None:
@@ -189,6 +208,9 @@ def test_a_short_run_of_both_sides_pairs_every_sample() -> None:
     # the first 5 s are the approach (a joint-space move) and the paper's free start: no phantom force (the
     # WAM-like plant's floor, its ripple and cable ringing, is about 0.7 N; 0.5 N on the ideal plant)
     assert max(lock["free_force_rms"]) < 1.0
+    # both runs count from the same activation: the approach (its length set by the pose there) ends at the
+    # same time, to the live telemetry's 10 ms
+    assert live["paper_start_s"] == pytest.approx(lock["paper_start_s"], abs=0.025)
     assert "live/lock-step" in format_report(res)
 
 
@@ -250,7 +272,7 @@ def test_run_fidelity_with_out_dir_writes_the_plot_beside_the_traces(tmp_path, m
 
     live, lock = _synthetic_trace(800, 0.3), _synthetic_trace(800, 0.0)
     monkeypatch.setattr(fidelity, "live_trace", lambda cfg, duration_s, progress, bar: live)
-    monkeypatch.setattr(fidelity, "lockstep_trace", lambda cfg, sc, duration_s, start_offset=0.0: lock)
+    monkeypatch.setattr(fidelity, "lockstep_trace", lambda cfg, sc, duration_s, start_offset=0.0, sample_phase=0: lock)
     monkeypatch.setattr(fidelity_plots, "plot_fidelity", spy)
     cfg = ProcessConfig()
     shown: list[tuple[int, str, str]] = []
@@ -303,3 +325,18 @@ def test_repeated_live_runs_are_compared_as_a_distribution() -> None:
     text = format_report(res)
     assert "live: median of 3 runs" in text and "2 of 3 outside" in text
     assert "live run 2: faults ['33.25 s: no position replies for 20 cycles']" in text
+
+
+def test_lockstep_members_sample_the_cycles_at_the_telemetrys_phases() -> None:
+    """The live telemetry samples every 5th cycle at 500 Hz at a phase the activation does not set; the
+    lock-step member k samples k cycles earlier than the activation's 5th, so an ensemble sees a fast
+    transient at every phase the live run may."""
+    from wamrt.config import ProcessConfig, Scenario
+    from wamrt.experiment.fidelity import lockstep_trace
+
+    cfg = ProcessConfig()
+    sc = Scenario(emulator=cfg.emulator)
+    first = [lockstep_trace(cfg, sc, 0.1, sample_phase=k).cols["t"] for k in (0, 2, 5)]
+    assert first[0][:2] == pytest.approx([0.008, 0.018])
+    assert first[1][:2] == pytest.approx([0.004, 0.014])
+    assert first[2] == first[0]  # modulo the decimation

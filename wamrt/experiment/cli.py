@@ -41,6 +41,10 @@ def _check_modes(args: argparse.Namespace) -> None:
         raise ValueError("--pairing needs --compare")
     if args.jobs is not None and not args.robustness:
         raise ValueError("--jobs needs --robustness")
+    if args.scheduler is not None and not args.robustness:
+        raise ValueError("--scheduler needs --robustness")
+    if args.scheduler is not None and args.jobs is not None:
+        raise ValueError("--jobs and --scheduler are exclusive: worker processes here, or a Dask cluster's")
     if args.small_ensemble_for_tests and not args.robustness:
         raise ValueError("--small-ensemble-for-tests needs --robustness")
     if args.ensemble is not None and not (args.compare or args.robustness):
@@ -90,14 +94,15 @@ def cmd_robustness(args: argparse.Namespace, scenario: Scenario, out: Path) -> i
         rate_hz=args.rate,
         scenario=scenario,
         progress=progress,
+        scheduler=args.scheduler,
     )
     progress.close()
+    wall = time.monotonic() - t0
     if args.json:
         print(json.dumps(data, indent=2, allow_nan=True))
     f = data["findings"]
-    print(
-        f"robustness map: {f['cells']} cells x {ensemble} members in {time.monotonic() - t0:.1f} s", file=text
-    )
+    where = f" on {args.scheduler}" if args.scheduler else ""
+    print(f"robustness map: {f['cells']} cells x {ensemble} members in {wall:.1f} s{where}", file=text)
     print(
         f"  claim (SMC / ID <= 0.5 on x and z) holds in {len(f['claim_holds'])} of {f['cells']} cells",
         file=text,
@@ -395,6 +400,14 @@ def register(sub: Any) -> None:
         help="with --robustness: worker processes (default: all CPUs)",
     )
     c.add_argument(
+        "--scheduler",
+        metavar="ADDR",
+        default=None,
+        help="with --robustness, instead of --jobs: the address of a Dask scheduler (tcp://HOST:8786) whose "
+        "workers run the map, or local:N for a loopback cluster of N worker processes; every worker needs "
+        "the same wamrt (needs wamrt[distributed])",
+    )
+    c.add_argument(
         "--small-ensemble-for-tests",
         action="store_true",
         help="with --robustness: allow --ensemble below 8 (tests only; such a map is not a result)",
@@ -422,7 +435,8 @@ def register(sub: Any) -> None:
         "--ensemble",
         type=positive_int,
         default=1,
-        help="repeat the lock-step run N times from start poses 1e-9 rad apart: medians and ranges",
+        help="repeat the lock-step run N times from start poses 1e-9 rad apart, each sampled at another "
+        "telemetry phase: medians and ranges",
     )
     c.add_argument(
         "--repeat",

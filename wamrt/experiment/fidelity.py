@@ -158,11 +158,17 @@ def _truth_arrays(records: list[tuple[float, Any]]) -> tuple[np.ndarray, dict[st
 
 
 def lockstep_trace(
-    cfg: ProcessConfig, scenario: Scenario, duration_s: float, start_offset: float = 0.0
+    cfg: ProcessConfig,
+    scenario: Scenario,
+    duration_s: float,
+    start_offset: float = 0.0,
+    sample_phase: int = 0,
 ) -> FidelityTrace:
     """The daemon's cycle lock-step against the emulated arm from its power-on pose (moved by
     ``start_offset`` rad on both joints: members of an ensemble), ``duration_s`` s: the experiments' runner
-    (``wamrt.experiment.cycle_run.run_cycle``) with the daemon's own task (the approach first)."""
+    (``wamrt.experiment.cycle_run.run_cycle``) with the daemon's own task (the approach first). Sampled as
+    the telemetry samples the live run, every ``rate / telemetry rate``-th cycle, ``sample_phase`` cycles
+    earlier than the activation's 5th (0) cycle (at 500 Hz and 100 Hz: 0-4)."""
     from wamrt.experiment.cycle_run import TraceRecorder, run_cycle
     from wamrt.experiment.plant import make_plant
     from wamrt.experiment.runner import HOME_Q
@@ -180,7 +186,7 @@ def lockstep_trace(
     finally:
         plant.close()
     decim = max(1, round(rate / cfg.telemetry.rate_hz))
-    return trace_of_run(rec.cols, rec.impedance, rec.events, decim, counts)
+    return trace_of_run(rec.cols, rec.impedance, rec.events, decim, counts, sample_phase % decim)
 
 
 def trace_of_run(
@@ -189,16 +195,18 @@ def trace_of_run(
     events: list[dict[str, Any]],
     every: int,
     counters: dict[str, float],
+    phase: int = 0,
 ) -> FidelityTrace:
     """A lock-step run's trace (``wamrt.experiment.cycle_run.TRACE_FIELDS``) as the live run is seen: every
-    ``every``-th cycle (the daemon's telemetry samples), each with the ground truth of its own cycle; the
-    tool's true acceleration is the central difference over every cycle."""
+    ``every``-th cycle (the daemon's telemetry samples) from cycle ``every - 1 - phase``, each with the
+    ground truth of its own cycle; the tool's true acceleration is the central difference over every
+    cycle."""
     trace = FidelityTrace()
     a = {k: np.asarray(v, dtype=float) for k, v in cols.items()}
     t = a["t"]
     xd = np.stack([a["xd_1"], a["xd_2"]], axis=1)
     xdd = np.gradient(xd, t, axis=0) if t.size >= 3 else np.zeros_like(xd)
-    picked = range(every - 1, t.size, every)
+    picked = range(every - 1 - phase, t.size, every)
     for i in picked:
         row = {"t": float(t[i]), "since_irregular": math.inf}
         for name in ("q", "qd", "x", "xd", "f", "qd_hat", "f_hat", "ref_x", "ref_xd", "ref_xdd", "i_e_hat"):
@@ -234,6 +242,11 @@ class _Recorder:
             m = json.loads(sample.payload.to_bytes())
             with self._lock:
                 self.states.append(m)
+
+    def last_seq(self) -> int:
+        """The highest ``seq`` of the state samples received so far (-1: none)."""
+        with self._lock:
+            return max((int(m["seq"]) for m in self.states), default=-1)
 
     def _on_cycles(self, sample: Any) -> None:
         if not self.recording:
@@ -284,11 +297,15 @@ def live_trace(
         rec: _Recorder | None = None
         try:
             rec = _Recorder(stack.session, stack.cfg_client.zenoh.arm)
+            # Recording from before the activation: the pendant's activate is seen only when the status is
+            # next polled (up to 0.2 s later), and the first cycles after it (the arm taking its own weight)
+            # are part of the run, as they are of the lock-step run.
+            rec.recording = True
             progress("live: waiting for the daemon, then the pendant's activate")
             mode = stack.activate(90.0)
             if mode != "active":
                 raise RuntimeError(f"the arm did not become active: {mode}\n{stack.log_tail('daemon')}")
-            rec.recording = True
+            seen_at_activation = rec.last_seq()
             monitor = StallMonitor(duration_s + 1.0, 1.0 / cfg.loop.rate_hz)
             progress(f"live: recording {duration_s:.0f} s")
             t_end = time.monotonic() + duration_s
@@ -309,14 +326,33 @@ def live_trace(
                 rec.close()
             stack.stop()
             stack.cleanup()
-        # Samples from activation on: the recording may begin a few cycles before the arm is active.
-        states = sorted(rec.states, key=lambda m: m["seq"])
+        states = activation_window(sorted(rec.states, key=lambda m: m["seq"]), seen_at_activation, duration_s)
         t, arrays = _truth_arrays(list(rec.truth))
         trace = build_trace(states, t, arrays, 1.0 / cfg.loop.rate_hz)
-        active = [m for m in states if m.get("mode") == "active" and m.get("t_cycle") is not None]
-        if active:
-            mark_machine_stalls(trace.events, float(active[0]["t_cycle"]), stalls)
+        if states:
+            mark_machine_stalls(trace.events, float(states[0]["t_cycle"]), stalls)
         return trace
+
+
+def activation_window(
+    states: list[dict[str, Any]], seen_at_activation: int, duration_s: float
+) -> list[dict[str, Any]]:
+    """The state samples (in ``seq`` order) of the run: from the activation the pendant's press led to
+    (the first active sample after the last inactive one with ``seq <= seen_at_activation``, the highest
+    seq received when the status first read active; an activation that faulted and was retried before that
+    is left out) for ``duration_s`` s of ``t_cycle`` (the lock-step run's length). Samples without a
+    ``t_cycle`` (no cycle yet) never start the run."""
+    start = 0
+    for i, m in enumerate(states):
+        if int(m["seq"]) > seen_at_activation:
+            break
+        if m.get("mode") != "active" or m.get("t_cycle") is None:
+            start = i + 1
+    run = states[start:]
+    if not run or run[0].get("t_cycle") is None:
+        return []
+    t0 = float(run[0]["t_cycle"])
+    return [m for m in run if m.get("t_cycle") is None or float(m["t_cycle"]) - t0 < duration_s - 1e-9]
 
 
 def mark_machine_stalls(events: list[dict[str, Any]], t0: float, stalls: list[tuple[float, float]]) -> None:
@@ -360,7 +396,9 @@ def run_fidelity(
 
     ``ensemble`` > 1: the lock-step run is repeated from start poses k x 1e-9 rad apart (k = 0 .. n-1): the
     contact runs are chaotic (a joint reversing in stiction sticks or slips on a difference that small), so
-    one run's contact figures are one sample. The lock-step figures are then the members' medians, and
+    one run's contact figures are one sample. Member k is also sampled k cycles earlier (modulo the
+    telemetry's decimation), as the live telemetry's phase is arbitrary. The lock-step figures are then the
+    members' medians, and
     ``lockstep_range`` holds each figure's [min, max]: the live run's figures are as comparable to that
     spread as to the median.
 
@@ -386,7 +424,10 @@ def run_fidelity(
     plot: Path | None = None
     shown = bar(ensemble, "lock-step", "runs")
     for member in range(ensemble):
-        tr = lockstep_trace(cfg, scenario, duration_s, start_offset=member * 1e-9)
+        # The live telemetry samples the cycles at a phase the activation does not set: the members
+        # spread over the phases (a fast transient, such as the arm taking its weight at activation, is
+        # seen at its peak by some samplings and not by others).
+        tr = lockstep_trace(cfg, scenario, duration_s, start_offset=member * 1e-9, sample_phase=member)
         if member == 0 and out_dir is not None:
             out_dir.mkdir(parents=True, exist_ok=True)
             save_trace(out_dir / "live.npz", live_tr)
@@ -482,6 +523,7 @@ ROWS = (
     ("free_speed_excess_max", "free space: joint speed over the reference's, max (rad/s)"),
     ("contact_force_peak", "peak contact force (N)"),
     ("contact_s", "time in contact (s)"),
+    ("paper_start_s", "the approach's end (s since activation)"),
     ("force_error_after_irregular_rms", "force error, 50 ms after an incomplete or late cycle (N)"),
     ("force_error_regular_rms", "force error, the other contact cycles (N)"),
     ("velocity_error_regular_rms", "velocity estimate error, the other cycles (rad/s)"),
@@ -514,7 +556,12 @@ def format_report(res: dict[str, Any]) -> str:
     lines = [
         f"wamrt fidelity: {res['duration_s']:.0f} s at {res['rate_hz']:.0f} Hz, "
         f"scenario {res['scenario']!r}; pairs are x / z or q1 / q2"
-        + (f"; lock-step: median of {n} runs from start poses 1e-9 rad apart, range below" if n > 1 else "")
+        + (
+            f"; lock-step: median of {n} runs from start poses 1e-9 rad apart (sampled at telemetry phases "
+            "0, 1, ...), range below"
+            if n > 1
+            else ""
+        )
         + (f"; live: median of {reps} runs, range below" if reps > 1 else ""),
         f"{'figure':58s} {'live':>17s} {'lock-step':>17s} {'live/lock-step':>15s}",
     ]

@@ -151,6 +151,9 @@ def fidelity_metrics(trace: FidelityTrace, model: PlanarWamModel) -> dict[str, A
             parts.append(f"a {e['stall_before_ms']:.0f} ms stall of the machine")
         return f" ({', '.join(parts)})" if parts else ""
 
+    # When the approach ended (its length follows from the pose at activation): a run that starts late
+    # or from another pose shows here.
+    out["paper_start_s"] = next((float(e["t"]) for e in trace.events if e.get("phase") == "paper"), math.nan)
     out["faults"] = [f"{e['t']:.2f} s: {e['fault']}{why(e)}" for e in faults]
     out["faults_unexplained"] = [f"{e['t']:.2f} s: {e['fault']}" for e in faults if not after_stall(e)]
     if n == 0:
