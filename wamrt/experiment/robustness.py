@@ -17,9 +17,11 @@ and whether the run diverged (``divergence``); per member the SMC / ID ratios. E
 figure and axis, the median, min and max over the members whose figure is finite, and how many those
 were.
 
-Members run in worker processes (``jobs``), one (cell, member) per task, and are gathered in grid order,
-so ``robustness.json`` is the same for a given grid, duration and seed whatever the number of workers, but
-for its ``provenance`` (commit, date, command, machine); it holds no wall time (the command prints it).
+Members run in worker processes (``jobs``), or on a Dask distributed cluster (``scheduler``,
+``wamrt.experiment.cluster``), one (cell, member) per task, and are gathered in grid order, so
+``robustness.json`` is the same for a given grid, duration and seed whatever the number of workers or where
+they run, but for its ``provenance`` (commit, date, command, machine); it holds no wall time (the command
+prints it).
 """
 
 from __future__ import annotations
@@ -238,14 +240,25 @@ def run_map(
     scenario: Scenario | None = None,
     plots: bool = True,
     progress: Callable[[int, int], None] | None = None,
+    scheduler: str | None = None,
 ) -> dict[str, Any]:
     """Run the map; write ``out_dir/robustness.json`` (and the figures with ``plots``); return its
-    content. ``jobs``: worker processes (None: every CPU; 1: this process). ``progress(done, total)``
-    after each (cell, member)."""
+    content. ``jobs``: worker processes (None: every CPU; 1: this process). ``scheduler``: instead, the
+    address of a Dask scheduler whose workers run the tasks, or ``local:N`` for a loopback cluster of N
+    worker processes (``wamrt.experiment.cluster``; needs ``wamrt[distributed]``). ``progress(done,
+    total)`` after each (cell, member)."""
     grid = grid or Grid()
     grid.validate()
     if ensemble < 1:
         raise ValueError(f"ensemble must be >= 1, got {ensemble}")
+    if jobs is not None and scheduler is not None:
+        raise ValueError("jobs and scheduler are exclusive: worker processes here, or a Dask cluster's")
+    if scheduler is not None:
+        from wamrt.experiment.cluster import local_workers, require_distributed
+
+        # Refused before anything runs: a malformed local:N, Dask missing.
+        local_workers(scheduler)
+        require_distributed()
     jobs = jobs or os.cpu_count() or 1
     base = scenario or Scenario()
     cells = grid.cells()
@@ -254,7 +267,11 @@ def run_map(
         raise ValueError("the scenario does not survive its table (needed by the worker processes)")
     tasks = [(c, k, table, duration, rate_hz, seed) for c in cells for k in range(ensemble)]
     results: list[dict[str, Any]] = []
-    if jobs == 1:
+    if scheduler is not None:
+        from wamrt.experiment.cluster import map_in_order
+
+        results = map_in_order(scheduler, _task, tasks, progress)
+    elif jobs == 1:
         for t in tasks:
             results.append(_task(t))
             if progress is not None:
