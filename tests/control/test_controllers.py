@@ -196,3 +196,29 @@ def test_factory_names_and_errors():
         make_controller("smc", TRUE, {"smc": {"switching": "bang"}})
     with pytest.raises(ConfigError, match="K_g"):
         make_controller("smc", TRUE, {"smc": {"K_g": [-1.0, 1.0]}})
+
+
+def test_smc_with_eq29_cancels_the_observers_injection():
+    """``observer_injection`` (the paper's Eq. 29) subtracts the Cartesian image J w of the observer's
+    injection w from the commanded acceleration: the torque changes by -J^T M_c J w = -M w, and by nothing
+    without the option."""
+    sampler = PaperTrajectory().sampler()
+    ref = sampler.sample(3.0)
+    q = inverse_kinematics(TRUE, ref.x)
+    qd = (0.4, -0.3)
+    terms = compute_all_terms(DATASHEET, q, qd)
+    w = (1.5, -0.7)  # rad/s^2
+    base = ControlInput(3.0, DT, q, qd, (-3.0, 0.5), ref, terms, IMP, (0.1, -0.2))
+    with_w = ControlInput(3.0, DT, q, qd, (-3.0, 0.5), ref, terms, IMP, (0.1, -0.2), None, w)
+    assert with_w.with_f_ext((-3.0, 0.5)).injection == w
+
+    def torque(settings: SmcImpedanceSettings, inp: ControlInput) -> tuple[float, float]:
+        smc = SmcImpedanceController(settings)
+        smc.activate(base, (0.0, 0.0))
+        return smc.update(inp)
+
+    eq29 = SmcImpedanceSettings(observer_injection=True)
+    assert torque(SmcImpedanceSettings(), with_w) == torque(SmcImpedanceSettings(), base)
+    diff = la.sub(torque(eq29, with_w), torque(eq29, base))
+    m = terms.M
+    assert diff == pytest.approx((-(m[0] * w[0] + m[1] * w[1]), -(m[2] * w[0] + m[3] * w[1])), rel=1e-9)

@@ -208,3 +208,23 @@ def test_stribeck_term_of_an_identified_model_explains_slow_sliding() -> None:
             out = obs.update(q, inverse_dynamics(plant, qp, v, (0.0, 0.0)), h)
         assert out.tau_ext_hat == pytest.approx(expected, abs=0.01), (model.stribeck, out.tau_ext_hat)
         assert out.qd_hat == pytest.approx(v, abs=1e-3)
+
+
+def test_the_injection_is_the_observers_correction_toward_the_measurement() -> None:
+    """An arm held still by exactly its gravity torque, its measured q1 1 mrad above the estimate: the
+    observer's injection (the paper's Eq. 29 terms, ``ObserverOutput.injection``) pulls q1's rate estimate
+    up, and q2's, measured where it is estimated, hardly at all; the model alone would not move either."""
+    from wamrt.model.dynamics import compute_all_terms
+
+    q0 = (-0.6, 2.0)
+    obs = HosmObserver(MODEL)
+    obs.reset(q0)
+    g = compute_all_terms(MODEL, q0, (0.0, 0.0)).G
+    out = obs.update((q0[0] + 1e-3, q0[1]), g, 0.002)
+    w = out.injection
+    assert w[0] > 0.0
+    assert abs(w[1]) < 0.05 * w[0]
+    # an observer without injection terms reports none
+    from wamrt.estimation.base import ObserverOutput
+
+    assert ObserverOutput(q0, q0, q0, q0).injection == (0.0, 0.0)

@@ -20,7 +20,7 @@ from wamrt.values import Value
 class ControlInput(Value):
     """Everything a controller may use in one cycle (a value class: ``wamrt.values``)."""
 
-    FIELDS = ("t", "dt", "q", "qd", "f_ext", "ref", "terms", "impedance", "dtau", "friction")
+    FIELDS = ("t", "dt", "q", "qd", "f_ext", "ref", "terms", "impedance", "dtau", "friction", "injection")
 
     t: float
     """Scenario time, s."""
@@ -43,6 +43,8 @@ class ControlInput(Value):
     friction: Vec2
     """Joint friction the controller compensates, N m (``ControlPipeline``: the nominal friction along the
     reference's joint rates, ``wamrt.model.dynamics.friction_feedforward``; default: ``terms.F``)."""
+    injection: Vec2
+    """The observer's correction of its rate estimate over the last step, rad/s^2 (``ObserverOutput``)."""
 
     def __init__(
         self,
@@ -56,6 +58,7 @@ class ControlInput(Value):
         impedance: ImpedanceParams,
         dtau: Vec2 = (0.0, 0.0),
         friction: Vec2 | None = None,
+        injection: Vec2 = (0.0, 0.0),
     ) -> None:
         self.t = t
         self.dt = dt
@@ -67,6 +70,7 @@ class ControlInput(Value):
         self.impedance = impedance
         self.dtau = dtau
         self.friction = terms.F if friction is None else friction
+        self.injection = injection
 
     def with_f_ext(self, f_ext: Vec2) -> ControlInput:
         """The same input with another force estimate (N, world x, z)."""
@@ -81,6 +85,7 @@ class ControlInput(Value):
             self.impedance,
             self.dtau,
             self.friction,
+            self.injection,
         )
 
 

@@ -30,6 +30,12 @@ class SmcImpedanceSettings(Settings, frozen=True):
     """Include the nominal joint friction in H."""
     s_limit: float = 1.0
     """Anti-windup bound on |s| per axis, m/s."""
+    observer_injection: bool = False
+    """Also cancel the observer's injection terms, as the paper's Eq. (29) does: s is built on the
+    observer's rate estimate, whose derivative carries the observer's own correction (its injection,
+    ``ObserverOutput.injection``) beside the model's acceleration; subtracting it from the commanded
+    acceleration makes s' = -K_g sw(s) hold along the observer's dynamics. Off by default (the project's
+    law drops the terms: see the laws table in the results)."""
 
     def __post_init__(self) -> None:
         if self.K_g[0] < 0.0 or self.K_g[1] < 0.0:

@@ -11,8 +11,15 @@ Sliding variable (m/s), per axis of world x-z:
 (with e = X - X_d, e_v = X_d_hat - X_d_d), which needs no acceleration estimate. The law cancels the
 nominal Cartesian dynamics M_c X_dd + H and imposes s' = -K_g sw(s):
 
-    a     = X_dd_d - M_d^-1 (B_d e_v + K_d e - F_ext_hat) - K_g sw(s)
+    a     = X_dd_d - M_d^-1 (B_d e_v + K_d e - F_ext_hat) - K_g sw(s)  [- J w, with observer_injection]
     F_tau = M_c a + H - F_ext_hat,   tau = J^T F_tau + dtau.
+
+``observer_injection`` adds the paper's Eq. (29) terms: e_v is the observer's estimate, and its derivative
+is the observer's x2hat' = (model acceleration) + z + w, with w the observer's injection (rad/s^2, per
+joint: Levant's correction terms of its Eqs. 6-7). The law above cancels the model acceleration and z; with
+the option it also cancels J w (m/s^2), the Cartesian image of the injection, as Eq. (29)'s
+-M_c (lam1 |.|^(1/2) sign(.) + K1 (X1 - X1hat)) does, so that s' = -K_g sw(s) holds along the observer's
+dynamics. The injection used is the last update's (the next one is not known when the torque is sent).
 
 Switching variants ``sw``:
 - ``sign``: sign(s) (the paper's law; chatters at the sampling rate);
@@ -64,6 +71,7 @@ class SmcImpedanceController:
         self._horizon: float = st.horizon
         self._friction: bool = st.friction
         self._s_limit: float = st.s_limit
+        self._injection: bool = st.observer_injection
         self._sigma: Vec2 = (0.0, 0.0)
         """Integral part of s (m/s), seeded so that s = 0 at activation."""
         self._s: Vec2 = (0.0, 0.0)
@@ -116,6 +124,9 @@ class SmcImpedanceController:
         self._sw = sw
         xdd_d = inp.ref.xdd
         a = (xdd_d[0] - mr[0] - sw[0], xdd_d[1] - mr[1] - sw[1])
+        if self._injection:
+            jw = la.matvec(t.J, inp.injection)
+            a = (a[0] - jw[0], a[1] - jw[1])
         ma = la.matvec(ct.M_c, a)
         f_tau = (ma[0] + ct.H[0] - f[0], ma[1] + ct.H[1] - f[1])
         tau = la.tmatvec(t.J, f_tau)

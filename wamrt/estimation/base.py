@@ -15,7 +15,7 @@ from wamrt.values import Value
 class ObserverOutput(Value):
     """An observer's estimates at one cycle (a value class: ``wamrt.values``)."""
 
-    FIELDS = ("qd_hat", "f_ext_hat", "tau_ext_hat", "q_hat")
+    FIELDS = ("qd_hat", "f_ext_hat", "tau_ext_hat", "q_hat", "injection")
 
     qd_hat: Vec2
     """Estimated joint rates, rad/s."""
@@ -25,12 +25,24 @@ class ObserverOutput(Value):
     """Estimated external joint torque J^T F_ext, N m."""
     q_hat: Vec2
     """Filtered joint angles, rad."""
+    injection: Vec2
+    """The observer's own correction of its rate estimate over the last step, rad/s^2: x2hat' less the
+    model's acceleration and the disturbance estimate (the injection terms of the paper's Eq. 29; zero for
+    an observer without one)."""
 
-    def __init__(self, qd_hat: Vec2, f_ext_hat: Vec2, tau_ext_hat: Vec2, q_hat: Vec2) -> None:
+    def __init__(
+        self,
+        qd_hat: Vec2,
+        f_ext_hat: Vec2,
+        tau_ext_hat: Vec2,
+        q_hat: Vec2,
+        injection: Vec2 = (0.0, 0.0),
+    ) -> None:
         self.qd_hat = qd_hat
         self.f_ext_hat = f_ext_hat
         self.tau_ext_hat = tau_ext_hat
         self.q_hat = q_hat
+        self.injection = injection
 
 
 class Observer(Protocol):

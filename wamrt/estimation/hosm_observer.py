@@ -162,7 +162,7 @@ class HosmObserver:
         self._g = [a.gains() for a in self.adapters]
         self._out = self._output(q)
 
-    def _output(self, q: Vec2) -> ObserverOutput:
+    def _output(self, q: Vec2, injection: Vec2 = (0.0, 0.0)) -> ObserverOutput:
         """Outputs at the measured q; caches M, C x2hat, F, G at (q, x2hat) for the next f."""
         x2 = (self.x2[0], self.x2[1])
         t = compute_all_terms(self.model, q, x2)
@@ -195,7 +195,7 @@ class HosmObserver:
         lam = adaptive_damping(det_j, self._singular, self._max_damping)
         ji = damped_inverse(J, lam)
         f = (ji[0] * te[0] + ji[2] * te[1], ji[1] * te[0] + ji[3] * te[1])  # J^-T tau_ext
-        return ObserverOutput(x2, f, te, (self.x1[0], self.x1[1]))
+        return ObserverOutput(x2, f, te, (self.x1[0], self.x1[1]), injection)
 
     def _excess(self, i: int, v: float) -> float:
         """The Stribeck excess of joint i at rate v (rad/s), sat(v / stribeck_smoothing) signed, N m."""
@@ -216,6 +216,7 @@ class HosmObserver:
         d = M[0] * M[3] - M[1] * M[2]
         f = ((M[3] * r0 - M[1] * r1) / d, (M[0] * r1 - M[2] * r0) / d)
         x1, x2, z, g = self.x1, self.x2, self.z, self._g
+        rate0, rate1 = x2[0], x2[1]
         if self._ifr:
             # Backward-Euler Coulomb term of both joints together (see HosmSettings.friction).
             if self.free_motion and self._stribeck:
@@ -275,7 +276,10 @@ class HosmObserver:
             zf[0] += af * (z[0] - zf[0])
             zf[1] += af * (z[1] - zf[1])
         self._q = q_meas
-        self._out = self._output(q_meas)
+        # The step's own correction of the rate: what moved x2hat beyond the model (f, its friction step
+        # included) and the disturbance estimate.
+        inj = ((x2[0] - rate0) / dt - f[0] - z[0], (x2[1] - rate1) / dt - f[1] - z[1])
+        self._out = self._output(q_meas, inj)
         return self._out
 
     @property

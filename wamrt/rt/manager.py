@@ -199,7 +199,9 @@ class ControllerManager:
             j_inv = damped_inverse(terms.J, 0.0 if jd > 1e-3 else 0.05)
             dtau = self.compensator.predict(q, est.qd_hat, la.matvec(j_inv, la.sub(ref.xdd, terms.Jd_qd)))
         friction = self.friction.torque(dt, terms, est.qd_hat, ref.xd, stuck, task.free_start)
-        inp = ControlInput(t, dt, q, est.qd_hat, est.f_ext_hat, ref, terms, imp, dtau, friction)
+        inp = ControlInput(
+            t, dt, q, est.qd_hat, est.f_ext_hat, ref, terms, imp, dtau, friction, est.injection
+        )
         if self._pending is not None:
             self._take_pending()
         if not self._active:
