@@ -272,7 +272,9 @@ def test_run_fidelity_with_out_dir_writes_the_plot_beside_the_traces(tmp_path, m
 
     live, lock = _synthetic_trace(800, 0.3), _synthetic_trace(800, 0.0)
     monkeypatch.setattr(fidelity, "live_trace", lambda cfg, duration_s, progress, bar: live)
-    monkeypatch.setattr(fidelity, "lockstep_trace", lambda cfg, sc, duration_s, start_offset=0.0, sample_phase=0: lock)
+    monkeypatch.setattr(
+        fidelity, "lockstep_trace", lambda cfg, sc, duration_s, start_offset=0.0, sample_phase=0: lock
+    )
     monkeypatch.setattr(fidelity_plots, "plot_fidelity", spy)
     cfg = ProcessConfig()
     shown: list[tuple[int, str, str]] = []
