@@ -109,9 +109,11 @@ def test_the_readme_quotes_the_laws_table_as_stored() -> None:
     rows = load_rows(ROOT / "docs" / "results")
     assert len(rows) == len(VARIANTS), "a variant's comparison is missing from docs/results/laws"
     page = (ROOT / "docs" / "results" / "laws" / "README.md").read_text()
+    results_page = (ROOT / "docs" / "results.md").read_text()
     for r in rows:
         assert r in README, f"the README's laws table lacks {r!r}"
         assert r in page
+        assert r in results_page, f"docs/results.md's laws table lacks {r!r}"
 
 
 def test_a_laws_row_is_the_ensembles_medians() -> None:

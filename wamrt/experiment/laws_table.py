@@ -6,7 +6,9 @@ controller and position control, all on that variant's observer:
 
 - ``project``: the shipped defaults (bounded adaptation, implicit discretisation, implicit friction);
 - ``observer_paper_law``: the gains adapted by Eqs. (12)-(14) as printed, the rest the default;
-- ``paper_as_printed``: Eqs. (6)-(8) by forward Euler with sgn friction and Eqs. (12)-(14).
+- ``paper_as_printed``: Eqs. (6)-(8) by forward Euler with sgn friction and Eqs. (12)-(14);
+- ``smc_eq29``: the default observer, and both SMCs also cancel the observer's injection (Eq. 29);
+- ``paper_as_printed_eq29``: both: the sign SMC run is then the paper's observer and controller as printed.
 
 Figures are ensemble medians (x / z, N): RMS I_e from ground truth (t >= 2 s) per controller, the HOSM force
 estimate's RMS error in the SMC run, and, from the default member, each SMC's chattering index (N m). Run
@@ -29,11 +31,17 @@ VARIANTS: tuple[tuple[str, str, str], ...] = (
         "laws/paper_as_printed",
         "the paper's observer as printed: Eqs. (6)-(8) explicit, sgn, (12)-(14)",
     ),
+    ("smc_eq29", "laws/smc_eq29", "project defaults, both SMCs with Eq. (29)'s injection terms"),
+    (
+        "paper_as_printed_eq29",
+        "laws/paper_as_printed_eq29",
+        "the paper's observer as printed and Eq. (29)'s terms: the sign SMC is the paper's whole law",
+    ),
 )
 """(name, folder under the results folder holding its summary.json, what it is)."""
 
 HEADER = (
-    "| observer | SMC (implicit) I_e | sign SMC I_e (the paper's law) | ID I_e "
+    "| observer, SMC | SMC (implicit) I_e | sign SMC I_e (the paper's law) | ID I_e "
     "| force estimate error (SMC run) | chattering (N m), implicit vs sign SMC | members, faults |"
 )
 
@@ -85,9 +93,9 @@ def main(argv: list[str] | None = None) -> int:
     text = (
         "# The paper's laws beside the project's\n\n"
         "Ensemble medians (x / z) of `wamrt experiment --compare --ensemble 8` on each observer variant\n"
-        "(the scenarios `wamrt/scenarios/observer_paper_law.toml` and `paper_as_printed.toml`; the first\n"
-        "row is `docs/results` itself). Written by `python -m wamrt.experiment.laws_table docs/results`.\n\n"
-        + render(results)
+        "(the scenarios `wamrt/scenarios/observer_paper_law.toml`, `paper_as_printed.toml`, `smc_eq29.toml`\n"
+        "and `paper_as_printed_eq29.toml`; the first row is `docs/results` itself). Written by\n"
+        "`python -m wamrt.experiment.laws_table docs/results`.\n\n" + render(results)
     )
     out.write_text(text)
     print(out)

@@ -181,6 +181,30 @@ def render(summary: dict[str, Any], fig_dir: str, compensation_figures: tuple[st
     return "\n".join(lines) + "\n"
 
 
+def laws_section(results: Path, rel: str) -> list[str]:
+    """The paper's laws beside the project's (``wamrt.experiment.laws_table``) when a variant besides the
+    project's is stored under ``results/laws``; else nothing."""
+    from wamrt.experiment.laws_table import load_rows, render
+
+    if len(load_rows(results)) < 2:
+        return []
+    return [
+        "",
+        "## The paper's laws beside the project's",
+        "",
+        "Ensemble medians (x / z) of `wamrt experiment --compare --ensemble 8` on each variant of the "
+        "observer and the SMC (the scenarios in `wamrt/scenarios/`: `observer_paper_law`, "
+        f"`paper_as_printed`, `smc_eq29`, `paper_as_printed_eq29`; each run's page beside it in `{rel}/`). "
+        "The first row is this "
+        "page's own comparison.",
+        "",
+        render(results),
+        "Why the project's defaults differ, and which of the paper's claims these reproduce: the README's "
+        "\"The paper's laws beside the project's\".",
+        "",
+    ]
+
+
 def write_results_doc(summary_path: str | Path, out_md: str | Path) -> Path:
     """Write ``out_md`` from ``summary_path`` (figure links relative to the document), with the paper
     pairing's ``paper/summary.json`` and the map's ``robustness/robustness.json`` beside it if present."""
@@ -200,6 +224,7 @@ def write_results_doc(summary_path: str | Path, out_md: str | Path) -> Path:
     rob_path = summary_path.parent / "robustness" / "robustness.json"
     if rob_path.exists():
         extra += robustness_section(json.loads(rob_path.read_text()), f"{rel}/robustness")
+    extra += laws_section(summary_path.parent, f"{rel}/laws")
     # The pairing and map sections go before the per-run figure list.
     head, sep, figs = text.partition("\n## Figures\n")
     out.write_text(head + "\n".join(extra) + "\n" + sep + figs if sep else text + "\n".join(extra) + "\n")
