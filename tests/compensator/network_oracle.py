@@ -26,4 +26,16 @@ def torch_predict(weights: NetworkWeights, inputs: Sequence[Sequence[float]]) ->
     out = y * torch.tensor(weights.out_std, dtype=torch.float64) + torch.tensor(
         weights.out_mean, dtype=torch.float64
     )
-    return np.asarray(out.numpy())
+    res = np.asarray(out.numpy())
+    if weights.ripple_orders:
+        # The ripple head from the transmission matrix itself: motor angle k = row k of J2MP . (0, q1, 0, q2).
+        from wamrt.protocol.units import J2MP
+
+        q = np.asarray(inputs, dtype=float)[:, :2]
+        cols = []
+        for k in (2, 3, 4):
+            m = J2MP[k - 1][1] * q[:, 0] + J2MP[k - 1][3] * q[:, 1]
+            for h in weights.ripple_orders:
+                cols += [np.sin(h * m), np.cos(h * m)]
+        res = res + np.stack(cols, axis=1) @ np.asarray(weights.Wr).T
+    return res

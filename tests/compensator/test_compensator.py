@@ -93,6 +93,45 @@ def test_training_learns_a_stribeck_residual_and_ignores_masked_samples():
         assert after < 0.5 * before, (i, before, after)
 
 
+@pytest.mark.slow
+def test_the_ripple_head_learns_the_motors_ripple_that_the_network_cannot(tmp_path):
+    """A residual of torque ripple (6 cycles per motor turn: 108 per J4 turn, 170 per J2 turn through the
+    gearing) on top of a smooth term: the paper's network alone leaves most of the ripple; with the ripple
+    head (``ripple_orders``) the fit removes it. Exported and evaluated in plain floats, as torch does."""
+    rng = np.random.default_rng(7)
+    n = 3000
+    q = rng.uniform([-2.0, 1.5], [-0.5, 2.9], (n, 2))
+    qd = rng.normal(0.0, 0.5, (n, 2))
+    qdd = rng.normal(0.0, 2.0, (n, 2))
+    x = np.hstack([q, qd, qdd])
+    ripple = np.stack([0.06 * np.sin(6 * 28.25 * q[:, 0] + 1.1), 0.14 * np.sin(6 * -18.0 * q[:, 1] + 0.7)], 1)
+    y = ripple + 0.05 * np.tanh(qd) + rng.normal(0.0, 0.005, (n, 2))
+    plain = train_network(x, y, epochs=800, seed=0)
+    with_head = train_network(x, y, epochs=800, seed=0, ripple_orders=(6, 12))
+    for i in range(2):
+        before = np.sqrt(np.mean(y[:, i] ** 2))
+        left_plain = np.sqrt(np.mean((y[:, i] - torch_predict(plain, x)[:, i]) ** 2))
+        left_head = np.sqrt(np.mean((y[:, i] - torch_predict(with_head, x)[:, i]) ** 2))
+        assert left_plain > 0.6 * before, (i, before, left_plain)
+        assert left_head < 0.2 * before, (i, before, left_head)
+    path = tmp_path / "ripple.json"
+    NeuralCompensator(with_head).to_json(path)
+    net = NeuralCompensator.from_json(path)
+    assert net.weights.ripple_orders == (6, 12) and len(net.weights.Wr[0]) == 12
+    got = np.array([net.predict((r[0], r[1]), (r[2], r[3]), (r[4], r[5])) for r in x[:200]])
+    assert np.max(np.abs(got - torch_predict(with_head, x[:200]))) < 1e-10
+    # a head of other motors, or no orders, is refused
+    import json
+
+    bad = json.loads(path.read_text())
+    bad["ripple"]["motors"] = [4]
+    with pytest.raises(ValueError, match=r"ripple\.motors"):
+        NetworkWeights.from_dict(bad)
+    bad["ripple"] = {"motors": [2, 3, 4], "orders": [], "W": []}
+    with pytest.raises(ValueError, match=r"ripple\.orders"):
+        NetworkWeights.from_dict(bad)
+
+
 def test_other_hidden_sizes_export_and_evaluate(tmp_path):
     rng = np.random.default_rng(4)
     x = rng.normal(size=(200, 6))

@@ -6,6 +6,15 @@ the sigmoids resolve the friction curve near qd = 0; outputs dtau (N m, joints q
 (identified) nominal model misses: tau_measured - tau_model. Trained with torch by back-propagation
 (``train_network``); evaluated in the control loop from exported JSON weights in plain floats
 (``NeuralCompensator``), with the normalisation folded into the first and last layers.
+
+Optionally (``ripple_orders``, not the paper's network) a linear ripple head beside it: dtau gains
+sum_k,h (a sin(h m_k) + b cos(h m_k)) over the motors k that drive the planar joints (WAM motors 2, 3, 4)
+at their angles m_k (rad, from the measured joint angles through the transmission,
+``wamrt.protocol.units.joint_to_motor``) and the orders h (cycles per motor turn). A motor's torque ripple
+(cogging) is periodic in its own angle, at 100 or more cycles per joint turn through the WAM's gearing: a
+smooth function no small network of the joint angles represents, a Fourier series in the motor angle
+exactly. The angles count from the encoders' zero, so the learned phases hold for an arm zeroed at the
+same pose (libbarrett's zeroing keeps it).
 """
 
 from __future__ import annotations
@@ -20,10 +29,30 @@ from typing import Any
 import numpy as np
 
 from wamrt.model.linalg2 import Vec2
+from wamrt.protocol.units import joint_to_motor
 
 N_HIDDEN = 8
 N_IN = 6
 N_OUT = 2
+RIPPLE_MOTORS = (2, 3, 4)
+"""The WAM motors (1-based) whose ripple reaches the planar joints: 2 and 3 (J2, through the differential
+with J3), 4 (J4)."""
+RIPPLE_ORDERS: tuple[int, ...] = (6, 12)
+"""Orders of the ripple head ``wamrt train --ripple`` fits, cycles per motor turn: the first two multiples
+of the WAM motors' 6 electrical cycles per turn (12 poles)."""
+
+
+def ripple_features(q: Vec2, orders: tuple[int, ...]) -> list[float]:
+    """(sin h m_k, cos h m_k) for each motor k of ``RIPPLE_MOTORS`` and order h, at the motor angles of
+    the planar joint angles ``q`` (rad; J1 = J3 = 0)."""
+    m = joint_to_motor((0.0, q[0], 0.0, q[1]))
+    out: list[float] = []
+    for k in RIPPLE_MOTORS:
+        a = m[k - 1]
+        for h in orders:
+            out.append(math.sin(h * a))
+            out.append(math.cos(h * a))
+    return out
 
 
 @dataclass(frozen=True, slots=True)
@@ -40,8 +69,23 @@ class NetworkWeights:
     b2: tuple[float, ...]
     out_mean: tuple[float, ...]
     out_std: tuple[float, ...]
+    ripple_orders: tuple[int, ...] = ()
+    """Orders of the ripple head (cycles per motor turn; empty: none, the paper's network)."""
+    Wr: tuple[tuple[float, ...], ...] = ()
+    """Ripple head, 2 rows of 2 x len(RIPPLE_MOTORS) x len(ripple_orders) (N m per feature, in
+    ``ripple_features`` order)."""
 
     def to_dict(self) -> dict[str, Any]:
+        d = self._base_dict()
+        if self.ripple_orders:
+            d["ripple"] = {
+                "motors": list(RIPPLE_MOTORS),
+                "orders": list(self.ripple_orders),
+                "W": [list(r) for r in self.Wr],
+            }
+        return d
+
+    def _base_dict(self) -> dict[str, Any]:
         return {
             "format": "wamrt-compensator-v1",
             "inputs": ["q1", "q2", "qd1", "qd2", "qdd1", "qdd2"],
@@ -77,6 +121,18 @@ class NetworkWeights:
         n_hidden = len(d["b1"])
         if n_hidden < 1:
             raise ValueError("compensator b1: expected at least one hidden unit")
+        orders: tuple[int, ...] = ()
+        wr: tuple[tuple[float, ...], ...] = ()
+        rip = d.get("ripple")
+        if rip is not None:
+            if list(rip.get("motors", [])) != list(RIPPLE_MOTORS):
+                raise ValueError(f"compensator ripple.motors: expected {list(RIPPLE_MOTORS)}")
+            raw = rip.get("orders", [])
+            if not raw or not all(isinstance(h, int) and h > 0 for h in raw):
+                raise ValueError("compensator ripple.orders: expected positive integers")
+            orders = tuple(int(h) for h in raw)
+            d = {**d, "ripple_W": rip.get("W", [])}
+            wr = mat("ripple_W", N_OUT, 2 * len(RIPPLE_MOTORS) * len(orders))
         w = cls(
             vec("in_mean", N_IN),
             vec("in_std", N_IN),
@@ -86,6 +142,8 @@ class NetworkWeights:
             vec("b2", N_OUT),
             vec("out_mean", N_OUT),
             vec("out_std", N_OUT),
+            orders,
+            wr,
         )
         if min(w.in_std) <= 0.0 or min(w.out_std) <= 0.0:
             raise ValueError("compensator: standard deviations must be > 0")
@@ -116,6 +174,8 @@ class NeuralCompensator:
         self._o = tuple(
             (weights.b2[k] * osd[k] + om[k], *(wk * osd[k] for wk in weights.W2[k])) for k in range(N_OUT)
         )
+        self._orders = weights.ripple_orders
+        self._wr = weights.Wr
 
     @classmethod
     def from_json(cls, path: str | Path) -> NeuralCompensator:
@@ -129,7 +189,19 @@ class NeuralCompensator:
         Path(path).write_text(json.dumps(d, indent=1) + "\n")
 
     def predict(self, q: Vec2, qd: Vec2, qdd: Vec2) -> Vec2:
-        """dtau (N m) at q (rad), qd (rad/s), qdd (rad/s^2)."""
+        """dtau (N m) at q (rad), qd (rad/s), qdd (rad/s^2): the network's, plus the ripple head's."""
+        y = self._predict_net(q, qd, qdd)
+        if not self._orders:
+            return y
+        phi = ripple_features(q, self._orders)
+        r0, r1 = self._wr
+        a = b = 0.0
+        for i in range(len(phi)):
+            a += r0[i] * phi[i]
+            b += r1[i] * phi[i]
+        return (y[0] + a, y[1] + b)
+
+    def _predict_net(self, q: Vec2, qd: Vec2, qdd: Vec2) -> Vec2:
         if len(self._h) != N_HIDDEN:
             return self._predict_any(q, qd, qdd)
         x0, x1 = q
@@ -195,12 +267,14 @@ def train_network(
     in_scale: Sequence[float | None] | None = DEFAULT_IN_SCALE,
     hidden: int = N_HIDDEN,
     mask: np.ndarray | None = None,
+    ripple_orders: tuple[int, ...] = (),
 ) -> NetworkWeights:
     """Fit the 6-8-2 sigmoid network to ``targets`` (n, 2) (N m) from ``inputs`` (n, 6) by full-batch
     back-propagation (Adam, mean-squared error on normalised outputs). ``in_scale``: a fixed scale per
     input (None: its standard deviation, with centring on the mean). ``mask`` (n, 2) bool: which targets
     enter the loss (e.g. not a joint's stiction samples). ``hidden``: 8 is the paper's network; other
-    sizes are for reported variants. ``progress(epoch, loss)`` is called every 50 epochs if given.
+    sizes are for reported variants. ``ripple_orders``: also fit the linear ripple head (module docstring)
+    on the motor angles of inputs' q, jointly. ``progress(epoch, loss)`` is called every 50 epochs if given.
     Deterministic for a given seed."""
     import torch
 
@@ -228,11 +302,22 @@ def train_network(
     net = torch.nn.Sequential(
         torch.nn.Linear(N_IN, hidden), torch.nn.Sigmoid(), torch.nn.Linear(hidden, N_OUT)
     ).double()
-    opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay)
+    params = list(net.parameters())
+    head: torch.nn.Linear | None = None
+    phi = None
+    if ripple_orders:
+        phi = torch.tensor(
+            [ripple_features((float(r[0]), float(r[1])), ripple_orders) for r in inputs], dtype=torch.float64
+        )
+        head = torch.nn.Linear(phi.shape[1], N_OUT, bias=False).double()
+        torch.nn.init.zeros_(head.weight)
+        params += list(head.parameters())
+    opt = torch.optim.Adam(params, lr=lr, weight_decay=weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs, eta_min=lr * 0.02)
     for epoch in range(epochs):
         opt.zero_grad()
-        loss = torch.sum(wt * (net(xn) - yn) ** 2) / N_OUT
+        pred = net(xn) if head is None else net(xn) + head(phi)
+        loss = torch.sum(wt * (pred - yn) ** 2) / N_OUT
         loss.backward()
         opt.step()
         sched.step()
@@ -245,6 +330,14 @@ def train_network(
     c1 = l1.bias.detach().numpy()
     w2 = l2.weight.detach().numpy()
     c2 = l2.bias.detach().numpy()
+    # The head acts on normalised outputs; in N m its rows scale by the outputs' standard deviations.
+    wr = (
+        ()
+        if head is None
+        else tuple(
+            tuple(float(v) * float(out_std[k]) for v in head.weight.detach().numpy()[k]) for k in range(N_OUT)
+        )
+    )
     return NetworkWeights(
         tuple(float(v) for v in in_mean),
         tuple(float(v) for v in in_std),
@@ -254,4 +347,6 @@ def train_network(
         tuple(float(v) for v in c2),
         tuple(float(v) for v in out_mean),
         tuple(float(v) for v in out_std),
+        tuple(ripple_orders),
+        wr,
     )

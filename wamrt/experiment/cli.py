@@ -272,6 +272,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 def cmd_train(args: argparse.Namespace) -> int:
     from wamrt.compensator.artifacts import DEFAULT_IDENTIFIED_PATH, DEFAULT_NETWORK_PATH
+    from wamrt.compensator.network import RIPPLE_ORDERS
     from wamrt.experiment.identify import TRAIN_EPOCHS, TRAIN_LR, require_torch, train
 
     require_torch()
@@ -286,6 +287,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         verbose=not args.json,
         emulator=load_scenario(args.scenario).emulator if args.scenario else None,
         plots=args.plots,
+        ripple_orders=RIPPLE_ORDERS if args.ripple else (),
     )
     if args.json:
         print(json.dumps(report, indent=2, allow_nan=True))
@@ -472,6 +474,12 @@ def register(sub: Any) -> None:
     c.add_argument("--lr", type=positive, help="Adam learning rate, default 0.05 (identify.TRAIN_LR)")
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--scenario", help=SCENARIO_PLANT_HELP)
+    c.add_argument(
+        "--ripple",
+        action="store_true",
+        help="also fit a linear ripple head on the motor angles (sin / cos of 6 and 12 cycles per motor "
+        "turn; not the paper's network): the torque ripple a network of (q, qd, qdd) cannot represent",
+    )
     c.add_argument(
         "--plots",
         help="folder for the paper's Figs. 4-5 over the held-out run (fig04_torque_q1.png, "

@@ -226,9 +226,10 @@ def _fit_network(
     seed: int,
     hidden: int,
     show: bool = True,
+    ripple_orders: tuple[int, ...] = (),
 ) -> NeuralCompensator:
     """The network trained on ``data.tau - model`` (each joint's stiction samples out of its loss), its
-    progress on stderr (``show``)."""
+    progress on stderr (``show``); with the ripple head of ``ripple_orders`` (``network``)."""
     res = data.tau - predict_torque(model, data)
     x = np.hstack([data.q, data.qd, data.qdd])
     with Progress(epochs, label, "epochs", enabled=show, leave=False) as bar:
@@ -241,6 +242,7 @@ def _fit_network(
             progress=lambda epoch, loss: bar.update(epoch + 1, postfix=f"loss {loss:.4f}"),
             hidden=hidden,
             mask=data.moving(STICK_SPEED),
+            ripple_orders=ripple_orders,
         )
     return NeuralCompensator(w)
 
@@ -288,22 +290,27 @@ def train(
     lr: float = TRAIN_LR,
     emulator: EmulatorSettings | None = None,
     plots: str | Path | None = None,
+    ripple_orders: tuple[int, ...] = (),
 ) -> dict[str, Any]:
     """Train the 6-8-2 network on tau - tau_identified from a fresh excitation run (the identification's
     run, seed ``TRAIN_SEED``), leaving each joint's stiction samples out of its loss, and write it to
     ``out_path``. For the report, a second network of the same settings is trained on the residual of the
     paper's Eq. (1) least squares of the same run (the paper's pairing; not written). Print and return the
     held-out RMS residual per joint of every model, with the ``compensation`` summary. ``plots``: a folder for
-    the paper's Figs. 4-5 over the held-out run (:mod:`wamrt.experiment.compensation_plots`)."""
+    the paper's Figs. 4-5 over the held-out run (:mod:`wamrt.experiment.compensation_plots`).
+    ``ripple_orders``: both networks also fit the ripple head of those orders (``wamrt.compensator.network``;
+    not the paper's network)."""
     require_torch()
     model = load_identified(identified_path)
     data = _run("excitation", ExcitationSettings(duration=duration), TRAIN_SEED, verbose, emulator)
     held_st = ExcitationSettings(duration=max(20.0, duration / 2))
     held = _run("held-out", held_st, HELD_OUT_SEED, verbose, emulator)
     torch_threads(2)
-    net = _fit_network("training", data, model, epochs, lr, seed, hidden, verbose)
+    net = _fit_network("training", data, model, epochs, lr, seed, hidden, verbose, ripple_orders)
     eq1 = coulomb_model(data)
-    net_eq1 = _fit_network("training, Eq. (1) pairing", data, eq1, epochs, lr, seed, hidden, verbose)
+    net_eq1 = _fit_network(
+        "training, Eq. (1) pairing", data, eq1, epochs, lr, seed, hidden, verbose, ripple_orders
+    )
     ds = PlanarWamModel.from_params(DATASHEET_PARAMS)
     tau_id = predict_torque(model, held)
     tau_eq1 = predict_torque(eq1, held)
@@ -340,6 +347,7 @@ def train(
             "lr": lr,
             "seed": seed,
             "hidden": hidden,
+            "ripple_orders": list(ripple_orders),
             "excitation": {"duration_s": duration, "seed": TRAIN_SEED, "held_out_seed": HELD_OUT_SEED},
             "provenance": provenance(),
         },
