@@ -174,6 +174,24 @@ def _compensation_quotes() -> list[tuple[str, str, str]]:
         ("design: datasheet row", DESIGN, datasheet),
         ("design: identified", DESIGN, f"| identified (Stribeck) | {p3(mv['identified'])} N m"),
         ("design: + network", DESIGN, f"| identified + network | {p3(mv['identified_plus_network'])} N m"),
+        *_ripple_quotes(p3, lower),
+    ]
+
+
+def _ripple_quotes(p3: Any, lower: Any) -> list[tuple[str, str, str]]:
+    """The same for the ripple-head network (``compensator_ripple.json``, ``wamrt train --ripple``)."""
+    rep = json.loads((ROOT / "wamrt" / "compensator" / "data" / "compensator_ripple.json").read_text())
+    res = rep["training"]["held_out_rms_torque_residual"]
+    mv, al = res["moving"], res["all"]
+    net, base = "identified_plus_network", "identified"
+    moving = f"{p3(mv[base])} -> {p3(mv[net])} N m"
+    gain = f"{lower(mv[base], mv[net])} % lower on moving samples, {lower(al[base], al[net])} % on all"
+    design = f"{p3(mv[net])} N m ({lower(mv[base], mv[net])} % lower) | {p3(al[net])} N m"
+    return [
+        ("README: ripple head, moving", README, moving),
+        ("README: ripple head, all", README, f"{p3(al[base])} -> {p3(al[net])} N m"),
+        ("README: ripple head's gain", README, gain),
+        ("design: ripple head", DESIGN, design),
     ]
 
 
@@ -182,3 +200,16 @@ def _compensation_quotes() -> list[tuple[str, str, str]]:
 )
 def test_the_compensation_tables_quote_the_shipped_network(what: str, page: str, quoted: str) -> None:
     assert quoted in page, f"{what}: not {quoted!r} (the shipped network's training report says so)"
+
+
+def test_the_readme_quotes_the_ripple_heads_closed_loop_as_stored() -> None:
+    """The closed-loop comparison with the ripple-head compensator: the README's figures are the stored
+    ensemble's medians."""
+    from wamrt.experiment.laws_table import _pair
+
+    fig = json.loads((ROOT / "docs" / "results" / "compensator_ripple" / "summary.json").read_text())
+    fig = fig["ensemble"]["figures"]
+    text = " ".join(README.split())  # the README's line breaks fall anywhere
+    assert f"SMC's I_e {_pair(fig['smc']['impedance_error_rms']['median'])} N" in text
+    assert f"controller's {_pair(fig['id']['impedance_error_rms']['median'])} N" in text
+    assert f"force-estimate error {_pair(fig['smc']['force_estimate_rms_error']['median'])}" in text
