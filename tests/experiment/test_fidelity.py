@@ -273,7 +273,9 @@ def test_run_fidelity_with_out_dir_writes_the_plot_beside_the_traces(tmp_path, m
     live, lock = _synthetic_trace(800, 0.3), _synthetic_trace(800, 0.0)
     monkeypatch.setattr(fidelity, "live_trace", lambda cfg, duration_s, progress, bar: live)
     monkeypatch.setattr(
-        fidelity, "lockstep_trace", lambda cfg, sc, duration_s, start_offset=0.0, sample_phase=0: lock
+        fidelity,
+        "lockstep_trace",
+        lambda cfg, sc, duration_s, start_offset=0.0, sample_phase=0, hold_cycles=0: lock,
     )
     monkeypatch.setattr(fidelity_plots, "plot_fidelity", spy)
     cfg = ProcessConfig()
@@ -342,3 +344,22 @@ def test_lockstep_members_sample_the_cycles_at_the_telemetrys_phases() -> None:
     assert first[0][:2] == pytest.approx([0.008, 0.018])
     assert first[1][:2] == pytest.approx([0.004, 0.014])
     assert first[2] == first[0]  # modulo the decimation
+
+
+def test_lockstep_members_activate_after_the_arm_carries_the_idle_hold() -> None:
+    """Live, the pucks apply the idle daemon's gravity hold from the pendant's press and the daemon
+    activates at its next safety poll; lock-step member k holds ``activation_hold`` periods first (1 to 26
+    at 500 Hz and a 50 ms poll, spread over the members). The arm then takes its weight before the
+    activation: the first cycles after it are quieter than from an unloaded cable."""
+    from wamrt.config import ProcessConfig, Scenario
+    from wamrt.experiment.fidelity import activation_hold, lockstep_trace
+
+    cfg = ProcessConfig()
+    holds = [activation_hold(cfg, k) for k in range(8)]
+    assert len(set(holds)) == 8 and min(holds) >= 1 and max(holds) <= 26, holds
+    sc = Scenario(emulator=cfg.emulator)
+
+    def first_speed(hold: int) -> float:
+        return max(abs(v) for v in lockstep_trace(cfg, sc, 0.06, hold_cycles=hold).cols["qd_1"])
+
+    assert first_speed(25) < 0.5 * first_speed(0)

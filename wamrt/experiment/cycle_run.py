@@ -123,13 +123,19 @@ class TraceRecorder:
 
 
 def run_cycle(
-    cycle: Cycle, plant: LockstepPlant, q0: Vec2, n: int, recorder: TraceRecorder
+    cycle: Cycle, plant: LockstepPlant, q0: Vec2, n: int, recorder: TraceRecorder, hold: int = 0
 ) -> tuple[float, str, float]:
     """The cycle against ``plant`` for n periods from rest at q0 (rad): each cycle at t = k x period (the
-    daemon's lock-step clock), recorded, then one period of physics. Returns (wall time s, the fault's
-    reason or "", when it came, s of task time or NaN)."""
+    daemon's lock-step clock), recorded, then one period of physics. ``hold``: periods before that in which
+    the pucks already apply the idle daemon's holding torque (the live stack's activation: the pendant
+    activates the safety puck, the daemon learns of it at its next safety poll). Returns (wall time s, the
+    fault's reason or "", when it came, s of task time or NaN)."""
     plant.place(q0)
     cycle.driver = plant.driver
+    driver = plant.driver
+    for _ in range(hold):
+        driver.send_torques(cycle.manager.idle(driver.read().q_planar))
+        plant.advance()
     cycle.supervisor.connected()
     dt = cycle.dt
     perf = time.perf_counter

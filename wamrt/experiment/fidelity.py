@@ -163,12 +163,15 @@ def lockstep_trace(
     duration_s: float,
     start_offset: float = 0.0,
     sample_phase: int = 0,
+    hold_cycles: int = 0,
 ) -> FidelityTrace:
     """The daemon's cycle lock-step against the emulated arm from its power-on pose (moved by
     ``start_offset`` rad on both joints: members of an ensemble), ``duration_s`` s: the experiments' runner
     (``wamrt.experiment.cycle_run.run_cycle``) with the daemon's own task (the approach first). Sampled as
     the telemetry samples the live run, every ``rate / telemetry rate``-th cycle, ``sample_phase`` cycles
-    earlier than the activation's 5th (0) cycle (at 500 Hz and 100 Hz: 0-4)."""
+    earlier than the activation's 5th (0) cycle (at 500 Hz and 100 Hz: 0-4). ``hold_cycles``: periods in
+    which the arm already carries the idle daemon's holding torque before the daemon activates, as live
+    (``activation_hold``)."""
     from wamrt.experiment.cycle_run import TraceRecorder, run_cycle
     from wamrt.experiment.plant import make_plant
     from wamrt.experiment.runner import HOME_Q
@@ -181,12 +184,22 @@ def lockstep_trace(
     plant = make_plant(scenario, rate, "inprocess")
     try:
         cycle = build_cycle(cfg, daemon_model(cfg), None, load_compensator(cfg.daemon.compensator))
-        run_cycle(cycle, plant, (HOME_Q[0] + start_offset, HOME_Q[1] + start_offset), n, rec)
+        run_cycle(cycle, plant, (HOME_Q[0] + start_offset, HOME_Q[1] + start_offset), n, rec, hold_cycles)
         counts = {"incomplete_cycles": float(cycle.supervisor.incomplete_cycles)}
     finally:
         plant.close()
     decim = max(1, round(rate / cfg.telemetry.rate_hz))
     return trace_of_run(rec.cols, rec.impedance, rec.events, decim, counts, sample_phase % decim)
+
+
+def activation_hold(cfg: ProcessConfig, member: int) -> int:
+    """Lock-step member ``member``'s periods between the pendant's activate and the daemon's activation.
+    Live, the safety puck goes active at the press and the pucks apply the torque the idle daemon sends (its
+    gravity hold); the daemon learns of it at its next safety poll, 1 to ``safety_poll_ms`` / period + 1
+    periods later, at a phase the press does not set. The members spread over that range (the golden
+    ratio's multiples modulo 1: no two alike in the first eight)."""
+    polls = cfg.loop.safety_poll_ms * 1e-3 * cfg.loop.rate_hz
+    return 1 + round(polls * ((member * 0.6180339887498949) % 1.0))
 
 
 def trace_of_run(
@@ -427,7 +440,14 @@ def run_fidelity(
         # The live telemetry samples the cycles at a phase the activation does not set: the members
         # spread over the phases (a fast transient, such as the arm taking its weight at activation, is
         # seen at its peak by some samplings and not by others).
-        tr = lockstep_trace(cfg, scenario, duration_s, start_offset=member * 1e-9, sample_phase=member)
+        tr = lockstep_trace(
+            cfg,
+            scenario,
+            duration_s,
+            start_offset=member * 1e-9,
+            sample_phase=member,
+            hold_cycles=activation_hold(cfg, member),
+        )
         if member == 0 and out_dir is not None:
             out_dir.mkdir(parents=True, exist_ok=True)
             save_trace(out_dir / "live.npz", live_tr)
