@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from wamrt.config import ConfigError, ProcessConfig
+from wamrt.ports import free_tcp_port
 from wamrt.settings import replace
 
 PROCESSES = ("emulator", "daemon", "dashboard")
@@ -45,9 +46,8 @@ def port_free(port: int, host: str = "127.0.0.1") -> bool:
 
 
 def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    """A free loopback TCP port (``wamrt.ports``: below the ephemeral range)."""
+    return free_tcp_port()
 
 
 def _endpoint_port(endpoint: str) -> int | None:

@@ -188,8 +188,8 @@ def test_daemon_api_publishes_the_reference_bytes(publisher: str, sub_mode: str,
     states through the daemon's session too."""
     from wamrt.api.daemon_api import DaemonApi
     from wamrt.api.session import open_session
-    from wamrt.bench.system import free_tcp_port
     from wamrt.config import AuthSettings, ProcessConfig, ZenohSettings
+    from wamrt.ports import free_tcp_port
 
     port = free_tcp_port()
     cfg = ProcessConfig(

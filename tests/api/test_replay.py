@@ -30,8 +30,8 @@ from wamrt.api import payloads
 from wamrt.api.record import record
 from wamrt.api.replay import replay
 from wamrt.api.session import open_session
-from wamrt.bench.system import free_tcp_port
 from wamrt.config import ConfigError, ProcessConfig, ZenohSettings
+from wamrt.ports import free_tcp_port
 
 REPO = Path(__file__).resolve().parents[2]
 ARM = "wam0"

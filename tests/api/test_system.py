@@ -262,8 +262,8 @@ def test_replay_of_a_recording_gives_a_subscriber_the_recorded_telemetry(recordi
     from wamrt.api import payloads
     from wamrt.api.replay import replay
     from wamrt.api.session import open_session
-    from wamrt.bench.system import free_tcp_port
     from wamrt.config import ProcessConfig, ZenohSettings
+    from wamrt.ports import free_tcp_port
 
     cfg = ProcessConfig(zenoh=ZenohSettings(listen=(f"tcp/127.0.0.1:{free_tcp_port()}",)))
     got: list[tuple[str, bytes]] = []

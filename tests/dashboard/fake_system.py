@@ -6,18 +6,17 @@ from __future__ import annotations
 
 import json
 import math
-import socket
 import threading
 import time
 from typing import Any
 
 import zenoh
 
+from wamrt.ports import free_tcp_port
+
 
 def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    return free_tcp_port()
 
 
 class FakeSystem:

@@ -157,11 +157,9 @@ def test_log_level_sets_the_threshold(tmp_path: Path) -> None:
 
 
 def _free_port() -> int:
-    import socket
+    from wamrt.ports import free_tcp_port
 
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    return free_tcp_port()
 
 
 def _run_briefly(args: list[str], env: dict[str, str], seconds: float = 8.0) -> str:

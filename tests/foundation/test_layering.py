@@ -20,6 +20,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "wamrt.settings",
         "wamrt.impedance_rules",
         "wamrt.stall_monitor",
+        "wamrt.ports",
     ),
     ("wamrt.trajectory_settings",),
     ("wamrt.config",),

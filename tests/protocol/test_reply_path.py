@@ -94,7 +94,7 @@ def test_udp_frames_carry_the_kernels_receive_time() -> None:
     """A frame waiting in the socket carries its arrival time, not its read time. Now and then (twice in
     four full-suite runs, never in 40 runs of this test alone) one frame's time was its read's instead:
     the port counts frames that came without the kernel's stamp (``unstamped``), and 2 of 3 must carry it."""
-    from wamrt.bench.system import free_udp_port
+    from wamrt.ports import free_udp_port
 
     port = free_udp_port()
     a = FramePort(open_bus("udp_multicast", None, port, "host"))

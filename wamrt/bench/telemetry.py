@@ -147,8 +147,8 @@ class _OwnedQueue(DropOldestQueue[Any]):
 
 def _bench_config() -> tuple[Any, int]:
     """The default configuration with the daemon's Zenoh session on a free loopback port (arm ``bench``)."""
-    from wamrt.bench.system import free_tcp_port
     from wamrt.config import ZenohSettings, load_config
+    from wamrt.ports import free_tcp_port
     from wamrt.settings import replace
 
     port = free_tcp_port()

@@ -71,12 +71,15 @@ def row(label: str, summary: dict[str, Any]) -> str:
 
 
 def load_rows(results: Path) -> list[str]:
-    """The rows of every variant stored under ``results`` (a missing one is left out)."""
+    """The rows of every variant stored under ``results`` (a missing one, or a comparison without an
+    ensemble, is left out)."""
     out = []
     for _name, folder, label in VARIANTS:
         path = results / folder / "summary.json"
         if path.exists():
-            out.append(row(label, json.loads(path.read_text())))
+            summary = json.loads(path.read_text())
+            if "ensemble" in summary:
+                out.append(row(label, summary))
     return out
 
 

@@ -186,7 +186,7 @@ def laws_section(results: Path, rel: str) -> list[str]:
     project's is stored under ``results/laws``; else nothing."""
     from wamrt.experiment.laws_table import load_rows, render
 
-    if len(load_rows(results)) < 2:
+    if not (results / "laws").is_dir() or len(load_rows(results)) < 2:
         return []
     return [
         "",
