@@ -83,8 +83,9 @@ def load_rows(results: Path) -> list[str]:
     return out
 
 
-def render(results: Path) -> str:
-    rows = load_rows(results)
+def render(results: Path, rows: list[str] | None = None) -> str:
+    """The table of ``rows`` (default: every variant stored under ``results``)."""
+    rows = load_rows(results) if rows is None else rows
     return "\n".join([HEADER, "|---|---|---|---|---|---|---|", *rows]) + "\n"
 
 

@@ -186,7 +186,8 @@ def laws_section(results: Path, rel: str) -> list[str]:
     project's is stored under ``results/laws``; else nothing."""
     from wamrt.experiment.laws_table import load_rows, render
 
-    if not (results / "laws").is_dir() or len(load_rows(results)) < 2:
+    rows = load_rows(results) if (results / "laws").is_dir() else []
+    if len(rows) < 2:
         return []
     return [
         "",
@@ -198,7 +199,7 @@ def laws_section(results: Path, rel: str) -> list[str]:
         "The first row is this "
         "page's own comparison.",
         "",
-        render(results),
+        render(results, rows),
         "Why the project's defaults differ, and which of the paper's claims these reproduce: the README's "
         "\"The paper's laws beside the project's\".",
         "",
