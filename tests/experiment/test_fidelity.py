@@ -293,6 +293,10 @@ def test_run_fidelity_with_out_dir_writes_the_plot_beside_the_traces(tmp_path, m
     assert (tmp_path / "out" / "live.npz").exists() and (tmp_path / "out" / "lockstep.npz").exists()
     assert f"plot: {tmp_path / 'out' / 'fidelity.png'}" in format_report(res)
     assert (2, "lock-step", "runs") in shown
+    # the stored result is the returned one, with where it came from and the figure beside it
+    stored = json.loads((tmp_path / "out" / "fidelity.json").read_text())
+    assert stored["plot"] == "fidelity.png" and stored["live"] == json.loads(json.dumps(res["live"]))
+    assert stored["provenance"]["commit"] == res["provenance"]["commit"] and stored["provenance"]["date"]
     # without out_dir nothing is drawn, and the figures are the same
     plain = run_fidelity(cfg, Scenario(emulator=cfg.emulator), 1.6, ensemble=2)
     assert len(plotted) == 1 and "plot" not in plain

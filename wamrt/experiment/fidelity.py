@@ -403,9 +403,10 @@ def run_fidelity(
     repeat: int = 1,
 ) -> dict[str, Any]:
     """Both runs and their figures: {"live": {...}, "lockstep": {...}, "ratio": {...}}; with ``out_dir``,
-    also each run's paired cycles and events there (live.npz, lockstep.npz, *.events.json) and the
-    figure of both runs (fidelity.png, ``fidelity_plots``; its path in "plot"). ``bar``: the progress of
-    the live recording and of the lock-step members.
+    also each run's paired cycles and events there (live.npz, lockstep.npz, *.events.json), the
+    figure of both runs (fidelity.png, ``fidelity_plots``; its path in "plot") and the result itself with
+    its provenance (``fidelity.json``, what ``wamrt.experiment.fidelity_table`` renders). ``bar``: the
+    progress of the live recording and of the lock-step members.
 
     ``ensemble`` > 1: the lock-step run is repeated from start poses k x 1e-9 rad apart (k = 0 .. n-1): the
     contact runs are chaotic (a joint reversing in stiction sticks or slips on a difference that small), so
@@ -420,8 +421,10 @@ def run_fidelity(
     ``live_outside`` per figure the live runs outside the lock-step range widened by ``WIDEN`` (a comparison
     of distributions, where one live run is one more sample of a chaotic contact)."""
     from wamrt.experiment.fidelity_plots import plot_fidelity
+    from wamrt.experiment.provenance import provenance
     from wamrt.rt.service import nominal_model
 
+    started = provenance()  # the code that ran, before a long run gives the tree time to change
     cfg = replace(cfg, emulator=scenario.emulator)
     model = nominal_model("true")  # figures use the true kinematics (the reference's joint rates)
     live_runs: list[dict[str, Any]] = []
@@ -483,6 +486,10 @@ def run_fidelity(
         res["live_outside"] = _outside(live_runs, spread)
     if plot is not None:
         res["plot"] = str(plot)
+    res["provenance"] = started
+    if out_dir is not None:
+        stored = {**res, "plot": plot.name} if plot is not None else res  # beside it, wherever it is moved
+        (out_dir / "fidelity.json").write_text(json.dumps(stored, indent=1, allow_nan=True) + "\n")
     return res
 
 
