@@ -4,6 +4,7 @@ Eq. (1) nominal model the paper pairing's ID run uses, and the results page show
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -32,6 +33,18 @@ def test_paper_pairing_gives_id_the_eq1_model_and_no_network():
     with pytest.raises(ValueError, match="unknown pairing 'ideal'"):
         run_models("ideal", "id", "identified", "default")
     assert [r[0] for r in PAPER_RUNS] == ["smc", "id"] and PAPER_RUNS == RUNS[:2]
+
+
+def test_another_plants_identified_set_pairs_id_with_its_own_eq1_fit():
+    """The ideal plant's comparison names its own identified set: the paper pairing's ID run gets that set's
+    Coulomb + viscous fit, not the shipped (WAM-like) one's."""
+    ideal = "wamrt/compensator/data/ideal_plant/identified_params.json"
+    nominal, comp = run_models("paper", "id", ideal, "x/compensator.json")
+    assert (nominal, comp) == (ideal + "#coulomb", None)
+    got = resolve_params(str(Path(__file__).resolve().parents[2] / nominal))
+    stored = json.loads((Path(__file__).resolve().parents[2] / ideal).read_text())["coulomb"]
+    assert got.to_dict() == stored["params"] != resolve_params("identified_coulomb").to_dict()
+    assert run_models("paper", "smc", ideal, "x/compensator.json") == (ideal, "x/compensator.json")
 
 
 def test_the_eq1_model_is_the_stored_coulomb_viscous_fit():

@@ -159,6 +159,20 @@ def _compensation_quotes() -> list[tuple[str, str, str]]:
     gain = f"{lower(mv['identified'], mv['identified_plus_network'])} % lower on moving samples"
     gain_all = f"{lower(al['identified'], al['identified_plus_network'])} % on all"
     datasheet = f"| datasheet | {p3(mv['datasheet'])} N m | {p3(al['datasheet'])} N m |"
+    net = "identified_plus_network"
+    below = " / ".join(
+        f"{x / y:.1f}x" if i else f"{x / y:.1f}"
+        for i, (x, y) in enumerate(zip(mv["datasheet"], mv["identified"], strict=True))
+    )
+    ideal = json.loads(
+        (ROOT / "wamrt" / "compensator" / "data" / "ideal_plant" / "compensator.json").read_text()
+    )
+    ires = ideal["training"]["held_out_rms_torque_residual"]
+    imv, ial = ires["moving"], ires["all"]
+
+    def p4(v: list[float]) -> str:
+        return _pair(v, ".4f")
+
     return [
         ("README: datasheet row", README, datasheet),
         ("README: shipped, moving", README, shipped),
@@ -171,7 +185,19 @@ def _compensation_quotes() -> list[tuple[str, str, str]]:
             README,
             gain_all.replace(" / 0 % on all", " / 0 % on all"),
         ),
+        (
+            "README: the identified set against the datasheet",
+            README,
+            f"identified {below} below the datasheet",
+        ),
         ("design: datasheet row", DESIGN, datasheet),
+        ("design: the identified set against the datasheet", DESIGN, f"({below} below the datasheet)"),
+        ("design: the network's gain", DESIGN, f"({lower(mv['identified'], mv[net])} % lower) |"),
+        ("design: the network's gain, all", DESIGN, f"({lower(al['identified'], al[net])} % lower) |"),
+        ("design: the plant's own set", DESIGN, f"| {p3(mv['plant'])} N m | {p3(al['plant'])} N m |"),
+        ("design: ideal plant row", DESIGN, f"| {p3(imv['identified'])} N m | {p3(ial['identified'])} N m |"),
+        ("README: ideal plant row", README, f"| {p4(imv['identified'])} -> {p4(imv[net])} N m |"),
+        ("README: ideal plant's gain", README, f"| {lower(imv['identified'], imv[net])} % lower |"),
         ("design: identified", DESIGN, f"| identified (Stribeck) | {p3(mv['identified'])} N m"),
         ("design: + network", DESIGN, f"| identified + network | {p3(mv['identified_plus_network'])} N m"),
         *_ripple_quotes(p3, lower),

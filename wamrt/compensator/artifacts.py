@@ -42,10 +42,16 @@ NOMINAL_KINDS = ("datasheet", "true", "identified", "identified_coulomb")
 """Named nominal models (besides a path to an identified set)."""
 
 
+COULOMB_SUFFIX = "#coulomb"
+"""Appended to an identified set's path: the set's own Eq. (1) fit (Coulomb + viscous), stored beside it."""
+
+
 def resolve_params(spec: str) -> PlanarWamParams:
     """``datasheet`` | ``true`` | ``identified`` (the default artifact, Stribeck friction) |
     ``identified_coulomb`` (the default artifact's Eq. (1) fit: Coulomb + viscous) | a path to an
-    identified set."""
+    identified set | that path + :data:`COULOMB_SUFFIX` (its Eq. (1) fit)."""
+    if spec.endswith(COULOMB_SUFFIX):
+        return load_coulomb_params(spec.removesuffix(COULOMB_SUFFIX))
     if spec in PARAMETER_SETS:
         return PARAMETER_SETS[spec]
     if spec == "identified":

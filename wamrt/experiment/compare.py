@@ -25,6 +25,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from wamrt.compensator.artifacts import COULOMB_SUFFIX
 from wamrt.config import Scenario
 from wamrt.control.impedance import ImpedanceParams
 from wamrt.experiment import PAIRINGS
@@ -51,7 +52,8 @@ ENSEMBLE_STEP = 1e-9
 """Start-pose offset between ensemble members, rad (about 1e-5 of an encoder count)."""
 
 PAPER_ID_NOMINAL = "identified_coulomb"
-"""The inverse-dynamics run's nominal model in the ``paper`` pairing: the identified Eq. (1) set."""
+"""The inverse-dynamics run's nominal model in the ``paper`` pairing: the identified Eq. (1) set (of the
+identified set given as ``nominal`` when that is a path, ``PATH#coulomb``)."""
 
 
 def run_models(
@@ -61,6 +63,9 @@ def run_models(
     if pairing not in PAIRINGS:
         raise ValueError(f"unknown pairing {pairing!r} (known: {', '.join(PAIRINGS)})")
     if pairing == "paper" and controller == "id":
+        if isinstance(nominal, str) and ("/" in nominal or nominal.endswith(".json")):
+            # an identified set of another plant: its own Eq. (1) fit, not the shipped one's
+            return nominal + COULOMB_SUFFIX, None
         return PAPER_ID_NOMINAL, None
     return nominal, compensator
 

@@ -107,7 +107,11 @@ def render(summary: dict[str, Any], fig_dir: str, compensation_figures: tuple[st
     ``compensation_figures``: the Figs. 4-5 files present there."""
     runs = [k for k, v in summary.items() if isinstance(v, dict) and "controller" in v]
     ens = summary.get("ensemble")
-    command = f"{COMMAND} --ensemble {ens['members']}" if isinstance(ens, dict) else COMMAND
+    prov = summary.get("provenance")
+    if isinstance(prov, dict) and prov.get("command"):
+        command = str(prov["command"])  # what made it
+    else:
+        command = f"{COMMAND} --ensemble {ens['members']}" if isinstance(ens, dict) else COMMAND
     lines = [
         "# Results: paper scenario, all controllers",
         "",
@@ -206,17 +210,16 @@ def laws_section(results: Path, rel: str) -> list[str]:
     ]
 
 
-def write_results_doc(summary_path: str | Path, out_md: str | Path) -> Path:
-    """Write ``out_md`` from ``summary_path`` (figure links relative to the document), with the paper
-    pairing's ``paper/summary.json`` and the map's ``robustness/robustness.json`` beside it if present."""
+def results_page(summary_path: str | Path, out_md: str | Path) -> str:
+    """The text of the page ``out_md`` from ``summary_path`` (figure links relative to the page), with the
+    paper pairing's ``paper/summary.json`` and the map's ``robustness/robustness.json`` beside it if
+    present."""
+    from wamrt.experiment.compensation_plots import FIGURES
     from wamrt.experiment.results_robustness import pairing_section, robustness_section
 
     summary_path = Path(summary_path)
     summary = json.loads(summary_path.read_text())
-    out = Path(out_md)
-    rel = os.path.relpath(summary_path.parent, out.parent)
-    from wamrt.experiment.compensation_plots import FIGURES
-
+    rel = os.path.relpath(summary_path.parent, Path(out_md).parent)
     present = tuple(f for f in FIGURES if (summary_path.parent / f).exists())
     text = render(summary, rel, present)
     paper_path = summary_path.parent / "paper" / "summary.json"
@@ -228,5 +231,30 @@ def write_results_doc(summary_path: str | Path, out_md: str | Path) -> Path:
     extra += laws_section(summary_path.parent, f"{rel}/laws")
     # The pairing and map sections go before the per-run figure list.
     head, sep, figs = text.partition("\n## Figures\n")
-    out.write_text(head + "\n".join(extra) + "\n" + sep + figs if sep else text + "\n".join(extra) + "\n")
+    return head + "\n".join(extra) + "\n" + sep + figs if sep else text + "\n".join(extra) + "\n"
+
+
+def write_results_doc(summary_path: str | Path, out_md: str | Path) -> Path:
+    """Write ``out_md``: :func:`results_page`."""
+    out = Path(out_md)
+    out.write_text(results_page(summary_path, out))
     return out
+
+
+IDEAL_PLANT_INTRO = """# Results on the ideal plant (the previous release's default)
+
+Kept for one release beside [results.md](results.md), so that the change of plant can be seen: these
+figures come from the emulated arm as the controllers' own rigid-body model sees it (no cable drive,
+exact torque constants, no ripple, load-independent friction, the parameter set's gravity, no bus timing),
+with the identified set and network fitted on that plant (`wamrt/compensator/data/ideal_plant/`), run on
+today's loop (the daemon's cycle). The command is under the heading below; `--pairing paper` makes `paper/`.
+The robustness map is not kept for this plant: its model kinds are the shipped (WAM-like) sets.
+"""
+"""The ideal-plant page's opening: what the page is (no figures: those are the rendering's)."""
+
+
+def ideal_plant_page(summary_path: str | Path, out_md: str | Path) -> str:
+    """``docs/results_ideal_plant.md``: :data:`IDEAL_PLANT_INTRO`, then :func:`results_page` without its
+    title."""
+    page = results_page(summary_path, out_md)
+    return IDEAL_PLANT_INTRO + "\n" + page.partition("\n")[2].lstrip("\n")

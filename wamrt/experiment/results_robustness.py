@@ -130,25 +130,42 @@ def _limits_line(model: str, along: dict[str, Any]) -> str:
     return f"- `{model}`: " + "; ".join(parts)
 
 
-WHY = (
-    "Why. Both controllers impose the target impedance on the force the HOSM observer estimates, and the "
-    "observer shares their nominal model. A model error the controllers do not know about is a torque the "
-    "observer cannot tell from contact: its lumped disturbance takes it as an external force, so the force "
-    "estimate is off by the model error (the force-estimate columns: about 0.3 N with the error-free plant, "
-    "several N with the links 30 % off, m g along z with a payload of m kg). Both controllers then yield to "
-    "that phantom force exactly as the target impedance says they should yield to a real one, and the "
-    "ground-truth I_e of both becomes that force-estimate error: their ratio goes to 1. The sliding term "
-    "makes the SMC robust to model error in the arm's dynamics (the ratio's best cells: heavier links with "
-    "less friction, where the inverse-dynamics law's wrong inertia and friction feed-forward let its I_e "
-    "double while the SMC's does not), but not to an error in the force it is told about. With a 2 kg "
-    "payload the phantom 20 N pushes the tool about 0.1 m down against K_d = 200 N/m, and q1, which starts "
-    "at -2.09 rad, rests on its -2.2 rad stop: both controllers do it, it is the impedance law's compliance, "
-    "not instability (where the SMC instead trips the velocity fault, it is the same fall, faster). In the "
-    "initial phase (t < 2 s, free motion, and the first 0.5 s of contact, the impact) the SMC reaches the "
-    "paper's ratio nowhere on the map, and with the error-free plant its I_e there is the larger one (ratio "
-    "medians above, and the pairings' table)."
-)
-"""The mechanism behind the map, in words (the figures are the map's own)."""
+def _force_error(data: dict[str, Any], model: str, link: float, payload: float) -> list[float] | None:
+    """The SMC run's force-estimate error (ensemble median, x / z, N) in one cell of the map, if mapped."""
+    for c in data["cells"]:
+        p = c["params"]
+        if (p["model"], p["link_scale"], p["friction_scale"], p["payload_kg"]) == (model, link, 1.0, payload):
+            fe = c["smc"]["force_estimate_rms_error"]
+            return list(fe["median"]) if isinstance(fe, dict) else list(fe)
+    return None
+
+
+def why(data: dict[str, Any]) -> str:
+    """The mechanism behind the map, in words; its figures are the map's own (the identified + network
+    model's cells: error-free, links 30 % heavier, the largest payload)."""
+    model = "identified+network"
+    grid = data["grid"]
+    links, payloads = max(grid["link_scale"]), max(grid["payload_kg"])
+
+    def fe(link: float, payload: float) -> str:
+        v = _force_error(data, model, link, payload)
+        return " / ".join(f"{x:.2g}" for x in v) + " N" if v else "not mapped"
+
+    return (
+        "Why. Both controllers impose the target impedance on the force the HOSM observer estimates, and the "
+        "observer shares their nominal model. A model error the controllers do not know about is a torque "
+        "the observer cannot tell from contact: its lumped disturbance takes it as an external force, so the "
+        f"force estimate is off by the model error (the SMC run's force-estimate error, x / z, on `{model}`: "
+        f"{fe(1.0, 0.0)} with the error-free plant, {fe(links, 0.0)} with the links x {links:g}, "
+        f"{fe(1.0, payloads)} with a {payloads:g} kg payload, whose m g is along z). Both controllers then "
+        "yield to that phantom force exactly as the target impedance says they should yield to a real one, "
+        "and the ground-truth I_e of both becomes that force-estimate error: their ratio goes to 1. The "
+        "sliding term makes the SMC robust to model error in the arm's dynamics, but not to an error in the "
+        "force it is told about. A payload's phantom force pushes the tool down against K_d (20 N against "
+        "200 N/m: about 0.1 m), and q1, which starts at -2.09 rad, can come to rest on its -2.2 rad stop: "
+        "both controllers do it, it is the impedance law's compliance, not instability (where the SMC "
+        "instead trips the velocity fault, it is the same fall, faster)."
+    )
 
 
 def _by_payload(cells: list[dict[str, Any]]) -> str:
@@ -172,11 +189,13 @@ def robustness_section(data: dict[str, Any], rob_dir: str) -> list[str]:
     g, f = data["grid"], data["findings"]
     lim = data["limits"]
     n_cells = f["cells"]
+    prov = data.get("provenance")
+    command = prov["command"] if isinstance(prov, dict) else "wamrt experiment --robustness --out DIR"
     lines = [
         "",
         "## Robustness map: where the SMC beats inverse dynamics",
         "",
-        f"From `wamrt experiment --robustness --out docs/results/robustness` ({rob_dir}/robustness.json): "
+        f"From `{command}` ({rob_dir}/robustness.json): "
         f"{n_cells} cells, every combination of the emulated arm's link masses and inertias scaled by "
         f"{_vals(g['link_scale'])}, its joint friction (Coulomb, static, viscous) by "
         f"{_vals(g['friction_scale'])}, a point payload at the tool of "
@@ -271,7 +290,7 @@ def robustness_section(data: dict[str, Any], rob_dir: str) -> list[str]:
         stops = [p for p in bad if any("at its stop" in r for r in p["reasons"])]
         if stops:
             lines.append(f"- {label} ran a joint into its stop in {len(stops)} cells: " + _by_payload(stops))
-    lines += ["", WHY, ""]
+    lines += ["", why(data), ""]
     lines += [
         "| model | links | friction | payload (kg) | SMC / ID, t >= 2 s, median (min-max) "
         "| SMC / ID, t < 2 s | SMC I_e (N) | ID I_e (N) | SMC force-estimate error (N) "

@@ -263,15 +263,23 @@ def run_experiment(
         metrics["controller_settings"] = to_table(settings)
     metrics.update(compute_metrics(cols, sh_cols, imp, rate_hz, scenario.trajectory.t_switch))
     if out_dir is not None:
+        from wamrt.experiment.provenance import provenance
+
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=True) + "\n")
+        made = provenance()  # in the stored file only: the returned metrics are the run's own figures
+
+        def store() -> None:
+            stored = {**metrics, "provenance": made}
+            (out / "metrics.json").write_text(json.dumps(stored, indent=2, allow_nan=True) + "\n")
+
+        store()
         save_trace(out / "trace.npz", cols, sh_cols)
         if plots:
             from wamrt.experiment.plots import plot_run
 
             metrics["plots"] = plot_run(out, cols, sh_cols, imp, rate_hz, model, metrics)
-            (out / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=True) + "\n")
+            store()
     return metrics
 
 
