@@ -247,8 +247,9 @@ Kept for one release beside [results.md](results.md), so that the change of plan
 figures come from the emulated arm as the controllers' own rigid-body model sees it (no cable drive,
 exact torque constants, no ripple, load-independent friction, the parameter set's gravity, no bus timing),
 with the identified set and network fitted on that plant (`wamrt/compensator/data/ideal_plant/`), run on
-today's loop (the daemon's cycle). The command is under the heading below; `--pairing paper` makes `paper/`.
-The robustness map is not kept for this plant: its model kinds are the shipped (WAM-like) sets.
+today's loop (the daemon's cycle). The next paragraph names the command that made it; the same command
+with `--pairing paper` makes `paper/`. No robustness map is kept for this plant: the map's model kinds are
+the shipped (WAM-like) sets.
 """
 """The ideal-plant page's opening: what the page is (no figures: those are the rendering's)."""
 

@@ -1,0 +1,236 @@
+"""The pages say what the stored results say: each page or table below is rendered from ``docs/results*``
+by the module that wrote it, and the committed text must be that rendering. Regenerate a result without its
+page and ``make test`` fails here; edit a figure by hand and it fails too."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from wamrt.experiment import ablation_table, fidelity_table, headline_table
+from wamrt.experiment.results_doc import ideal_plant_page, results_page
+
+ROOT = Path(__file__).resolve().parents[2]
+DOCS = ROOT / "docs"
+README = (ROOT / "README.md").read_text()
+README_TEXT = " ".join(README.split())
+"""The README's prose with its line breaks as spaces (they fall anywhere)."""
+RESULTS = DOCS / "results"
+
+
+def _json(p: Path) -> dict[str, Any]:
+    d: dict[str, Any] = json.loads(p.read_text())
+    return d
+
+
+def test_the_results_page_is_the_stored_results_rendered() -> None:
+    page = (DOCS / "results.md").read_text()
+    assert page == results_page(RESULTS / "summary.json", DOCS / "results.md"), (
+        "docs/results.md differs from docs/results rendered: run "
+        "python -c 'from wamrt.experiment.results_doc import write_results_doc as w; "
+        'w("docs/results/summary.json", "docs/results.md")\''
+    )
+
+
+def test_the_ideal_plant_page_is_its_stored_results_rendered() -> None:
+    out = DOCS / "results_ideal_plant.md"
+    assert out.read_text() == ideal_plant_page(DOCS / "results_ideal_plant" / "summary.json", out)
+
+
+def test_the_readme_headline_table_is_the_stored_comparisons_rendered() -> None:
+    table = headline_table.render(headline_table.Results.load(RESULTS, DOCS / "results_ideal_plant"))
+    assert table in README, "python -m wamrt.experiment.headline_table docs/results docs/results_ideal_plant"
+
+
+def test_the_headline_verdicts_follow_the_members() -> None:
+    """A figure is 'met' only when every member of the ensemble passes: one failing member turns it."""
+    r = headline_table.Results.load(RESULTS, DOCS / "results_ideal_plant")
+    pos = r.default["ensemble"]["checks"][headline_table.POSITION]
+    assert pos["passed"] == r.default["ensemble"]["members"]
+    row = next(x for x in headline_table.rows(r) if x[0].startswith("peak contact force"))
+    assert row[-1] == "met"
+    pos["passed"] -= 1
+    row = next(x for x in headline_table.rows(r) if x[0].startswith("peak contact force"))
+    assert row[-1] == "not met"
+
+
+FIDELITY = RESULTS / "fidelity" / "fidelity.json"
+
+
+def test_the_readme_fidelity_table_is_the_stored_run_rendered() -> None:
+    res = _json(FIDELITY)
+    assert res["provenance"]["commit"] and not res["provenance"]["dirty"], "a stored run from a clean tree"
+    assert fidelity_table.render(res) in README, "python -m wamrt.experiment.fidelity_table " + str(FIDELITY)
+    assert fidelity_table.summary_line(res) in README
+    assert res["provenance"]["command"] in README
+    lr = res["live_range"]
+    for quoted in (
+        f"I_e along z (to {lr['impedance_error_truth_contact_rms'][1][1]:.2f} N)",
+        f"q2 velocity error ({lr['velocity_error_rms'][1][1]:.4f} rad/s)",
+        f"q1 speed excess ({lr['free_speed_excess_max'][0][1]:.3f} rad/s)",
+        f"{fidelity_table.irregular_pct(res['live'], res) / 0.1:.1f} times the 0.1 % target",
+        f"incomplete cycles ({lr['incomplete_cycles'][0]:.0f}-{lr['incomplete_cycles'][1]:.0f} in 40 s",
+        "the lock-step estimate is "
+        + " / ".join(f"{x:.2f}" for x in res["lockstep"]["free_force_rms"])
+        + " N RMS",
+    ):
+        assert quoted in README_TEXT, f"the README does not say {quoted!r} ({FIDELITY.name} does)"
+
+
+def test_the_plant_ablation_page_is_its_stored_runs_rendered() -> None:
+    root = RESULTS / "plant_ablation"
+    assert (root / "README.md").read_text() == ablation_table.readme(root)
+    for folder, _ in ablation_table.FOLDERS:
+        assert _json(root / folder / "summary.json").get("provenance"), f"{folder}: no provenance"
+
+
+def _ablation_quotes() -> list[tuple[str, str]]:
+    root = RESULTS / "plant_ablation"
+    runs = ablation_table.load(root)
+    r = ablation_table.RATIO
+
+    def ratio(f: str) -> str:
+        return ablation_table.pair(runs[f]["checks"][r]["value"])
+
+    lo, hi = ablation_table.without_one_range(root)
+    soft = runs["soft"]
+    return [
+        ("every effect", f"{ratio('wam')} with every effect"),
+        ("without one", f"{lo[0]:.2f}-{hi[0]:.2f} / {lo[1]:.2f}-{hi[1]:.2f} without any one"),
+        ("without the cable", f"{ratio('cable')} without the cable drive"),
+        ("stiffer", f"4x stiffer (resonances doubled), {ratio('stiff')}"),
+        ("softer", f"softer (15 / 20 Hz), {ratio('soft')}"),
+        (
+            "softer: ID",
+            f"I_e {ablation_table.pair(soft['id']['impedance_error_rms'])} N, force-estimate error "
+            f"{ablation_table.pair(soft['id']['force_estimate_rms_error'])} N",
+        ),
+        (
+            "softer: SMC",
+            f"the SMC holds ({ablation_table.pair(soft['smc']['impedance_error_rms'])} N)",
+        ),
+    ]
+
+
+@pytest.mark.parametrize(("what", "quoted"), _ablation_quotes(), ids=[w for w, _ in _ablation_quotes()])
+def test_the_readme_quotes_the_plant_ablation(what: str, quoted: str) -> None:
+    assert quoted in README_TEXT, (
+        f"{what}: the README does not say {quoted!r} (docs/results/plant_ablation does)"
+    )
+
+
+def _robustness_quotes() -> list[tuple[str, str]]:
+    data = _json(RESULTS / "robustness" / "robustness.json")
+    f, grid = data["findings"], data["grid"]
+    (x0, x1), (z0, z1) = f["ratio_median_range"]
+    keys = ("model", "link_scale", "friction_scale", "payload_kg")
+    sagged = {tuple(c[k] for k in keys) for side in ("id", "smc") for c in f["diverged"][side]}
+    heavy = max(grid["payload_kg"])
+    per_heavy = len(grid["models"]) * len(grid["link_scale"]) * len(grid["friction_scale"])
+    return [
+        ("the ratio's range", f"ratio (median) is {x0:.2g}-{x1:.2g} in x and {z0:.2g}-{z1:.2g} in z"),
+        ("claim", f"holds on both axes in {len(f['claim_holds'])} of {f['cells']} cells"),
+        ("one axis", f"on one axis in {len(f['claim_holds_one_axis'])}"),
+        ("below 2 N", f"keeps I_e below 2 N in {f['smc_below_2n_cells']} cells"),
+        ("sagged cells", f"sag onto q1's stop in {len(sagged)} cells"),
+        (
+            "sagged with the heaviest payload",
+            f"{sum(1 for c in sagged if c[3] == heavy)} of the {per_heavy} cells with a {heavy:g} kg payload",
+        ),
+        ("velocity faults", f"trips the velocity fault in {len(f['unstable']['smc'])} of them"),
+    ]
+
+
+@pytest.mark.parametrize(("what", "quoted"), _robustness_quotes(), ids=[w for w, _ in _robustness_quotes()])
+def test_the_readme_quotes_the_robustness_maps(what: str, quoted: str) -> None:
+    assert quoted in README_TEXT, f"{what}: the README does not say {quoted!r} (the stored maps do)"
+
+
+DESIGN = " ".join((DOCS / "design.md").read_text().split())  # its line breaks fall anywhere
+
+
+def _ranged(c: dict[str, Any], members: int) -> str:
+    rng = " / ".join(f"{a:.2f}-{b:.2f}" for a, b in zip(c["min"], c["max"], strict=True))
+    return f"median {c['median'][0]:.2f} / {c['median'][1]:.2f} ({rng}), {c['passed']} of {members} members"
+
+
+def _design_quotes() -> list[tuple[str, str]]:
+    """The design notes' figures of the pairings and the map, from the stored comparisons."""
+    out: list[tuple[str, str]] = []
+    r = "smc_vs_id_impedance_error_ratio"
+    for name, rel in (("equal", "summary.json"), ("paper", "paper/summary.json")):
+        s = _json(RESULTS / rel)
+        n = s["ensemble"]["members"]
+        for phase in ("", "_initial", "_first_contact"):
+            out.append((f"{name} pairing{phase}", _ranged(s["ensemble"]["checks"][r + phase], n)))
+    fig = _json(RESULTS / "summary.json")["ensemble"]["figures"]
+    paper = _json(RESULTS / "paper" / "summary.json")["ensemble"]["figures"]
+
+    def med(f: dict[str, Any], run: str) -> str:
+        m = f[run]["impedance_error_rms"]["median"]
+        return f"{m[0]:.2f} / {m[1]:.2f} N"
+
+    out += [
+        ("SMC I_e", f"SMC {med(fig, 'smc')}"),
+        ("ID I_e", f"ID {med(fig, 'id')} with equal models"),
+        ("ID I_e, paper pairing", f"{med(paper, 'id')} in the paper pairing"),
+    ]
+    f = _json(RESULTS / "robustness" / "robustness.json")["findings"]
+    (x0, x1), (z0, z1) = f["ratio_median_range"]
+    sagged = {json.dumps(c, sort_keys=True) for side in ("id", "smc") for c in f["diverged"][side]}
+    out += [
+        ("map: range", f"median runs {x0:.2f}-{x1:.2f} in x and {z0:.2f}-{z1:.2f} in z"),
+        ("map: cells", f"the claim holds in none of the {f['cells']} cells"),
+        ("map: sagged", f"in {len(f['diverged']['id'])} cells each"),
+        (
+            "map: velocity faults",
+            f"velocity fault in {'one' if len(f['unstable']['smc']) == 1 else 'several'}",
+        ),
+    ]
+    assert not f["claim_holds"] and not f["claim_holds_one_axis"], "the design notes say 'none'"
+    assert len(sagged) >= len(f["diverged"]["id"])
+    return out
+
+
+@pytest.mark.parametrize(("what", "quoted"), _design_quotes(), ids=[w for w, _ in _design_quotes()])
+def test_the_design_notes_quote_the_stored_results(what: str, quoted: str) -> None:
+    assert quoted in DESIGN, f"{what}: docs/design.md does not say {quoted!r} (the stored results do)"
+
+
+def test_the_design_notes_quote_the_stored_fidelity_run() -> None:
+    assert fidelity_table.summary_line(_json(FIDELITY)) in DESIGN
+
+
+def test_the_readme_quotes_the_stored_fig14_runs() -> None:
+    """Fig. 14's paragraph: the paper surface's position run and the near-rigid surface at 500 and 100 Hz."""
+    paper = _json(RESULTS / "position" / "metrics.json")
+    rigid = _json(RESULTS / "fig14" / "rigid_surface" / "metrics.json")
+    slow = _json(RESULTS / "fig14" / "rigid_surface_100hz" / "metrics.json")
+    assert rigid["provenance"]["commit"] and slow["rate_hz"] == 100.0 and rigid["rate_hz"] == 500.0
+
+    def clamped(m: dict[str, Any]) -> str:
+        return f"{100.0 * m['clamped_cycles'] / m['cycles']:.0f} %"
+
+    for quoted in (
+        f"(peak {paper['force_peak'][0]:.0f} N at {1000.0 * paper['penetration_max_m']:.0f} mm",
+        f"limit in {clamped(rigid)} of the cycles and the force peaks at {rigid['force_peak'][0]:.0f} N with "
+        f"{1000.0 * rigid['penetration_max_m']:.1f} mm",
+        f"at 100 Hz, {clamped(slow)} and {slow['force_peak'][0]:.0f} N",
+    ):
+        assert quoted in README_TEXT, f"the README does not say {quoted!r} (docs/results/fig14 does)"
+    assert max(rigid["torque_peak"][0], slow["torque_peak"][0]) <= 25.0 + 1e-9  # the limit, not divergence
+
+
+def test_the_readme_quotes_the_pairings_medians() -> None:
+    """'its I_e is A times the inverse-dynamics controller's (...; B in the paper's pairing)'."""
+    r = "smc_vs_id_impedance_error_ratio"
+    eq = _json(RESULTS / "summary.json")["ensemble"]["checks"][r]["median"]
+    pp = _json(RESULTS / "paper" / "summary.json")["ensemble"]["checks"][r]["median"]
+    quoted = (
+        f"I_e is {eq[0]:.2f} / {eq[1]:.2f} times the inverse-dynamics controller's (ensemble medians; "
+        f"{pp[0]:.2f} / {pp[1]:.2f} in the paper's pairing)"
+    )
+    assert quoted in README_TEXT, quoted
