@@ -15,9 +15,11 @@ DURATION = number_in(0.0, 3600.0, "s", lo_open=True)
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
     from wamrt.calibration.procedure import ProcedureSettings, run_procedure
+    from wamrt.experiment.provenance import provenance
     from wamrt.gravity.calfile import calibrated_model
     from wamrt.validate import load_config
 
+    made = provenance()  # the code that ran, for a stored --json result
     cfg = load_config(args.config, artifacts=True)
     settings = ProcedureSettings(hold_s=args.hold, settle_s=args.settle)
     say = print if not args.json else (lambda line: print(line, file=sys.stderr))
@@ -62,7 +64,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     )
     say(f'written: {args.out} (load it with [daemon] gravity_calibration = "{args.out}")')
     if args.json:
-        print(json.dumps({"calibration": cal.to_json(), "check": report}, indent=2))
+        out = {"calibration": cal.to_json(), "check": report, "provenance": made}
+        print(json.dumps(out, indent=2))
     return 0
 
 
