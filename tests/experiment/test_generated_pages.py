@@ -234,3 +234,17 @@ def test_the_readme_quotes_the_pairings_medians() -> None:
         f"{pp[0]:.2f} / {pp[1]:.2f} in the paper's pairing)"
     )
     assert quoted in README_TEXT, quoted
+
+
+def test_the_design_notes_quote_the_stored_calibration_runs() -> None:
+    """The gravity calibration's table: each tool mass's stored ``wamrt calibrate --lockstep --check``."""
+    design = (DOCS / "design.md").read_text()
+    residuals: list[float] = []
+    for kg in (0, 1, 2):
+        d = _json(RESULTS / "calibration" / f"calibrate_{kg}kg.json")
+        assert d["provenance"]["commit"] and f"--payload-kg {kg}" in d["provenance"]["command"]
+        b, a = d["check"]["before"]["rms_n"], d["check"]["after"]["rms_n"]
+        row = f"| {kg} kg | {b[0]:.2f}, {b[1]:.2f} N | {a[0]:.2f}, {a[1]:.2f} N |"
+        assert row in design, row
+        residuals += d["calibration"]["residual_rms"]
+    assert f"{min(residuals):.2f}-{max(residuals):.2f} N m RMS" in DESIGN
