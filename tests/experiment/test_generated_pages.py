@@ -248,3 +248,27 @@ def test_the_design_notes_quote_the_stored_calibration_runs() -> None:
         assert row in design, row
         residuals += d["calibration"]["residual_rms"]
     assert f"{min(residuals):.2f}-{max(residuals):.2f} N m RMS" in DESIGN
+
+
+def test_which_effect_leaves_what_is_the_ablations_identification() -> None:
+    """The held-out residual (moving samples) of each plant's own identified set, as the design notes and
+    the README quote it, and the ripple head's q2 residual beside the ripple-free plant's."""
+
+    def moving(folder: str) -> list[float]:
+        d = _json(RESULTS / "plant_ablation" / folder / "identified.json")
+        v: list[float] = d["held_out_rms_torque_residual"]["moving"]["identified"]
+        return v
+
+    wam, load, ripple, cable = moving("wam"), moving("load_friction"), moving("cogging_nm"), moving("cable")
+    head = _json(ROOT / "wamrt" / "compensator" / "data" / "compensator_ripple.json")
+    head_q2 = head["training"]["held_out_rms_torque_residual"]["moving"]["identified_plus_network"][1]
+    for quoted in (
+        f"({wam[0]:.3f} -> {load[0]:.3f} N m without it)",
+        f"the ripple ({wam[1]:.3f} -> {ripple[1]:.3f}) and the cable's dynamics (-> {cable[1]:.3f})",
+        f"takes q2 to {head_q2:.3f} N m, near the {ripple[1]:.3f}",
+    ):
+        assert quoted in DESIGN, quoted
+    assert (
+        f"({wam[1]:.3f} -> {head_q2:.3f} N m, against {ripple[1]:.3f} with the ripple turned off"
+        in README_TEXT
+    )
