@@ -272,3 +272,57 @@ def test_which_effect_leaves_what_is_the_ablations_identification() -> None:
         f"({wam[1]:.3f} -> {head_q2:.3f} N m, against {ripple[1]:.3f} with the ripple turned off"
         in README_TEXT
     )
+
+
+def _paragraph(text: str, start: str, end: str = "\n\n") -> str:
+    i = text.index(start)
+    return text[i : text.index(end, i + len(start))]
+
+
+def _decimals(text: str) -> list[str]:
+    import re
+
+    return re.findall(r"(?<![\w.])\d+\.\d+(?![\w.])", text)
+
+
+@pytest.mark.parametrize(
+    ("page", "start", "end"),
+    [
+        ("README.md", "The paper's laws are all runnable", "\n\n"),
+        ("docs/design.md", "- The SMC's Eq. (29) terms", "\n- "),
+    ],
+    ids=["README: the laws' paragraph", "design: Eq. (29)"],
+)
+def test_the_laws_prose_quotes_the_laws_table(page: str, start: str, end: str) -> None:
+    """Every decimal figure in the prose about the laws is one of the laws table's, as printed or rounded
+    to the prose's digits: the prose cannot drift from the stored variants."""
+    from wamrt.experiment.laws_table import load_rows
+
+    table = " ".join(load_rows(RESULTS))
+    values = [float(x) for x in _decimals(table)]
+    prose = _paragraph((ROOT / page).read_text(), start, end)
+    figures = _decimals(prose)
+    assert len(figures) >= 6, "the paragraph moved: no figures found"
+    for fig in figures:
+        digits = len(fig.split(".")[1])
+        assert any(round(v, digits) == float(fig) for v in values), f"{page}: {fig} is not in the laws table"
+
+
+def test_the_readme_prose_quotes_the_default_ensemble() -> None:
+    """Figures the Results prose repeats from the default and ideal-plant ensembles."""
+    d = _json(RESULTS / "summary.json")["ensemble"]
+    ideal = _json(DOCS / "results_ideal_plant" / "summary.json")["ensemble"]
+    v = "velocity_error_vs_fd_ratio"
+
+    def p2(x: list[float]) -> str:
+        return f"{x[0]:.2f} / {x[1]:.2f}"
+
+    fig = d["figures"]
+    for quoted in (
+        f"(error ratio {p2(d['checks'][v]['median'])}, ensemble median), where on the ideal plant it was "
+        f"worse ({p2(ideal['checks'][v]['median'])})",
+        f"(the paper's network: {p2(fig['smc']['impedance_error_rms']['median'])} N)",
+        f"({p2(fig['id']['impedance_error_rms']['median'])} N) and the force-estimate error",
+        f"N ({p2(fig['smc']['force_estimate_rms_error']['median'])} N). So the daemon's default",
+    ):
+        assert quoted in README_TEXT, quoted
