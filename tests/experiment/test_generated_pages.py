@@ -326,3 +326,30 @@ def test_the_readme_prose_quotes_the_default_ensemble() -> None:
         f"N ({p2(fig['smc']['force_estimate_rms_error']['median'])} N). So the daemon's default",
     ):
         assert quoted in README_TEXT, quoted
+
+
+def _has_provenance(d: Any) -> bool:
+    if not isinstance(d, dict):
+        return False
+    prov = d.get("provenance") or d.get("training", {}).get("provenance")
+    return isinstance(prov, dict) and all(prov.get(k) for k in ("commit", "date", "command", "machine"))
+
+
+def test_every_stored_result_names_where_it_came_from() -> None:
+    """Each results JSON carries its commit, date, command and machine, or sits under a folder whose own
+    result does (a comparison's per-run metrics under its summary, a calibration file beside its run)."""
+    missing = []
+    for p in sorted([*DOCS.rglob("*.json"), *(ROOT / "wamrt" / "compensator" / "data").glob("*.json")]):
+        if p.name.endswith(".events.json") or _has_provenance(_json(p)):
+            continue
+        covered = False
+        for folder in p.parents:
+            if folder in (DOCS.parent, ROOT / "wamrt"):
+                break
+            if any(q != p and _has_provenance(_json(q)) for q in folder.glob("*.json")):
+                covered = True
+                break
+        if not covered:
+            missing.append(str(p.relative_to(ROOT)))
+    # The ideal plant's shipped set and network predate provenance (docs/results_ideal_plant.md says so).
+    assert missing == [], missing

@@ -249,7 +249,9 @@ exact torque constants, no ripple, load-independent friction, the parameter set'
 with the identified set and network fitted on that plant (`wamrt/compensator/data/ideal_plant/`), run on
 today's loop (the daemon's cycle). The next paragraph names the command that made it; the same command
 with `--pairing paper` makes `paper/`. No robustness map is kept for this plant: the map's model kinds are
-the shipped (WAM-like) sets.
+the shipped (WAM-like) sets. The ideal plant's identified set and network predate the results' provenance
+and today's `wamrt identify` (which fits the commanded torque, not the applied one), which gives another set
+on this plant; they are kept as they were shipped.
 """
 """The ideal-plant page's opening: what the page is (no figures: those are the rendering's)."""
 
