@@ -132,3 +132,11 @@ def test_the_daemon_refuses_a_bad_calibration_file_at_start(tmp_path: Path) -> N
                                 "moments": {"w1": [0.5, 12.0], "w2": [-0.3, 1.5]}}))  # fmt: skip
     cfg = replace(cfg, daemon=replace(cfg.daemon, gravity_calibration=str(good)))
     assert daemon_model(cfg).params.name.endswith("+gravcal")
+
+
+def test_the_free_space_figure_splits_by_the_tasks_phase() -> None:
+    from wamrt.calibration.lockstep import rms_by_phase
+
+    events = [{"t": 0.0, "phase": "approach"}, {"t": 1.0, "phase": "paper"}]
+    got = rms_by_phase([0.0, 0.5, 1.0, 1.5], [1.0, -1.0, 2.0, -2.0], [0.0, 0.0, 3.0, 4.0], events)
+    assert got == {"approach": [1.0, 0.0], "paper": [2.0, math.sqrt(12.5)]}

@@ -130,6 +130,25 @@ def free_space_scenario(scenario: Scenario) -> Scenario:
     return replace(scenario, emulator=replace(scenario.emulator, surface=False))
 
 
+def rms_by_phase(
+    t: Sequence[float], fx: Sequence[float], fz: Sequence[float], events: list[dict[str, Any]]
+) -> dict[str, list[float]]:
+    """{phase: [RMS x, RMS z]} of a run's samples (``t``: s), each sample in the phase of the last event at
+    or before it."""
+    marks = sorted((float(e["t"]), str(e["phase"])) for e in events)
+    sums: dict[str, list[float]] = {}
+    k, phase = 0, ""
+    for ti, x, z in zip(t, fx, fz, strict=True):
+        while k < len(marks) and marks[k][0] <= ti + 1e-9:
+            phase = marks[k][1]
+            k += 1
+        acc = sums.setdefault(phase, [0.0, 0.0, 0.0])
+        acc[0] += 1.0
+        acc[1] += x * x
+        acc[2] += z * z
+    return {ph: [math.sqrt(a[1] / a[0]), math.sqrt(a[2] / a[0])] for ph, a in sums.items()}
+
+
 def free_space_force(
     scenario: Scenario,
     model: PlanarWamModel,
@@ -139,7 +158,9 @@ def free_space_force(
 ) -> dict[str, Any]:
     """The daemon's task (the paper-loop from the power-on pose: approach, paper, stop, return, ...) for
     ``duration`` s lock-step without the surface, the cycle on ``model``: the force estimate's RMS and
-    peak per world axis (N) over every active cycle, and the phases covered."""
+    peak per world axis (N) over every active cycle, the RMS per phase of the task (``rms_by_phase_n``:
+    the joint-space moves, where the observer treats the arm as in free motion, against the paper's
+    motion, where it expects contact), and the phases covered."""
     sc = free_space_scenario(scenario)
     cfg = lockstep_config(sc, rate_hz)
     plant = make_plant(sc, rate_hz)
@@ -154,6 +175,7 @@ def free_space_force(
     contact = max(max(map(abs, rec.cols["f_1"])), max(map(abs, rec.cols["f_2"])))
     return {
         "rms_n": [math.sqrt(sum(v * v for v in f) / n) for f in (fx, fz)],
+        "rms_by_phase_n": rms_by_phase(rec.cols["t"], fx, fz, rec.events),
         "mean_n": [sum(f) / n for f in (fx, fz)],
         "peak_n": [max(map(abs, f)) for f in (fx, fz)],
         "phases": sorted({e["phase"] for e in rec.events}),
