@@ -353,3 +353,19 @@ def test_every_stored_result_names_where_it_came_from() -> None:
             missing.append(str(p.relative_to(ROOT)))
     # The ideal plant's shipped set and network predate provenance (docs/results_ideal_plant.md says so).
     assert missing == [], missing
+
+
+def test_the_design_notes_quote_the_free_space_floor_by_phase() -> None:
+    def ph(run: str, phase: str) -> str:
+        v = _json(RESULTS / "calibration" / f"calibrate_{run}.json")["check"]["before"]["rms_by_phase_n"][
+            phase
+        ]
+        return f"{v[0]:.2f}, {v[1]:.2f} N"
+
+    for quoted in (
+        f"the approach shows {ph('0kg', 'approach')} and the return {ph('0kg', 'return')}",
+        f"the paper's motion, where it expects contact, {ph('0kg', 'paper')}",
+        f"phases show {ph('ideal_plant_0kg', 'approach')}, {ph('ideal_plant_0kg', 'return')} and "
+        f"{ph('ideal_plant_0kg', 'paper')}",
+    ):
+        assert quoted in DESIGN, quoted
