@@ -367,3 +367,26 @@ def test_lockstep_members_activate_after_the_arm_carries_the_idle_hold() -> None
         return max(abs(v) for v in lockstep_trace(cfg, sc, 0.06, hold_cycles=hold).cols["qd_1"])
 
     assert first_speed(25) < 0.5 * first_speed(0)
+
+
+def test_irregular_cycles_are_split_by_the_machines_stalls() -> None:
+    """Incomplete and late cycles counted in a telemetry window go to the machine when one of its stalls (at
+    least IRREGULAR_STALL_MIN_S long) overlaps that window, widened by the margin; else to 'other'."""
+    from wamrt.experiment.fidelity import irregular_attribution
+
+    def state(t: float, incomplete: int, late: int, mode: str = "active") -> dict[str, object]:
+        return {"mode": mode, "t_cycle": t, "loop": {"incomplete_cycles": incomplete, "late_cycles": late}}
+
+    states = [
+        state(1.00, 0, 0),
+        state(1.01, 2, 1),  # 3 in [1.00, 1.01]: a 1 ms stall at 1.004
+        state(1.02, 2, 1),
+        state(1.03, 3, 1),  # 1 in [1.02, 1.03]: only a 100 us stall there, too short
+        state(1.04, 3, 1, mode="fault"),
+        state(1.05, 9, 9),  # after a non-active sample: no window
+        state(1.06, 9, 10),  # 1 in [1.05, 1.06]: a stall 4 ms after its end still counts
+    ]
+    stalls = [(1.004, 1.005), (1.025, 1.0251), (1.064, 1.0645)]
+    got = irregular_attribution(states, stalls)
+    assert got == {"irregular_in_stalls": 4.0, "irregular_other": 1.0}
+    assert irregular_attribution(states, []) == {"irregular_in_stalls": 0.0, "irregular_other": 5.0}

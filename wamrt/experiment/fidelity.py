@@ -229,7 +229,15 @@ def trace_of_run(
         trace.add(row, (tuple(imp.M_d), tuple(imp.B_d), tuple(imp.K_d)))
     trace.events = list(events)
     trace.counters.update(
-        {"cycles": float(len(trace)), "unpaired": 0.0, "late_cycles": 0.0, "overruns": 0.0, **counters}
+        {
+            "cycles": float(len(trace)),
+            "unpaired": 0.0,
+            "late_cycles": 0.0,
+            "overruns": 0.0,
+            "irregular_in_stalls": 0.0,
+            "irregular_other": 0.0,
+            **counters,
+        }
     )
     return trace
 
@@ -344,7 +352,44 @@ def live_trace(
         trace = build_trace(states, t, arrays, 1.0 / cfg.loop.rate_hz)
         if states:
             mark_machine_stalls(trace.events, float(states[0]["t_cycle"]), stalls)
+            trace.counters.update(irregular_attribution(states, stalls))
         return trace
+
+
+IRREGULAR_STALL_MIN_S = 200e-6
+"""A machine stall at least this long (s) can make a cycle late or incomplete: the daemon's reply window
+(800 us) less the bus's 375 us, about half of it."""
+
+IRREGULAR_STALL_MARGIN_S = 0.005
+"""A stall this close (s) before or after a telemetry window counts for the irregular cycles in it."""
+
+
+def irregular_attribution(
+    states: list[dict[str, Any]],
+    stalls: list[tuple[float, float]],
+    min_s: float = IRREGULAR_STALL_MIN_S,
+    margin_s: float = IRREGULAR_STALL_MARGIN_S,
+) -> dict[str, float]:
+    """The run's incomplete and late cycles split by whether the machine stalled (``stall_monitor``
+    intervals [start, end], CLOCK_MONOTONIC s, at least ``min_s`` long) within ``margin_s`` of the telemetry
+    window they were counted in: between two consecutive active state samples (``t_cycle``), the difference
+    of their cumulative counters. {irregular_in_stalls, irregular_other} (cycles)."""
+    long = [(a, b) for a, b in stalls if b - a >= min_s]
+    out = {"irregular_in_stalls": 0.0, "irregular_other": 0.0}
+    prev: dict[str, Any] | None = None
+    for m in states:
+        if m.get("mode") != "active" or m.get("t_cycle") is None:
+            prev = None
+            continue
+        if prev is not None:
+            a, b = prev["loop"], m["loop"]
+            n = sum(float(b[k]) - float(a[k]) for k in ("incomplete_cycles", "late_cycles"))
+            if n > 0:
+                t0, t1 = float(prev["t_cycle"]) - margin_s, float(m["t_cycle"]) + margin_s
+                hit = any(s1 >= t0 and s0 <= t1 for s0, s1 in long)
+                out["irregular_in_stalls" if hit else "irregular_other"] += n
+        prev = m
+    return out
 
 
 def activation_window(
@@ -560,6 +605,8 @@ ROWS = (
     ("unpaired", "samples without their cycle's truth"),
     ("incomplete_cycles", "incomplete cycles (position replies missing)"),
     ("late_cycles", "late cycles"),
+    ("irregular_in_stalls", "of those incomplete or late: in a stall of the machine"),
+    ("irregular_other", "of those incomplete or late: no stall of the machine near"),
     ("overruns", "missed releases"),
     ("faults", "faults (s since activation: reason)"),
     ("faults_unexplained", "faults without a stall of the daemon just before"),

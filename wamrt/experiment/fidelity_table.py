@@ -82,10 +82,16 @@ def render(res: dict[str, Any]) -> str:
         o = f"{out[key]} of {reps}" if key in out else ""
         lines.append("|" + "|".join(f" {c} " if c else " " for c in (label, a, b, r, o)) + "|")
     cycles = res["duration_s"] * res["rate_hz"]
+    stalls = (
+        f"; {live['irregular_in_stalls']:g} of them near a stall of the machine"
+        if "irregular_in_stalls" in live
+        else ""
+    )
     lines.append(
         f"| incomplete / late cycles, missed releases (median of the live runs, of {cycles:,.0f} cycles) "
         f"| {live['incomplete_cycles']:g} / {live['late_cycles']:g}, {live['overruns']:g} "
-        f"({irregular_pct(live, res):.2f} %) | {lock['incomplete_cycles']:g} / {lock['late_cycles']:g} | | |"
+        f"({irregular_pct(live, res):.2f} %{stalls}) "
+        f"| {lock['incomplete_cycles']:g} / {lock['late_cycles']:g} | | |"
     )
     lines.append(f"| faults | {faults_text(res)} | none | | |")
     return "\n".join(lines) + "\n"
