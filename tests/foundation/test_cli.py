@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from wamrt.cli import main
+from wamrt.ports import free_tcp_port
 
 
 def run(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
@@ -146,7 +147,7 @@ def test_renamed_options_are_refused_with_their_new_names() -> None:
 def test_log_level_sets_the_threshold(tmp_path: Path) -> None:
     """``--log-level`` on a command: its own INFO lines appear at info and not at warning."""
     f = tmp_path / "c.toml"
-    f.write_text(f'[bus]\ninterface = "virtual"\n[zenoh]\nlisten = ["tcp/127.0.0.1:{_free_port()}"]\n')
+    f.write_text(f'[bus]\ninterface = "virtual"\n[zenoh]\nlisten = ["tcp/127.0.0.1:{free_tcp_port()}"]\n')
     env = {**os.environ, "WAMRT_PURE": "1"}
     info = _run_briefly(["emulator", "--config", str(f), "--log-level", "info"], env)
     warning = _run_briefly(["emulator", "--config", str(f), "--log-level", "warning"], env)
@@ -154,12 +155,6 @@ def test_log_level_sets_the_threshold(tmp_path: Path) -> None:
     assert "INFO" not in warning
     bad = run("emulator", "--log-level", "loud")
     assert bad.returncode == 2 and "--log-level" in bad.stderr
-
-
-def _free_port() -> int:
-    from wamrt.ports import free_tcp_port
-
-    return free_tcp_port()
 
 
 def _run_briefly(args: list[str], env: dict[str, str], seconds: float = 8.0) -> str:
