@@ -61,23 +61,27 @@ FIDELITY = RESULTS / "fidelity" / "fidelity.json"
 
 
 def test_the_readme_fidelity_table_is_the_stored_run_rendered() -> None:
-    res = _json(FIDELITY)
-    assert res["provenance"]["commit"] and not res["provenance"]["dirty"], "a stored run from a clean tree"
+    res, prev = _json(FIDELITY), _json(FIDELITY.parent / "previous" / "fidelity.json")
+    for r in (res, prev):
+        assert r["provenance"]["commit"] and not r["provenance"]["dirty"], "a stored run from a clean tree"
     assert fidelity_table.render(res) in README, "python -m wamrt.experiment.fidelity_table " + str(FIDELITY)
-    assert fidelity_table.summary_line(res) in README
     assert res["provenance"]["command"] in README
     lr = res["live_range"]
     for quoted in (
-        f"I_e along z (to {lr['impedance_error_truth_contact_rms'][1][1]:.2f} N)",
-        f"q2 velocity error ({lr['velocity_error_rms'][1][1]:.4f} rad/s)",
-        f"q1 speed excess ({lr['free_speed_excess_max'][0][1]:.3f} rad/s)",
-        f"{fidelity_table.irregular_pct(res['live'], res) / 0.1:.1f} times the 0.1 % target",
+        fidelity_table.summary_line(res),
+        fidelity_table.outside_line(res),
+        fidelity_table.stalls_line(res),
+        fidelity_table.summary_line(prev),
+        fidelity_table.outside_line(prev),
         f"incomplete cycles ({lr['incomplete_cycles'][0]:.0f}-{lr['incomplete_cycles'][1]:.0f} in 40 s",
         "the lock-step estimate is "
         + " / ".join(f"{x:.2f}" for x in res["lockstep"]["free_force_rms"])
         + " N RMS",
     ):
         assert quoted in README_TEXT, f"the README does not say {quoted!r} ({FIDELITY.name} does)"
+    faults = [f for run in res["live_faults"] for f in run]
+    if "Every fault followed a stall of the whole machine" in README_TEXT:
+        assert faults and all("stall of the machine" in f for f in faults), faults
 
 
 def test_the_plant_ablation_page_is_its_stored_runs_rendered() -> None:
@@ -202,6 +206,7 @@ def test_the_design_notes_quote_the_stored_results(what: str, quoted: str) -> No
 
 def test_the_design_notes_quote_the_stored_fidelity_run() -> None:
     assert fidelity_table.summary_line(_json(FIDELITY)) in DESIGN
+    assert fidelity_table.summary_line(_json(FIDELITY.parent / "previous" / "fidelity.json")) in DESIGN
 
 
 def test_the_readme_quotes_the_stored_fig14_runs() -> None:

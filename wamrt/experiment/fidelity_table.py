@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from wamrt.experiment.fidelity import WIDEN
+from wamrt.experiment.fidelity import IRREGULAR_STALL_MARGIN_S, IRREGULAR_STALL_MIN_S, WIDEN
 
 UNIT = " rad/s"
 
@@ -97,6 +97,29 @@ def render(res: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def outside_line(res: dict[str, Any]) -> str:
+    """Which figures had live runs outside the lock-step range widened by ``WIDEN``, and how many."""
+    out, reps = res.get("live_outside", {}), res["live_runs"]
+    parts = [f"{label} {out[key]} of {reps}" for key, label, _, _ in ROWS if out.get(key)]
+    if not parts:
+        return f"No live run outside the lock-step range widened by {WIDEN:g}x"
+    return f"Live runs outside the lock-step range widened by {WIDEN:g}x: " + "; ".join(parts)
+
+
+def stalls_line(res: dict[str, Any]) -> str:
+    """How many of the live runs' incomplete and late cycles came near a stall of the machine (medians)."""
+    live = res["live"]
+    if "irregular_in_stalls" not in live:
+        return ""
+    n = live["incomplete_cycles"] + live["late_cycles"]
+    return (
+        f"Of the incomplete and late cycles (median {n:g} per run), {live['irregular_in_stalls']:g} came "
+        "within "
+        f"{1e3 * IRREGULAR_STALL_MARGIN_S:g} ms of a stall of the whole machine of at least "
+        f"{1e6 * IRREGULAR_STALL_MIN_S:g} us and {live['irregular_other']:g} with none near (medians)"
+    )
+
+
 def summary_line(res: dict[str, Any]) -> str:
     """The sentence the pages quote beside the table."""
     lo, hi = ratio_span(res)
@@ -115,7 +138,8 @@ def main(argv: list[str] | None = None) -> int:
         print("usage: python -m wamrt.experiment.fidelity_table DIR/fidelity.json", file=sys.stderr)
         return 2
     res = json.loads(Path(args[0]).read_text())
-    print(render(res) + "\n" + summary_line(res) + ".")
+    lines = [summary_line(res), outside_line(res), stalls_line(res)]
+    print(render(res) + "\n" + ". ".join(x for x in lines if x) + ".")
     return 0
 
 
