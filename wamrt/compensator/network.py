@@ -109,8 +109,7 @@ class NetworkWeights:
                 raise ValueError(f"compensator {name}: expected {n} finite numbers")
             return v
 
-        def mat(name: str, rows: int, cols: int) -> tuple[tuple[float, ...], ...]:
-            m = d[name]
+        def mat(name: str, m: Any, rows: int, cols: int) -> tuple[tuple[float, ...], ...]:
             if len(m) != rows:
                 raise ValueError(f"compensator {name}: expected {rows} rows")
             out = tuple(tuple(float(x) for x in r) for r in m)
@@ -131,14 +130,13 @@ class NetworkWeights:
             if not raw or not all(isinstance(h, int) and h > 0 for h in raw):
                 raise ValueError("compensator ripple.orders: expected positive integers")
             orders = tuple(int(h) for h in raw)
-            d = {**d, "ripple_W": rip.get("W", [])}
-            wr = mat("ripple_W", N_OUT, 2 * len(RIPPLE_MOTORS) * len(orders))
+            wr = mat("ripple.W", rip.get("W", []), N_OUT, 2 * len(RIPPLE_MOTORS) * len(orders))
         w = cls(
             vec("in_mean", N_IN),
             vec("in_std", N_IN),
-            mat("W1", n_hidden, N_IN),
+            mat("W1", d["W1"], n_hidden, N_IN),
             vec("b1", n_hidden),
-            mat("W2", N_OUT, n_hidden),
+            mat("W2", d["W2"], N_OUT, n_hidden),
             vec("b2", N_OUT),
             vec("out_mean", N_OUT),
             vec("out_std", N_OUT),
