@@ -388,5 +388,11 @@ def test_irregular_cycles_are_split_by_the_machines_stalls() -> None:
     ]
     stalls = [(1.004, 1.005), (1.025, 1.0251), (1.064, 1.0645)]
     got = irregular_attribution(states, stalls)
-    assert got == {"irregular_in_stalls": 4.0, "irregular_other": 1.0}
-    assert irregular_attribution(states, []) == {"irregular_in_stalls": 0.0, "irregular_other": 5.0}
+    assert got == {
+        "irregular_in_stalls": 4.0,
+        "irregular_other": 1.0,
+        "incomplete_in_stalls": 2.0,
+        "incomplete_other": 1.0,
+    }
+    none = irregular_attribution(states, [])
+    assert (none["irregular_in_stalls"], none["irregular_other"], none["incomplete_other"]) == (0.0, 5.0, 3.0)

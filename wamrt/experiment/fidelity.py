@@ -234,8 +234,7 @@ def trace_of_run(
             "unpaired": 0.0,
             "late_cycles": 0.0,
             "overruns": 0.0,
-            "irregular_in_stalls": 0.0,
-            "irregular_other": 0.0,
+            **dict.fromkeys(ATTRIBUTION_KEYS, 0.0),
             **counters,
         }
     )
@@ -373,9 +372,10 @@ def irregular_attribution(
     """The run's incomplete and late cycles split by whether the machine stalled (``stall_monitor``
     intervals [start, end], CLOCK_MONOTONIC s, at least ``min_s`` long) within ``margin_s`` of the telemetry
     window they were counted in: between two consecutive active state samples (``t_cycle``), the difference
-    of their cumulative counters. {irregular_in_stalls, irregular_other} (cycles)."""
+    of their cumulative counters. :data:`ATTRIBUTION_KEYS` (cycles): incomplete plus late, and incomplete
+    alone (the position replies that did not come), each in a stall's window or not."""
     long = [(a, b) for a, b in stalls if b - a >= min_s]
-    out = {"irregular_in_stalls": 0.0, "irregular_other": 0.0}
+    out = dict.fromkeys(ATTRIBUTION_KEYS, 0.0)
     prev: dict[str, Any] | None = None
     for m in states:
         if m.get("mode") != "active" or m.get("t_cycle") is None:
@@ -383,13 +383,24 @@ def irregular_attribution(
             continue
         if prev is not None:
             a, b = prev["loop"], m["loop"]
-            n = sum(float(b[k]) - float(a[k]) for k in ("incomplete_cycles", "late_cycles"))
-            if n > 0:
+            held = float(b["incomplete_cycles"]) - float(a["incomplete_cycles"])
+            late = float(b["late_cycles"]) - float(a["late_cycles"])
+            if held + late > 0:
                 t0, t1 = float(prev["t_cycle"]) - margin_s, float(m["t_cycle"]) + margin_s
-                hit = any(s1 >= t0 and s0 <= t1 for s0, s1 in long)
-                out["irregular_in_stalls" if hit else "irregular_other"] += n
+                where = "in_stalls" if any(s1 >= t0 and s0 <= t1 for s0, s1 in long) else "other"
+                out[f"irregular_{where}"] += held + late
+                out[f"incomplete_{where}"] += held
         prev = m
     return out
+
+
+ATTRIBUTION_KEYS = (
+    "irregular_in_stalls",
+    "irregular_other",
+    "incomplete_in_stalls",
+    "incomplete_other",
+)
+""":func:`irregular_attribution`'s counters: incomplete plus late cycles, and the incomplete ones alone."""
 
 
 def activation_window(
@@ -607,6 +618,7 @@ ROWS = (
     ("late_cycles", "late cycles"),
     ("irregular_in_stalls", "of those incomplete or late: in a stall of the machine"),
     ("irregular_other", "of those incomplete or late: no stall of the machine near"),
+    ("incomplete_other", "of the incomplete ones: no stall of the machine near"),
     ("overruns", "missed releases"),
     ("faults", "faults (s since activation: reason)"),
     ("faults_unexplained", "faults without a stall of the daemon just before"),

@@ -112,11 +112,12 @@ def stalls_line(res: dict[str, Any]) -> str:
     if "irregular_in_stalls" not in live:
         return ""
     n = live["incomplete_cycles"] + live["late_cycles"]
+    held = f", {live['incomplete_other']:g} of those incomplete" if "incomplete_other" in live else ""
     return (
         f"Of the incomplete and late cycles (median {n:g} per run), {live['irregular_in_stalls']:g} came "
         "within "
         f"{1e3 * IRREGULAR_STALL_MARGIN_S:g} ms of a stall of the whole machine of at least "
-        f"{1e6 * IRREGULAR_STALL_MIN_S:g} us and {live['irregular_other']:g} with none near (medians)"
+        f"{1e6 * IRREGULAR_STALL_MIN_S:g} us and {live['irregular_other']:g} with none near{held} (medians)"
     )
 
 
