@@ -374,3 +374,11 @@ def test_the_design_notes_quote_the_free_space_floor_by_phase() -> None:
         f"{ph('ideal_plant_0kg', 'paper')}",
     ):
         assert quoted in DESIGN, quoted
+
+
+@pytest.mark.parametrize(
+    "variant", ["observer_paper_law", "paper_as_printed", "smc_eq29", "paper_as_printed_eq29"]
+)
+def test_each_laws_variants_page_is_its_stored_results_rendered(variant: str) -> None:
+    page = RESULTS / "laws" / f"{variant}.md"
+    assert page.read_text() == results_page(RESULTS / "laws" / variant / "summary.json", page)
