@@ -112,7 +112,7 @@ def rows(r: Results) -> list[tuple[str, ...]]:
         )
     )
     ideal_axes = [ax for ax, m in zip("xz", _ens(ip, RATIO)["median"], strict=True) if m <= 0.5]
-    note = f"{' and '.join(ideal_axes)} was met on the ideal plant" if ideal_axes else ""
+    note = f"on the ideal plant the {' and '.join(ideal_axes)} median was within it" if ideal_axes else ""
     out.append(
         (
             "same, the paper's pairing (ID on the Eq. (1) model, no network)",
