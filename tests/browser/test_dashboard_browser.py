@@ -35,6 +35,19 @@ def _ensure_active(stack: Any) -> None:
     assert mode == "active", mode
 
 
+def _retrying_a_stall(stack: Any, attempt: Any, tries: int = 3) -> None:
+    """Run ``attempt()``; when it fails with the arm in a fault that followed a stall of the daemon (its loop
+    skipped releases just before: the machine did not run it, and the safety puck faulted the arm as a real
+    one would), activate again and retry. Any other failure fails at once."""
+    for k in range(tries):
+        try:
+            attempt()
+            return
+        except AssertionError:
+            if k == tries - 1 or not stack.watch.fault_after_stall():
+                raise
+
+
 def _select_controller(page: Any, name: str) -> None:
     page.get_by_label("Controller", exact=True).click()
     page.get_by_role("option", name=name, exact=True).click()
@@ -47,9 +60,12 @@ def _set_number(page: Any, label: str, value: str) -> None:
 
 
 def test_page_loads_with_the_active_arm(stack: Any, page: Any) -> None:
-    _ensure_active(stack)
-    _banner_mode(page, "active")
-    assert "controller smc" in page.locator("#wamrt-banner").inner_text()
+    def attempt() -> None:
+        _ensure_active(stack)
+        _banner_mode(page, "active")
+        assert "controller smc" in page.locator("#wamrt-banner").inner_text()
+
+    _retrying_a_stall(stack, attempt)
     assert page.get_by_text("Contact force x (N)").count() >= 1
 
 
@@ -64,17 +80,16 @@ def _switch_failure(stack: Any, page: Any) -> str:
 
 
 def test_controller_selector_changes_the_daemon_state(stack: Any, page: Any) -> None:
-    # A stall of this 2-core machine (browser, dashboard, daemon and emulator on it) can fault the arm on
-    # its heartbeat or its replies between the activation and the switch: such a try is repeated once; a
-    # switch refused for any other reason fails at once.
-    for attempt in range(2):
+    # A stall of this 2-core machine (browser, dashboard, daemon and emulator on it) can fault the arm
+    # between the activation and the switch: such a try is repeated; a switch refused for any other reason
+    # fails at once.
+    def attempt() -> None:
         _ensure_active(stack)
         _select_controller(page, "id")
         st = stack.watch.wait_for(lambda s: s.get("controller") == "id", 20.0)
-        fault = str(stack.watch.latest.get("fault") or "")
-        if st is not None or attempt == 1 or not ("heartbeat" in fault or "position repl" in fault):
-            break
-    assert st is not None, _switch_failure(stack, page)
+        assert st is not None, _switch_failure(stack, page)
+
+    _retrying_a_stall(stack, attempt)
     _banner_mode(page, "active")
     _select_controller(page, "smc")
     st = stack.watch.wait_for(lambda s: s.get("controller") == "smc", 20.0)
@@ -82,11 +97,18 @@ def test_controller_selector_changes_the_daemon_state(stack: Any, page: Any) -> 
 
 
 def test_valid_kd_reaches_the_daemon_and_is_shown_effective(stack: Any, page: Any) -> None:
-    _ensure_active(stack)
-    _set_number(page, "K_d x", "320")
-    page.get_by_role("button", name="Apply impedance").click()
-    st = stack.watch.wait_for(lambda s: abs(_kd(s, "effective") - 320.0) < 1e-6, 20.0)
-    assert st is not None, f"effective K_d {stack.watch.latest.get('impedance')}"
+    reached: list[dict[str, Any]] = []
+
+    def attempt() -> None:
+        _ensure_active(stack)
+        _set_number(page, "K_d x", "320")
+        page.get_by_role("button", name="Apply impedance").click()
+        st = stack.watch.wait_for(lambda s: abs(_kd(s, "effective") - 320.0) < 1e-6, 20.0)
+        assert st is not None, f"effective K_d {stack.watch.latest.get('impedance')}"
+        reached.append(st)
+
+    _retrying_a_stall(stack, attempt)
+    st = reached[-1]
     assert abs(_kd(st, "target") - 320.0) < 1e-6
     page.get_by_text("accepted").first.wait_for()
     row = page.locator("tr", has_text="K_d (N/m)")

@@ -37,15 +37,22 @@ def test_the_live_calibration_finds_the_tool_the_lockstep_one_finds() -> None:
         )
         stack.start()
         try:
-            assert stack.activate(90.0) == "active", stack.log_tail("daemon")
             out = work / "gravity.json"
             argv = ["calibrate", "--config", str(work / "client.toml"), "--out", str(out)]
-            run = subprocess.run(
-                [sys.executable, "-m", "wamrt", *argv, "--hold", "2", "--settle", "0.5", "--json"],
-                capture_output=True,
-                text=True,
-                timeout=240,
-            )
+            # A stall of this 2-core machine can silence the loop long enough for the safety puck's
+            # heartbeat or the daemon's reply check to fault the arm, as a real arm's would: the procedure
+            # stops, says so, and is run again once. Any other failure fails at once.
+            for attempt in range(2):
+                assert stack.activate(90.0) == "active", stack.log_tail("daemon")
+                run = subprocess.run(
+                    [sys.executable, "-m", "wamrt", *argv, "--hold", "2", "--settle", "0.5", "--json"],
+                    capture_output=True,
+                    text=True,
+                    timeout=240,
+                )
+                timing = "no position replies" in run.stderr or "heartbeat" in run.stderr
+                if run.returncode == 0 or attempt == 1 or not timing:
+                    break
             assert run.returncode == 0, run.stderr[-2000:]
             report = json.loads(run.stdout)
             st = stack.status()
