@@ -43,9 +43,13 @@ def _retrying_a_stall(stack: Any, attempt: Any, tries: int = 3) -> None:
         try:
             attempt()
             return
-        except AssertionError:
+        except AssertionError as e:
             if k == tries - 1 or not stack.watch.fault_after_stall():
-                raise
+                # what the loop did just before (t_cycle, mode, skipped releases) and the daemon's log
+                recent = list(stack.watch.history)[-30:]
+                raise AssertionError(
+                    f"{e}\nrecent states: {recent}\n{stack.log_tail('daemon')}\n{stack.log_tail('emulator')}"
+                ) from e
 
 
 def _select_controller(page: Any, name: str) -> None:
