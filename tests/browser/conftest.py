@@ -35,18 +35,13 @@ def _skip_reason() -> str | None:
     return None
 
 
-STALL_WINDOW_S = 0.25
-"""A fault that comes within this of the daemon's loop skipping releases follows a stall of the daemon (the
-machine did not run it), as ``wamrt fidelity`` counts it."""
-
-
 class StateWatch:
     """The latest ``wam/<arm>/state`` samples, with their arrival times (monotonic), and the last seconds of
-    (t_cycle, mode, skipped releases) to tell a fault that followed a stall of the daemon."""
+    them to tell a fault that followed a stall of the daemon."""
 
     def __init__(self, session: Any, arm: str) -> None:
         self.latest: dict[str, Any] = {}
-        self.history: deque[tuple[float, str, float]] = deque(maxlen=1000)
+        self.history: deque[dict[str, Any]] = deque(maxlen=1000)
         self.count = 0
         self._cond = threading.Condition()
         self._sub = session.declare_subscriber(f"wam/{arm}/state", self._on)
@@ -55,24 +50,18 @@ class StateWatch:
         st = json.loads(sample.payload.to_bytes())
         with self._cond:
             self.latest = st
-            tc, loop = st.get("t_cycle"), st.get("loop") or {}
-            if tc is not None and "overruns" in loop:
-                self.history.append((float(tc), str(st.get("mode")), float(loop["overruns"])))
+            self.history.append(st)
             self.count += 1
             self._cond.notify_all()
 
     def fault_after_stall(self) -> bool:
-        """The arm is in a fault that came within ``STALL_WINDOW_S`` of the daemon skipping releases."""
+        """The arm is in a fault that came with the daemon's loop skipping releases just before it (the rule
+        ``wamrt fidelity`` counts a fault after a stall of the daemon by)."""
+        from wamrt.experiment.fidelity import followed_a_stall
+
         with self._cond:
-            h = list(self.history)
-        if not h or h[-1][1] != "fault":
-            return False
-        i = len(h) - 1
-        while i > 0 and h[i - 1][1] == "fault":
-            i -= 1
-        t_fault, skipped_at_fault = h[i][0], h[i][2]
-        before = [n for t, _, n in h[:i] if t >= t_fault - STALL_WINDOW_S]
-        return bool(before) and skipped_at_fault > min(before)
+            states = list(self.history)
+        return followed_a_stall(states)
 
     def wait_for(self, pred: Any, timeout: float = 20.0) -> dict[str, Any] | None:
         t_end = time.monotonic() + timeout

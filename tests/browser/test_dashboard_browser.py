@@ -45,8 +45,11 @@ def _retrying_a_stall(stack: Any, attempt: Any, tries: int = 3) -> None:
             return
         except AssertionError as e:
             if k == tries - 1 or not stack.watch.fault_after_stall():
-                # what the loop did just before (t_cycle, mode, skipped releases) and the daemon's log
-                recent = list(stack.watch.history)[-30:]
+                # what the loop did just before (t_cycle, mode, fault, skipped releases) and the logs
+                recent = [
+                    (m.get("t_cycle"), m.get("mode"), m.get("fault"), (m.get("loop") or {}).get("overruns"))
+                    for m in list(stack.watch.history)[-30:]
+                ]
                 raise AssertionError(
                     f"{e}\nrecent states: {recent}\n{stack.log_tail('daemon')}\n{stack.log_tail('emulator')}"
                 ) from e

@@ -231,7 +231,7 @@ def test_the_compensation_tables_quote_the_shipped_network(what: str, page: str,
 def test_the_readme_quotes_the_ripple_heads_closed_loop_as_stored() -> None:
     """The closed-loop comparison with the ripple-head compensator: the README's figures are the stored
     ensemble's medians."""
-    from wamrt.experiment.laws_table import _pair
+    from wamrt.experiment.quoting import pair as _pair
 
     fig = json.loads((ROOT / "docs" / "results" / "compensator_ripple" / "summary.json").read_text())
     fig = fig["ensemble"]["figures"]

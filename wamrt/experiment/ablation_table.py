@@ -22,6 +22,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from wamrt.experiment.quoting import pair
+
 FOLDERS: tuple[tuple[str, str], ...] = (
     ("wam", "every effect (the default plant)"),
     ("cable", "without the cable drive (rigid, rotorless)"),
@@ -40,10 +42,6 @@ WITHOUT_ONE = ("kt_error", "cogging_nm", "load_friction", "forearm_moment_scale"
 """The folders with one of the drive train's smaller effects off (the README quotes their range)."""
 
 RATIO = "smc_vs_id_impedance_error_ratio"
-
-
-def pair(v: list[float], fmt: str = ".2f") -> str:
-    return " / ".join(format(x, fmt) for x in v)
 
 
 def load(root: Path) -> dict[str, dict[str, Any]]:

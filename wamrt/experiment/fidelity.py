@@ -146,6 +146,14 @@ def _mode_changes(states: list[dict[str, Any]], t0: float) -> list[dict[str, Any
     return out
 
 
+def followed_a_stall(states: list[dict[str, Any]]) -> bool:
+    """The last of ``states`` (state samples in order) is in a fault that the daemon's loop skipped releases
+    just before (``missed_before`` of :func:`_mode_changes`): a stall of the daemon, as this module counts
+    one."""
+    events = _mode_changes(states, 0.0)
+    return bool(events) and events[-1]["mode"] == "fault" and events[-1].get("missed_before", 0.0) > 0.0
+
+
 def _truth_arrays(records: list[tuple[float, Any]]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     records.sort(key=lambda r: r[0])
     t = np.array([r[0] for r in records], dtype=float)

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from wamrt.experiment.fidelity import IRREGULAR_STALL_MARGIN_S, IRREGULAR_STALL_MIN_S, WIDEN
+from wamrt.experiment.quoting import pair
 
 UNIT = " rad/s"
 
@@ -26,10 +27,6 @@ ROWS: tuple[tuple[str, str, str, str], ...] = (
     ("paper_start_s", "the approach's end (s since activation)", ".3f", " s"),
 )
 """(key, label, format, unit) of the figures' rows, in the table's order."""
-
-
-def _v(v: Any, fmt: str) -> str:
-    return " / ".join(format(x, fmt) for x in v) if isinstance(v, list) else format(v, fmt)
 
 
 def _range(r: list[Any] | None, fmt: str) -> str:
@@ -76,9 +73,9 @@ def render(res: dict[str, Any]) -> str:
         "|---|---|---|---|---|",
     ]
     for key, label, fmt, unit in ROWS:
-        a = _v(live[key], fmt) + unit + _range(lr.get(key), fmt)
-        b = _v(lock[key], fmt) + unit + _range(kr.get(key), fmt)
-        r = _v(ratio[key], ".2f") if key in ratio else ""
+        a = pair(live[key], fmt) + unit + _range(lr.get(key), fmt)
+        b = pair(lock[key], fmt) + unit + _range(kr.get(key), fmt)
+        r = pair(ratio[key], ".2f") if key in ratio else ""
         o = f"{out[key]} of {reps}" if key in out else ""
         lines.append("|" + "|".join(f" {c} " if c else " " for c in (label, a, b, r, o)) + "|")
     cycles = res["duration_s"] * res["rate_hz"]

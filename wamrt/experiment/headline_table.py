@@ -22,6 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from wamrt.experiment.quoting import pair
+
 Summary = dict[str, Any]
 
 RATIO = "smc_vs_id_impedance_error_ratio"
@@ -57,11 +59,6 @@ class Results:
             one(ideal),
             one(ideal / "paper"),
         )
-
-
-def pair(v: list[float] | float, fmt: str) -> str:
-    """'a / b' (or 'a' for a scalar) in ``fmt``."""
-    return " / ".join(format(x, fmt) for x in v) if isinstance(v, list) else format(v, fmt)
 
 
 def ranged(c: dict[str, Any], fmt: str, members: int, unit: str = "") -> str:

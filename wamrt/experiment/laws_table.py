@@ -23,6 +23,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from wamrt.experiment.quoting import pair
+
 VARIANTS: tuple[tuple[str, str, str], ...] = (
     ("project", "", "project defaults: bounded adaptation, implicit Euler, implicit friction"),
     ("observer_paper_law", "laws/observer_paper_law", "the paper's adaptation, Eqs. (12)-(14)"),
@@ -46,10 +48,6 @@ HEADER = (
 )
 
 
-def _pair(v: list[float], fmt: str = ".2f") -> str:
-    return " / ".join(format(x, fmt) for x in v)
-
-
 def _faults(summary: dict[str, Any]) -> int:
     """Runs of the default member that ended in a fault."""
     return sum(1 for k in ("smc", "id", "position", "smc_sign") if summary.get(k, {}).get("fault"))
@@ -60,12 +58,12 @@ def row(label: str, summary: dict[str, Any]) -> str:
     fig = summary["ensemble"]["figures"]
     n = summary["ensemble"]["members"]
     smc, sign = summary["smc"]["chattering_index"], summary["smc_sign"]["chattering_index"]
-    chat = f"{_pair(smc, '.3g')} vs {_pair(sign, '.3g')}"
+    chat = f"{pair(smc, '.3g')} vs {pair(sign, '.3g')}"
     return (
-        f"| {label} | {_pair(fig['smc']['impedance_error_rms']['median'])} N "
-        f"| {_pair(fig['smc_sign']['impedance_error_rms']['median'])} N "
-        f"| {_pair(fig['id']['impedance_error_rms']['median'])} N "
-        f"| {_pair(fig['smc']['force_estimate_rms_error']['median'])} N "
+        f"| {label} | {pair(fig['smc']['impedance_error_rms']['median'])} N "
+        f"| {pair(fig['smc_sign']['impedance_error_rms']['median'])} N "
+        f"| {pair(fig['id']['impedance_error_rms']['median'])} N "
+        f"| {pair(fig['smc']['force_estimate_rms_error']['median'])} N "
         f"| {chat} | {n}, {_faults(summary)} |"
     )
 
