@@ -382,3 +382,17 @@ def test_the_design_notes_quote_the_free_space_floor_by_phase() -> None:
 def test_each_laws_variants_page_is_its_stored_results_rendered(variant: str) -> None:
     page = RESULTS / "laws" / f"{variant}.md"
     assert page.read_text() == results_page(RESULTS / "laws" / variant / "summary.json", page)
+
+
+def test_the_renderers_refuse_a_missing_result_and_write_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    missing = tmp_path / "nothing"
+    missing.mkdir()
+    assert headline_table.main([str(missing), str(missing)]) == 2
+    assert fidelity_table.main([str(missing / "fidelity.json")]) == 2
+    assert ablation_table.main([str(missing)]) == 2
+    err = capsys.readouterr().err
+    assert "headline_table: cannot render" in err and "fidelity_table: cannot render" in err
+    assert "ablation_table: cannot render" in err
+    assert list(missing.iterdir()) == []  # no README written

@@ -121,10 +121,15 @@ def main(argv: list[str] | None = None) -> int:
         print("usage: python -m wamrt.experiment.ablation_table [--run] DIR", file=sys.stderr)
         return 2
     root = Path(rest[0])
-    if run:
-        regenerate(root, str(Path(sys.executable).with_name("wamrt")))
-    (root / "README.md").write_text(readme(root))
-    print(render(root), end="")
+    try:
+        if run:
+            regenerate(root, str(Path(sys.executable).with_name("wamrt")))
+        page, table = readme(root), render(root)  # both before anything is written
+    except (OSError, ValueError, KeyError, subprocess.CalledProcessError) as e:
+        print(f"ablation_table: cannot render {root}: {e!r}", file=sys.stderr)
+        return 2
+    (root / "README.md").write_text(page)
+    print(table, end="")
     return 0
 
 

@@ -135,9 +135,14 @@ def main(argv: list[str] | None = None) -> int:
     if len(args) != 1:
         print("usage: python -m wamrt.experiment.fidelity_table DIR/fidelity.json", file=sys.stderr)
         return 2
-    res = json.loads(Path(args[0]).read_text())
-    lines = [summary_line(res), outside_line(res), stalls_line(res)]
-    print(render(res) + "\n" + ". ".join(x for x in lines if x) + ".")
+    try:
+        res = json.loads(Path(args[0]).read_text())
+        lines = [summary_line(res), outside_line(res), stalls_line(res)]
+        text = render(res) + "\n" + ". ".join(x for x in lines if x) + "."
+    except (OSError, ValueError, KeyError) as e:
+        print(f"fidelity_table: cannot render {args[0]}: {e!r}", file=sys.stderr)
+        return 2
+    print(text)
     return 0
 
 

@@ -281,7 +281,12 @@ def main(argv: list[str] | None = None) -> int:
     if len(args) != 2:
         print("usage: python -m wamrt.experiment.headline_table RESULTS IDEAL_RESULTS", file=sys.stderr)
         return 2
-    print(render(Results.load(Path(args[0]), Path(args[1]))), end="")
+    try:
+        table = render(Results.load(Path(args[0]), Path(args[1])))
+    except (OSError, ValueError, KeyError) as e:
+        print(f"headline_table: cannot render from {args[0]} and {args[1]}: {e!r}", file=sys.stderr)
+        return 2
+    print(table, end="")
     return 0
 
 
