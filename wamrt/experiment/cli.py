@@ -432,7 +432,12 @@ def register(sub: Any) -> None:
     )
     c.add_argument("--rate", type=RATE, default=None, help="control rate, Hz (default: the configuration's)")
     c.add_argument("--json", action="store_true", help="print JSON")
-    c.add_argument("--out", help="directory for both runs' paired cycles and events (npz, json)")
+    c.add_argument(
+        "--out",
+        help="directory for the result with its provenance (fidelity.json, what python -m "
+        "wamrt.experiment.fidelity_table renders), the figure of both runs and their paired cycles and "
+        "events",
+    )
     c.add_argument(
         "--ensemble",
         type=positive_int,
