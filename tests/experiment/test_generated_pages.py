@@ -37,7 +37,10 @@ def test_the_results_page_is_the_stored_results_rendered() -> None:
 
 def test_the_ideal_plant_page_is_its_stored_results_rendered() -> None:
     out = DOCS / "results_ideal_plant.md"
-    assert out.read_text() == ideal_plant_page(DOCS / "results_ideal_plant" / "summary.json", out)
+    assert out.read_text() == ideal_plant_page(DOCS / "results_ideal_plant" / "summary.json", out), (
+        "docs/results_ideal_plant.md differs from its rendering (the comparison's command writes the generic "
+        "page): write wamrt.experiment.results_doc.ideal_plant_page's text to it"
+    )
 
 
 def test_the_readme_headline_table_is_the_stored_comparisons_rendered() -> None:

@@ -11,6 +11,9 @@ from typing import Any
 
 import pytest
 
+from wamrt.experiment.headline_table import ranged as _ranged
+from wamrt.experiment.quoting import pair as _pair
+
 ROOT = Path(__file__).resolve().parents[2]
 README = (ROOT / "README.md").read_text()
 
@@ -21,17 +24,6 @@ def _load(rel: str) -> dict[str, Any]:
 
 DEFAULT = _load("docs/results/summary.json")
 PAPER = _load("docs/results/paper/summary.json")
-
-
-def _pair(v: list[float], fmt: str) -> str:
-    return " / ".join(format(x, fmt) for x in v)
-
-
-def _ranged(c: dict[str, Any], fmt: str, members: int, unit: str = "") -> str:
-    """An ensemble figure as the README prints it: median (min-max per axis)[ unit], passed of members."""
-    med = _pair(c["median"], fmt) + unit
-    rng = " / ".join(f"{format(a, fmt)}-{format(b, fmt)}" for a, b in zip(c["min"], c["max"], strict=True))
-    return f"{med} ({rng}), {c['passed']} of {members}"
 
 
 def _quotes() -> list[tuple[str, str]]:
@@ -231,8 +223,6 @@ def test_the_compensation_tables_quote_the_shipped_network(what: str, page: str,
 def test_the_readme_quotes_the_ripple_heads_closed_loop_as_stored() -> None:
     """The closed-loop comparison with the ripple-head compensator: the README's figures are the stored
     ensemble's medians."""
-    from wamrt.experiment.quoting import pair as _pair
-
     fig = json.loads((ROOT / "docs" / "results" / "compensator_ripple" / "summary.json").read_text())
     fig = fig["ensemble"]["figures"]
     text = " ".join(README.split())  # the README's line breaks fall anywhere
