@@ -8,6 +8,10 @@ counted from ``STALL_US`` up, well above that.
 
 Each sleeper is a process of its own (threads of one interpreter would wait for each other's lock and count
 it as a stall).
+
+:func:`irregular_attribution` is the one rule that says which of the daemon's incomplete and late cycles
+(its ``state`` telemetry's counters) came with such a stall: ``wamrt fidelity`` and ``wamrt bench --target
+replies`` both report by it.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ import os
 import subprocess
 import sys
 import time
+from typing import Any
 
 STALL_US = 100.0
 """A wake-up later than this (us) is a stall of the machine."""
@@ -96,3 +101,51 @@ class StallMonitor:
 def stall_intervals(stalls: dict[int, list[tuple[float, float]]]) -> list[tuple[float, float]]:
     """Every stall as the interval the machine did not run the sleeper: [due, due + late] (s)."""
     return sorted((t, t + late) for per_cpu in stalls.values() for t, late in per_cpu)
+
+
+IRREGULAR_STALL_MIN_S = 200e-6
+"""A machine stall at least this long (s) can make a cycle late or incomplete: the daemon's reply window
+(800 us) less the bus's 375 us, about half of it."""
+
+IRREGULAR_STALL_MARGIN_S = 0.005
+"""A stall this close (s) before or after a telemetry window counts for the irregular cycles in it."""
+
+
+def irregular_attribution(
+    states: list[dict[str, Any]],
+    stalls: list[tuple[float, float]],
+    min_s: float = IRREGULAR_STALL_MIN_S,
+    margin_s: float = IRREGULAR_STALL_MARGIN_S,
+) -> dict[str, float]:
+    """The run's incomplete and late cycles split by whether the machine stalled (``stall_monitor``
+    intervals [start, end], CLOCK_MONOTONIC s, at least ``min_s`` long) within ``margin_s`` of the telemetry
+    window they were counted in: between two consecutive active state samples (``t_cycle``), the difference
+    of their cumulative counters. :data:`ATTRIBUTION_KEYS` (cycles): incomplete plus late, and incomplete
+    alone (the position replies that did not come), each in a stall's window or not."""
+    long = [(a, b) for a, b in stalls if b - a >= min_s]
+    out = dict.fromkeys(ATTRIBUTION_KEYS, 0.0)
+    prev: dict[str, Any] | None = None
+    for m in states:
+        if m.get("mode") != "active" or m.get("t_cycle") is None:
+            prev = None
+            continue
+        if prev is not None:
+            a, b = prev["loop"], m["loop"]
+            held = float(b["incomplete_cycles"]) - float(a["incomplete_cycles"])
+            late = float(b["late_cycles"]) - float(a["late_cycles"])
+            if held + late > 0:
+                t0, t1 = float(prev["t_cycle"]) - margin_s, float(m["t_cycle"]) + margin_s
+                where = "in_stalls" if any(s1 >= t0 and s0 <= t1 for s0, s1 in long) else "other"
+                out[f"irregular_{where}"] += held + late
+                out[f"incomplete_{where}"] += held
+        prev = m
+    return out
+
+
+ATTRIBUTION_KEYS = (
+    "irregular_in_stalls",
+    "irregular_other",
+    "incomplete_in_stalls",
+    "incomplete_other",
+)
+""":func:`irregular_attribution`'s counters: incomplete plus late cycles, and the incomplete ones alone."""

@@ -372,7 +372,7 @@ def test_lockstep_members_activate_after_the_arm_carries_the_idle_hold() -> None
 def test_irregular_cycles_are_split_by_the_machines_stalls() -> None:
     """Incomplete and late cycles counted in a telemetry window go to the machine when one of its stalls (at
     least IRREGULAR_STALL_MIN_S long) overlaps that window, widened by the margin; else to 'other'."""
-    from wamrt.experiment.fidelity import irregular_attribution
+    from wamrt.stall_monitor import irregular_attribution
 
     def state(t: float, incomplete: int, late: int, mode: str = "active") -> dict[str, object]:
         return {"mode": mode, "t_cycle": t, "loop": {"incomplete_cycles": incomplete, "late_cycles": late}}

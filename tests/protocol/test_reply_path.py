@@ -14,7 +14,7 @@ from lockstep_support import LockStep
 from sim_backend.pucks.request_schedule import GUARD_S, MISS_S, SPIN_S, RequestSchedule
 from wamrt.api.emulator_publisher import row_truth
 from wamrt.api.truth_ring import COLUMNS, CYCLE, MARGIN, TICK, TruthRing
-from wamrt.bench.replies import attribute
+from wamrt.bench.replies import attribute, daemon_figures, format_result
 from wamrt.protocol import codec, ids
 from wamrt.protocol.bus import FramePort, open_bus
 
@@ -151,6 +151,37 @@ def test_slow_replies_are_attributed_to_what_overlapped_them() -> None:
     assert r["wake_us"]["p50"] == pytest.approx(400.0)
     none = attribute(req, iv, stalls=None)
     assert none["slow_by_cause"]["machine"] == 0 and none["slow_by_cause"]["other"] == 2
+
+
+def test_the_daemons_held_and_late_cycles_are_split_by_the_machines_stalls() -> None:
+    # state samples every 10 ms (t_cycle, s) with cumulative counters; 2 cycles held at 0.02-0.03 s, 1 late
+    # at 0.05-0.06 s, 3 held at 0.08-0.09 s; one 1 ms stall of the machine at 0.0305 s
+    counts = [(0, 0), (0, 0), (0, 0), (2, 0), (2, 0), (2, 0), (2, 1), (2, 1), (2, 1), (5, 1), (5, 1)]
+    states = [
+        {
+            "mode": "active",
+            "seq": k,
+            "t_cycle": 10.0 + 0.01 * k,
+            "loop": {"incomplete_cycles": h, "late_cycles": late, "overruns": late},
+        }
+        for k, (h, late) in enumerate(counts)
+    ]
+    r = daemon_figures(states, 500.0, [(10.0305, 10.0315)])
+    assert r["daemon"] == {"incomplete_cycles": 5.0, "late_cycles": 1.0, "overruns": 1.0, "cycles": 50.0}
+    assert r["held_plus_late_fraction"] == pytest.approx(6 / 50)
+    split = r["daemon_irregular"]
+    assert split["irregular_in_stalls"] == 2.0 and split["incomplete_in_stalls"] == 2.0
+    assert split["irregular_other"] == 4.0 and split["incomplete_other"] == 3.0
+    assert r["held_plus_late_outside_stalls_fraction"] == pytest.approx(4 / 50)
+    # without a stall monitor: no split; without samples: no fraction to quote
+    assert "daemon_irregular" not in daemon_figures(states, 500.0, None)
+    assert math.isnan(daemon_figures(states[:1], 500.0, [])["held_plus_late_fraction"])
+    req = np.array([[1.0, 1.00001, 1.00005]])
+    text = format_result(
+        {"duration_s": 0.1, "rate_hz": 500.0, "dashboard": False, **attribute(req, {}, None), **r}
+    )
+    assert "5 incomplete, 1 late: 12.000 %" in text
+    assert "with none near: 4 (8.000 %, 3 incomplete)" in text
 
 
 def test_a_group_get_p_gets_four_replies_before_any_puck_hears_one(lockstep: LockStep) -> None:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import shutil
 import tempfile
 import threading
@@ -32,7 +33,14 @@ import numpy as np
 
 from wamrt.config import ProcessConfig, load_config
 from wamrt.settings import replace
-from wamrt.stall_monitor import STALL_US, StallMonitor, stall_intervals
+from wamrt.stall_monitor import (
+    IRREGULAR_STALL_MARGIN_S,
+    IRREGULAR_STALL_MIN_S,
+    STALL_US,
+    StallMonitor,
+    irregular_attribution,
+    stall_intervals,
+)
 
 SLOW_US = 200.0
 """A reply slower than this (request in -> reply out, us) is attributed to a cause (the issue's p99.9)."""
@@ -114,14 +122,37 @@ def load_reply_log(path: str | Path) -> tuple[np.ndarray, dict[str, np.ndarray]]
         return z["requests"], {k: z[k] for k in z.files if k != "requests"}
 
 
-class _StateCounters:
-    """The daemon's loop counters from its ``state`` telemetry: the first and last sample while recording."""
+def daemon_figures(
+    states: list[dict[str, Any]], rate_hz: float, stalls: list[tuple[float, float]] | None
+) -> dict[str, Any]:
+    """The daemon's incomplete and late cycles over the active ``state`` samples ``states`` (in order):
+    ``daemon`` (the counters' increments from the first sample to the last, and the cycles between them: their
+    ``t_cycle`` times ``rate_hz``), ``held_plus_late_fraction``; with the machine's ``stalls`` ([start, end],
+    CLOCK_MONOTONIC s) also ``daemon_irregular`` (:func:`wamrt.stall_monitor.irregular_attribution`) and
+    ``held_plus_late_outside_stalls_fraction``."""
+    if len(states) < 2:
+        return {"daemon": {}, "held_plus_late_fraction": math.nan}
+    a, b = states[0]["loop"], states[-1]["loop"]
+    d = {k: float(b[k] - a[k]) for k in ("incomplete_cycles", "late_cycles", "overruns")}
+    cycles = max(1.0, round((float(states[-1]["t_cycle"]) - float(states[0]["t_cycle"])) * rate_hz))
+    d["cycles"] = cycles
+    out: dict[str, Any] = {
+        "daemon": d,
+        "held_plus_late_fraction": (d["incomplete_cycles"] + d["late_cycles"]) / cycles,
+    }
+    if stalls is not None:
+        split = irregular_attribution(states, stalls)
+        out["daemon_irregular"] = split
+        out["held_plus_late_outside_stalls_fraction"] = split["irregular_other"] / cycles
+    return out
+
+
+class _StateSamples:
+    """The daemon's active ``state`` telemetry samples while recording."""
 
     def __init__(self, session: Any, arm: str) -> None:
-        self.first: dict[str, Any] | None = None
-        self.last: dict[str, Any] | None = None
         self.recording = False
-        self.samples = 0
+        self.states: list[dict[str, Any]] = []
         self._sub = session.declare_subscriber(f"wam/{arm}/state", self._on)
 
     def _on(self, sample: Any) -> None:
@@ -131,22 +162,8 @@ class _StateCounters:
             m = json.loads(sample.payload.to_bytes())
         except ValueError:
             return
-        if m.get("mode") != "active":
-            return
-        self.samples += 1
-        if self.first is None:
-            self.first = m
-        self.last = m
-
-    def delta(self, rate_hz: float) -> dict[str, float]:
-        """Counter increments between the first and the last active sample; ``cycles``: the cycles between
-        them (their ``t_cycle`` times the rate)."""
-        if self.first is None or self.last is None:
-            return {}
-        a, b = self.first["loop"], self.last["loop"]
-        out = {k: float(b[k] - a[k]) for k in ("incomplete_cycles", "late_cycles", "overruns")}
-        out["cycles"] = round((float(self.last["t_cycle"]) - float(self.first["t_cycle"])) * rate_hz)
-        return out
+        if m.get("mode") == "active":
+            self.states.append(m)
 
     def close(self) -> None:
         with contextlib.suppress(Exception):
@@ -205,13 +222,13 @@ def run_replies_bench(
         )
         stop_browser, browser_ready = threading.Event(), threading.Event()
         browser: threading.Thread | None = None
-        counters: _StateCounters | None = None
+        counters: _StateSamples | None = None
         cyc_out: str | None = None
         stall_log: dict[int, list[tuple[float, float]]] | None = None
         monitor: StallMonitor | None = None
         try:
             stack.start()
-            counters = _StateCounters(stack.session, stack.cfg_client.zenoh.arm)
+            counters = _StateSamples(stack.session, stack.cfg_client.zenoh.arm)
             if dashboard:
                 if not stack.wait_dashboard(60.0):
                     raise RuntimeError(f"the dashboard did not come up:\n{stack.log_tail('dashboard')}")
@@ -273,11 +290,9 @@ def run_replies_bench(
     if cyc_out is not None:
         result["cyclictest_us"] = parse_cyclictest_histogram(cyc_out)
     result.update(attribute(requests[inside], intervals, stalls))
-    d = counters.delta(rate_hz) if counters is not None else {}
-    cycles = d.get("cycles") or result["replies"]
-    result["daemon"] = d
-    held_late = d.get("incomplete_cycles", 0.0) + d.get("late_cycles", 0.0)
-    result["held_plus_late_fraction"] = held_late / max(1.0, cycles)
+    states = sorted(counters.states, key=lambda m: m["seq"]) if counters is not None else []
+    stall_list = stall_intervals(stall_log) if stall_log is not None else None
+    result.update(daemon_figures(states, rate_hz, stall_list))
     return result
 
 
@@ -303,6 +318,14 @@ def format_result(r: dict[str, Any]) -> str:
         f"{d.get('late_cycles', 0):.0f} late: {100 * r['held_plus_late_fraction']:.3f} % "
         f"(mode at end {r.get('mode_at_end')}, fault {r.get('fault')})",
     ]
+    split = r.get("daemon_irregular")
+    if split:
+        lines.append(
+            f"  of them within {1e3 * IRREGULAR_STALL_MARGIN_S:.0f} ms of a stall of the machine of at least "
+            f"{1e6 * IRREGULAR_STALL_MIN_S:.0f} us: {split['irregular_in_stalls']:.0f}; with none near: "
+            f"{split['irregular_other']:.0f} ({100 * r['held_plus_late_outside_stalls_fraction']:.3f} %, "
+            f"{split['incomplete_other']:.0f} incomplete)"
+        )
     cyc = r.get("cyclictest_us")
     if cyc:
         lines.append(

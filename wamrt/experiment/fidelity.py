@@ -34,7 +34,7 @@ from wamrt.config import ProcessConfig, Scenario
 from wamrt.experiment.fidelity_metrics import RATIO_KEYS, FidelityTrace, Impedance, fidelity_metrics
 from wamrt.experiment.progress import Progress
 from wamrt.settings import replace
-from wamrt.stall_monitor import StallMonitor, stall_intervals
+from wamrt.stall_monitor import ATTRIBUTION_KEYS, StallMonitor, irregular_attribution, stall_intervals
 
 HOME = (-2.0, 3.13)
 """The emulated WAM's power-on pose (libbarrett's home), where the daemon activates it in both runs."""
@@ -361,54 +361,6 @@ def live_trace(
             mark_machine_stalls(trace.events, float(states[0]["t_cycle"]), stalls)
             trace.counters.update(irregular_attribution(states, stalls))
         return trace
-
-
-IRREGULAR_STALL_MIN_S = 200e-6
-"""A machine stall at least this long (s) can make a cycle late or incomplete: the daemon's reply window
-(800 us) less the bus's 375 us, about half of it."""
-
-IRREGULAR_STALL_MARGIN_S = 0.005
-"""A stall this close (s) before or after a telemetry window counts for the irregular cycles in it."""
-
-
-def irregular_attribution(
-    states: list[dict[str, Any]],
-    stalls: list[tuple[float, float]],
-    min_s: float = IRREGULAR_STALL_MIN_S,
-    margin_s: float = IRREGULAR_STALL_MARGIN_S,
-) -> dict[str, float]:
-    """The run's incomplete and late cycles split by whether the machine stalled (``stall_monitor``
-    intervals [start, end], CLOCK_MONOTONIC s, at least ``min_s`` long) within ``margin_s`` of the telemetry
-    window they were counted in: between two consecutive active state samples (``t_cycle``), the difference
-    of their cumulative counters. :data:`ATTRIBUTION_KEYS` (cycles): incomplete plus late, and incomplete
-    alone (the position replies that did not come), each in a stall's window or not."""
-    long = [(a, b) for a, b in stalls if b - a >= min_s]
-    out = dict.fromkeys(ATTRIBUTION_KEYS, 0.0)
-    prev: dict[str, Any] | None = None
-    for m in states:
-        if m.get("mode") != "active" or m.get("t_cycle") is None:
-            prev = None
-            continue
-        if prev is not None:
-            a, b = prev["loop"], m["loop"]
-            held = float(b["incomplete_cycles"]) - float(a["incomplete_cycles"])
-            late = float(b["late_cycles"]) - float(a["late_cycles"])
-            if held + late > 0:
-                t0, t1 = float(prev["t_cycle"]) - margin_s, float(m["t_cycle"]) + margin_s
-                where = "in_stalls" if any(s1 >= t0 and s0 <= t1 for s0, s1 in long) else "other"
-                out[f"irregular_{where}"] += held + late
-                out[f"incomplete_{where}"] += held
-        prev = m
-    return out
-
-
-ATTRIBUTION_KEYS = (
-    "irregular_in_stalls",
-    "irregular_other",
-    "incomplete_in_stalls",
-    "incomplete_other",
-)
-""":func:`irregular_attribution`'s counters: incomplete plus late cycles, and the incomplete ones alone."""
 
 
 def activation_window(

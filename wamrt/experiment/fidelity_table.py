@@ -10,8 +10,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from wamrt.experiment.fidelity import IRREGULAR_STALL_MARGIN_S, IRREGULAR_STALL_MIN_S, WIDEN
+from wamrt.experiment.fidelity import WIDEN
 from wamrt.experiment.quoting import pair
+from wamrt.stall_monitor import IRREGULAR_STALL_MARGIN_S, IRREGULAR_STALL_MIN_S
 
 UNIT = " rad/s"
 
