@@ -205,6 +205,53 @@ def test_the_map_is_deterministic_on_a_tiny_grid(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_calibrated_map_removes_the_payloads_phantom_force(tmp_path):
+    """With a 1 kg tool the uncalibrated observer reads m g along z as contact; the map with --calibrate
+    gives both controllers the gravity the procedure measures on that plant, and the phantom goes."""
+    grid = Grid(link_scale=(1.0,), friction_scale=(1.0,), payload_kg=(1.0,), models=("identified",))
+    figs = {}
+    for name, calibrate in (("off", False), ("on", True)):
+        data = run_map(
+            tmp_path / name,
+            grid=grid,
+            ensemble=1,
+            jobs=1,
+            duration=2.1,
+            rate_hz=250.0,
+            plots=False,
+            calibrate=calibrate,
+        )
+        assert data["gravity_calibration"] is calibrate
+        figs[name] = data["cells"][0]["smc"]["force_estimate_rms_error"]["median"]
+    assert figs["off"][1] > 5.0, figs  # most of m g = 9.8 N
+    assert figs["on"][1] < 0.3 * figs["off"][1], figs
+
+
+def test_a_cell_whose_calibration_fails_is_diverged_with_the_reason(monkeypatch):
+    import wamrt.calibration.lockstep as lockstep
+    from wamrt.config import Scenario
+    from wamrt.experiment import robustness
+    from wamrt.gravity.fit import CalibrationError
+
+    calls = []
+
+    def fails(*args, **kw):
+        calls.append(1)
+        raise CalibrationError("the arm stopped during the calibration: q1 at its stop")
+
+    monkeypatch.setattr(lockstep, "calibrate_lockstep", fails)
+    monkeypatch.setattr(robustness, "_CALIBRATIONS", {})
+    cell = robustness.Cell("identified", 1.3, 1.0, 2.0)
+    for k in range(2):
+        m = robustness.run_cell_member(cell, k, Scenario(), 2.1, 250.0, 0, calibrate=True)
+        for name in robustness.CONTROLLERS:
+            assert m[name]["diverged"].startswith("calibration failed (the arm stopped"), m
+            assert all(math.isnan(v) for v in m[name]["impedance_error_rms"])
+        assert all(math.isnan(v) for v in m["ratio"])
+    assert len(calls) == 1  # the cell's plant is calibrated once per process
+
+
+@pytest.mark.slow
 def test_the_map_does_not_depend_on_the_number_of_workers(tmp_path):
     assert _tiny(tmp_path, "one", 1) == _tiny(tmp_path, "two", 2)
 
@@ -220,6 +267,8 @@ def test_the_map_does_not_depend_on_the_number_of_workers(tmp_path):
         (["--robustness", "--nominal", "datasheet"], "--nominal does not apply to --robustness"),
         (["--robustness", "--observer", "gmo"], "--observer does not apply"),
         (["--ensemble", "3"], "--ensemble needs --compare or --robustness"),
+        (["--calibrate"], "--calibrate needs --robustness"),
+        (["--robustness", "--gravity-calibration", "cal.json"], "--calibrate calibrates each cell"),
     ],
 )
 def test_bad_robustness_arguments_exit_2_with_a_reason(argv, reason, tmp_path, capsys):

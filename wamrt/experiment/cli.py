@@ -47,6 +47,13 @@ def _check_modes(args: argparse.Namespace) -> None:
         raise ValueError("--jobs and --scheduler are exclusive: worker processes here, or a Dask cluster's")
     if args.small_ensemble_for_tests and not args.robustness:
         raise ValueError("--small-ensemble-for-tests needs --robustness")
+    if args.calibrate and not args.robustness:
+        raise ValueError("--calibrate needs --robustness (a single run takes --gravity-calibration FILE)")
+    if args.robustness and args.gravity_calibration is not None:
+        raise ValueError(
+            "--gravity-calibration does not apply to --robustness (each cell is another plant): "
+            "--calibrate calibrates each cell's gravity on its own plant"
+        )
     if args.ensemble is not None and not (args.compare or args.robustness):
         raise ValueError("--ensemble needs --compare or --robustness")
     if args.start != "task" and (args.compare or args.robustness):
@@ -95,6 +102,7 @@ def cmd_robustness(args: argparse.Namespace, scenario: Scenario, out: Path) -> i
         scenario=scenario,
         progress=progress,
         scheduler=args.scheduler,
+        calibrate=args.calibrate,
     )
     progress.close()
     wall = time.monotonic() - t0
@@ -408,6 +416,12 @@ def register(sub: Any) -> None:
         help="with --robustness, instead of --jobs: the address of a Dask scheduler (tcp://HOST:8786) whose "
         "workers run the map, or local:N for a loopback cluster of N worker processes; every worker needs "
         "the same wamrt (needs wamrt[distributed])",
+    )
+    c.add_argument(
+        "--calibrate",
+        action="store_true",
+        help="with --robustness: first run the gravity calibration (wamrt calibrate --lockstep) on each "
+        "cell's plant and give both controllers its gravity, as an operator calibrates after fitting a tool",
     )
     c.add_argument(
         "--small-ensemble-for-tests",
