@@ -13,7 +13,7 @@ from wamrt.cli import main
 from wamrt.config import Scenario
 from wamrt.experiment.compare import ENSEMBLE_STEP
 from wamrt.experiment.progress import Progress
-from wamrt.experiment.results_robustness import robustness_section
+from wamrt.experiment.results_robustness import calibration_figures, calibration_section, robustness_section
 from wamrt.experiment.robustness import (
     MIN_ENSEMBLE,
     MODEL_KINDS,
@@ -169,6 +169,45 @@ def test_instability_is_told_apart_from_a_joint_at_its_stop():
     assert "The inverse-dynamics controller went unstable in 1 cells: `identified` links x1" in page
     assert "ran a joint into its stop in 1 cells: payload 0 kg: 1 cells (8 members)" in page
     assert "(`identified` links x1.3, friction x1, payload 0 kg)" in page
+
+
+def _payload_map(calibrated, cells):
+    data = _data(cells)
+    data["grid"] = {**data["grid"], "link_scale": [1.0], "payload_kg": [0.0, 2.0]}
+    data["gravity_calibration"] = calibrated
+    data["findings"] = findings(data)
+    return data
+
+
+def test_the_calibrated_map_is_set_beside_the_uncalibrated_one_per_payload():
+    off = _payload_map(
+        False,
+        [
+            _cell("identified", 1.0, 1.0, 0.0, [0.9, 0.9], [1.0, 2.0], [1.0, 1.2]),
+            _cell("identified", 1.0, 1.0, 2.0, [1.0, 1.0], [9.0, 20.0], [9.5, 19.0], smc_div=8, id_div=8),
+        ],
+    )
+    on = _payload_map(
+        True,
+        [
+            _cell("identified", 1.0, 1.0, 0.0, [0.9, 0.9], [1.1, 2.1], [1.0, 1.3]),
+            _cell("identified", 1.0, 1.0, 2.0, [0.4, 0.45], [1.5, 1.9], [4.0, 4.2]),
+        ],
+    )
+    rows = calibration_figures(off, on)
+    assert [r["payload_kg"] for r in rows] == [0.0, 2.0]
+    heavy = rows[1]
+    assert heavy["off"]["smc_at_stop"] == 1 and heavy["off"]["id_at_stop"] == 1
+    assert heavy["on"]["smc_at_stop"] == 0 and heavy["on"]["smc_ie"] == [1.5, 1.9]
+    page = "\n".join(calibration_section(off, on, "results/robustness_calibrated"))
+    assert "| 2 | 1 / 1 -> 0 / 0 of 1 | 9 / 20 -> 1.5 / 1.9 | 9.5 / 19 -> 4 / 4.2 |" in page
+    assert "holds in 1 of 2 cells with the calibration (0 without)" in page
+    assert "Calibrations that failed: 0 of 2 cells." in page
+    # two maps that are not the same map with and without the calibration are refused
+    with pytest.raises(ValueError, match="differ in seed"):
+        calibration_figures(off, {**on, "seed": 1})
+    with pytest.raises(ValueError, match="without the gravity calibration"):
+        calibration_figures(on, off)
 
 
 def _tiny(tmp_path, name, jobs, progress=None):

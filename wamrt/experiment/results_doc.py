@@ -212,10 +212,10 @@ def laws_section(results: Path, rel: str) -> list[str]:
 
 def results_page(summary_path: str | Path, out_md: str | Path) -> str:
     """The text of the page ``out_md`` from ``summary_path`` (figure links relative to the page), with the
-    paper pairing's ``paper/summary.json`` and the map's ``robustness/robustness.json`` beside it if
-    present."""
+    paper pairing's ``paper/summary.json``, the map's ``robustness/robustness.json`` and the calibrated map's
+    ``robustness_calibrated/robustness.json`` beside it if present."""
     from wamrt.experiment.compensation_plots import FIGURES
-    from wamrt.experiment.results_robustness import pairing_section, robustness_section
+    from wamrt.experiment.results_robustness import calibration_section, pairing_section, robustness_section
 
     summary_path = Path(summary_path)
     summary = json.loads(summary_path.read_text())
@@ -227,7 +227,13 @@ def results_page(summary_path: str | Path, out_md: str | Path) -> str:
     extra = pairing_section(summary, paper, f"{rel}/paper")
     rob_path = summary_path.parent / "robustness" / "robustness.json"
     if rob_path.exists():
-        extra += robustness_section(json.loads(rob_path.read_text()), f"{rel}/robustness")
+        rob = json.loads(rob_path.read_text())
+        extra += robustness_section(rob, f"{rel}/robustness")
+        cal_path = summary_path.parent / "robustness_calibrated" / "robustness.json"
+        if cal_path.exists():
+            extra += calibration_section(
+                rob, json.loads(cal_path.read_text()), f"{rel}/robustness_calibrated"
+            )
     extra += laws_section(summary_path.parent, f"{rel}/laws")
     # The pairing and map sections go before the per-run figure list.
     head, sep, figs = text.partition("\n## Figures\n")

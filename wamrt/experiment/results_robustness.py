@@ -5,6 +5,7 @@ robustness map (``robustness.json``) with what it says. Markdown lines; ``result
 from __future__ import annotations
 
 import math
+import statistics
 from typing import Any
 
 PHASES = (
@@ -311,5 +312,112 @@ def robustness_section(data: dict[str, Any], rob_dir: str) -> list[str]:
         )
     lines += ["", "Figures:", ""]
     for fig_id, name in data.get("plots", {}).items():
+        lines.append(f"- {fig_id}: ![{fig_id}]({rob_dir}/{name})")
+    return lines
+
+
+def _cells_median(cells: list[dict[str, Any]], ctrl: str, fig: str) -> list[float]:
+    """Per axis, the median over ``cells`` of their ensemble medians of ``ctrl``'s ``fig`` (finite ones)."""
+    out = []
+    for axis in (0, 1):
+        vals = [v for c in cells if math.isfinite(v := float(c[ctrl][fig]["median"][axis]))]
+        out.append(statistics.median(vals) if vals else math.nan)
+    return out
+
+
+def _at_stop(cells: list[dict[str, Any]], ctrl: str) -> int:
+    """Cells where some member of ``ctrl`` ended with a joint at its stop."""
+    return sum(1 for c in cells if any("at its stop" in r for r in c[ctrl]["diverged_reasons"]))
+
+
+def _failed_calibrations(cells: list[dict[str, Any]]) -> int:
+    return sum(
+        1 for c in cells if any(r.startswith("calibration failed") for r in c["smc"]["diverged_reasons"])
+    )
+
+
+def calibration_figures(off: dict[str, Any], on: dict[str, Any]) -> list[dict[str, Any]]:
+    """Per payload of the map, the uncalibrated map ``off`` beside the calibrated one ``on`` (the same
+    grid): the cells where a joint came to rest at its stop (SMC, ID), and the medians over the payload's
+    cells of the SMC's and the ID's I_e and of the SMC's force-estimate error (x, z; N). ValueError when
+    the maps' grids, ensembles or durations differ, or ``on`` is not calibrated."""
+    for key in ("grid", "ensemble", "duration_s", "rate_hz", "seed"):
+        if off[key] != on[key]:
+            raise ValueError(f"the two maps differ in {key}: {off[key]!r} and {on[key]!r}")
+    if off.get("gravity_calibration") or not on.get("gravity_calibration"):
+        raise ValueError("the first map must be without the gravity calibration and the second with it")
+    rows = []
+    for payload in off["grid"]["payload_kg"]:
+        row: dict[str, Any] = {"payload_kg": payload}
+        for name, data in (("off", off), ("on", on)):
+            cells = [c for c in data["cells"] if c["params"]["payload_kg"] == payload]
+            row[name] = {
+                "cells": len(cells),
+                "smc_at_stop": _at_stop(cells, "smc"),
+                "id_at_stop": _at_stop(cells, "id"),
+                "smc_ie": _cells_median(cells, "smc", "impedance_error_rms"),
+                "id_ie": _cells_median(cells, "id", "impedance_error_rms"),
+                "smc_fe": _cells_median(cells, "smc", "force_estimate_rms_error"),
+                "failed": _failed_calibrations(cells),
+            }
+        rows.append(row)
+    return rows
+
+
+def calibration_section(off: dict[str, Any], on: dict[str, Any], rob_dir: str) -> list[str]:
+    """The section on the map with the gravity calibration (``on``, in ``rob_dir``) beside the map without it
+    (``off``): :func:`calibration_figures` as a table, and the two maps' verdicts."""
+    prov = on.get("provenance")
+    command = (
+        prov["command"] if isinstance(prov, dict) else "wamrt experiment --robustness --calibrate --out DIR"
+    )
+    fo, fn = off["findings"], on["findings"]
+    rows = calibration_figures(off, on)
+    failed = sum(r["on"]["failed"] for r in rows)
+    lines = [
+        "",
+        "### The map with the gravity calibration",
+        "",
+        f"From `{command}` ({rob_dir}/robustness.json): the same {fn['cells']} cells, members and seed, but "
+        "before its runs each cell's plant gets the calibration procedure of `wamrt calibrate --lockstep` "
+        "(the daemon's cycle on the cell's nominal model holds the arm at the calibration poses, and the "
+        "fitted first moments replace the model's gravity for both controllers and the observer), as an "
+        "operator calibrates after fitting a tool. The calibration measures gravity only: the payload's "
+        "mass in the arm's inertia and the links' scaled inertia stay unknown to the controllers. "
+        f"Calibrations that failed: {failed} of {fn['cells']} cells.",
+        "",
+        "| payload (kg) | cells with a joint at its stop, SMC / ID: without -> with "
+        "| SMC I_e (N): without -> with | ID I_e (N): without -> with "
+        "| SMC force-estimate error (N): without -> with |",
+        "|---|---|---|---|---|",
+    ]
+    for r in rows:
+        a, b = r["off"], r["on"]
+        lines.append(
+            f"| {r['payload_kg']:g} | {a['smc_at_stop']} / {a['id_at_stop']} -> {b['smc_at_stop']} / "
+            f"{b['id_at_stop']} of {a['cells']} | {_pair(a['smc_ie'])} -> {_pair(b['smc_ie'])} | "
+            f"{_pair(a['id_ie'])} -> {_pair(b['id_ie'])} | {_pair(a['smc_fe'])} -> {_pair(b['smc_fe'])} |"
+        )
+    lim = on["limits"]
+    lines += [
+        "",
+        "I_e and the force-estimate error are medians over the payload's cells of each cell's ensemble "
+        "median (t >= 2 s), x / z.",
+        "",
+        f"- The paper's claim (SMC / ID I_e <= {lim['ratio']:g} on both axes) holds in "
+        f"{len(fn['claim_holds'])} of {fn['cells']} cells with the calibration ({len(fo['claim_holds'])} "
+        f"without), on one axis in {len(fn['claim_holds_one_axis'])} ({len(fo['claim_holds_one_axis'])}).",
+        f"- The SMC keeps I_e below {lim['smc_impedance_error_n']:g} N on both axes in "
+        f"{fn['smc_below_2n_cells']} cells ({fo['smc_below_2n_cells']} without).",
+        f"- Over the map the ratio's median runs {_g(fn['ratio_median_range'][0][0])}-"
+        f"{_g(fn['ratio_median_range'][0][1])} in x and {_g(fn['ratio_median_range'][1][0])}-"
+        f"{_g(fn['ratio_median_range'][1][1])} in z ({_g(fo['ratio_median_range'][0][0])}-"
+        f"{_g(fo['ratio_median_range'][0][1])} and {_g(fo['ratio_median_range'][1][0])}-"
+        f"{_g(fo['ratio_median_range'][1][1])} without).",
+        "",
+        "Figures:",
+        "",
+    ]
+    for fig_id, name in on.get("plots", {}).items():
         lines.append(f"- {fig_id}: ![{fig_id}]({rob_dir}/{name})")
     return lines
