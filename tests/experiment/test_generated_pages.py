@@ -11,7 +11,9 @@ from typing import Any
 import pytest
 
 from wamrt.experiment import ablation_table, fidelity_table, headline_table
+from wamrt.experiment.quoting import pair
 from wamrt.experiment.results_doc import ideal_plant_page, results_page
+from wamrt.experiment.results_robustness import calibration_figures
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"
@@ -148,6 +150,35 @@ def _robustness_quotes() -> list[tuple[str, str]]:
             f"{sum(1 for c in sagged if c[3] == heavy)} of the {per_heavy} cells with a {heavy:g} kg payload",
         ),
         ("velocity faults", f"trips the velocity fault in {len(f['unstable']['smc'])} of them"),
+        *_calibrated_map_quotes(data),
+    ]
+
+
+def _calibrated_map_quotes(off: dict[str, Any]) -> list[tuple[str, str]]:
+    on = _json(RESULTS / "robustness_calibrated" / "robustness.json")
+    f = on["findings"]
+    rows = calibration_figures(off, on)
+    (x0, x1), (z0, z1) = f["ratio_median_range"]
+    heavy = rows[-1]
+    at_stop = sum(r["on"]["smc_at_stop"] + r["on"]["id_at_stop"] for r in rows)
+    return [
+        (
+            "calibrated: at a stop",
+            "no cell where a joint comes to rest at its stop"
+            if at_stop == 0
+            else f"{at_stop} cells where a joint comes to rest at its stop",
+        ),
+        ("calibrated: below 2 N", f"the SMC keeps I_e below 2 N in {f['smc_below_2n_cells']} cells"),
+        (
+            "calibrated: ratio",
+            f"ratio (median) is {x0:.2g}-{x1:.2g} in x and {z0:.2g}-{z1:.2g} in z, and the claim",
+        ),
+        ("calibrated: claim", f"still holds in {len(f['claim_holds'])} of {f['cells']} cells"),
+        (
+            "calibrated: 2 kg",
+            f"from {pair(heavy['off']['smc_ie'], '.3g')} N to {pair(heavy['on']['smc_ie'], '.3g')} N",
+        ),
+        ("calibrated: failed", f"failed in {heavy['on']['failed']} cells"),
     ]
 
 

@@ -200,7 +200,7 @@ def test_the_calibrated_map_is_set_beside_the_uncalibrated_one_per_payload():
     assert heavy["off"]["smc_at_stop"] == 1 and heavy["off"]["id_at_stop"] == 1
     assert heavy["on"]["smc_at_stop"] == 0 and heavy["on"]["smc_ie"] == [1.5, 1.9]
     page = "\n".join(calibration_section(off, on, "results/robustness_calibrated"))
-    assert "| 2 | 1 / 1 -> 0 / 0 of 1 | 9 / 20 -> 1.5 / 1.9 | 9.5 / 19 -> 4 / 4.2 |" in page
+    assert "| 2 | 0 of 1 | 1 / 1 -> 0 / 0 of 1 | 9 / 20 -> 1.5 / 1.9 | 9.5 / 19 -> 4 / 4.2 |" in page
     assert "holds in 1 of 2 cells with the calibration (0 without)" in page
     assert "Calibrations that failed: 0 of 2 cells." in page
     # two maps that are not the same map with and without the calibration are refused

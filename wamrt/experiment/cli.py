@@ -117,6 +117,11 @@ def cmd_robustness(args: argparse.Namespace, scenario: Scenario, out: Path) -> i
     )
     print(f"  SMC keeps I_e < 2 N (x and z, ensemble median) in {f['smc_below_2n_cells']} cells", file=text)
     print(f"  ID diverged in {len(f['diverged']['id'])} cells, SMC in {len(f['diverged']['smc'])}", file=text)
+    if args.calibrate:
+        failed = [
+            c for c in f["diverged"]["smc"] if any(r.startswith("calibration failed") for r in c["reasons"])
+        ]
+        print(f"  of them, the gravity calibration failed in {len(failed)} cells (no runs)", file=text)
     print(f"map: {out / 'robustness.json'}", file=text)
     summary = out.parent / "summary.json"
     if summary.exists():

@@ -386,23 +386,27 @@ def calibration_section(off: dict[str, Any], on: dict[str, Any], rob_dir: str) -
         "mass in the arm's inertia and the links' scaled inertia stay unknown to the controllers. "
         f"Calibrations that failed: {failed} of {fn['cells']} cells.",
         "",
-        "| payload (kg) | cells with a joint at its stop, SMC / ID: without -> with "
+        "| payload (kg) | calibration failed | cells with a joint at its stop, SMC / ID: without -> with "
         "| SMC I_e (N): without -> with | ID I_e (N): without -> with "
         "| SMC force-estimate error (N): without -> with |",
-        "|---|---|---|---|---|",
+        "|---|---|---|---|---|---|",
     ]
     for r in rows:
         a, b = r["off"], r["on"]
         lines.append(
-            f"| {r['payload_kg']:g} | {a['smc_at_stop']} / {a['id_at_stop']} -> {b['smc_at_stop']} / "
-            f"{b['id_at_stop']} of {a['cells']} | {_pair(a['smc_ie'])} -> {_pair(b['smc_ie'])} | "
+            f"| {r['payload_kg']:g} | {b['failed']} of {b['cells']} | "
+            f"{a['smc_at_stop']} / {a['id_at_stop']} -> {b['smc_at_stop']} / {b['id_at_stop']} "
+            f"of {a['cells']} | "
+            f"{_pair(a['smc_ie'])} -> {_pair(b['smc_ie'])} | "
             f"{_pair(a['id_ie'])} -> {_pair(b['id_ie'])} | {_pair(a['smc_fe'])} -> {_pair(b['smc_fe'])} |"
         )
     lim = on["limits"]
     lines += [
         "",
         "I_e and the force-estimate error are medians over the payload's cells of each cell's ensemble "
-        "median (t >= 2 s), x / z.",
+        "median (t >= 2 s), x / z; with the calibration, over the cells it calibrated (a cell whose "
+        "calibration failed has no runs: the daemon stopped the arm during the procedure, and the reason is "
+        "in the JSON).",
         "",
         f"- The paper's claim (SMC / ID I_e <= {lim['ratio']:g} on both axes) holds in "
         f"{len(fn['claim_holds'])} of {fn['cells']} cells with the calibration ({len(fo['claim_holds'])} "
