@@ -75,6 +75,22 @@ def test_bench_rejects_a_bad_configuration_before_starting_anything(tmp_path):
     assert r.returncode != 0 and "loop.warm_up" in r.stderr
 
 
+def test_bench_out_stores_the_result_with_its_provenance(tmp_path):
+    import json
+
+    out = tmp_path / "bench" / "emulator.json"
+    r = run("bench", "--target", "emulator", "--duration", "0.2", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    stored = json.loads(out.read_text())
+    prov = stored.pop("provenance")
+    assert prov["commit"] and prov["date"] and "--out" in prov["command"] and prov["machine"]["cpus"] >= 1
+    assert stored and all(key in r.stdout for key in stored)  # what it printed, less the provenance
+    # a directory is refused before anything runs, and nothing is written into it
+    r = run("bench", "--target", "emulator", "--duration", "0.2", "--out", str(tmp_path))
+    assert r.returncode == 2 and "a directory; name the JSON file" in r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bench"]
+
+
 def test_bad_experiment_and_train_counts_are_rejected():
     r = run("experiment", "--compare", "--ensemble", "0")
     assert r.returncode == 2 and "--ensemble" in r.stderr and "must be >= 1" in r.stderr

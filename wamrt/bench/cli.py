@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 from typing import Any
 
 from wamrt.cli_args import number_in, positive, positive_int
@@ -29,8 +30,21 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
+def _store(result: dict[str, Any], path: str | None) -> None:
+    """Write ``result`` with its provenance (commit, date, command, machine) to ``path`` (JSON), if given."""
+    if path is None:
+        return
+    from wamrt.experiment.provenance import provenance
+
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({**result, "provenance": provenance()}, indent=2, allow_nan=True) + "\n")
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     result: dict[str, Any]
+    if args.out is not None and Path(args.out).is_dir():
+        raise ValueError(f"--out {args.out}: a directory; name the JSON file to write")
     if args.target == "loop":
         import sys
 
@@ -70,6 +84,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
             dashboard=args.dashboard,
             progress=lambda line: print(line, file=sys.stderr, flush=True),
         )
+        _store(result, args.out)
         print(json.dumps(result, indent=2) if args.json else format_result(result))
         return 0
     elif args.target == "emulator":
@@ -86,6 +101,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         result = run_all()
     else:
         raise ValueError(f"unknown bench target {args.target!r}")
+    _store(result, args.out)
     _print_json_or_table(result, args.json)
     return 0
 
@@ -153,6 +169,12 @@ def register(sub: Any) -> None:
         "--repeats", type=positive_int, default=3, help="failover: emulator kills; estop: E-stops (default 3)"
     )
     c.add_argument("--json", action="store_true", help="print JSON")
+    c.add_argument(
+        "--out",
+        metavar="FILE",
+        default=None,
+        help="also write the result as JSON to FILE, with its provenance (commit, date, command, machine)",
+    )
     c.add_argument(
         "--soak",
         action="store_true",
