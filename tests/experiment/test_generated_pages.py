@@ -430,3 +430,18 @@ def test_the_renderers_refuse_a_missing_result_and_write_nothing(
     assert "headline_table: cannot render" in err and "fidelity_table: cannot render" in err
     assert "ablation_table: cannot render" in err
     assert list(missing.iterdir()) == []  # no README written
+
+
+def test_the_readme_quotes_the_stored_reply_benches() -> None:
+    from wamrt.bench.replies import stored_sets, summary
+
+    sets = stored_sets(RESULTS / "bench" / "replies")
+    assert sets, "no stored run of wamrt bench --target replies"
+    for name, runs in sets:
+        assert len(runs) == 3, f"set {name}: 500 Hz, 500 Hz with the dashboard and 1 kHz with it"
+        for r in runs:
+            assert not r["provenance"]["dirty"], f"set {name}: a stored run from a clean tree"
+            assert summary(r) in README_TEXT, (
+                f"the README does not say {summary(r)!r} "
+                "(python -m wamrt.bench.replies docs/results/bench/replies)"
+            )

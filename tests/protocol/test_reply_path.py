@@ -320,3 +320,11 @@ def test_a_missed_request_is_waited_for_asleep_not_polled(lockstep: LockStep) ->
         stop.set()
         th.join(5.0)
     assert cpu and cpu[0] < 0.25, f"the answering thread used {cpu[0]:.2f} s of CPU in ~0.52 s"
+
+
+def test_the_stored_reply_bench_reader_refuses_a_missing_folder(tmp_path, capsys) -> None:
+    from wamrt.bench.replies import main
+
+    assert main([str(tmp_path / "nowhere")]) == 2
+    assert "usage: python -m wamrt.bench.replies DIR" in capsys.readouterr().err
+    assert main([str(tmp_path)]) == 0 and capsys.readouterr().out == ""  # an empty folder: no sets

@@ -335,3 +335,53 @@ def format_result(r: dict[str, Any]) -> str:
             f"on {r.get('stall_cpus', 0)} CPUs"
         )
     return "\n".join(lines)
+
+
+def _us_or_ms(us: float) -> str:
+    return f"{us:.0f} us" if us < 1000.0 else f"{us / 1000.0:.2f} ms"
+
+
+def summary(r: dict[str, Any]) -> str:
+    """One stored run in a line: rate and dashboard, the latency outside the machine's stalls (p99.9, max),
+    the daemon's held + late cycles (and those with no stall near), and the fault at the end if any."""
+    lat = r["latency_outside_stalls_us"]
+    held = r["held_plus_late_fraction"]
+    text = (
+        f"{r['rate_hz']:.0f} Hz{' with the dashboard' if r['dashboard'] else ''}: p99.9 "
+        f"{_us_or_ms(lat['p999'])}, max {_us_or_ms(lat['max'])}, held + late "
+        + ("not counted (no active state)" if math.isnan(held) else f"{100 * held:.2f} %")
+    )
+    if "held_plus_late_outside_stalls_fraction" in r and not math.isnan(held):
+        text += f" ({100 * r['held_plus_late_outside_stalls_fraction']:.2f} % with no stall near)"
+    if r.get("fault"):
+        text += f", ended in a fault: {r['fault']}"
+    return text
+
+
+def stored_sets(root: str | Path) -> list[tuple[str, list[dict[str, Any]]]]:
+    """The stored runs under ``root`` (``wamrt bench --target replies --out ROOT/SET/NAME.json``), by set
+    (folder name, in order), each set's runs in rate and dashboard order."""
+    sets = []
+    for d in sorted(p for p in Path(root).iterdir() if p.is_dir()):
+        runs = [json.loads(f.read_text()) for f in d.glob("*.json")]
+        runs.sort(key=lambda r: (r["rate_hz"], r["dashboard"]))
+        sets.append((d.name, runs))
+    return sets
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m wamrt.bench.replies DIR``: each stored set's runs, a line each (:func:`summary`)."""
+    import sys
+
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 1 or not Path(args[0]).is_dir():
+        print("usage: python -m wamrt.bench.replies DIR (a folder of SET/NAME.json runs)", file=sys.stderr)
+        return 2
+    for name, runs in stored_sets(args[0]):
+        date = runs[0]["provenance"]["date"] if runs else "?"
+        print(f"{name} ({date}): " + "; ".join(summary(r) for r in runs))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
