@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -140,3 +141,21 @@ def test_the_free_space_figure_splits_by_the_tasks_phase() -> None:
     events = [{"t": 0.0, "phase": "approach"}, {"t": 1.0, "phase": "paper"}]
     got = rms_by_phase([0.0, 0.5, 1.0, 1.5], [1.0, -1.0, 2.0, -2.0], [0.0, 0.0, 3.0, 4.0], events)
     assert got == {"approach": [1.0, 0.0], "paper": [2.0, math.sqrt(12.5)]}
+
+
+def test_a_tool_too_heavy_for_the_poses_fails_naming_the_poses_held_far_off(nominal: tuple[Any, Any]) -> None:
+    """2 kg on 30 % heavier links: J2 saturates at its 25 N m limit at the second pose, the arm falls onto
+    q1's stop, and the daemon stops it at the workspace floor on the way on. The error says so, pose by
+    pose, instead of only the daemon's last reason."""
+    from wamrt.gravity.fit import CalibrationError
+
+    model, comp = nominal
+    em = replace(EmulatorSettings(), payload_kg=2.0, mass_scale=1.3, inertia_scale=1.3)
+    with pytest.raises(CalibrationError) as e:
+        calibrate_lockstep(Scenario(emulator=em), model, comp)
+    text = str(e.value)
+    assert text.startswith("the arm stopped during the calibration: workspace limit")
+    assert "before that, pose 2 was held at [-2.19" in text, text
+    held = re.search(r"pose 2 was held at .*? with \[\+(\d+\.\d+),", text)
+    assert held and float(held.group(1)) > 24.5, text  # J2's 25 N m limit, less the compensator's part
+    assert "a joint at its torque limit" in text, text

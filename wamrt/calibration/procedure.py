@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass
 from typing import Protocol
 
 from wamrt.gravity.calfile import GravityCalibration, PoseRecord
-from wamrt.gravity.fit import fit_first_moments
+from wamrt.gravity.fit import CalibrationError, fit_first_moments
 from wamrt.model.linalg2 import Vec2
 from wamrt.rt.reference import JOINT_SPEED
 
@@ -50,6 +50,10 @@ libbarrett's 500), so that it needs 2 F_s / K_p = 0.045 rad of lag to reverse ou
 0.03 rad approach never builds up: 0.1 rad."""
 APPROACH_SPEED = 0.05
 """... at this peak joint rate, rad/s."""
+FAR_FROM_POSE_RAD = 0.2
+"""A pose held further than this from its target (rad, either joint) is named when the procedure then fails:
+a tool too heavy for the poses holds them far off, a joint at its torque limit (the first pass's holds of a
+2 kg tool on the datasheet arm sag by up to 0.17 rad)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,24 +101,23 @@ def run_procedure(
     measured_q: list[Vec2] = []
     measured_tau: list[Vec2] = []
     sides_of: list[tuple[Vec2, Vec2]] = []
-    for i, target in enumerate(poses):
-        sides: list[tuple[Vec2, Vec2]] = []
-        for sign in (-1.0, 1.0):
-            start = (target[0] + sign * st.approach_rad[0], target[1] + sign * st.approach_rad[1])
-            session.wait(session.move_to(start, st.travel_speed) + 0.2)
-            session.wait(session.move_to(target, st.approach_speed) + st.settle_s)
-            sides.append(session.average(st.hold_s))
-        (qa, ta), (qb, tb) = sides
-        q = (0.5 * (qa[0] + qb[0]), 0.5 * (qa[1] + qb[1]))
-        tau = (0.5 * (ta[0] + tb[0]), 0.5 * (ta[1] + tb[1]))
-        measured_q.append(q)
-        measured_tau.append(tau)
-        sides_of.append((ta, tb))
-        progress(
-            f"pose {i + 1}/{len(poses)} q = [{q[0]:+.4f}, {q[1]:+.4f}] rad: holding torque "
-            f"[{tau[0]:+.3f}, {tau[1]:+.3f}] N m "
-            f"(sides differ by [{tb[0] - ta[0]:+.3f}, {tb[1] - ta[1]:+.3f}])"
-        )
+    try:
+        _hold_poses(session, poses, st, measured_q, measured_tau, sides_of, progress)
+    except CalibrationError as e:
+        far = [
+            f"pose {k + 1} was held at [{q[0]:+.3f}, {q[1]:+.3f}] rad, [{q[0] - t[0]:+.3f}, "
+            f"{q[1] - t[1]:+.3f}] rad from its target, with [{tau[0]:+.2f}, {tau[1]:+.2f}] N m"
+            for k, (t, q, tau) in enumerate(zip(poses, measured_q, measured_tau, strict=False))
+            if max(abs(q[0] - t[0]), abs(q[1] - t[1])) > FAR_FROM_POSE_RAD
+        ]
+        if not far:
+            raise
+        raise CalibrationError(
+            f"{e}; before that, "
+            + "; ".join(far)
+            + " (a tool heavier than the calibration poses allow: a joint at its torque limit holds them "
+            "far off)"
+        ) from e
     moments, residuals = fit_first_moments(measured_q, measured_tau)
     n = len(residuals)
     rms = (
@@ -135,3 +138,33 @@ def run_procedure(
         residual_rms=rms,
         settings=asdict(st),
     )
+
+
+def _hold_poses(
+    session: ArmSession,
+    poses: Sequence[Vec2],
+    st: ProcedureSettings,
+    measured_q: list[Vec2],
+    measured_tau: list[Vec2],
+    sides_of: list[tuple[Vec2, Vec2]],
+    progress: Callable[[str], None],
+) -> None:
+    """Hold each pose from both sides, appending each pose's mean pose, torque and sides as it is done."""
+    for i, target in enumerate(poses):
+        sides: list[tuple[Vec2, Vec2]] = []
+        for sign in (-1.0, 1.0):
+            start = (target[0] + sign * st.approach_rad[0], target[1] + sign * st.approach_rad[1])
+            session.wait(session.move_to(start, st.travel_speed) + 0.2)
+            session.wait(session.move_to(target, st.approach_speed) + st.settle_s)
+            sides.append(session.average(st.hold_s))
+        (qa, ta), (qb, tb) = sides
+        q = (0.5 * (qa[0] + qb[0]), 0.5 * (qa[1] + qb[1]))
+        tau = (0.5 * (ta[0] + tb[0]), 0.5 * (ta[1] + tb[1]))
+        measured_q.append(q)
+        measured_tau.append(tau)
+        sides_of.append((ta, tb))
+        progress(
+            f"pose {i + 1}/{len(poses)} q = [{q[0]:+.4f}, {q[1]:+.4f}] rad: holding torque "
+            f"[{tau[0]:+.3f}, {tau[1]:+.3f}] N m "
+            f"(sides differ by [{tb[0] - ta[0]:+.3f}, {tb[1] - ta[1]:+.3f}])"
+        )
