@@ -222,13 +222,13 @@ def run_replies_bench(
         )
         stop_browser, browser_ready = threading.Event(), threading.Event()
         browser: threading.Thread | None = None
-        counters: _StateSamples | None = None
+        samples: _StateSamples | None = None
         cyc_out: str | None = None
         stall_log: dict[int, list[tuple[float, float]]] | None = None
         monitor: StallMonitor | None = None
         try:
             stack.start()
-            counters = _StateSamples(stack.session, stack.cfg_client.zenoh.arm)
+            samples = _StateSamples(stack.session, stack.cfg_client.zenoh.arm)
             if dashboard:
                 if not stack.wait_dashboard(60.0):
                     raise RuntimeError(f"the dashboard did not come up:\n{stack.log_tail('dashboard')}")
@@ -243,7 +243,7 @@ def run_replies_bench(
                 raise RuntimeError(f"the arm did not become active: {mode}\n{stack.log_tail('daemon')}")
             time.sleep(settle_s)
             t0 = time.monotonic()
-            counters.recording = True
+            samples.recording = True
             # One thread per CPU, above the daemon's loop (a thread at the loop's priority on the loop's CPU
             # would wait out its busy-polling and count that as the machine's)
             cyc = (
@@ -259,7 +259,7 @@ def run_replies_bench(
                 if dead is not None:
                     raise RuntimeError(f"the {dead} exited:\n{stack.log_tail(dead)}")
                 time.sleep(0.2)
-            counters.recording = False
+            samples.recording = False
             t1 = time.monotonic()
             if cyc is not None:
                 cyc_out = cyc.finish(timeout=30.0)
@@ -272,8 +272,8 @@ def run_replies_bench(
             stop_browser.set()
             if browser is not None:
                 browser.join(10.0)
-            if counters is not None:
-                counters.close()
+            if samples is not None:
+                samples.close()
             stack.stop()
         if not log_path.exists():
             raise RuntimeError(f"the emulator wrote no reply log:\n{stack.log_tail('emulator')}")
@@ -290,7 +290,7 @@ def run_replies_bench(
     if cyc_out is not None:
         result["cyclictest_us"] = parse_cyclictest_histogram(cyc_out)
     result.update(attribute(requests[inside], intervals, stalls))
-    states = sorted(counters.states, key=lambda m: m["seq"]) if counters is not None else []
+    states = sorted(samples.states, key=lambda m: m["seq"]) if samples is not None else []
     stall_list = stall_intervals(stall_log) if stall_log is not None else None
     result.update(daemon_figures(states, rate_hz, stall_list))
     return result
