@@ -249,7 +249,9 @@ def test_a_calibrated_map_removes_the_payloads_phantom_force(tmp_path):
     gives both controllers the gravity the procedure measures on that plant, and the phantom goes."""
     grid = Grid(link_scale=(1.0,), friction_scale=(1.0,), payload_kg=(1.0,), models=("identified",))
     figs = {}
-    for name, calibrate in (("off", False), ("on", True)):
+    from wamrt.calibration.cell import calibrated_nominal
+
+    for name, calibrate in (("off", None), ("on", calibrated_nominal)):
         data = run_map(
             tmp_path / name,
             grid=grid,
@@ -260,7 +262,7 @@ def test_a_calibrated_map_removes_the_payloads_phantom_force(tmp_path):
             plots=False,
             calibrate=calibrate,
         )
-        assert data["gravity_calibration"] is calibrate
+        assert data["gravity_calibration"] is (calibrate is not None)
         figs[name] = data["cells"][0]["smc"]["force_estimate_rms_error"]["median"]
     assert figs["off"][1] > 5.0, figs  # most of m g = 9.8 N
     assert figs["on"][1] < 0.3 * figs["off"][1], figs
@@ -268,6 +270,7 @@ def test_a_calibrated_map_removes_the_payloads_phantom_force(tmp_path):
 
 def test_a_cell_whose_calibration_fails_is_diverged_with_the_reason(monkeypatch):
     import wamrt.calibration.lockstep as lockstep
+    from wamrt.calibration import cell as cell_calibration
     from wamrt.config import Scenario
     from wamrt.experiment import robustness
     from wamrt.gravity.fit import CalibrationError
@@ -279,10 +282,12 @@ def test_a_cell_whose_calibration_fails_is_diverged_with_the_reason(monkeypatch)
         raise CalibrationError("the arm stopped during the calibration: q1 at its stop")
 
     monkeypatch.setattr(lockstep, "calibrate_lockstep", fails)
-    monkeypatch.setattr(robustness, "_CALIBRATIONS", {})
+    monkeypatch.setattr(cell_calibration, "_CALIBRATIONS", {})
     cell = robustness.Cell("identified", 1.3, 1.0, 2.0)
     for k in range(2):
-        m = robustness.run_cell_member(cell, k, Scenario(), 2.1, 250.0, 0, calibrate=True)
+        m = robustness.run_cell_member(
+            cell, k, Scenario(), 2.1, 250.0, 0, calibrate=cell_calibration.calibrated_nominal
+        )
         for name in robustness.CONTROLLERS:
             assert m[name]["diverged"].startswith("calibration failed (the arm stopped"), m
             assert all(math.isnan(v) for v in m[name]["impedance_error_rms"])
@@ -329,3 +334,17 @@ def test_malformed_values_exit_2(argv, capsys):
         main(["experiment", *argv])
     assert e.value.code == 2
     assert "error: argument" in capsys.readouterr().err
+
+
+def test_the_calibration_package_registers_the_maps_calibrate_hook(monkeypatch):
+    """--calibrate runs wamrt.calibration's procedure, a layer above the map: the calibration command's
+    registration plugs it in; without it, --calibrate is refused with the reason."""
+    from wamrt.calibration.cell import calibrated_nominal
+    from wamrt.cli import build_parser
+    from wamrt.experiment import cli as experiment_cli
+
+    monkeypatch.setattr(experiment_cli, "CELL_CALIBRATION", None)
+    with pytest.raises(ValueError, match=r"--calibrate needs the wamrt\.calibration package"):
+        experiment_cli._cell_calibration()
+    build_parser()
+    assert experiment_cli._cell_calibration() is calibrated_nominal

@@ -70,6 +70,11 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def register(sub: Any) -> None:
+    from wamrt.calibration.cell import calibrated_nominal
+    from wamrt.experiment import cli as experiment_cli
+
+    # The robustness map's --calibrate (wamrt experiment, a layer below) runs this package's procedure.
+    experiment_cli.CELL_CALIBRATION = calibrated_nominal
     c = sub.add_parser(
         "calibrate",
         help="gravity calibration: hold poses in position control, fit the links' first moments",

@@ -75,6 +75,17 @@ def _check_modes(args: argparse.Namespace) -> None:
                 )
 
 
+CELL_CALIBRATION: Any = None
+"""The map's ``--calibrate`` hook (``wamrt.experiment.robustness.CellCalibration``): the calibration package,
+a layer above this one, registers ``wamrt.calibration.cell.calibrated_nominal`` here with its command."""
+
+
+def _cell_calibration() -> Any:
+    if CELL_CALIBRATION is None:
+        raise ValueError("--calibrate needs the wamrt.calibration package, which did not register its hook")
+    return CELL_CALIBRATION
+
+
 def cmd_robustness(args: argparse.Namespace, scenario: Scenario, out: Path) -> int:
     """``--robustness``: the map into ``out``; the results page beside its parent gains its section."""
     import time
@@ -102,7 +113,7 @@ def cmd_robustness(args: argparse.Namespace, scenario: Scenario, out: Path) -> i
         scenario=scenario,
         progress=progress,
         scheduler=args.scheduler,
-        calibrate=args.calibrate,
+        calibrate=_cell_calibration() if args.calibrate else None,
     )
     progress.close()
     wall = time.monotonic() - t0

@@ -17,12 +17,11 @@ and whether the run diverged (``divergence``); per member the SMC / ID ratios. E
 figure and axis, the median, min and max over the members whose figure is finite, and how many those
 were.
 
-With ``calibrate``, each cell's nominal model first gets its gravity from the calibration procedure run
-on that cell's own plant (``wamrt calibrate --lockstep``: the daemon's cycle on the cell's nominal model and
-compensator, holding the arm at the calibration poses; ``wamrt.calibration.lockstep``), as an operator runs
-``wamrt calibrate`` after fitting a tool: the map of what the calibration leaves. A worker calibrates each
-plant once and keeps the result for the cell's other members; a calibration that fails makes every member of
-its cell diverged, with the reason.
+With a ``calibrate`` hook (``wamrt.calibration.cell.calibrated_nominal``, which sits above this package),
+each cell's nominal model first gets its gravity from the calibration procedure run on that cell's own
+plant (``wamrt calibrate --lockstep``), as an operator runs ``wamrt calibrate`` after fitting a tool: the
+map of what the calibration leaves. A calibration that fails makes every member of its cell diverged, with
+the reason.
 
 Members run in worker processes (``jobs``), or on a Dask distributed cluster (``scheduler``,
 ``wamrt.experiment.cluster``), one (cell, member) per task, and are gathered in grid order, so
@@ -164,46 +163,30 @@ def _nan2() -> list[float]:
     return [float("nan"), float("nan")]
 
 
-_CALIBRATIONS: dict[str, Any] = {}
-"""This process's calibrated nominal models (or the calibration's error), by cell, scenario and rate."""
-
-
-def calibrated_nominal(cell: Cell, base: Scenario, rate_hz: float) -> Any:
-    """``cell``'s nominal model with the gravity the calibration procedure measures on the cell's plant
-    (lock-step, at ``rate_hz``); a ``CalibrationError`` when the procedure fails there."""
-    from wamrt.calibration.lockstep import calibrate_lockstep
-    from wamrt.experiment.runner import resolve_compensator, resolve_nominal
-    from wamrt.gravity.calfile import calibrated_model
-
-    key = json.dumps([cell.params(), base.to_table(), rate_hz], sort_keys=True, default=str)
-    if key not in _CALIBRATIONS:
-        nominal, compensator = MODEL_KINDS[cell.model]
-        model, _ = resolve_nominal(nominal)
-        comp, _ = resolve_compensator(compensator)
-        try:
-            cal = calibrate_lockstep(cell.scenario(base), model, comp, rate_hz=rate_hz)
-            _CALIBRATIONS[key] = calibrated_model(model, cal.moments)
-        except CalibrationError as e:
-            _CALIBRATIONS[key] = e
-    found = _CALIBRATIONS[key]
-    if isinstance(found, CalibrationError):
-        raise found
-    return found
+CellCalibration = Callable[["Cell", Scenario, float], Any]
+"""``calibrate(cell, base scenario, rate_hz)`` -> the cell's nominal model with its calibrated gravity, or a
+``CalibrationError`` (``wamrt.calibration.cell.calibrated_nominal``; a picklable module-level function, so
+that worker processes can run it)."""
 
 
 def run_cell_member(
-    cell: Cell, k: int, base: Scenario, duration: float, rate_hz: float, seed: int, calibrate: bool = False
+    cell: Cell,
+    k: int,
+    base: Scenario,
+    duration: float,
+    rate_hz: float,
+    seed: int,
+    calibrate: CellCalibration | None = None,
 ) -> dict[str, Any]:
     """Member ``k`` of ``cell``: per controller its figures and divergence, and the SMC / ID ratios.
-    ``calibrate``: both controllers get the cell's nominal model with its calibrated gravity
-    (:func:`calibrated_nominal`)."""
+    ``calibrate``: both controllers get the cell's nominal model with the gravity it returns."""
     scenario = cell.scenario(base)
     nominal: Any
     nominal, compensator = MODEL_KINDS[cell.model]
     out: dict[str, Any] = {}
-    if calibrate:
+    if calibrate is not None:
         try:
-            nominal = calibrated_nominal(cell, base, rate_hz)
+            nominal = calibrate(cell, base, rate_hz)
         except CalibrationError as e:
             failed = {f: _nan2() for f in FIGURES} | {"diverged": f"calibration failed ({e})"}
             out = {name: dict(failed) for name in CONTROLLERS}
@@ -236,7 +219,9 @@ def run_cell_member(
     return out
 
 
-def _task(args: tuple[Cell, int, dict[str, Any], float, float, int, bool]) -> dict[str, Any]:
+def _task(
+    args: tuple[Cell, int, dict[str, Any], float, float, int, CellCalibration | None],
+) -> dict[str, Any]:
     """A worker's (cell, member); the scenario travels as its table (the compiled trajectory class does
     not pickle) and is rebuilt here."""
     cell, k, table, duration, rate_hz, seed, calibrate = args
@@ -288,14 +273,14 @@ def run_map(
     plots: bool = True,
     progress: Callable[[int, int], None] | None = None,
     scheduler: str | None = None,
-    calibrate: bool = False,
+    calibrate: CellCalibration | None = None,
 ) -> dict[str, Any]:
     """Run the map; write ``out_dir/robustness.json`` (and the figures with ``plots``); return its
     content. ``jobs``: worker processes (None: every CPU; 1: this process). ``scheduler``: instead, the
     address of a Dask scheduler whose workers run the tasks, or ``local:N`` for a loopback cluster of N
     worker processes (``wamrt.experiment.cluster``; needs ``wamrt[distributed]``). ``progress(done,
     total)`` after each (cell, member). ``calibrate``: each cell's gravity is calibrated on its own plant
-    first (:func:`calibrated_nominal`)."""
+    first (:data:`CellCalibration`)."""
     grid = grid or Grid()
     grid.validate()
     if ensemble < 1:
@@ -350,7 +335,7 @@ def run_map(
         "duration_s": duration,
         "rate_hz": rate_hz,
         "observer": "hosm",
-        "gravity_calibration": calibrate,
+        "gravity_calibration": calibrate is not None,
         "limits": {"ratio": 0.5, "smc_impedance_error_n": 2.0, "ie_diverged_n": IE_DIVERGED_N},
         "cells": [cell_summary(c, results[i * ensemble : (i + 1) * ensemble]) for i, c in enumerate(cells)],
     }
