@@ -124,5 +124,9 @@ def test_set_impedance_target_in_state_within_two_cycles_and_effective_ramps(cli
         if prev is not None:
             assert (eff - prev) * (k1 - k0) >= -1e-9  # monotone toward the target
         prev = eff
-    assert abs(_k(after[0], "effective") - k0) < 0.05 * abs(k1 - k0)  # ramped, not jumped
+    # Ramped, not jumped: many samples on the way between 5 % and 95 % of the step (0.2 s x ln 19 = 0.59 s,
+    # about 290 at 500 Hz; a jump has none). Counted, not taken from the first sample: a stall of the
+    # machine right after the request puts that sample tens of ms down the curve (CI: 46 ms, 21 %).
+    on_the_way = [m for m in after if 0.05 < (_k(m, "effective") - k0) / (k1 - k0) < 0.95]
+    assert len(on_the_way) > 100, len(on_the_way)
     assert abs(_k(after[-1], "effective") - k1) < 0.02 * abs(k1 - k0), after[-1]["seq"] - first_new["seq"]

@@ -37,7 +37,7 @@ def _skip_reason() -> str | None:
 
 class StateWatch:
     """The latest ``wam/<arm>/state`` samples, with their arrival times (monotonic), and the last seconds of
-    them to tell a fault that followed a stall of the daemon."""
+    them to tell a fault that came with a stall of the machine."""
 
     def __init__(self, session: Any, arm: str) -> None:
         self.latest: dict[str, Any] = {}
@@ -54,14 +54,14 @@ class StateWatch:
             self.count += 1
             self._cond.notify_all()
 
-    def fault_after_stall(self) -> bool:
-        """The arm is in a fault that came with the daemon's loop skipping releases just before it (the rule
-        ``wamrt fidelity`` counts a fault after a stall of the daemon by)."""
-        from wamrt.experiment.fidelity import followed_a_stall
+    def fault_after_machine_stall(self) -> bool:
+        """The arm is in a fault that came with the machine not running the stack on time: a timing fault,
+        or any fault just after the daemon skipped releases or held cycles for late replies."""
+        from wamrt.experiment.fidelity import followed_a_stall_of_the_machine
 
         with self._cond:
             states = list(self.history)
-        return followed_a_stall(states)
+        return followed_a_stall_of_the_machine(states)
 
     def wait_for(self, pred: Any, timeout: float = 20.0) -> dict[str, Any] | None:
         t_end = time.monotonic() + timeout

@@ -35,19 +35,29 @@ def _ensure_active(stack: Any) -> None:
     assert mode == "active", mode
 
 
-def _retrying_a_stall(stack: Any, attempt: Any, tries: int = 3) -> None:
-    """Run ``attempt()``; when it fails with the arm in a fault that followed a stall of the daemon (its loop
-    skipped releases just before: the machine did not run it, and the safety puck faulted the arm as a real
-    one would), activate again and retry. Any other failure fails at once."""
+def _retrying_a_stall(stack: Any, attempt: Any, tries: int = 4) -> None:
+    """Run ``attempt()``; when it fails (an assertion, or the page not showing what it waits for) with the
+    arm in a fault that came with a stall of the machine (a timing fault, or any fault just after the
+    daemon's loop skipped releases or held cycles for late replies: the machine did not run the stack, and
+    the arm faulted as a real one would), activate again and retry. Any other failure fails at once, and
+    the last try's failure fails too."""
+    from playwright.sync_api import TimeoutError as PageTimeout
+
     for k in range(tries):
         try:
             attempt()
             return
-        except AssertionError as e:
-            if k == tries - 1 or not stack.watch.fault_after_stall():
-                # what the loop did just before (t_cycle, mode, fault, skipped releases) and the logs
+        except (AssertionError, PageTimeout) as e:
+            if k == tries - 1 or not stack.watch.fault_after_machine_stall():
+                # what the loop did just before (t_cycle, mode, fault, skipped releases, held cycles); logs
                 recent = [
-                    (m.get("t_cycle"), m.get("mode"), m.get("fault"), (m.get("loop") or {}).get("overruns"))
+                    (
+                        m.get("t_cycle"),
+                        m.get("mode"),
+                        m.get("fault"),
+                        (m.get("loop") or {}).get("overruns"),
+                        (m.get("loop") or {}).get("incomplete_cycles"),
+                    )
                     for m in list(stack.watch.history)[-30:]
                 ]
                 raise AssertionError(
@@ -186,22 +196,26 @@ def test_csv_export_of_the_plotted_window(stack: Any, page: Any) -> None:
 
 
 def test_estop_reset_activate_and_screenshot(stack: Any, page: Any, tmp_path: Path) -> None:
-    _ensure_active(stack)
-    _banner_mode(page, "active")
-    page.get_by_role("button", name="E-stop", exact=True).click()
-    st = stack.watch.wait_for(lambda s: s.get("mode") == "fault", 20.0)
-    assert st is not None, "E-stop did not fault the daemon"
-    _banner_mode(page, "fault")
-    # the banner shows the daemon's reason (estop, unless a loaded machine faulted it first)
-    assert str(st.get("fault")) in page.locator("#wamrt-banner").inner_text()
-    # The daemon's E-stop latched the safety puck: released on the (emulated) pendant, then the fault reset;
-    # the arm is activated on the pendant, as on a WAM (its safety module ignores a host's activate).
-    page.get_by_role("button", name="Pendant: release").click()
-    page.get_by_role("button", name="Reset fault", exact=True).click()
-    _banner_mode(page, "idle")
-    page.get_by_role("button", name="Pendant: activate").click()
-    _banner_mode(page, "active")
-    assert stack.watch.wait_for(lambda s: s.get("mode") == "active", 20.0) is not None
+    def attempt() -> None:
+        _ensure_active(stack)
+        _banner_mode(page, "active")
+        page.get_by_role("button", name="E-stop", exact=True).click()
+        st = stack.watch.wait_for(lambda s: s.get("mode") == "fault", 20.0)
+        assert st is not None, "E-stop did not fault the daemon"
+        _banner_mode(page, "fault")
+        # the banner shows the daemon's reason (estop, unless a loaded machine faulted it first)
+        assert str(st.get("fault")) in page.locator("#wamrt-banner").inner_text()
+        # The daemon's E-stop latched the safety puck: released on the (emulated) pendant, then the fault
+        # reset; the arm is activated on the pendant, as on a WAM (its safety module ignores a host's
+        # activate).
+        page.get_by_role("button", name="Pendant: release").click()
+        page.get_by_role("button", name="Reset fault", exact=True).click()
+        _banner_mode(page, "idle")
+        page.get_by_role("button", name="Pendant: activate").click()
+        _banner_mode(page, "active")
+        assert stack.watch.wait_for(lambda s: s.get("mode") == "active", 20.0) is not None
+
+    _retrying_a_stall(stack, attempt)
     # the estimate marker under the banner: the phase of the loop's reference, OK or DEGRADED
     marker = page.locator("#wamrt-estimate")
     marker.wait_for(timeout=30_000)

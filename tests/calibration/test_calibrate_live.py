@@ -44,12 +44,19 @@ def test_the_live_calibration_finds_the_tool_the_lockstep_one_finds() -> None:
             # stops, says so, and is run again once. Any other failure fails at once.
             for attempt in range(2):
                 assert stack.activate(90.0) == "active", stack.log_tail("daemon")
-                run = subprocess.run(
-                    [sys.executable, "-m", "wamrt", *argv, "--hold", "2", "--settle", "0.5", "--json"],
-                    capture_output=True,
-                    text=True,
-                    timeout=240,
-                )
+                try:
+                    run = subprocess.run(
+                        [sys.executable, "-m", "wamrt", *argv, "--hold", "2", "--settle", "0.5", "--json"],
+                        capture_output=True,
+                        text=True,
+                        timeout=240,  # 65 s here
+                    )
+                except subprocess.TimeoutExpired as e:
+                    said = e.stderr.decode(errors="replace") if isinstance(e.stderr, bytes) else str(e.stderr)
+                    pytest.fail(
+                        f"wamrt calibrate did not end in 240 s; it said:\n{said[-2000:]}\n"
+                        f"daemon:\n{stack.log_tail('daemon')}\nemulator:\n{stack.log_tail('emulator')}"
+                    )
                 timing = "no position replies" in run.stderr or "heartbeat" in run.stderr
                 if run.returncode == 0 or attempt == 1 or not timing:
                     break

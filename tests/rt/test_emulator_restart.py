@@ -132,6 +132,9 @@ def test_the_failover_bench_times_a_kill_and_the_recovery() -> None:
 
     r = run_failover_bench(rate_hz=500.0, repeats=1)
     assert r["hold_cycles"] == load_config(None).loop.hold_cycles and r["hold_ms"] == 40.0
+    # A stall of this machine may fault the arm before the kill (CI saw one 855 ms before it): that kill
+    # times nothing, is named, and is done again.
+    assert len(r["faults_before_kill"]) <= 1, r
     (latency,) = r["fault_latency_ms"]
     # The fault comes after the held cycles, never before (the bench prints the figure; 400 ms: this VM's
     # stalls). The first held cycle may have begun before the kill (the kill landing between its request

@@ -466,8 +466,11 @@ def run_failover_bench(
     Each time: how long after the kill the daemon published its fault (``fault_latency_ms``; the daemon
     holds the last command for ``hold_cycles`` periods first), its reason, whether the loop kept cycling in
     fault (``loop_ran_in_fault``), and how long from starting a new emulator on the same bus, through
-    ``reset_fault`` (which re-initialises the link), to the arm active again (``recovery_s``). Placement as
-    in :func:`run_loop_bench`: the loop on CPU 0, the emulator on CPU 1 at SCHED_FIFO 70."""
+    ``reset_fault`` (which re-initialises the link), to the arm active again (``recovery_s``). A kill is
+    timed only from an active arm: a fault that came before it (a stall of the machine faulting the arm,
+    published before the kill) times nothing, is counted in ``faults_before_kill`` with its reason, and that
+    kill is done again (at most ``repeats`` such redos). Placement as in :func:`run_loop_bench`: the loop on
+    CPU 0, the emulator on CPU 1 at SCHED_FIFO 70."""
     from wamrt.rt.service import make_daemon
 
     cfg = config or load_config(None)
@@ -487,17 +490,20 @@ def run_failover_bench(
         "fault_reasons": [],
         "loop_ran_in_fault": [],
         "recovery_s": [],
+        "faults_before_kill": [],
     }
     try:
         daemon.start()
         if not wait_until(lambda: daemon.mode == "idle", 20.0) or not activate_arm(daemon, emu):
             raise RuntimeError(f"the daemon did not come up: {daemon.mode} {daemon.fault}")
-        for _ in range(repeats):
+        redos = 0
+        while len(out["fault_latency_ms"]) < repeats:
             time.sleep(1.0)
             daemon.events.get_all(0.0)
             # Stamped before the kill: a stall of this (ordinary) process between the two would otherwise
             # shorten the latency measured (CI saw 36.0 ms, under the 37.2 ms the hold allows at the least).
             t_kill = time.monotonic()
+            active = daemon.mode == "active"
             emu.proc.kill()
             emu.proc.wait(5)
             if not wait_until(lambda: daemon.mode == "fault", 5.0):
@@ -505,19 +511,28 @@ def run_failover_bench(
             faults = [e for e in daemon.events.get_all(0.1) if e["kind"] == "fault"]
             t_fault = float(faults[0]["t"]) if faults else daemon.fault_at
             reason = faults[0]["detail"].get("reason") if faults else daemon.fault
-            out["fault_latency_ms"].append(round((t_fault - t_kill) * 1e3, 1))
-            out["fault_reasons"].append(reason)
-            c0 = daemon.cycles
-            time.sleep(0.2)
-            out["loop_ran_in_fault"].append(daemon.cycles > c0 + 0.1 * rate_hz)
+            before = not active or t_fault < t_kill
+            if before:
+                out["faults_before_kill"].append(reason if active else f"{daemon.mode}: {daemon.fault}")
+            else:
+                out["fault_latency_ms"].append(round((t_fault - t_kill) * 1e3, 1))
+                out["fault_reasons"].append(reason)
+                c0 = daemon.cycles
+                time.sleep(0.2)
+                out["loop_ran_in_fault"].append(daemon.cycles > c0 + 0.1 * rate_hz)
             emu.close()
             emu = bench_emulator(other_cpu, port=emu.port)
             t0 = time.monotonic()
             daemon.reset_fault()
             up = wait_until(lambda: daemon.mode == "idle", 20.0) and activate_arm(daemon, emu)
-            out["recovery_s"].append(round(time.monotonic() - t0, 2) if up else None)
+            if not before:
+                out["recovery_s"].append(round(time.monotonic() - t0, 2) if up else None)
             if not up:
                 break
+            if before:
+                redos += 1
+                if redos > repeats:
+                    break
     finally:
         daemon.stop()
         emu.close()

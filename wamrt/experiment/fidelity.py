@@ -124,23 +124,25 @@ def _mode_changes(states: list[dict[str, Any]], t0: float) -> list[dict[str, Any
     """Every change of mode, fault or phase (t: s since activation): what a run went through. A fault also
     carries ``missed_before``: the releases the daemon's loop skipped in the ``STALL_WINDOW_S`` before it
     (its own stall: the machine did not run it; a real arm's safety board faults on a host silent that
-    long too)."""
+    long too), and ``held_before``: the cycles it held in that window for want of a complete reading (the
+    replies late: a stall of the emulator, or frames lost)."""
     out: list[dict[str, Any]] = []
     last: tuple[Any, ...] | None = None
-    history: list[tuple[float, float]] = []  # (t_cycle, overruns so far)
+    history: list[tuple[float, float, float]] = []  # (t_cycle, overruns, incomplete cycles so far)
     for m in states:
         tc = m.get("t_cycle")
         loop = m.get("loop") or {}
         if tc is not None and "overruns" in loop:
-            history.append((float(tc), float(loop["overruns"])))
+            history.append((float(tc), float(loop["overruns"]), float(loop.get("incomplete_cycles", 0.0))))
         key = (m.get("mode"), m.get("fault"), m.get("phase"))
         if key != last:
             t = float(tc) - t0 if tc is not None else math.nan
             ev: dict[str, Any] = {"t": round(t, 3), "mode": key[0], "fault": key[1], "phase": key[2]}
             if key[0] == "fault" and history and tc is not None:
-                before = [n for tt, n in history if tt <= float(tc) - STALL_WINDOW_S]
-                base = before[-1] if before else history[0][1]
-                ev["missed_before"] = history[-1][1] - base
+                before = [h for h in history if h[0] <= float(tc) - STALL_WINDOW_S]
+                base = before[-1] if before else history[0]
+                ev["missed_before"] = history[-1][1] - base[1]
+                ev["held_before"] = history[-1][2] - base[2]
             out.append(ev)
             last = key
     return out
@@ -152,6 +154,28 @@ def followed_a_stall(states: list[dict[str, Any]]) -> bool:
     one."""
     events = _mode_changes(states, 0.0)
     return bool(events) and events[-1]["mode"] == "fault" and events[-1].get("missed_before", 0.0) > 0.0
+
+
+TIMING_FAULTS = ("no position replies", "heartbeat")
+"""Faults that are the bus falling silent one way or the other: the host's replies missing, or the safety
+puck hearing no heartbeat from the host."""
+HELD_STALL_CYCLES = 5
+"""Cycles held for late replies just before a fault that make it follow a stall of the emulator's side (at
+500 Hz, 10 ms without a complete reading; one or two held cycles a second are ordinary here)."""
+
+
+def followed_a_stall_of_the_machine(states: list[dict[str, Any]]) -> bool:
+    """The last of ``states`` is in a fault that came with the machine failing to run the stack on time: a
+    timing fault itself (:data:`TIMING_FAULTS`), or any fault just after the daemon's loop skipped releases
+    or held at least :data:`HELD_STALL_CYCLES` cycles for late replies (``missed_before``,
+    ``held_before``). The live tests retry these, as an operator re-activates after one;
+    :func:`followed_a_stall` is the daemon's own stall only."""
+    events = _mode_changes(states, 0.0)
+    if not events or events[-1]["mode"] != "fault":
+        return False
+    ev = events[-1]
+    timing = any(k in str(ev.get("fault") or "") for k in TIMING_FAULTS)
+    return timing or ev.get("missed_before", 0.0) > 0.0 or ev.get("held_before", 0.0) >= HELD_STALL_CYCLES
 
 
 def _truth_arrays(records: list[tuple[float, Any]]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
