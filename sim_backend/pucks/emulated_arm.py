@@ -18,6 +18,7 @@ firmware.
 
 from __future__ import annotations
 
+import logging
 import random
 import threading
 import time
@@ -45,6 +46,8 @@ from wamrt.protocol.properties import (
     SafetyMode,
     SafetyProp,
 )
+
+log = logging.getLogger(__name__)
 
 _GET_P = bytes((int(MotorProp.P),))
 """The per-cycle position request's payload (GET P)."""
@@ -195,6 +198,10 @@ class EmulatedArm:
         self.safety.eeprom[int(SafetyProp.VL2)] = round(vl2_m_s * VELOCITY_SCALE)
         self.pucks = (*self.motors, *self.wrist, self.safety)
         self._applied: units.Int4 = (0, 0, 0, 0)
+        self._tau_joint: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._torques_at = self._request_at = -1.0
+        """When the host's last torque frame and last position request arrived (CLOCK_MONOTONIC s; -1: none),
+        for what a safety fault reports."""
         self._batching = False
         """Within a frame's dispatch: sent frames reach the local pucks after the dispatch (``_heard``),
         and the encoders are read once (``_counts``)."""
@@ -268,7 +275,8 @@ class EmulatedArm:
             applied[2] / self.motors[2].props[int(MotorProp.IPNM)],
             applied[3] / self.motors[3].props[int(MotorProp.IPNM)],
         )
-        self.plant.set_joint_torques(units.motor_torque_to_joint(tau_m), delay)
+        self._tau_joint = units.motor_torque_to_joint(tau_m)
+        self.plant.set_joint_torques(self._tau_joint, delay)
 
     # --- frames ----------------------------------------------------------------------------------------
 
@@ -350,8 +358,36 @@ class EmulatedArm:
             for m in self.wrist:
                 m.tick(now)
             elbow, tool = self.plant.elbow_and_tool_speed()
+            known = len(self.safety.faults)
             self.safety.tick(now, elbow, tool)
+            if len(self.safety.faults) > known:
+                self._report_faults(known, elbow, tool)
             self._apply_torques()
+
+    def _report_faults(self, known: int, elbow: float, tool: float) -> None:
+        """Log the safety faults after the first ``known`` with what the arm was doing: the elbow's and the
+        tool's speed (m/s) against VL2, the joint torques applied (N m, J2 and J4), and how long ago the
+        host's last torque frame and position request arrived (ms: what tells a silent host from a fast
+        arm)."""
+        mono = time.monotonic()
+        vl2 = self.safety.props[int(SafetyProp.VL2)] / VELOCITY_SCALE
+
+        def ago(t: float) -> str:
+            return f"{1e3 * (mono - t):.1f} ms ago" if t >= 0.0 else "never"
+
+        for name in self.safety.faults[known:]:
+            log.info(
+                "safety puck fault: %s: elbow %.3f m/s, tool %.3f m/s (VL2 %.2f m/s); torques J2 %+.2f, "
+                "J4 %+.2f N m; the host's last torques %s, last position request %s",
+                name,
+                elbow,
+                tool,
+                vl2,
+                self._tau_joint[1],
+                self._tau_joint[3],
+                ago(self._torques_at),
+                ago(self._request_at),
+            )
 
     def process_pending(self, max_frames: int = 10_000) -> int:
         """Handle every frame already received (no waiting), then :meth:`tick`. Returns frames handled."""
@@ -488,11 +524,13 @@ class EmulatedArm:
         finally:
             self._arrived = None
         if arb_id == ids.ID_GET_P_GROUP4 and data == _GET_P:
+            self._request_at = arrived
             self.schedule.request(arrived)
             if timing is not None:
                 # The emulator's own latency: the paced wait for the bus is not the emulator being slow.
                 timing.request(arrived, t_read, self.port.sent_at - self.pacing.replies_s)
         elif arb_id == ids.ID_TORQUES:
+            self._torques_at = arrived
             self.schedule.torques()
 
 

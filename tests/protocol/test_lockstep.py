@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 from lockstep_support import LockStep, make_lockstep
@@ -225,6 +226,24 @@ def test_velocity_fault_escalates_to_estop() -> None:
     assert ls.arm.safety.mode == SafetyMode.ESTOP
     assert readings[-1].estop and readings[-1].link is LinkState.SILENT
     assert "velocity-estop" in ls.arm.safety.faults
+
+
+def test_a_safety_fault_is_logged_with_the_speeds_and_the_torques(caplog: pytest.LogCaptureFixture) -> None:
+    """What tells a fast arm from a silent host when the safety puck idles it: the speeds against VL2 and
+    the torques applied, in the emulator's log."""
+    ls = make_lockstep()
+    _activate(ls)
+    ls.host.set_property(ids.SAFETY, int(SafetyProp.IFAULT), 0)
+    with caplog.at_level("INFO", logger="sim_backend.pucks.emulated_arm"):
+        ls.run(4, tau=(0.0, 2.0))
+        assert not any("safety puck fault" in r.getMessage() for r in caplog.records)
+        ls.plant.damping = (0.0, 0.0)
+        ls.plant.qd[3] = 10.0
+        ls.run(3, tau=(0.0, 2.0))
+    (line,) = [r.getMessage() for r in caplog.records if "safety puck fault" in r.getMessage()]
+    tool = float(re.search(r"tool ([0-9.]+) m/s", line).group(1))  # type: ignore[union-attr]
+    assert line.startswith("safety puck fault: velocity:") and tool > 3.0, line
+    assert "(VL2 1.00 m/s)" in line and re.search(r"torques J2 [-+][0-9.]+, J4 [-+][0-9.]+ N m", line), line
 
 
 def test_ifault_is_a_window_of_five_samples_that_expires() -> None:
