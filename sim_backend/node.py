@@ -32,9 +32,15 @@ LATEST_MAX_AGE_S = 0.005
 """Without position requests the answering thread records the truth at a tick this often (s), for
 ``truth()``'s readers (the API's ``sim/truth`` at 100 Hz)."""
 CATCH_UP_STEPS = 3
-"""At most this many physics steps per tick: after a stall the world catches up over several ticks, each
-short enough to stay out of the next position request's way (a stall of 10 ms once became one 10-step tick
-that held the next answer up)."""
+"""At least this many physics steps per tick while the world is behind the wall clock (after a stall of the
+emulator), and more while the tick is within ``CATCH_UP_BUDGET_S``."""
+CATCH_UP_BUDGET_S = 250e-6
+"""A tick catching up steps on until it has taken this long (s): under the guard no tick starts within
+before the next request (``RequestSchedule``'s 350 us), so catching up never holds an answer up (a stall of
+10 ms once became one 10-step tick that did, when a step took far longer than its 17 us now). The world is
+back on the wall clock within a few ticks of a 30 ms stall, not 10 ms of ticks: while it is behind, the
+torques the host sends at wall time t act at world time t less the lag, and the arm answers positions
+extrapolated over it."""
 MAX_DEBT_S = 0.05
 """Wall-clock time behind the world beyond which it is not caught up (s)."""
 CYCLE_RECORDS = 4096
@@ -161,7 +167,12 @@ class EmulatorNode:
         n = min(int(self._debt / h), CATCH_UP_STEPS)
         self._debt -= n * h
         if n:
-            self.world.advance(n, braked=self.arm.safety.mode != SafetyMode.ACTIVE)
+            t_end = time.monotonic() + CATCH_UP_BUDGET_S
+            braked = self.arm.safety.mode != SafetyMode.ACTIVE
+            self.world.advance(n, braked=braked)
+            while self._debt >= h and time.monotonic() < t_end:
+                self.world.advance(1, braked=braked)
+                self._debt -= h
         self.world.lead = self._debt
         now = time.monotonic()
         if now - self._latest[0] > LATEST_MAX_AGE_S:  # no position requests: the truth of this tick
@@ -264,6 +275,7 @@ class EmulatorNode:
                 "frames_in": self.arm.frames_in,
                 "frames_out": self.arm.frames_out,
                 "dropped": self.arm.dropped,
+                "superseded_requests": self.arm.superseded,
                 "before_power_up": self.arm.before_power_up,
                 "errors": self.arm.error_counts(),
             }

@@ -243,7 +243,8 @@ def test_a_safety_fault_is_logged_with_the_speeds_and_the_torques(caplog: pytest
     (line,) = [r.getMessage() for r in caplog.records if "safety puck fault" in r.getMessage()]
     tool = float(re.search(r"tool ([0-9.]+) m/s", line).group(1))  # type: ignore[union-attr]
     assert line.startswith("safety puck fault: velocity:") and tool > 3.0, line
-    assert "(VL2 1.00 m/s)" in line and re.search(r"torques J2 [-+][0-9.]+, J4 [-+][0-9.]+ N m", line), line
+    # the torques up to the fault (the fault itself idles the motors)
+    assert "(VL2 1.00 m/s)" in line and "J4 +2.00 N m" in line, line
 
 
 def test_ifault_is_a_window_of_five_samples_that_expires() -> None:
