@@ -35,12 +35,12 @@ CATCH_UP_STEPS = 3
 """At least this many physics steps per tick while the world is behind the wall clock (after a stall of the
 emulator), and more while the tick is within ``CATCH_UP_BUDGET_S``."""
 CATCH_UP_BUDGET_S = 250e-6
-"""A tick catching up steps on until it has taken this long (s): under the guard no tick starts within
-before the next request (``RequestSchedule``'s 350 us), so catching up never holds an answer up (a stall of
-10 ms once became one 10-step tick that did, when a step took far longer than its 17 us now). The world is
-back on the wall clock within a few ticks of a 30 ms stall, not 10 ms of ticks: while it is behind, the
-torques the host sends at wall time t act at world time t less the lag, and the arm answers positions
-extrapolated over it."""
+"""A tick catching up steps on until it has taken this long (s). No tick starts within 350 us of the next
+request (``RequestSchedule``'s guard), so catching up does not hold an answer up (a stall of 10 ms once
+became one 10-step tick that did, when a step cost far more than its 17 us now). While the world is behind
+the wall clock, the host's torques act late in the world's time and the arm answers positions extrapolated
+over the lag: at 3 steps a tick a 25 ms stall of the emulator left it behind for 12 ms more, and the daemon
+then held cycles beyond the stall's own (``wamrt bench --target stall``)."""
 MAX_DEBT_S = 0.05
 """Wall-clock time behind the world beyond which it is not caught up (s)."""
 CYCLE_RECORDS = 4096
@@ -275,7 +275,6 @@ class EmulatorNode:
                 "frames_in": self.arm.frames_in,
                 "frames_out": self.arm.frames_out,
                 "dropped": self.arm.dropped,
-                "superseded_requests": self.arm.superseded,
                 "before_power_up": self.arm.before_power_up,
                 "errors": self.arm.error_counts(),
             }

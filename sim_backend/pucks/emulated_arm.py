@@ -63,11 +63,6 @@ SLEEP_MARGIN_S = 120e-6
 """A paced reply's wait sleeps until this long before the reply is due, then polls the clock (a sleeping
 thread wakes tens of microseconds late)."""
 MAX_STAMP_AGE_S = 0.1
-BEHIND_S = 1e-3
-"""A frame read this long after it arrived means the answering thread was not run on time: the frames
-queued behind it are taken together, and the position requests a later one supersedes go unanswered."""
-MAX_BACKLOG = 1024
-"""At most this many queued frames taken together (a 100 ms stall at 1 kHz queues about 800)."""
 """A kernel arrival stamp older than this at the read (or later than the read) is not trusted as the frame's
 arrival (the wall clock was stepped): the read's time stands in."""
 
@@ -161,10 +156,6 @@ class EmulatedArm:
         self._rng = random.Random(seed)
         self.dropped = 0
         self.before_power_up = 0
-        self.superseded = 0
-        """Position requests left unanswered after a stall of the answering thread because a later one was
-        already queued: the host has given up on them (a real puck answers each in time), and answering
-        each, paced as the bus would, delays the one it waits for by a cycle or more."""
         """Frames queued on the bus before :meth:`run_forever` began: discarded unanswered."""
         self.frames_in = 0
         self.frames_out = 0
@@ -377,10 +368,9 @@ class EmulatedArm:
         self, known: int, elbow: float, tool: float, tau: tuple[float, float, float, float]
     ) -> None:
         """Log the safety faults after the first ``known`` with what the arm was doing: the elbow's and the
-        tool's speed (m/s) against VL2, the joint torques applied until then ``tau`` (N m, J2 and J4), and how
-        long ago the
-        host's last torque frame and position request arrived (ms: what tells a silent host from a fast
-        arm)."""
+        tool's speed (m/s) against VL2, the joint torques applied until then ``tau`` (N m, J2 and J4), and
+        how long ago the host's last torque frame and position request arrived (ms: what tells a silent host
+        from a fast arm)."""
         mono = time.monotonic()
         vl2 = self.safety.props[int(SafetyProp.VL2)] / VELOCITY_SCALE
 
@@ -484,13 +474,10 @@ class EmulatedArm:
             now = time.monotonic()
             if frame is not None:
                 arrival = self.arrival(frame[2], now)
-                if now - arrival > BEHIND_S:
-                    self._serve_backlog(self.backlog(frame), timing, on_frame, last)
-                else:
-                    if on_frame is not None:
-                        with self.lock:
-                            on_frame(arrival - last)
-                    self._serve(frame, now, timing, arrival)
+                if on_frame is not None:
+                    with self.lock:
+                        on_frame(arrival - last)
+                self._serve(frame, now, timing, arrival)
             if now >= next_tick and (sched.quiet(now) or now >= next_tick + MAX_DEFER_S):
                 t_step = time.monotonic()
                 if on_step is not None:
@@ -504,43 +491,14 @@ class EmulatedArm:
                 # Frames that queued up while this process was not scheduled arrived in time: handle them
                 # before the safety puck's timers run, or a stall of the emulator itself would look like a
                 # lost heartbeat from the host.
-                self._serve_backlog(self.backlog(None), timing, None, last)
+                while (pending := port.recv(0.0)) is not None:
+                    t_read = time.monotonic()
+                    self._serve(pending, t_read, timing, self.arrival(pending[2], t_read))
                 self.tick()
                 if on_quiet is not None and sched.quiet(time.monotonic()):
                     on_quiet(True)
                     quiet_signalled = True
         port.spin_s = 0.0
-
-    def backlog(self, first: tuple[int, bytes, float] | None) -> list[tuple[int, bytes, float]]:
-        """``first`` (when given) and the frames already queued behind it (at most :data:`MAX_BACKLOG`), in
-        order, less every position request that a later one among them supersedes (counted in
-        :attr:`superseded`). Every other frame stays: torques, properties, heartbeats."""
-        batch = [] if first is None else [first]
-        recv = self.port.recv
-        while len(batch) < MAX_BACKLOG and (f := recv(0.0)) is not None:
-            batch.append(f)
-        newest = -1
-        for i, f in enumerate(batch):
-            if f[0] == ids.ID_GET_P_GROUP4 and f[1] == _GET_P:
-                newest = i
-        out = [f for i, f in enumerate(batch) if i >= newest or f[0] != ids.ID_GET_P_GROUP4 or f[1] != _GET_P]
-        self.superseded += len(batch) - len(out)
-        return out
-
-    def _serve_backlog(
-        self,
-        frames: list[tuple[int, bytes, float]],
-        timing: ReplyTiming | None,
-        on_frame: Callable[[float], None] | None,
-        last: float,
-    ) -> None:
-        for f in frames:
-            t_read = time.monotonic()
-            arrival = self.arrival(f[2], t_read)
-            if on_frame is not None:
-                with self.lock:
-                    on_frame(arrival - last)
-            self._serve(f, t_read, timing, arrival)
 
     def arrival(self, stamp: float, t_read: float) -> float:
         """When a frame read at ``t_read`` (CLOCK_MONOTONIC s) arrived: its kernel stamp ``stamp``

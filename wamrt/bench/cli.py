@@ -87,6 +87,20 @@ def cmd_bench(args: argparse.Namespace) -> int:
         _store(result, args.out)
         print(json.dumps(result, indent=2) if args.json else format_result(result))
         return 0
+    elif args.target == "stall":
+        from wamrt.bench.stall import format_result as format_stall
+        from wamrt.bench.stall import run_stall_bench
+        from wamrt.validate import load_config
+
+        result = run_stall_bench(
+            stall_ms=args.stall_ms,
+            repeats=args.repeats,
+            rate_hz=args.rate,
+            config=load_config(args.config, artifacts=True),
+        )
+        _store(result, args.out)
+        print(json.dumps(result, indent=2) if args.json else format_stall(result))
+        return 0
     elif args.target == "emulator":
         from wamrt.bench.emulator import lockstep_cost
 
@@ -154,19 +168,30 @@ def register(sub: Any) -> None:
         "udp_multicast, with cyclictest in the same run; failover: kill the emulator mid-run, time the "
         "daemon's fault and the recovery with a new emulator; replies: the emulator's position-reply latency "
         "in the live stack (make run's processes) and the slow replies' causes, with cyclictest and a "
-        "stall monitor on every CPU; emulator: lock-step cost of one control "
+        "stall monitor on every CPU; stall: stop the live stack's emulator for --stall-ms (shorter than the "
+        "daemon's hold) --repeats times: held cycles beyond the stall's own and faults; emulator: lock-step "
+        "cost of one control "
         "period; bus: host driver against the emulated pucks between processes; estimation: "
         "differentiator and adaptation figures.",
     )
     c.add_argument(
         "--target",
-        choices=("loop", "failover", "estop", "replies", "emulator", "bus", "estimation"),
+        choices=("loop", "failover", "estop", "replies", "stall", "emulator", "bus", "estimation"),
         default="loop",
     )
     c.add_argument("--rate", type=positive, default=500.0, help="control rate, Hz (default 500)")
     c.add_argument("--duration", type=positive, default=10.0, help="seconds (default 10)")
     c.add_argument(
-        "--repeats", type=positive_int, default=3, help="failover: emulator kills; estop: E-stops (default 3)"
+        "--repeats",
+        type=positive_int,
+        default=3,
+        help="failover: emulator kills; estop: E-stops; stall: stalls (default 3)",
+    )
+    c.add_argument(
+        "--stall-ms",
+        type=number_in(1.0, 1000.0, "ms"),
+        default=30.0,
+        help="stall target: how long the emulator is stopped each time, ms (default 30)",
     )
     c.add_argument("--json", action="store_true", help="print JSON")
     c.add_argument(

@@ -1,0 +1,37 @@
+"""``wamrt bench --target stall``: its held-cycle accounting (pure), and a short live run in which every
+stall of the emulator is seen by the daemon as the cycles it spans, recovered from within a few cycles."""
+
+from __future__ import annotations
+
+import statistics
+
+import pytest
+
+from wamrt.bench.stall import format_result, held_per_stall
+
+
+def test_held_cycles_per_stall_are_the_count_s_rise_across_it() -> None:
+    samples = [(0.0, 5), (0.85, 5), (0.95, 6), (1.0, 9), (1.05, 21), (1.5, 21), (2.0, 21)]
+    # a stall at 1.0-1.03: from the last sample before 0.9 (5) to the first after 1.33 (21)
+    assert held_per_stall(samples, [(1.0, 1.03)]) == [16]
+    # no sample after it, or a count that fell (the daemon restarted): unknown, not zero
+    assert held_per_stall(samples, [(1.9, 1.93)]) == [None]
+    assert held_per_stall([(0.0, 30), (2.0, 4)], [(1.0, 1.03)]) == [None]
+
+
+@pytest.mark.process
+@pytest.mark.slow
+def test_a_short_live_run_holds_through_each_stall_and_recovers() -> None:
+    pytest.importorskip("pybullet")
+    from wamrt.bench.stall import run_stall_bench
+
+    r = run_stall_bench(stall_ms=20.0, repeats=5)
+    print(format_result(r))
+    assert r["stalls"] == 5, r
+    periods = [round(ms / 2.0) for ms in r["stall_ms_sent"]]
+    held = [h for h in r["held_cycles"] if h is not None]
+    assert len(held) >= 4, r
+    # the daemon held through every stall (the stall was real and counted) ...
+    assert all(h >= p - 2 for h, p in zip(r["held_cycles"], periods, strict=True) if h is not None), r
+    # ... and the emulator answered again within a few cycles of running again
+    assert statistics.median(e for e in r["excess_held"] if e is not None) <= 3, r
