@@ -55,7 +55,11 @@ def test_a_fault_right_after_held_cycles_is_a_stall() -> None:
 
 
 def test_a_timing_fault_is_a_stall_of_the_machine_itself() -> None:
-    for fault in ("no position replies for 20 cycles", "safety puck fault: heartbeat"):
+    for fault in (
+        "no position replies for 20 cycles",
+        "no complete position reply for 21 cycles",
+        "safety puck fault: heartbeat",
+    ):
         w = StateWatch(_Session(), "wam0")
         _feed(w, [(10.00, "active", 3, 0), (10.10, "active", 3, 0), (10.21, "fault", 3, 0)], fault=fault)
         assert w.fault_after_machine_stall(), fault

@@ -24,6 +24,7 @@ def test_the_live_calibration_finds_the_tool_the_lockstep_one_finds() -> None:
     from dashboard.demo import DemoStack, free_port
     from wamrt.calibration.lockstep import calibrate_lockstep
     from wamrt.calibration.procedure import ProcedureSettings
+    from wamrt.experiment.fidelity import TIMING_FAULTS
     from wamrt.gravity.calfile import load_calibration
     from wamrt.rt.service import daemon_model, load_compensator
 
@@ -57,7 +58,7 @@ def test_the_live_calibration_finds_the_tool_the_lockstep_one_finds() -> None:
                         f"wamrt calibrate did not end in 240 s; it said:\n{said[-2000:]}\n"
                         f"daemon:\n{stack.log_tail('daemon')}\nemulator:\n{stack.log_tail('emulator')}"
                     )
-                timing = "no position replies" in run.stderr or "heartbeat" in run.stderr
+                timing = any(k in run.stderr for k in TIMING_FAULTS)
                 if run.returncode == 0 or attempt == 1 or not timing:
                     break
             assert run.returncode == 0, run.stderr[-2000:]

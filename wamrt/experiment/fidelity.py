@@ -156,9 +156,9 @@ def followed_a_stall(states: list[dict[str, Any]]) -> bool:
     return bool(events) and events[-1]["mode"] == "fault" and events[-1].get("missed_before", 0.0) > 0.0
 
 
-TIMING_FAULTS = ("no position replies", "heartbeat")
-"""Faults that are the bus falling silent one way or the other: the host's replies missing, or the safety
-puck hearing no heartbeat from the host."""
+TIMING_FAULTS = ("no position replies", "no complete position reply", "heartbeat")
+"""Faults that are the bus falling silent one way or the other: the pucks' replies missing (all, or some),
+or the safety puck hearing no heartbeat from the host."""
 HELD_STALL_CYCLES = 5
 """Cycles held for late replies just before a fault that make it follow a stall of the emulator's side (at
 500 Hz, 10 ms without a complete reading; one or two held cycles a second are ordinary here)."""
