@@ -32,15 +32,9 @@ LATEST_MAX_AGE_S = 0.005
 """Without position requests the answering thread records the truth at a tick this often (s), for
 ``truth()``'s readers (the API's ``sim/truth`` at 100 Hz)."""
 CATCH_UP_STEPS = 3
-"""At least this many physics steps per tick while the world is behind the wall clock (after a stall of the
-emulator), and more while the tick is within ``CATCH_UP_BUDGET_S``."""
-CATCH_UP_BUDGET_S = 250e-6
-"""A tick catching up steps on until it has taken this long (s). No tick starts within 350 us of the next
-request (``RequestSchedule``'s guard), so catching up does not hold an answer up (a stall of 10 ms once
-became one 10-step tick that did, when a step cost far more than its 17 us now). While the world is behind
-the wall clock, the host's torques act late in the world's time and the arm answers positions extrapolated
-over the lag: at 3 steps a tick a 25 ms stall of the emulator left it behind for 12 ms more, and the daemon
-then held cycles beyond the stall's own (``wamrt bench --target stall``)."""
+"""At most this many physics steps per tick: after a stall the world catches up over several ticks, each
+short enough to stay out of the next position request's way (a stall of 10 ms once became one 10-step tick
+that held the next answer up)."""
 MAX_DEBT_S = 0.05
 """Wall-clock time behind the world beyond which it is not caught up (s)."""
 CYCLE_RECORDS = 4096
@@ -167,12 +161,7 @@ class EmulatorNode:
         n = min(int(self._debt / h), CATCH_UP_STEPS)
         self._debt -= n * h
         if n:
-            t_end = time.monotonic() + CATCH_UP_BUDGET_S
-            braked = self.arm.safety.mode != SafetyMode.ACTIVE
-            self.world.advance(n, braked=braked)
-            while self._debt >= h and time.monotonic() < t_end:
-                self.world.advance(1, braked=braked)
-                self._debt -= h
+            self.world.advance(n, braked=self.arm.safety.mode != SafetyMode.ACTIVE)
         self.world.lead = self._debt
         now = time.monotonic()
         if now - self._latest[0] > LATEST_MAX_AGE_S:  # no position requests: the truth of this tick

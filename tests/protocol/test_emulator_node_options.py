@@ -3,7 +3,6 @@ frames with ``--bus-log``."""
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import pytest
@@ -65,39 +64,28 @@ def test_serving_puts_the_emulator_out_of_the_collectors_reach_whichever_entry_p
     assert not t.is_alive()
 
 
-def test_after_a_stall_the_world_catches_up_within_a_tick_budget() -> None:
-    """After a stall of the emulator a tick steps the world at least ``CATCH_UP_STEPS`` and then on while
-    within ``CATCH_UP_BUDGET_S`` (out of the next request's way): a 10 ms stall is caught up at once when
-    the steps are quick, over several ticks when they are slow, none lost; a stall past ``MAX_DEBT_S`` is
-    not caught up at all."""
-    from sim_backend.node import CATCH_UP_BUDGET_S, CATCH_UP_STEPS, MAX_DEBT_S, EmulatorNode, EmulatorOptions
+def test_after_a_stall_the_world_catches_up_a_few_steps_a_tick() -> None:
+    """A 10 ms stall of the emulator becomes several short ticks (each out of the next request's way), not
+    one long one; a stall past ``MAX_DEBT_S`` is not caught up at all."""
+    from sim_backend.node import CATCH_UP_STEPS, MAX_DEBT_S, EmulatorNode, EmulatorOptions
 
     node = EmulatorNode(Scenario(), EmulatorOptions("virtual", "wamrt-emu-catch-up"))
     try:
         h = node.world.dt
         steps: list[int] = []
-        step_cost = [0.0]
+        real_advance = node.world.advance
 
-        def counting(n: int, braked: bool) -> None:  # the steps' cost is the test's, not this machine's
+        def counting(n: int, braked: bool) -> None:
             steps.append(n)
-            if step_cost[0] > 0.0:
-                time.sleep(step_cost[0] * n)
+            real_advance(n, braked)
 
         node.world.advance = counting  # type: ignore[method-assign]
-        node._advance(10e-3 + 0.1 * h)  # quick steps: the whole stall in one tick
-        assert steps[0] == CATCH_UP_STEPS and sum(steps) == 10, steps
-        assert node.world.lead == pytest.approx(0.1 * h)
-        # slow steps (the budget's worth each): a tick takes the minimum and one more, the rest comes later
-        steps.clear()
-        step_cost[0] = CATCH_UP_BUDGET_S
-        node._advance(10e-3)
-        assert steps == [CATCH_UP_STEPS], steps
-        ticks = 1
+        node._advance(10e-3 + 0.1 * h)
+        assert steps == [CATCH_UP_STEPS] and node.world.lead == pytest.approx(10e-3 + 0.1 * h - 3 * h)
         while node._debt >= h:
-            node._advance(0.0)
-            ticks += 1
-        assert sum(steps) == 10 and ticks == 4, (steps, ticks)
-        step_cost[0] = 0.0
+            node._advance(h)
+        # every step of the stall's time taken, CATCH_UP_STEPS at a time, none lost
+        assert max(steps) == CATCH_UP_STEPS and sum(steps) == round(10e-3 / h) + len(steps) - 1
         steps.clear()
         node._advance(MAX_DEBT_S * 2)
         assert steps == [CATCH_UP_STEPS] and node._debt < h

@@ -6,8 +6,9 @@ the arm active on its task, the emulator process is stopped (SIGSTOP) for ``stal
 (SIGCONT), ``repeats`` times, about every 1.3 s. A stall shorter than the daemon's hold (``[loop]
 hold_cycles`` periods, 40 ms at 500 Hz) should cost the daemon the cycles it spans and nothing more: as many
 held cycles as the stall's periods, no fault. Per stall: the stall's length as sent (ms), the daemon's held
-cycles (from its state telemetry, 0.1 s before to 0.3 s after), and the fault it came with (none, or its
-reason; the arm is then reset and activated again for the next stall).
+cycles and skipped releases (a stall of the daemon too: those cycles do not run at all), from its state
+telemetry 0.1 s before to 0.3 s after, and the fault it came with (none, or its reason,
+``fault_per_stall``; the arm is then reset and activated again for the next stall).
 
 What a critic reads: ``excess_held`` (held cycles beyond the stall's own periods: a slow recovery of the
 emulator after it runs again), and ``faults`` (a stall the daemon's hold should have ridden out).
@@ -62,6 +63,7 @@ def run_stall_bench(
     period_ms = 1e3 / rate_hz
     stack = DemoStack(cfg, bus="udp_multicast", port=free_port(), zenoh_port=free_port(), dashboard=False)
     samples: list[tuple[float, int]] = []
+    skipped: list[tuple[float, int]] = []
     lock = threading.Lock()
 
     def on_state(sample: Any) -> None:
@@ -69,7 +71,9 @@ def run_stall_bench(
         loop = m.get("loop") or {}
         if "incomplete_cycles" in loop:
             with lock:
-                samples.append((time.monotonic(), int(loop["incomplete_cycles"])))
+                now = time.monotonic()
+                samples.append((now, int(loop["incomplete_cycles"])))
+                skipped.append((now, int(loop.get("overruns", 0))))
 
     stalls: list[tuple[float, float]] = []
     faults: list[str | None] = []
@@ -101,6 +105,7 @@ def run_stall_bench(
         stack.cleanup()
     with lock:
         held = held_per_stall(list(samples), stalls)
+        missed = held_per_stall(list(skipped), stalls)
     lengths = [round(1e3 * (t1 - t0), 2) for t0, t1 in stalls]
     excess = [
         None if h is None else max(0, h - round(ms / period_ms)) for h, ms in zip(held, lengths, strict=True)
@@ -113,8 +118,10 @@ def run_stall_bench(
         "stalls": len(stalls),
         "stall_ms_sent": lengths,
         "held_cycles": held,
+        "skipped_releases": missed,
         "excess_held": excess,
         "excess_held_max": max(known) if known else None,
+        "fault_per_stall": faults,
         "faults": sum(1 for f in faults if f is not None),
         "fault_reasons": [f for f in faults if f is not None],
     }
