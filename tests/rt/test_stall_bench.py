@@ -33,8 +33,9 @@ def test_a_short_live_run_holds_through_each_stall_and_recovers() -> None:
     # emulator answered again within a few cycles of running again.
     # (cycles the daemon did not run at all, its releases skipped when the machine stalled it too, count
     # with the held ones).
+    period_ms = 1e3 / r["rate_hz"]
     rode_out = [
-        (h + (m or 0), round(ms / 2.0), e)
+        (h + (m or 0), round(ms / period_ms), e)
         for h, m, ms, e, f in zip(
             r["held_cycles"],
             r["skipped_releases"],

@@ -35,9 +35,10 @@ AFTER_S = 0.3
 def held_per_stall(
     samples: list[tuple[float, int]], stalls: list[tuple[float, float]], after_s: float = AFTER_S
 ) -> list[int | None]:
-    """Held cycles across each stall: ``samples`` (monotonic s, the daemon's incomplete-cycle count) in
-    order, ``stalls`` (start, end) monotonic s; the count's rise from the last sample 0.1 s before a stall
-    to the first ``after_s`` after its end (None: no sample on one side, or the count fell: a restart)."""
+    """A counter's rise across each stall (the daemon's incomplete cycles, or its skipped releases):
+    ``samples`` (monotonic s, the count) in order, ``stalls`` (start, end) monotonic s; the rise from the
+    last sample 0.1 s before a stall to the first ``after_s`` after its end (None: no sample on one side,
+    or the count fell: a restart)."""
     out: list[int | None] = []
     for t0, t1 in stalls:
         before = [c for t, c in samples if t < t0 - 0.1]
