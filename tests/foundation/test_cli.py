@@ -105,6 +105,12 @@ def test_a_bad_failover_repeat_count_is_rejected_before_starting_anything():
     assert r.returncode == 2 and "--repeats" in r.stderr and "must be >= 1" in r.stderr
 
 
+def test_a_bad_stall_length_is_rejected_before_starting_anything():
+    for bad in ("0", "-5", "nan", "5000"):
+        r = run("bench", "--target", "stall", "--stall-ms", bad)
+        assert r.returncode == 2 and "--stall-ms" in r.stderr, (bad, r.stderr)
+
+
 def test_the_emulator_has_one_entry_point_with_the_same_options():
     """``wamrt emulator`` and ``python -m sim_backend`` are one parser (sim_backend.cli); a bad option or
     configuration exits 2 with a reason before any bus is opened."""
