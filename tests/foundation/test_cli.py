@@ -98,6 +98,8 @@ def test_bad_experiment_and_train_counts_are_rejected():
     assert r.returncode == 2 and "--epochs" in r.stderr
     r = run("train", "--lr", "nan")
     assert r.returncode == 2 and "--lr" in r.stderr
+    r = run("train", "--hidden", "0")
+    assert r.returncode == 2 and "--hidden" in r.stderr
 
 
 def test_a_bad_failover_repeat_count_is_rejected_before_starting_anything():

@@ -296,7 +296,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 def cmd_train(args: argparse.Namespace) -> int:
     from wamrt.compensator.artifacts import DEFAULT_IDENTIFIED_PATH, DEFAULT_NETWORK_PATH
-    from wamrt.compensator.network import RIPPLE_ORDERS
+    from wamrt.compensator.network import N_HIDDEN, RIPPLE_ORDERS
     from wamrt.experiment.identify import TRAIN_EPOCHS, TRAIN_LR, require_torch, train
 
     require_torch()
@@ -308,6 +308,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         epochs=args.epochs or TRAIN_EPOCHS,
         seed=args.seed,
         lr=args.lr or TRAIN_LR,
+        hidden=args.hidden or N_HIDDEN,
         verbose=not args.json,
         emulator=load_scenario(args.scenario).emulator if args.scenario else None,
         plots=args.plots,
@@ -508,6 +509,12 @@ def register(sub: Any) -> None:
     c.add_argument("--epochs", type=positive_int, help="default 4000 (identify.TRAIN_EPOCHS)")
     c.add_argument("--lr", type=positive, help="Adam learning rate, default 0.05 (identify.TRAIN_LR)")
     c.add_argument("--seed", type=int, default=0)
+    c.add_argument(
+        "--hidden",
+        type=positive_int,
+        help="hidden units (default 8, the paper's network; other sizes are variants, e.g. to see whether a "
+        "residual is beyond the network's capacity or beyond what (q, qd, qdd) determine)",
+    )
     c.add_argument("--scenario", help=SCENARIO_PLANT_HELP)
     c.add_argument(
         "--ripple",
