@@ -10,7 +10,7 @@ from typing import Any
 
 import pytest
 
-from wamrt.experiment import ablation_table, fidelity_table, headline_table
+from wamrt.experiment import ablation_table, compensation_reach, fidelity_table, headline_table
 from wamrt.experiment.quoting import pair
 from wamrt.experiment.results_doc import ideal_plant_page, results_page
 from wamrt.experiment.results_robustness import calibration_figures
@@ -94,6 +94,39 @@ def test_the_plant_ablation_page_is_its_stored_runs_rendered() -> None:
     assert (root / "README.md").read_text() == ablation_table.readme(root)
     for folder, _ in ablation_table.FOLDERS:
         assert _json(root / folder / "summary.json").get("provenance"), f"{folder}: no provenance"
+
+
+def test_the_compensation_reach_page_is_its_stored_runs_rendered() -> None:
+    root = RESULTS / "compensation_reach"
+    assert (root / "README.md").read_text() == compensation_reach.readme(root), (
+        "python -m wamrt.experiment.compensation_reach docs/results/compensation_reach"
+    )
+    for folder, t in compensation_reach.load(root).items():
+        assert t["provenance"] and not t["provenance"]["dirty"], f"{folder}: a stored run from a clean tree"
+
+
+def _reach_quotes() -> list[tuple[str, str]]:
+    runs = compensation_reach.load(RESULTS / "compensation_reach")
+
+    def lower(folder: str, subset: str = "moving") -> str:
+        v = compensation_reach.reductions(runs[folder], subset)
+        return f"{100 * v[0]:.0f} / {100 * v[1]:.0f} %"
+
+    return [
+        ("wide", f"64 hidden units: {lower('wide')}"),
+        ("wide + ripple", f"64 hidden units and the ripple head: {lower('wide_ripple')}"),
+        ("rigid", f"the paper's network: {lower('rigid_paper')}"),
+        ("rigid + ripple", f"with the ripple head: {lower('rigid_ripple')} on moving samples"),
+        ("rigid + ripple, all", f"{lower('rigid_ripple', 'all')} on all"),
+    ]
+
+
+@pytest.mark.parametrize(("what", "quoted"), _reach_quotes(), ids=[w for w, _ in _reach_quotes()])
+def test_the_design_notes_quote_the_compensation_reach(what: str, quoted: str) -> None:
+    design = " ".join((DOCS / "design.md").read_text().split())
+    assert quoted in design, (
+        f"{what}: docs/design.md does not say {quoted!r} (docs/results/compensation_reach does)"
+    )
 
 
 def _ablation_quotes() -> list[tuple[str, str]]:
@@ -426,9 +459,10 @@ def test_the_renderers_refuse_a_missing_result_and_write_nothing(
     assert headline_table.main([str(missing), str(missing)]) == 2
     assert fidelity_table.main([str(missing / "fidelity.json")]) == 2
     assert ablation_table.main([str(missing)]) == 2
+    assert compensation_reach.main([str(missing)]) == 2
     err = capsys.readouterr().err
     assert "headline_table: cannot render" in err and "fidelity_table: cannot render" in err
-    assert "ablation_table: cannot render" in err
+    assert "ablation_table: cannot render" in err and "compensation_reach: cannot render" in err
     assert list(missing.iterdir()) == []  # no README written
 
 
