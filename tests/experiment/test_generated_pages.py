@@ -110,7 +110,7 @@ def _reach_quotes() -> list[tuple[str, str]]:
 
     def lower(folder: str, subset: str = "moving") -> str:
         v = compensation_reach.reductions(runs[folder], subset)
-        return f"{100 * v[0]:.0f} / {100 * v[1]:.0f} %"
+        return f"{compensation_reach.percent(v[0])} / {compensation_reach.percent(v[1])} %"
 
     return [
         ("wide", f"64 hidden units: {lower('wide')}"),
@@ -127,6 +127,20 @@ def test_the_design_notes_quote_the_compensation_reach(what: str, quoted: str) -
     assert quoted in design, (
         f"{what}: docs/design.md does not say {quoted!r} (docs/results/compensation_reach does)"
     )
+
+
+def test_the_readme_quotes_the_compensation_reach() -> None:
+    runs = compensation_reach.load(RESULTS / "compensation_reach")
+    rigid = compensation_reach.reductions(runs["rigid_ripple"], "moving")
+    wide = compensation_reach.reductions(runs["wide_ripple"], "moving")
+    for quoted in (
+        f"the network with the ripple head: {compensation_reach.percent(rigid[0])} / "
+        f"{compensation_reach.percent(rigid[1])} % lower on moving samples",
+        f"a 64-unit network with the head gets {compensation_reach.percent(wide[1])} % on q2",
+    ):
+        assert quoted in README_TEXT, (
+            f"the README does not say {quoted!r} (docs/results/compensation_reach does)"
+        )
 
 
 def _ablation_quotes() -> list[tuple[str, str]]:

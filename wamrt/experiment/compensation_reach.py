@@ -19,6 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+STORED = "docs/results/compensation_reach"
+"""Where the set is stored (the README's commands name it)."""
 RIGID_DRIVE = "docs/results/plant_ablation/cable"
 """The plant ablation's folder of the default plant without its cable drive (scenario and identified set)."""
 
@@ -62,8 +64,14 @@ def reductions(training: dict[str, Any], subset: str) -> list[float]:
     return [1.0 - r["identified_plus_network"][i] / r["identified"][i] for i in range(2)]
 
 
+def percent(x: float) -> str:
+    """``x`` (a fraction) in whole per cent, with no "-0"."""
+    s = f"{100 * x:.0f}"
+    return "0" if s == "-0" else s
+
+
 def _pct(v: list[float]) -> str:
-    return f"{100 * v[0]:.0f} / {100 * v[1]:.0f} %"
+    return f"{percent(v[0])} / {percent(v[1])} %"
 
 
 def _nm(v: list[float]) -> str:
@@ -97,7 +105,7 @@ def readme(root: Path) -> str:
         f"{prov.get('date', '')[:10]} at commit {prov.get('commit', '')[:7]}" if prov else "(no provenance)"
     )
     commands = "\n".join(
-        f"    {v.folder}: wamrt train {' '.join(v.args)} --out {v.folder}/network.json".replace("  ", " ")
+        "    " + " ".join(("wamrt train", *v.args, "--out", f"{STORED}/{v.folder}/network.json"))
         for v in VARIANTS
     )
     return (
@@ -105,8 +113,7 @@ def readme(root: Path) -> str:
         "Held-out excitation run, RMS torque residual per joint, q1 / q2, of the identified model alone and "
         "with the\nnetwork; `moving`: samples where the joint's estimated speed is at least 0.02 rad/s. "
         "Each folder's\n`network.json` holds the weights and the training report with its provenance. "
-        f"Made {made} by\n`python -m wamrt.experiment.compensation_reach --run "
-        "docs/results/compensation_reach`, which runs:\n\n"
+        f"Made {made} by\n`python -m wamrt.experiment.compensation_reach --run {STORED}`, which runs:\n\n"
         f"{commands}\n\n"
         f"The rigid-drive plant and its identified set are the plant ablation's (`{RIGID_DRIVE}/`).\n\n"
         + render(root)
