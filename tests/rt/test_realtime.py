@@ -106,3 +106,43 @@ def test_apply_realtime_makes_only_the_calling_thread_fifo() -> None:
         assert out["policy"] == os.SCHED_OTHER
         return
     assert out["policy"] == os.SCHED_FIFO and out["priority"] == 1
+
+
+def _tasks(pid: int) -> list[tuple[str, int, int]]:
+    """(name, nice, policy) of each thread of ``pid`` (/proc/PID/task/TID/stat: fields 19 and 41)."""
+    out = []
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        with open(f"/proc/{pid}/task/{tid}/stat") as f:
+            stat = f.read()
+        name = stat[stat.index("(") + 1 : stat.rindex(")")]
+        fields = stat[stat.rindex(")") + 2 :].split()  # from field 3 (state) on
+        out.append((name, int(fields[16]), int(fields[38])))
+    return out
+
+
+def test_the_real_time_emulator_runs_its_other_threads_above_the_daemons_helpers() -> None:
+    """With --priority the thread answering the bus is SCHED_FIFO and every other thread is at the emulator's
+    HELPER_NICE, above the daemon's (they share the interpreter lock with the answering thread)."""
+    import time
+
+    from sim_backend.cli import HELPER_NICE as EMULATOR_NICE
+    from wamrt.bench.bus import PYBULLET_EMULATOR, FakeArmProcess
+    from wamrt.rt.realtime import HELPER_NICE
+
+    if os.geteuid() != 0:
+        pytest.skip("needs the right to raise priorities (root here)")
+    assert EMULATOR_NICE < HELPER_NICE
+    emu = FakeArmProcess("udp_multicast", module=PYBULLET_EMULATOR, extra_args=("--priority", "70"))
+    try:
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:
+            tasks = _tasks(emu.proc.pid)
+            if any(policy == 1 for _, _, policy in tasks):  # SCHED_FIFO: the answering thread is serving
+                break
+            time.sleep(0.05)
+        fifo = [t for t in tasks if t[2] == 1]
+        others = [t for t in tasks if t[2] != 1]
+        assert len(fifo) == 1, tasks
+        assert others and all(nice == EMULATOR_NICE for _, nice, _ in others), tasks
+    finally:
+        emu.close()
