@@ -16,24 +16,11 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 import sys
 import threading
 from typing import Any
 
 from wamrt.settings import replace
-
-HELPER_NICE = -20
-"""Nice value of the emulator's threads other than the one answering the bus (Zenoh, the API's ring
-writer, its publisher process), when it runs real-time (``--priority`` or ``--cpu``).
-
-Why: the answering thread shares the GIL with them (as the daemon's loop does with its helpers,
-``wamrt.rt.realtime.HELPER_NICE``). One that holds it when the kernel preempts it for an ordinary process
-(a browser, the daemon's helpers) keeps the SCHED_FIFO answering thread waiting until it runs again. The
-emulator stands in for pucks, which never wait on the host's software, so its helpers go before the daemon's
-(-10): with the dashboard open at 1 kHz, 6 interleaved pairs of ``wamrt bench --target replies`` runs had
-the reply latency's p99.9 outside the machine's stalls 0.35-0.78x of the -5 it had before, in every pair.
-"""
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
@@ -71,18 +58,6 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--stdin", action="store_true", help="commands on stdin, no Zenoh API (tests, benches)")
 
 
-def _raise_every_thread(nice: int) -> str | None:
-    """Every thread of this process, those started by the imports (a BLAS pool) and those to come, at nice
-    ``nice`` (a warning if refused)."""
-    try:
-        for tid in os.listdir("/proc/self/task"):
-            if os.getpriority(os.PRIO_PROCESS, int(tid)) > nice:
-                os.setpriority(os.PRIO_PROCESS, int(tid), nice)
-    except OSError as e:
-        return f"could not raise the emulator's threads to nice {nice} ({e})"
-    return None
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the emulator with parsed options until stopped."""
     from sim_backend.node import EmulatorNode, EmulatorOptions
@@ -92,12 +67,10 @@ def run(args: argparse.Namespace) -> int:
 
     # --priority and --cpu apply to the thread answering the bus only (EmulatorNode.run); it gets the
     # interpreter back within 0.1 ms of a frame, not CPython's 5 ms. Memory is locked for the whole
-    # process, from here on, and every other thread runs at HELPER_NICE.
+    # process, from here on.
     if args.priority > 0 or args.cpu >= 0:
         for w in apply_realtime(0, -1, lock_memory=True):
             logging.warning("%s", w)
-        if (refused := _raise_every_thread(HELPER_NICE)) is not None:
-            logging.warning("%s", refused)
     set_gil_switch_interval(1e-4)
     cfg = load_config(args.config)
     bus = replace(cfg.bus, **bus_overrides(args))

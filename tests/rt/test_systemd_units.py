@@ -129,10 +129,6 @@ def test_emulator_runs_below_the_loop_within_its_limit() -> None:
     assert 0 < priority < ProcessConfig().loop.priority
     assert priority <= int(_one(s, "LimitRTPRIO"))
     assert _one(s, "LimitMEMLOCK") == "infinity"  # apply_realtime's mlockall
-    # Its other threads start above the daemon's helpers: the emulator's own raise needs no capability then.
-    from sim_backend.cli import HELPER_NICE as EMULATOR_NICE
-
-    assert int(_one(s, "Nice")) == EMULATOR_NICE < HELPER_NICE
 
 
 @pytest.mark.parametrize("name", LONG_RUNNING)
