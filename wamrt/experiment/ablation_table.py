@@ -17,11 +17,11 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
 from typing import Any
 
+from wamrt.experiment import folder_page
 from wamrt.experiment.quoting import pair
 
 FOLDERS: tuple[tuple[str, str], ...] = (
@@ -114,23 +114,7 @@ def regenerate(root: Path, wamrt: str = "wamrt") -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else argv
-    run = "--run" in args
-    rest = [a for a in args if a != "--run"]
-    if len(rest) != 1:
-        print("usage: python -m wamrt.experiment.ablation_table [--run] DIR", file=sys.stderr)
-        return 2
-    root = Path(rest[0])
-    try:
-        if run:
-            regenerate(root, str(Path(sys.executable).with_name("wamrt")))
-        page, table = readme(root), render(root)  # both before anything is written
-    except (OSError, ValueError, KeyError, subprocess.CalledProcessError) as e:
-        print(f"ablation_table: cannot render {root}: {e!r}", file=sys.stderr)
-        return 2
-    (root / "README.md").write_text(page)
-    print(table, end="")
-    return 0
+    return folder_page.main("wamrt.experiment.ablation_table", argv, regenerate, readme, render)
 
 
 if __name__ == "__main__":

@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from wamrt.experiment import folder_page
 
 STORED = "docs/results/compensation_reach"
 """Where the set is stored (the README's commands name it)."""
@@ -128,23 +129,7 @@ def regenerate(root: Path, wamrt: str = "wamrt") -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else argv
-    run = "--run" in args
-    rest = [a for a in args if a != "--run"]
-    if len(rest) != 1:
-        print("usage: python -m wamrt.experiment.compensation_reach [--run] DIR", file=sys.stderr)
-        return 2
-    root = Path(rest[0])
-    try:
-        if run:
-            regenerate(root, str(Path(sys.executable).with_name("wamrt")))
-        page, table = readme(root), render(root)  # both before anything is written
-    except (OSError, ValueError, KeyError, subprocess.CalledProcessError) as e:
-        print(f"compensation_reach: cannot render {root}: {e!r}", file=sys.stderr)
-        return 2
-    (root / "README.md").write_text(page)
-    print(table, end="")
-    return 0
+    return folder_page.main("wamrt.experiment.compensation_reach", argv, regenerate, readme, render)
 
 
 if __name__ == "__main__":
