@@ -14,7 +14,7 @@ from lockstep_support import LockStep
 from sim_backend.pucks.request_schedule import GUARD_S, MISS_S, SPIN_S, RequestSchedule
 from wamrt.api.emulator_publisher import row_truth
 from wamrt.api.truth_ring import COLUMNS, CYCLE, MARGIN, TICK, TruthRing
-from wamrt.bench.replies import attribute, daemon_figures, format_result
+from wamrt.bench.replies import attribute, daemon_figures, fault_lines, format_result
 from wamrt.protocol import codec, ids
 from wamrt.protocol.bus import FramePort, open_bus
 
@@ -328,3 +328,18 @@ def test_the_stored_reply_bench_reader_refuses_a_missing_folder(tmp_path, capsys
     assert main([str(tmp_path / "nowhere")]) == 2
     assert "usage: python -m wamrt.bench.replies DIR" in capsys.readouterr().err
     assert main([str(tmp_path)]) == 0 and capsys.readouterr().out == ""  # an empty folder: no sets
+
+
+def test_a_faulted_run_keeps_what_each_log_said_about_the_fault() -> None:
+    logs = {
+        "emulator": "INFO start\nINFO safety puck fault: velocity: elbow 1.02 m/s, torques 0.2 ms ago\n",
+        "daemon": "\n".join(f"WARNING fault {i}" for i in range(5)) + "\nINFO cycle\n",
+    }
+    lines = fault_lines(logs, keep=3)
+    assert lines == [
+        "emulator: INFO safety puck fault: velocity: elbow 1.02 m/s, torques 0.2 ms ago",
+        "daemon: WARNING fault 2",
+        "daemon: WARNING fault 3",
+        "daemon: WARNING fault 4",
+    ]
+    assert fault_lines({"emulator": "INFO nothing happened\n"}) == []

@@ -268,6 +268,14 @@ def run_replies_bench(
             st = stack.status()
             result["mode_at_end"] = st.get("mode")
             result["fault"] = st.get("fault")
+            if result["fault"]:
+                result["fault_lines"] = fault_lines(
+                    {
+                        name: stack.log_path(name).read_text(errors="replace")
+                        for name in ("emulator", "daemon")
+                        if stack.log_path(name).exists()
+                    }
+                )
         finally:
             stop_browser.set()
             if browser is not None:
@@ -296,6 +304,21 @@ def run_replies_bench(
     return result
 
 
+FAULT_LINES = 3
+"""Log lines about a fault kept per process (:func:`fault_lines`)."""
+
+
+def fault_lines(logs: dict[str, str], keep: int = FAULT_LINES) -> list[str]:
+    """The last ``keep`` lines that mention a fault in each process's log text (by process name, in order),
+    each prefixed with its name: the emulator's own report of a safety fault names the arm's speeds and how
+    long ago the host last spoke, which tells a fast arm from a silent host."""
+    out: list[str] = []
+    for name, text in logs.items():
+        hits = [ln.strip() for ln in text.splitlines() if "fault" in ln.lower()]
+        out += [f"{name}: {ln}" for ln in hits[-keep:]]
+    return out
+
+
 def format_result(r: dict[str, Any]) -> str:
     """The bench's report, one figure per line."""
 
@@ -318,6 +341,7 @@ def format_result(r: dict[str, Any]) -> str:
         f"{d.get('late_cycles', 0):.0f} late: {100 * r['held_plus_late_fraction']:.3f} % "
         f"(mode at end {r.get('mode_at_end')}, fault {r.get('fault')})",
     ]
+    lines += [f"  {ln}" for ln in r.get("fault_lines", [])]
     split = r.get("daemon_irregular")
     if split:
         lines.append(
