@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from wamrt.experiment import folder_page
+from wamrt.experiment.quoting import pair
 
 STORED = "docs/results/compensation_reach"
 """Where the set is stored (the README's commands name it)."""
@@ -75,15 +76,11 @@ def _pct(v: list[float]) -> str:
     return f"{percent(v[0])} / {percent(v[1])} %"
 
 
-def _nm(v: list[float]) -> str:
-    return f"{v[0]:.3f} / {v[1]:.3f}"
-
-
 def row(v: Variant, t: dict[str, Any]) -> str:
     mv = t["held_out_rms_torque_residual"]["moving"]
     return (
-        f"| {v.plant} | {v.network} | `{v.folder}/` | {_nm(mv['identified'])} -> "
-        f"{_nm(mv['identified_plus_network'])} | {_pct(reductions(t, 'moving'))} "
+        f"| {v.plant} | {v.network} | `{v.folder}/` | {pair(mv['identified'], '.3f')} -> "
+        f"{pair(mv['identified_plus_network'], '.3f')} | {_pct(reductions(t, 'moving'))} "
         f"| {_pct(reductions(t, 'all'))} |"
     )
 
